@@ -1,0 +1,56 @@
+//! The crate's error type. Every variant is either the user's input (exit
+//! code 2) or a run that failed (exit code 1); see `docs/errors.md`.
+
+use crate::mujoco::MjError;
+
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// Bad command-line input that is not a scenario key.
+    #[error("{0}")]
+    Usage(String),
+    /// The MJCF could not be loaded, or lacks a name the twin needs.
+    #[error("{file}: {source}")]
+    Model {
+        file: String,
+        #[source]
+        source: MjError,
+    },
+    /// A scenario value that only turns out wrong against the model (an
+    /// unreachable waypoint, a reference beyond the cylinder's stroke, an
+    /// initial error outside the funnel).
+    #[error("{file}: {message}")]
+    Inconsistent { file: String, message: String },
+    /// The simulation stopped: a non-finite state, a MuJoCo warning or a
+    /// pressure outside physical bounds, with the time and the quantity.
+    #[error("simulation failed at t = {time:.4} s: {message}")]
+    Numerical { time: f64, message: String },
+    /// MuJoCo failed at run time (not a model-loading problem).
+    #[error(transparent)]
+    Mujoco(#[from] MjError),
+    /// Writing an output file.
+    #[error("{path}: {message}")]
+    Output { path: String, message: String },
+    /// The run was stopped by SIGINT/SIGTERM (outputs were finished).
+    #[error("interrupted by signal at t = {time:.3} s; outputs so far were written and marked interrupted")]
+    Interrupted { time: f64 },
+}
+
+impl Error {
+    /// 2 for the user's input, 1 for a failed run, 130 for an interrupt.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            Error::Usage(_) | Error::Model { .. } | Error::Inconsistent { .. } => 2,
+            Error::Interrupted { .. } => 130,
+            _ => 1,
+        }
+    }
+
+    pub fn output(path: &std::path::Path, e: impl std::fmt::Display) -> Error {
+        Error::Output {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        }
+    }
+}
+
+pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -1,0 +1,207 @@
+//! The metrics JSON: the contract other tools read (see the scenarios
+//! issue and `docs/metrics.md`), and the accumulators behind it.
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// Running statistics of a tracking error signal e(t), sampled every
+/// physics step of length `dt`.
+#[derive(Debug, Clone, Default)]
+pub struct ErrorStats {
+    n: u64,
+    sum: f64,
+    sum_abs: f64,
+    sum_sq: f64,
+    itae: f64,
+    max_abs: f64,
+}
+
+impl ErrorStats {
+    /// Add sample `e` at time `t` [s] over an interval `dt` [s].
+    pub fn add(&mut self, t: f64, e: f64, dt: f64) {
+        self.n += 1;
+        self.sum += e;
+        self.sum_abs += e.abs();
+        self.sum_sq += e * e;
+        self.itae += t * e.abs() * dt;
+        self.max_abs = self.max_abs.max(e.abs());
+    }
+    /// Mean absolute error.
+    pub fn mae(&self) -> f64 {
+        if self.n == 0 {
+            0.0
+        } else {
+            self.sum_abs / self.n as f64
+        }
+    }
+    /// Standard deviation of the error (population).
+    pub fn std(&self) -> f64 {
+        if self.n == 0 {
+            return 0.0;
+        }
+        let n = self.n as f64;
+        let mean = self.sum / n;
+        (self.sum_sq / n - mean * mean).max(0.0).sqrt()
+    }
+    /// Integral of time times absolute error [unit s].
+    pub fn itae(&self) -> f64 {
+        self.itae
+    }
+    pub fn max_abs(&self) -> f64 {
+        self.max_abs
+    }
+    pub fn count(&self) -> u64 {
+        self.n
+    }
+}
+
+/// Running mean of a signal over the samples where it counts.
+#[derive(Debug, Clone, Default)]
+pub struct Mean {
+    n: u64,
+    sum: f64,
+}
+
+impl Mean {
+    pub fn add(&mut self, v: f64) {
+        self.n += 1;
+        self.sum += v;
+    }
+    pub fn get(&self) -> f64 {
+        if self.n == 0 {
+            0.0
+        } else {
+            self.sum / self.n as f64
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct SimMetrics {
+    pub physics_dt: f64,
+    pub control_dt: f64,
+    pub hydraulic_substep: f64,
+}
+
+/// Tracking of one joint, from the true joint angle against the reference.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct JointMetrics {
+    pub mae_deg: f64,
+    pub std_deg: f64,
+    pub itae_deg_s: f64,
+    pub max_abs_deg: f64,
+    pub funnel_violations: u64,
+    /// The same figures from the measured (noisy) piston position, as the
+    /// controller saw them, converted to joint angle.
+    pub measured_mae_deg: f64,
+    pub measured_max_abs_deg: f64,
+    /// Tracking in piston coordinates [mm] (true position).
+    pub mae_mm: f64,
+}
+
+/// One cylinder's pressures and energy.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ActuatorMetrics {
+    /// Mean gauge pressure of the chamber being emptied while the piston
+    /// moves (|v| > 2 mm/s) [MPa].
+    pub avg_return_pressure_mpa: f64,
+    /// Highest gauge pressure of either chamber [MPa].
+    pub peak_pressure_mpa: f64,
+    /// Lowest absolute pressure of either chamber [MPa] (cavitation check).
+    pub min_abs_pressure_mpa: f64,
+    pub throttle_loss_j: f64,
+    /// Throttle loss on the return (meter-out) edges [J].
+    pub return_throttle_loss_j: f64,
+    /// Hydraulic work on the piston, (A_A p_A - A_B p_B) v [J].
+    pub useful_work_j: f64,
+    pub friction_loss_j: f64,
+    pub leakage_loss_j: f64,
+}
+
+/// The hydraulic energy ledger [J].
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct EnergyMetrics {
+    pub pump_j: f64,
+    pub useful_work_j: f64,
+    pub throttle_loss_j: f64,
+    pub relief_loss_j: f64,
+    pub leakage_loss_j: f64,
+    pub stored_change_j: f64,
+    /// (pump - work - losses - stored change) / pump.
+    pub balance_error: f64,
+}
+
+/// The mechanical energy ledger [J]: cylinder work = friction + change of
+/// kinetic and potential energy + external work + joint damping +
+/// end-stop work.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct MechanicalMetrics {
+    /// Hydraulic work on the pistons (as in `energy.useful_work_j`).
+    pub cylinder_work_j: f64,
+    pub friction_loss_j: f64,
+    pub kinetic_change_j: f64,
+    pub potential_change_j: f64,
+    /// Work done by the arm on the environment (soil) [J].
+    pub external_work_j: f64,
+    /// Pin friction (MuJoCo joint damping) [J].
+    pub joint_damping_loss_j: f64,
+    /// Work absorbed by the cylinder end stops (tendon limits) and contacts.
+    pub end_stop_work_j: f64,
+    /// Energy brought in by payload mass entering the bucket [J].
+    pub payload_energy_j: f64,
+    /// Residual as a fraction of the cylinder work (absolute value scale).
+    pub balance_error: f64,
+}
+
+/// Everything one run reports.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Metrics {
+    pub scenario: String,
+    pub controller: String,
+    pub seed: u64,
+    pub duration_s: f64,
+    pub sim: SimMetrics,
+    pub joints: BTreeMap<String, JointMetrics>,
+    pub actuators: BTreeMap<String, ActuatorMetrics>,
+    pub energy: EnergyMetrics,
+    pub mechanical: MechanicalMetrics,
+    pub wall_s: f64,
+    pub realtime_factor: f64,
+    /// Set when the run was stopped by a signal before `duration`.
+    pub interrupted: bool,
+    /// Set when the run stopped on a numerical failure (what, where, when).
+    pub failure: Option<String>,
+    pub imstwin_version: String,
+}
+
+impl Metrics {
+    /// The metrics with the wall-clock fields zeroed (for reproducibility
+    /// comparisons).
+    pub fn without_wall_clock(&self) -> Metrics {
+        Metrics {
+            wall_s: 0.0,
+            realtime_factor: 0.0,
+            ..self.clone()
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Hand-computed figures for a short synthetic trace.
+    #[test]
+    fn error_stats_by_hand() {
+        let mut s = ErrorStats::default();
+        // e = [1, -1, 2, 0] at t = [0, 1, 2, 3], dt = 1
+        for (t, e) in [(0.0, 1.0), (1.0, -1.0), (2.0, 2.0), (3.0, 0.0)] {
+            s.add(t, e, 1.0);
+        }
+        assert_eq!(s.mae(), 1.0); // (1+1+2+0)/4
+        // mean 0.5; mean of squares 6/4 = 1.5; var = 1.5 - 0.25 = 1.25
+        assert!((s.std() - 1.25f64.sqrt()).abs() < 1e-15);
+        assert_eq!(s.itae(), 0.0 * 1.0 + 1.0 * 1.0 + 2.0 * 2.0 + 3.0 * 0.0);
+        assert_eq!(s.max_abs(), 2.0);
+    }
+}
