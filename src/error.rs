@@ -2,9 +2,13 @@
 //! code 2) or a run that failed (exit code 1); see `docs/errors.md`.
 
 use crate::mujoco::MjError;
+use crate::scenario::ScenarioError;
 
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
+    /// The scenario file or a command-line override.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
     /// Bad command-line input that is not a scenario key.
     #[error("{0}")]
     Usage(String),
@@ -39,7 +43,7 @@ impl Error {
     /// 2 for the user's input, 1 for a failed run, 130 for an interrupt.
     pub fn exit_code(&self) -> i32 {
         match self {
-            Error::Usage(_) | Error::Model { .. } | Error::Inconsistent { .. } => 2,
+            Error::Scenario(_) | Error::Usage(_) | Error::Model { .. } | Error::Inconsistent { .. } => 2,
             Error::Interrupted { .. } => 130,
             _ => 1,
         }

@@ -4,8 +4,22 @@
 //! A scenario file is parsed and validated, the machine's MJCF is loaded into
 //! MuJoCo, and each step runs physics, hydraulics and the controllers in turn,
 //! while a logger streams what happened to MCAP. See `docs/architecture.md`.
+//!
+//! - [`mujoco`]: the only module that talks to C (bindgen + safe wrapper, OSMesa).
+//! - [`hydraulics`]: pure Rust IMS circuit with an energy ledger.
+//! - [`control`]: pure Rust sensors and per-joint controllers (C1, C2, PID, open loop).
+//! - [`scenario`]: the TOML experiment files.
+//! - [`sim`]: the twin's step loop and metrics.
+//! - [`log`]: MCAP, URDF, plots.
 
-pub mod mujoco;
 pub mod app;
+pub mod control;
 pub mod error;
+pub mod hydraulics;
+pub mod log;
+pub mod mujoco;
+pub mod perf;
+pub mod scenario;
+pub mod sim;
+
 pub use error::{Error, Result};

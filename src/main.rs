@@ -20,6 +20,40 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run one scenario: MCAP log, metrics JSON, summary table.
+    Run {
+        /// Scenario file (scenarios/*.toml).
+        scenario: PathBuf,
+        /// Controller: c1, c2, pid or open-loop (default: the scenario's).
+        #[arg(long)]
+        controller: Option<String>,
+        /// MCAP log to write.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Metrics JSON to write.
+        #[arg(long)]
+        metrics: Option<PathBuf>,
+        /// Override a scenario key: --set sim.physics_dt=0.0005 (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Run one scenario under several controllers; metrics, table and plots.
+    Compare {
+        scenario: PathBuf,
+        /// Comma-separated controllers.
+        #[arg(long, default_value = "c1,c2,pid", value_delimiter = ',')]
+        controllers: Vec<String>,
+        /// Output folder (created).
+        #[arg(long)]
+        out_dir: PathBuf,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Render a PNG of the machine headless (OSMesa), at home or at a time
     /// of a scenario.
     Snapshot {
@@ -42,11 +76,75 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+    /// Measure the full twin against bare mj_step of the same model.
+    Bench {
+        /// Print the figures as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Scenario to run (default: scenarios/flat-ground.toml).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Repetitions of each measurement.
+        #[arg(long, default_value_t = 3)]
+        reps: usize,
+    },
+    /// Monte-Carlo robustness sweep over the scenario's [sweep] distributions.
+    Sweep {
+        scenario: PathBuf,
+        #[arg(long)]
+        runs: usize,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Run only shard K of N (1-based), e.g. 2/8.
+        #[arg(long)]
+        shard: Option<String>,
+        /// Replay only run I (0-based), identically to its line in the full sweep.
+        #[arg(long = "run")]
+        only: Option<usize>,
+        /// JSON lines output (one line per run, then a summary line).
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long)]
+        controller: Option<String>,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// Parse and validate a scenario against its model, run nothing.
+    Check {
+        scenario: PathBuf,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    let stop = app::install_signal_handlers();
     let result = match cli.command {
+        Command::Run {
+            scenario,
+            controller,
+            out,
+            metrics,
+            set,
+            quiet,
+        } => app::run(&app::RunArgs {
+            scenario,
+            controller,
+            out,
+            metrics,
+            set,
+            progress: !quiet,
+            stop,
+        }),
+        Command::Compare {
+            scenario,
+            controllers,
+            out_dir,
+            set,
+            quiet,
+        } => app::compare(&scenario, &controllers, &out_dir, &set, !quiet, stop),
         Command::Snapshot {
             scenario,
             out,
@@ -66,6 +164,28 @@ fn main() -> ExitCode {
             controller,
             set,
         }),
+        Command::Bench { json, scenario, reps } => app::bench(scenario, reps, json),
+        Command::Sweep {
+            scenario,
+            runs,
+            jobs,
+            shard,
+            only,
+            out,
+            controller,
+            set,
+        } => app::sweep(&app::SweepArgs {
+            scenario,
+            runs,
+            jobs,
+            shard,
+            only,
+            out,
+            controller,
+            set,
+            stop,
+        }),
+        Command::Check { scenario, set } => app::check(&scenario, &set),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

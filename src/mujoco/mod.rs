@@ -557,6 +557,14 @@ impl<'m> Data<'m> {
         }
     }
 
+    /// The private model copy, to change options for this run only.
+    pub fn private_model_mut(&mut self) -> Result<&mut Model, MjError> {
+        match &mut self.model {
+            ModelRef::Private(m) => Ok(m),
+            ModelRef::Shared(_) => Err(MjError::Fatal("this data runs a shared model; use Data::with_private_model".into())),
+        }
+    }
+
     /// Set the mass [kg] and principal moments of inertia [kg m^2] of
     /// `body` (its inertial frame stays). Only on a private model.
     pub fn set_body_inertial(&mut self, body: usize, mass: f64, inertia: [f64; 3]) -> Result<(), MjError> {
@@ -689,6 +697,14 @@ impl<'m> Data<'m> {
     /// Bias forces C(q, v) (gravity, Coriolis), nv.
     pub fn qfrc_bias(&self) -> &[f64] {
         slice!(self.raw().qfrc_bias, self.model().nv())
+    }
+    /// Actuator forces in joint space, nv.
+    pub fn qfrc_actuator(&self) -> &[f64] {
+        slice!(self.raw().qfrc_actuator, self.model().nv())
+    }
+    /// Generalised forces applied by the user (nv).
+    pub fn qfrc_applied(&self) -> &[f64] {
+        slice!(self.raw().qfrc_applied, self.model().nv())
     }
     /// Constraint forces (limits, contacts), nv.
     pub fn qfrc_constraint(&self) -> &[f64] {

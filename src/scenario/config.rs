@@ -3,8 +3,8 @@
 //! comments.
 
 use super::Check;
-use crate::control::{C1Params, OpenLoopParams, PidParams, SensorParams};
-use crate::hydraulics::{CylinderParams, FluidParams, SupplyParams, ValveParams};
+use crate::control::{C1Params, ConfigError, OpenLoopParams, PidParams, SensorParams};
+use crate::hydraulics::{CylinderParams, EdgeLinearisation, ForceOutput, FluidParams, ParamError, SupplyParams, ValveParams};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -52,6 +52,12 @@ pub struct Scenario {
 pub struct MachineConfig {
     /// MJCF scene, relative to the scenario file's folder.
     pub mjcf: PathBuf,
+    /// Tank (return line) pressure [Pa gauge]: return filter and cooler.
+    pub tank_pressure_pa: f64,
+    /// How the orifice edges enter the implicit pressure update.
+    pub edge_linearisation: EdgeLinearisation,
+    /// Which pin force goes to MuJoCo: end of step (symplectic) or mean.
+    pub force_output: ForceOutput,
     pub fluid: FluidParams,
     pub boom: ActuatorConfig,
     pub arm: ActuatorConfig,
@@ -62,6 +68,9 @@ impl Default for MachineConfig {
     fn default() -> Self {
         MachineConfig {
             mjcf: PathBuf::from("../mjcf/scene.xml"),
+            tank_pressure_pa: 2.0e5,
+            edge_linearisation: EdgeLinearisation::default(),
+            force_output: ForceOutput::default(),
             fluid: FluidParams::default(),
             boom: ActuatorConfig::boom(),
             arm: ActuatorConfig::arm(),
@@ -85,11 +94,11 @@ impl MachineConfig {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ActuatorConfig {
+    /// The stroke is taken from the MJCF tendon range; `stroke_m` here is
+    /// ignored (one source of truth for the geometry).
     pub cylinder: CylinderParams,
-    /// Valve on the cap-side (A) port.
-    pub valve_a: ValveParams,
-    /// Valve on the rod-side (B) port.
-    pub valve_b: ValveParams,
+    /// The valve type on both ports (one 3-way valve per chamber).
+    pub valve: ValveParams,
 }
 
 impl Default for ActuatorConfig {
@@ -110,11 +119,7 @@ impl ActuatorConfig {
             rated_flow_lpm,
             ..ValveParams::default()
         };
-        ActuatorConfig {
-            cylinder,
-            valve_a: valve.clone(),
-            valve_b: valve,
-        }
+        ActuatorConfig { cylinder, valve }
     }
     pub fn boom() -> Self {
         Self::sized(0.110, 0.060, 75.0)
@@ -150,7 +155,7 @@ impl Default for SimConfig {
             control_dt: 0.01,
             log_hz: 100.0,
             tf_hz: 50.0,
-            hydraulic_substep: 0.001,
+            hydraulic_substep: 5.0e-4,
         }
     }
 }
@@ -375,6 +380,26 @@ impl Default for SweepConfig {
 }
 
 impl Scenario {
+    /// The smallest valid scenario: hold the home pose for a second with
+    /// every default (what `snapshot` without a scenario stands on).
+    pub fn minimal() -> Scenario {
+        Scenario {
+            duration: 1.0,
+            seed: 0,
+            description: String::new(),
+            machine: MachineConfig::default(),
+            supply: SupplyParams::default(),
+            sensors: SensorParams::default(),
+            sim: SimConfig::default(),
+            controller: ControllerConfig::default(),
+            trajectory: TrajectoryConfig::Hold,
+            payload: PayloadConfig::default(),
+            soil: SoilConfig::default(),
+            snapshots: SnapshotConfig::default(),
+            sweep: SweepConfig::default(),
+        }
+    }
+
     /// Check every value against its allowed range and relations between
     /// keys.
     pub fn validate(&self, c: &mut Check) {
@@ -393,6 +418,7 @@ impl Scenario {
         c.range("sim.log_hz", s.log_hz, 1.0, 10_000.0);
         c.range("sim.tf_hz", s.tf_hz, 1.0, 1000.0);
         c.range("sim.hydraulic_substep", s.hydraulic_substep, 1e-6, 0.01);
+        c.range("machine.tank_pressure_pa", self.machine.tank_pressure_pa, 0.0, 2.0e6);
         c.require(
             CONTROLLERS.contains(&self.controller.kind.as_str()),
             "controller.kind",
@@ -401,20 +427,23 @@ impl Scenario {
         );
         for (j, name) in JOINTS.iter().enumerate() {
             let a = self.machine.actuator(j);
-            push(c, &format!("machine.{name}.cylinder"), a.cylinder.validate());
-            push(c, &format!("machine.{name}.valve_a"), a.valve_a.validate());
-            push(c, &format!("machine.{name}.valve_b"), a.valve_b.validate());
-            push(c, &format!("controller.c1.{name}"), self.controller.c1.get(j).validate());
-            push(c, &format!("controller.pid.{name}"), self.controller.pid.get(j).validate());
-            push(
-                c,
-                &format!("controller.open_loop.{name}"),
-                self.controller.open_loop.get(j).validate(),
-            );
+            hyd(c, &format!("machine.{name}.cylinder"), a.cylinder.validate());
+            hyd(c, &format!("machine.{name}.valve"), a.valve.validate());
+            if a.cylinder.rod_m.is_finite() && a.cylinder.bore_m.is_finite() {
+                c.require(
+                    a.cylinder.rod_m < a.cylinder.bore_m,
+                    &format!("machine.{name}.cylinder.rod_m"),
+                    a.cylinder.rod_m,
+                    format!("must be smaller than the bore machine.{name}.cylinder.bore_m = {}", a.cylinder.bore_m),
+                );
+            }
+            ctl(c, self.controller.c1.get(j).validate_at(&format!("controller.c1.{name}")));
+            ctl(c, self.controller.pid.get(j).validate_at(&format!("controller.pid.{name}")));
+            ctl(c, self.controller.open_loop.get(j).validate_at(&format!("controller.open_loop.{name}")));
         }
-        push(c, "machine.fluid", self.machine.fluid.validate());
-        push(c, "supply", self.supply.validate());
-        push(c, "sensors", self.sensors.validate());
+        hyd(c, "machine.fluid", self.machine.fluid.validate());
+        hyd(c, "supply", self.supply.validate());
+        ctl(c, self.sensors.validate_at("sensors"));
         self.validate_trajectory(c);
         let p = &self.payload;
         c.non_negative("payload.mass_kg", p.mass_kg, 5000.0);
@@ -498,9 +527,21 @@ impl Scenario {
     }
 }
 
-/// Fold a sub-module's parameter error into the check, under `prefix`.
-fn push(c: &mut Check, prefix: &str, r: Result<(), crate::ParamError>) {
+/// Fold a hydraulic parameter error into the check, under `prefix`.
+fn hyd(c: &mut Check, prefix: &str, r: Result<(), ParamError>) {
+    match r {
+        Ok(()) => {}
+        Err(ParamError::OutOfRange { key, value, allowed }) => {
+            c.fail(&format!("{prefix}.{key}"), value, format!("allowed range is {allowed}"))
+        }
+        Err(ParamError::Inconsistent { key, value, detail }) => c.fail(&format!("{prefix}.{key}"), value, detail),
+        Err(ParamError::Missing { key, detail }) => c.fail(&format!("{prefix}.{key}"), "(missing)", detail),
+    }
+}
+
+/// Fold a controller or sensor parameter error into the check.
+fn ctl(c: &mut Check, r: Result<(), ConfigError>) {
     if let Err(e) = r {
-        c.fail(&format!("{prefix}.{}", e.key), e.value, e.allowed);
+        c.fail(&e.key, e.got, format!("must be {}", e.allowed));
     }
 }

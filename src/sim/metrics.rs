@@ -149,6 +149,11 @@ pub struct MechanicalMetrics {
     pub end_stop_work_j: f64,
     /// Energy brought in by payload mass entering the bucket [J].
     pub payload_energy_j: f64,
+    /// Work of the cylinder forces as MuJoCo integrated it (sum of actuator
+    /// force times pin velocity, step-mean velocity) [J]; it differs from
+    /// `cylinder_work_j - friction_loss_j` by the coupling error of the
+    /// explicit hydraulic-mechanical split, which shrinks with the step.
+    pub actuator_work_mujoco_j: f64,
     /// Residual as a fraction of the cylinder work (absolute value scale).
     pub balance_error: f64,
 }

@@ -1,0 +1,603 @@
+//! C1 (the paper's adaptive fuzzy prescribed-performance output-feedback
+//! controller) and C2 (the same with `s1 = e_y`, no PPC): one type with a flag.
+//!
+//! Per tick: K-filter step (position only, plus the filtered low-chamber
+//! pressure as a known force) -> IMS mode logic -> PPC transform -> three
+//! backstepping steps with DSC filters and fuzzy compensation, giving a
+//! pressure-rate command `v` for the load chamber -> valve layer (orifice
+//! inversion) -> return-pressure controller for the low chamber -> blend.
+//!
+//! Internal units: x1 [mm], x2 [mm/s], x3 [MPa], v [MPa/s]; e_y and the funnel
+//! in piston metres. See `docs/controllers.md` for every symbol.
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use super::auto::AutoOr;
+use super::dsc::DscFilter;
+use super::error::check;
+use super::fuzzy::Fuzzy;
+use super::ims_mode::{is_overrunning, Chamber, ImsModeParams, ModeManager};
+use super::kfilter::{a0_matrix, gains_from_poles, lyapunov_certificate, KFilter, KInputs};
+use super::ppc::Funnel;
+use super::return_pressure::{ReturnInputs, ReturnPressureController, ReturnPressureParams, SetpointRamp};
+use super::valve_layer::{flow_to_spool, LowPass, PortPressures, ValveLayerParams};
+use super::{sanitize_command, Command, ControlError, ConfigError, JointController, Measurement, PlantNominal, Reference, Telemetry};
+
+const MM: f64 = 1e3; // mm per m
+const MPA: f64 = 1e-6; // MPa per Pa
+
+/// C1/C2 gains (key `controller.c1`; C2 uses the same table).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct C1Params {
+    /// Eigenvalues of the observer matrix A0 [1/s], real and < 0 (typical -60 each).
+    pub observer_poles: [f64; 3],
+    /// RK4 sub-steps of the observer per control period [-] (typical 10).
+    pub observer_substeps: usize,
+    /// Backstepping gains c1, c2, c3 [1/s] (typical 8, 30, 60; c1 < c2 < c3).
+    pub c1: f64,
+    pub c2: f64,
+    pub c3: f64,
+    /// DSC filter time constants [s] (paper: tau2 = 0.05; its tau3 = 1500 is not a time constant).
+    pub tau2_s: f64,
+    pub tau3_s: f64,
+    /// Funnel start F(0) [m] of piston travel, or "auto": `max(4 l_inf, funnel_auto_margin |e0| / delta)`.
+    pub funnel_l0_m: AutoOr<f64>,
+    /// Margin of the automatic F(0): the initial error sits at 1/margin of the edge [-] (typical 2).
+    pub funnel_auto_margin: f64,
+    /// Funnel end F(inf) [m] (the steady bound is delta * l_inf; typical 0.02).
+    pub funnel_l_inf_m: f64,
+    /// Funnel decay rate kappa [1/s] (paper 0.5).
+    pub funnel_kappa: f64,
+    /// Edge factors: -delta_lo F < e_y < delta_hi F (paper 0.1 and 0.095).
+    pub delta_lo: f64,
+    pub delta_hi: f64,
+    /// Fraction of the half-width kept free when a measured error is clamped [-] (typical 0.01).
+    pub funnel_edge_margin: f64,
+    /// Fuzzy adaptation gain gamma [1/s^2 per unit of s1] (paper 1).
+    pub fuzzy_gamma: f64,
+    /// Fuzzy sigma-modification [1/s... as in W' = gamma (s1 phi - sigma W)] (paper 1).
+    pub fuzzy_sigma: f64,
+    /// Initial fuzzy weights [1/s] (the paper prints four values, 0.1 0.5 0.7 0.9, for five rules).
+    pub fuzzy_init_weights: [f64; 5],
+    /// Fuzzy input = scale * e_y / (delta F) [-], so the funnel edge maps to +-scale (typical 2).
+    pub fuzzy_input_scale: f64,
+    /// Bound on |W_i| [1/s].
+    pub fuzzy_max_weight: f64,
+    /// Robust term of step 1: -s1 X^2 / sqrt(s1^2 X^2 + eps^2); X [1/s] (typical 0.5).
+    pub robust_gain: f64,
+    /// Smooth-saturation width eps [1/s] (paper 0.1).
+    pub smooth_eps: f64,
+    /// Limit on the velocity virtual control [m/s].
+    pub velocity_limit_m_s: f64,
+    /// C2 only: s1 = e_y / scale [m] (paper: 1, s1 = e_y in metres).
+    pub c2_error_scale_m: f64,
+    /// Cap on the barrier gain r/r0 in step 1 [-] (>= 1; typical 3). Unbounded in the
+    /// continuous-time proof; a sampled loop with noisy measurements needs a bound.
+    pub ppc_gain_cap: f64,
+    /// Error fed to the PPC transform and counted for violations: "measured" (y - y_d)
+    /// or "observer" (x1_hat - y_d, less noisy).
+    pub ppc_error_source: ErrorSource,
+    pub return_pressure: ReturnPressureParams,
+    pub valve: ValveLayerParams,
+    pub ims: ImsModeParams,
+}
+
+impl Default for C1Params {
+    fn default() -> Self {
+        Self {
+            observer_poles: [-60.0, -60.0, -60.0],
+            observer_substeps: 10,
+            c1: 8.0,
+            c2: 30.0,
+            c3: 60.0,
+            tau2_s: 0.01,
+            tau3_s: 0.01,
+            funnel_l0_m: AutoOr::Auto,
+            funnel_auto_margin: 2.0,
+            funnel_l_inf_m: 0.02,
+            funnel_kappa: 0.5,
+            delta_lo: 0.1,
+            delta_hi: 0.095,
+            funnel_edge_margin: 0.01,
+            fuzzy_gamma: 1.0,
+            fuzzy_sigma: 1.0,
+            fuzzy_init_weights: [0.0; 5],
+            fuzzy_input_scale: 2.0,
+            fuzzy_max_weight: 100.0,
+            robust_gain: 0.5,
+            smooth_eps: 0.1,
+            velocity_limit_m_s: 0.5,
+            c2_error_scale_m: 1.0,
+            ppc_gain_cap: 3.0,
+            ppc_error_source: ErrorSource::Measured,
+            return_pressure: ReturnPressureParams::default(),
+            valve: ValveLayerParams::default(),
+            ims: ImsModeParams::default(),
+        }
+    }
+}
+
+impl C1Params {
+    pub const PREFIX: &'static str = "controller.c1";
+
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.validate_at(Self::PREFIX)
+    }
+
+    pub fn validate_at(&self, p: &str) -> Result<(), ConfigError> {
+        for (i, pole) in self.observer_poles.iter().enumerate() {
+            check(p, &format!("observer_poles[{i}]"), *pole, *pole < 0.0 && *pole > -1.0e4, "in (-1e4, 0)")?;
+        }
+        let n = self.observer_substeps as f64;
+        check(p, "observer_substeps", n, self.observer_substeps >= 1 && self.observer_substeps <= 1000, "in [1, 1000]")?;
+        check(p, "c1", self.c1, self.c1 > 0.0, "> 0")?;
+        check(p, "c2", self.c2, self.c2 > 0.0, "> 0")?;
+        check(p, "c3", self.c3, self.c3 > 0.0, "> 0")?;
+        check(p, "tau2_s", self.tau2_s, self.tau2_s > 0.0 && self.tau2_s < 10.0, "in (0, 10)")?;
+        check(p, "tau3_s", self.tau3_s, self.tau3_s > 0.0 && self.tau3_s < 10.0, "in (0, 10)")?;
+        if let AutoOr::Value(l0) = self.funnel_l0_m {
+            check(p, "funnel_l0_m", l0, l0 >= self.funnel_l_inf_m, "\"auto\" or >= funnel_l_inf_m")?;
+        }
+        check(p, "funnel_auto_margin", self.funnel_auto_margin, self.funnel_auto_margin > 1.0, "> 1")?;
+        check(p, "funnel_l_inf_m", self.funnel_l_inf_m, self.funnel_l_inf_m > 0.0, "> 0")?;
+        check(p, "funnel_kappa", self.funnel_kappa, self.funnel_kappa > 0.0, "> 0")?;
+        check(p, "delta_lo", self.delta_lo, self.delta_lo > 0.0, "> 0")?;
+        check(p, "delta_hi", self.delta_hi, self.delta_hi > 0.0, "> 0")?;
+        check(p, "funnel_edge_margin", self.funnel_edge_margin, self.funnel_edge_margin > 0.0 && self.funnel_edge_margin < 0.5, "in (0, 0.5)")?;
+        check(p, "fuzzy_gamma", self.fuzzy_gamma, self.fuzzy_gamma >= 0.0, ">= 0")?;
+        check(p, "fuzzy_sigma", self.fuzzy_sigma, self.fuzzy_sigma >= 0.0, ">= 0")?;
+        for (i, w) in self.fuzzy_init_weights.iter().enumerate() {
+            check(p, &format!("fuzzy_init_weights[{i}]"), *w, w.abs() <= self.fuzzy_max_weight, "within +-fuzzy_max_weight")?;
+        }
+        check(p, "fuzzy_input_scale", self.fuzzy_input_scale, self.fuzzy_input_scale > 0.0, "> 0")?;
+        check(p, "fuzzy_max_weight", self.fuzzy_max_weight, self.fuzzy_max_weight > 0.0, "> 0")?;
+        check(p, "robust_gain", self.robust_gain, self.robust_gain >= 0.0, ">= 0")?;
+        check(p, "smooth_eps", self.smooth_eps, self.smooth_eps > 0.0, "> 0")?;
+        check(p, "velocity_limit_m_s", self.velocity_limit_m_s, self.velocity_limit_m_s > 0.0, "> 0")?;
+        check(p, "c2_error_scale_m", self.c2_error_scale_m, self.c2_error_scale_m > 0.0, "> 0")?;
+        check(p, "ppc_gain_cap", self.ppc_gain_cap, self.ppc_gain_cap >= 1.0, ">= 1")?;
+        self.return_pressure.validate_at(&format!("{p}.return_pressure"))?;
+        self.valve.validate_at(&format!("{p}.valve"))?;
+        self.ims.validate_at(&format!("{p}.ims"))?;
+        Ok(())
+    }
+
+    /// The funnel for an initial error `e0` [m] (resolves `funnel_l0_m = "auto"`).
+    pub fn funnel(&self, e0: f64) -> Funnel {
+        let delta = if e0 >= 0.0 { self.delta_hi } else { self.delta_lo };
+        let l0 = self.funnel_l0_m.resolve(|| (4.0 * self.funnel_l_inf_m).max(self.funnel_auto_margin * e0.abs() / delta));
+        Funnel { l0, l_inf: self.funnel_l_inf_m, kappa: self.funnel_kappa, delta_lo: self.delta_lo, delta_hi: self.delta_hi, edge_margin: self.funnel_edge_margin }
+    }
+}
+
+/// Source of the tracking error used by the first surface.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ErrorSource {
+    #[default]
+    Measured,
+    Observer,
+}
+
+/// Which controller the struct runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Variant {
+    /// With the PPC transform.
+    C1,
+    /// `s1 = e_y / c2_error_scale_m`, `r = 1 / c2_error_scale_m`, every other gain the same.
+    C2,
+}
+
+/// h = a_in / m_eq in [mm/s^2 per MPa].
+fn h_of(load: Chamber, n: &PlantNominal) -> f64 {
+    load.signed_area(n) * 1e6 * MM / n.mass_eq_kg
+}
+
+/// The C1/C2 controller of one joint.
+#[derive(Clone, Debug)]
+pub struct C1Controller {
+    pub params: C1Params,
+    pub nominal: PlantNominal,
+    pub variant: Variant,
+    dt: f64,
+    kf: KFilter,
+    dsc2: DscFilter,
+    dsc3: DscFilter,
+    fuzzy: Fuzzy,
+    funnel: Funnel,
+    modes: ModeManager,
+    rp: ReturnPressureController,
+    ramp: SetpointRamp,
+    lp_a: LowPass,
+    lp_b: LowPass,
+    lp_s: LowPass,
+    t0: Option<f64>,
+    t_prev: f64,
+    y_prev_mm: f64,
+    v_applied: f64,
+    last_cmd: Command,
+    blend_from: Command,
+    violations: u64,
+    numeric_resets: u64,
+    tel: Telemetry,
+}
+
+impl C1Controller {
+    /// Build C1 or C2; checks the parameters and that A0 is Hurwitz for both load chambers
+    /// (Lyapunov `A0'P + P A0 = -I` has `P > 0`).
+    pub fn new(params: &C1Params, nominal: &PlantNominal, dt_control: f64, variant: Variant) -> Result<Self, ControlError> {
+        params.validate()?;
+        nominal.validate_at("plant")?;
+        check("controller", "dt_control", dt_control, dt_control > 0.0 && dt_control < 1.0, "in (0, 1)")?;
+        // RK4 stability of the observer sub-steps.
+        let pmax = params.observer_poles.iter().fold(0.0_f64, |a, p| a.max(p.abs()));
+        let hs = dt_control / params.observer_substeps as f64;
+        check(&C1Params::PREFIX, "observer_substeps", params.observer_substeps as f64, pmax * hs < 1.5, &format!(">= {:.0} for these poles and dt (|pole| * dt / substeps < 1.5)", (pmax * dt_control / 1.5).ceil()))?;
+        for load in [Chamber::A, Chamber::B] {
+            let h = h_of(load, nominal);
+            let k = gains_from_poles(params.observer_poles, h);
+            lyapunov_certificate(&a0_matrix(&k, h)).map_err(|detail| ControlError::ObserverUnstable { detail: format!("load chamber {load:?}: {detail}") })?;
+        }
+        let kf = KFilter::new(params.observer_poles, h_of(Chamber::A, nominal), params.observer_substeps);
+        let vp = &params.valve;
+        Ok(Self {
+            params: params.clone(),
+            nominal: nominal.clone(),
+            variant,
+            dt: dt_control,
+            kf,
+            dsc2: DscFilter::new(params.tau2_s),
+            dsc3: DscFilter::new(params.tau3_s),
+            fuzzy: Fuzzy::new(params.fuzzy_init_weights, params.fuzzy_gamma, params.fuzzy_sigma, params.fuzzy_max_weight),
+            funnel: params.funnel(0.0),
+            modes: ModeManager::new(&params.ims),
+            rp: ReturnPressureController::new(&params.return_pressure, nominal.bulk_modulus_pa),
+            ramp: SetpointRamp::constant(params.return_pressure.setpoint_pa),
+            lp_a: LowPass::new(vp.pressure_filter_hz),
+            lp_b: LowPass::new(vp.pressure_filter_hz),
+            lp_s: LowPass::new(vp.pressure_filter_hz),
+            t0: None,
+            t_prev: 0.0,
+            y_prev_mm: 0.0,
+            v_applied: 0.0,
+            last_cmd: Command::default(),
+            blend_from: Command::default(),
+            violations: 0,
+            numeric_resets: 0,
+            tel: Telemetry::default(),
+        })
+    }
+
+    pub fn c1(params: &C1Params, nominal: &PlantNominal, dt_control: f64) -> Result<Self, ControlError> {
+        Self::new(params, nominal, dt_control, Variant::C1)
+    }
+
+    pub fn c2(params: &C1Params, nominal: &PlantNominal, dt_control: f64) -> Result<Self, ControlError> {
+        Self::new(params, nominal, dt_control, Variant::C2)
+    }
+
+    /// Refuse a start whose initial error lies outside a fixed (non-"auto") funnel.
+    /// With `funnel_l0_m = "auto"` this never fails. `update` itself never refuses:
+    /// it widens F(0) to fit and counts one violation.
+    pub fn check_initial(&self, m: &Measurement, r: &Reference) -> Result<(), ControlError> {
+        if self.variant == Variant::C2 {
+            return Ok(());
+        }
+        let e0 = m.position_m - r.position_m;
+        if let AutoOr::Value(_) = self.params.funnel_l0_m {
+            let f = self.params.funnel(e0);
+            if e0 <= f.lower(0.0) || e0 >= f.upper(0.0) {
+                return Err(ControlError::InitialErrorOutsideFunnel { error_m: e0, lower_m: f.lower(0.0), upper_m: f.upper(0.0), t_s: m.t });
+            }
+        }
+        Ok(())
+    }
+
+    /// The funnel in use (after the first update).
+    pub fn funnel(&self) -> Funnel {
+        self.funnel
+    }
+
+    /// The observer (for tests and logs).
+    pub fn observer(&self) -> &KFilter {
+        &self.kf
+    }
+
+    /// Current low set point, by mode.
+    fn low_target(&self) -> f64 {
+        let rp = &self.params.return_pressure;
+        if is_overrunning(self.modes.load, self.modes.direction) { rp.anticavitation_setpoint_pa } else { rp.setpoint_pa }
+    }
+
+    /// Known-force terms of the observer for the current roles: (f2_const [mm/s^2], f2_lin [1/s], f3_lin [MPa/mm]).
+    fn observer_terms(&self, x_p: f64, p_low_pa: f64) -> (f64, f64, f64) {
+        let n = &self.nominal;
+        let load = self.modes.load;
+        let a_l = load.other().signed_area(n);
+        let a_c = load.signed_area(n);
+        let v_c = load.volume(n, x_p);
+        let f2_const = MM * (a_l * p_low_pa + n.load_force_n) / n.mass_eq_kg;
+        let f2_lin = -n.viscous_n_s_per_m / n.mass_eq_kg;
+        // -(beta/V) a_c x2: x2 [mm/s] -> [m/s] /MM ; Pa -> MPa
+        let f3_lin = -(n.bulk_modulus_pa / v_c) * a_c / MM * MPA;
+        (f2_const, f2_lin, f3_lin)
+    }
+
+    fn filtered(&self) -> (f64, f64, f64) {
+        (self.lp_a.get(), self.lp_b.get(), self.lp_s.get())
+    }
+
+    /// Supply pressure for the inversion: filtered measurement if plausible, else nominal.
+    fn supply(&self) -> f64 {
+        let ps = self.lp_s.get();
+        if ps.is_finite() && ps > self.nominal.tank_pressure_pa + 0.5e6 { ps } else { self.nominal.supply_pressure_pa }
+    }
+
+    /// Initialise every state from the first measurement.
+    fn initialise(&mut self, m: &Measurement, r: &Reference, y_mm: f64) {
+        self.t0 = Some(m.t);
+        self.t_prev = m.t;
+        self.y_prev_mm = y_mm;
+        let e0 = m.position_m - r.position_m;
+        self.funnel = self.params.funnel(e0);
+        if self.variant == Variant::C1 && (e0 <= self.funnel.lower(0.0) || e0 >= self.funnel.upper(0.0)) {
+            // Fixed l0 too small: widen F(0) to fit (see check_initial) and count it.
+            let delta = if e0 >= 0.0 { self.params.delta_hi } else { self.params.delta_lo };
+            self.funnel.l0 = self.params.funnel_auto_margin * e0.abs() / delta;
+            self.violations += 1;
+        }
+        let (pa, pb, _) = self.filtered();
+        let _ = self.modes.update(m.t, self.dt, r.velocity_m_s, pa, pb, self.params.return_pressure.setpoint_pa, &self.nominal);
+        self.apply_roles();
+        let p_low = self.modes.load.other().pick(pa, pb);
+        self.ramp = SetpointRamp { from: p_low, to: self.low_target(), t_start: m.t, duration: self.params.return_pressure.setpoint_ramp_s };
+        // Observer at rest and in static equilibrium of its own model: h x3 + f2 = 0.
+        let (f2c, _, _) = self.observer_terms(m.position_m, p_low);
+        self.kf.reset_to(Vector3::new(y_mm, 0.0, -f2c / self.kf.h));
+        self.v_applied = 0.0;
+        self.rp.reset();
+    }
+
+    /// Set h and k3 for the current load chamber.
+    fn apply_roles(&mut self) {
+        let h = h_of(self.modes.load, &self.nominal);
+        self.kf.h = h;
+        self.kf.k = gains_from_poles(self.params.observer_poles, h);
+    }
+
+    /// Load chamber swapped: keep x1_hat, x2_hat and the modelled acceleration
+    /// `h x3_hat + f2`, scale the pressure-level states of the backstepping
+    /// chain by h_old / h_new, restart the low chamber's estimates and ramp.
+    fn on_load_switch(&mut self, t: f64, x_p: f64) {
+        let (pa, pb, _) = self.filtered();
+        let old_load = self.modes.load.other(); // modes already hold the new one
+        let x_hat = self.kf.estimate();
+        let h_old = self.kf.h;
+        // Old-role acceleration.
+        self.modes.load = old_load;
+        let (f2c_old, f2l, _) = self.observer_terms(x_p, old_load.other().pick(pa, pb));
+        self.modes.load = old_load.other();
+        let acc = h_old * x_hat[2] + f2c_old + f2l * x_hat[1];
+        self.apply_roles();
+        let h_new = self.kf.h;
+        let (f2c_new, _, _) = self.observer_terms(x_p, self.modes.load.other().pick(pa, pb));
+        let x3_new = (acc - f2c_new - f2l * x_hat[1]) / h_new;
+        let scale = h_old / h_new;
+        let mut lambda = self.kf.lambda;
+        lambda[2] *= scale;
+        self.dsc3.value *= scale;
+        let xi = Vector3::new(x_hat[0] - lambda[0], x_hat[1] - lambda[1], x3_new - lambda[2]);
+        self.kf.xi = xi;
+        self.kf.lambda = lambda;
+        self.kf.omega = Vector3::zeros();
+        self.rp.reset();
+        let p_low_now = self.modes.load.other().pick(pa, pb);
+        self.ramp = SetpointRamp { from: p_low_now, to: self.low_target(), t_start: t, duration: self.params.return_pressure.setpoint_ramp_s };
+        self.blend_from = self.last_cmd;
+    }
+
+    fn states_finite(&self) -> bool {
+        self.kf.is_finite() && self.dsc2.value.is_finite() && self.dsc3.value.is_finite() && self.fuzzy.weights.iter().all(|w| w.is_finite()) && self.rp.rho_hat.is_finite() && self.rp.theta_q_lpm.is_finite()
+    }
+
+    fn step(&mut self, m: &Measurement, r: &Reference) -> Command {
+        let n = self.nominal.clone();
+        let p = self.params.clone();
+        // Inputs, with non-finite samples replaced by the last good ones.
+        let y_mm = if m.position_m.is_finite() { m.position_m * MM } else { self.y_prev_mm };
+        let x_p = y_mm / MM;
+        let dt = if self.t0.is_some() && (m.t - self.t_prev).is_finite() && m.t - self.t_prev > 0.0 { m.t - self.t_prev } else { self.dt };
+        self.lp_a.step(m.p_a_pa, dt);
+        self.lp_b.step(m.p_b_pa, dt);
+        self.lp_s.step(m.p_s_pa, dt);
+        let fin0 = |v: f64| if v.is_finite() { v } else { 0.0 };
+        let yd = if r.position_m.is_finite() { r.position_m } else { x_p };
+        let (yd_dot, yd_ddot) = (fin0(r.velocity_m_s), fin0(r.accel_m_s2));
+        let r = Reference { position_m: yd, velocity_m_s: yd_dot, accel_m_s2: yd_ddot };
+        let first = self.t0.is_none();
+        if first {
+            self.initialise(m, &r, y_mm);
+        }
+        let t_rel = m.t - self.t0.unwrap_or(m.t);
+        let (pa, pb, _) = self.filtered();
+        let ps = self.supply();
+
+        // 1. Observer over the last period with the input actually applied.
+        if !first {
+            let p_low = self.modes.load.other().pick(pa, pb);
+            let (f2c, f2l, f3l) = self.observer_terms(self.y_prev_mm / MM, p_low);
+            let inp = KInputs { y0: self.y_prev_mm, y1: y_mm, v: self.v_applied, f2_const: f2c, f2_lin: f2l, f3_lin: f3l };
+            self.kf.step(dt, &inp);
+        }
+
+        // 2. Mode logic.
+        if !first {
+            let ev = self.modes.update(m.t, dt, yd_dot, pa, pb, self.low_target(), &n);
+            if ev.load_switched {
+                self.on_load_switch(m.t, x_p);
+            } else if ev.direction_switched {
+                let (now, _) = self.ramp.eval(m.t);
+                let target = self.low_target();
+                if (target - self.ramp.to).abs() > 1.0 {
+                    self.ramp = SetpointRamp { from: now, to: target, t_start: m.t, duration: p.return_pressure.setpoint_ramp_s };
+                }
+            }
+        }
+        let load = self.modes.load;
+        let low = load.other();
+
+        // 3. First surface: PPC (C1) or the plain error (C2).
+        let e_meas_m = x_p - yd;
+        let e_m = match p.ppc_error_source {
+            ErrorSource::Measured => e_meas_m,
+            ErrorSource::Observer => self.kf.estimate()[0] / MM - yd,
+        };
+        let ppc = self.funnel.transform(e_m, t_rel);
+        if ppc.violated && self.variant == Variant::C1 {
+            self.violations += 1;
+        }
+        // r0 = r at e_y = 0: the linear gain of the transform, so that C1 and C2
+        // have the same linear gains and C1 only adds gain towards the edges.
+        let (s1, r_mm, r0_mm, fdot_f, e_used_m) = match self.variant {
+            Variant::C1 => (ppc.s1, ppc.r / MM, self.funnel.transform(0.0, t_rel).r / MM, ppc.f_dot_over_f, ppc.e_used),
+            Variant::C2 => (e_m / p.c2_error_scale_m, 1.0 / (p.c2_error_scale_m * MM), 1.0 / (p.c2_error_scale_m * MM), 0.0, e_m),
+        };
+        let delta_side = if e_used_m >= 0.0 { p.delta_hi } else { p.delta_lo };
+        let z_fuzzy = p.fuzzy_input_scale * e_used_m / (delta_side * ppc.f);
+        let wphi = self.fuzzy.output(z_fuzzy);
+        let xsq = p.robust_gain * p.robust_gain;
+        let robust = s1 * xsq / (s1 * s1 * xsq + p.smooth_eps * p.smooth_eps).sqrt();
+
+        // 4. Step 1: velocity virtual control alpha2 [mm/s] for lambda2.
+        let x_hat = self.kf.estimate();
+        let lam = self.kf.lambda;
+        let delta2 = x_hat[1] - lam[1]; // xi2 + omega2
+        let vlim = p.velocity_limit_m_s * MM;
+        // s1' = r (x2 - y_d' - e F'/F): with x2 -> alpha2 below, s1' = -c1 (r/r0)^2 s1 - r/r0 (W^T phi + robust) + ...
+        // Barrier gain r/r0 >= ~1, capped so the sampled loop stays stable near the edges.
+        let gain = (r_mm / r0_mm).min(p.ppc_gain_cap);
+        // The reference part y_d' is known analytically with its derivative y_d'':
+        // it bypasses the DSC filter, which smooths only the feedback part.
+        let alpha2_fb = (e_used_m * MM * fdot_f - delta2 - (p.c1 * s1 * gain + wphi + robust) / r0_mm).clamp(-vlim, vlim);
+        if first {
+            self.dsc2.reset(alpha2_fb);
+        }
+        let (a2fb_bar, a2fb_bar_dot) = self.dsc2.step(alpha2_fb, dt);
+        let a2bar = yd_dot * MM + a2fb_bar;
+        let a2bar_dot = yd_ddot * MM + a2fb_bar_dot;
+        let s2 = lam[1] - a2bar;
+
+        // 5. Step 2: pressure virtual control alpha3 [MPa] for lambda3.
+        let h = self.kf.h;
+        let k = self.kf.k;
+        let plim = 4.0 * n.supply_pressure_pa * MPA;
+        let alpha3 = ((a2bar_dot + k[1] * lam[0] - p.c2 * s2) / h).clamp(-plim, plim);
+        if first {
+            self.dsc3.reset(alpha3);
+        }
+        let (a3bar, a3bar_dot) = self.dsc3.step(alpha3, dt);
+        let s3 = lam[2] - a3bar;
+
+        // 6. Step 3: pressure-rate command v [MPa/s].
+        let v_c = load.volume(&n, x_p);
+        let kv_c = load.kv(&n);
+        let vmax = n.bulk_modulus_pa / v_c * kv_c * ps.max(1e5).sqrt() * MPA;
+        let v = (k[2] * lam[0] - p.c3 * s3 + a3bar_dot).clamp(-vmax, vmax);
+
+        // 7. Fuzzy adaptation (after use).
+        self.fuzzy.adapt(s1, z_fuzzy, dt);
+
+        // 8. Valve layer of the load chamber.
+        let q_c = v_c * (v / MPA) / n.bulk_modulus_pa;
+        let pr_c = PortPressures { chamber_pa: load.pick(pa, pb), supply_pa: ps, tank_pa: n.tank_pressure_pa };
+        let (u_c, q_c_ok) = flow_to_spool(q_c, kv_c, pr_c, &p.valve);
+        self.v_applied = q_c_ok * n.bulk_modulus_pa / v_c * MPA;
+
+        // 9. Low chamber: return / anti-cavitation pressure.
+        let (p_d, p_d_dot) = self.ramp.eval(m.t);
+        let v_l = low.volume(&n, x_p);
+        let ri = ReturnInputs { pressure_pa: low.pick(pa, pb), setpoint_pa: p_d, setpoint_rate_pa_s: p_d_dot, area_signed_m2: low.signed_area(&n), velocity_m_s: x_hat[1] / MM, volume_m3: v_l };
+        let q_l = self.rp.update(dt, &ri);
+        let pr_l = PortPressures { chamber_pa: low.pick(pa, pb), supply_pa: ps, tank_pa: n.tank_pressure_pa };
+        let (u_l, _) = flow_to_spool(q_l, low.kv(&n), pr_l, &p.valve);
+
+        // 10. Map roles to ports and blend after a swap.
+        let mut cmd = match load {
+            Chamber::A => Command { u_a: u_c, u_b: u_l },
+            Chamber::B => Command { u_a: u_l, u_b: u_c },
+        };
+        let w = self.modes.blend(m.t);
+        if w < 1.0 {
+            cmd = Command { u_a: (1.0 - w) * self.blend_from.u_a + w * cmd.u_a, u_b: (1.0 - w) * self.blend_from.u_b + w * cmd.u_b };
+        }
+
+        self.tel = Telemetry {
+            velocity_estimate_m_s: x_hat[1] / MM,
+            pressure_estimate_pa: x_hat[2] / MPA,
+            funnel_upper_m: self.funnel.upper(t_rel),
+            funnel_lower_m: self.funnel.lower(t_rel),
+            s1,
+            mode: self.modes.mode(),
+            return_setpoint_pa: p_d,
+            return_pressure_pa: low.pick(pa, pb),
+            position_estimate_m: x_hat[0] / MM,
+            error_m: e_meas_m,
+            s2,
+            s3,
+            pressure_rate_cmd_pa_s: v / MPA,
+            flow_drive_m3_s: q_c_ok,
+            flow_return_m3_s: q_l,
+            bulk_modulus_estimate_pa: self.rp.bulk_estimate_pa(),
+            flow_error_estimate_m3_s: self.rp.flow_error_estimate_m3_s(),
+            fuzzy_output: wphi,
+            load_chamber: if load == Chamber::A { 0 } else { 1 },
+            blend: w,
+            numeric_resets: self.numeric_resets,
+            funnel_violations: self.violations,
+        };
+        self.t_prev = m.t;
+        self.y_prev_mm = y_mm;
+        cmd
+    }
+}
+
+impl JointController for C1Controller {
+    fn update(&mut self, m: &Measurement, r: &Reference) -> Command {
+        let mut cmd = self.step(m, r);
+        if !self.states_finite() || !self.tel.all_finite() || !cmd.u_a.is_finite() || !cmd.u_b.is_finite() {
+            // Never let a non-finite value out: restart from this measurement, valves closed.
+            self.numeric_resets += 1;
+            let keep_t0 = self.t0;
+            let violations = self.violations;
+            let resets = self.numeric_resets;
+            if let Ok(fresh) = C1Controller::new(&self.params, &self.nominal, self.dt, self.variant) {
+                *self = fresh;
+            }
+            self.violations = violations;
+            self.numeric_resets = resets;
+            cmd = Command::default();
+            self.tel = Telemetry { numeric_resets: resets, funnel_violations: violations, ..Telemetry::default() };
+            let _ = keep_t0;
+        }
+        let cmd = sanitize_command(cmd);
+        self.last_cmd = cmd;
+        cmd
+    }
+
+    fn telemetry(&self) -> Telemetry {
+        self.tel
+    }
+
+    fn funnel_violations(&self) -> u64 {
+        self.violations
+    }
+
+    fn name(&self) -> &'static str {
+        match self.variant {
+            Variant::C1 => "c1",
+            Variant::C2 => "c2",
+        }
+    }
+}

@@ -1,0 +1,126 @@
+//! Open-loop valve commands played from a schedule; measurements are ignored.
+//!
+//! Per port a list of segments. A segment starts at its `t_s` (step) or `t0_s`
+//! (ramp); at any time the latest-started segment decides the command: a step
+//! holds its `u`, a ramp interpolates from `u0` to `u1` over `[t0_s, t1_s]`
+//! and holds `u1` after. Before the first segment the port is at 0. Times are
+//! the measurement's `t` (simulation time) [s].
+
+use serde::{Deserialize, Serialize};
+
+use super::error::{check, join_key};
+use super::{Command, ConfigError, ControlError, JointController, Measurement, Reference, Telemetry};
+
+/// One schedule segment.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Segment {
+    /// From `t_s` on, command `u`.
+    Step { t_s: f64, u: f64 },
+    /// Linear from `u0` at `t0_s` to `u1` at `t1_s`, then `u1`.
+    Ramp { t0_s: f64, t1_s: f64, u0: f64, u1: f64 },
+}
+
+impl Segment {
+    fn start(&self) -> f64 {
+        match self {
+            Segment::Step { t_s, .. } => *t_s,
+            Segment::Ramp { t0_s, .. } => *t0_s,
+        }
+    }
+    fn value(&self, t: f64) -> f64 {
+        match *self {
+            Segment::Step { u, .. } => u,
+            Segment::Ramp { t0_s, t1_s, u0, u1 } => {
+                if t >= t1_s {
+                    u1
+                } else {
+                    u0 + (u1 - u0) * (t - t0_s) / (t1_s - t0_s)
+                }
+            }
+        }
+    }
+}
+
+/// Schedules of both ports (key `controller.open_loop`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OpenLoopParams {
+    /// Port A segments.
+    pub port_a: Vec<Segment>,
+    /// Port B segments.
+    pub port_b: Vec<Segment>,
+}
+
+impl OpenLoopParams {
+    pub const PREFIX: &'static str = "controller.open_loop";
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.validate_at(Self::PREFIX)
+    }
+    pub fn validate_at(&self, p: &str) -> Result<(), ConfigError> {
+        for (port, segs) in [("port_a", &self.port_a), ("port_b", &self.port_b)] {
+            for (i, s) in segs.iter().enumerate() {
+                let k = join_key(p, &format!("{port}[{i}]"));
+                match *s {
+                    Segment::Step { t_s, u } => {
+                        check(&k, "t_s", t_s, t_s >= 0.0, ">= 0")?;
+                        check(&k, "u", u, (-1.0..=1.0).contains(&u), "in [-1, 1]")?;
+                    }
+                    Segment::Ramp { t0_s, t1_s, u0, u1 } => {
+                        check(&k, "t0_s", t0_s, t0_s >= 0.0, ">= 0")?;
+                        check(&k, "t1_s", t1_s, t1_s > t0_s, "> t0_s")?;
+                        check(&k, "u0", u0, (-1.0..=1.0).contains(&u0), "in [-1, 1]")?;
+                        check(&k, "u1", u1, (-1.0..=1.0).contains(&u1), "in [-1, 1]")?;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Value of a schedule at `t`.
+pub fn schedule_value(segs: &[Segment], t: f64) -> f64 {
+    let mut best: Option<&Segment> = None;
+    for s in segs {
+        if s.start() <= t && best.map_or(true, |b| s.start() >= b.start()) {
+            best = Some(s);
+        }
+    }
+    best.map_or(0.0, |s| s.value(t))
+}
+
+/// Open-loop "controller".
+#[derive(Clone, Debug)]
+pub struct OpenLoopController {
+    pub params: OpenLoopParams,
+    tel: Telemetry,
+}
+
+impl OpenLoopController {
+    pub fn new(params: &OpenLoopParams) -> Result<Self, ControlError> {
+        params.validate()?;
+        Ok(Self { params: params.clone(), tel: Telemetry::default() })
+    }
+    /// Command at time `t`.
+    pub fn command_at(&self, t: f64) -> Command {
+        Command { u_a: schedule_value(&self.params.port_a, t), u_b: schedule_value(&self.params.port_b, t) }
+    }
+}
+
+impl JointController for OpenLoopController {
+    fn update(&mut self, m: &Measurement, _r: &Reference) -> Command {
+        let c = self.command_at(m.t);
+        self.tel = Telemetry { blend: 1.0, ..Telemetry::default() };
+        c
+    }
+    fn telemetry(&self) -> Telemetry {
+        self.tel
+    }
+    fn funnel_violations(&self) -> u64 {
+        0
+    }
+    fn name(&self) -> &'static str {
+        "open_loop"
+    }
+}

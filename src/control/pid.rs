@@ -1,0 +1,152 @@
+//! PID baseline: PID on piston position with velocity feed-forward, driving
+//! both ports from ONE spool command as a conventional 4/3 valve would
+//! (`u_a = u`, `u_b = -u`: meter-in and meter-out tied, no return-pressure
+//! control). Back-calculation anti-windup; the derivative acts on
+//! `v_ref - d/dt(filtered position)`, so a reference step gives no kick.
+
+use serde::{Deserialize, Serialize};
+
+use super::auto::AutoOr;
+use super::error::check;
+use super::valve_layer::LowPass;
+use super::{sanitize_command, Command, ConfigError, ControlError, JointController, Measurement, PlantNominal, Reference, Telemetry};
+
+/// PID gains (key `controller.pid`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PidParams {
+    /// Proportional gain [1/m] (spool fraction per metre of error; typical 20).
+    pub kp_per_m: f64,
+    /// Integral gain [1/(m s)] (typical 20).
+    pub ki_per_m_s: f64,
+    /// Derivative gain [s/m] (typical 0.2).
+    pub kd_s_per_m: f64,
+    /// Cut-off of the position filter feeding the derivative [Hz] (typical 10).
+    pub derivative_filter_hz: f64,
+    /// Velocity feed-forward [1/(m/s)], or "auto": `A_A / (kv_a sqrt(ff_dp_pa))`.
+    pub velocity_ff_s_per_m: AutoOr<f64>,
+    /// Edge pressure drop assumed by the automatic feed-forward [Pa] (typical 0.4 (p_s - p_t)).
+    pub ff_dp_pa: f64,
+    /// Back-calculation time constant of the anti-windup [s] (typical 0.1).
+    pub antiwindup_tracking_s: f64,
+    /// Bound on the integral's share of the command [-] (typical 0.3).
+    pub integral_limit: f64,
+}
+
+impl Default for PidParams {
+    fn default() -> Self {
+        Self { kp_per_m: 20.0, ki_per_m_s: 20.0, kd_s_per_m: 0.2, derivative_filter_hz: 10.0, velocity_ff_s_per_m: AutoOr::Auto, ff_dp_pa: 6.0e6, antiwindup_tracking_s: 0.1, integral_limit: 0.3 }
+    }
+}
+
+impl PidParams {
+    pub const PREFIX: &'static str = "controller.pid";
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.validate_at(Self::PREFIX)
+    }
+    pub fn validate_at(&self, p: &str) -> Result<(), ConfigError> {
+        check(p, "kp_per_m", self.kp_per_m, self.kp_per_m >= 0.0, ">= 0")?;
+        check(p, "ki_per_m_s", self.ki_per_m_s, self.ki_per_m_s >= 0.0, ">= 0")?;
+        check(p, "kd_s_per_m", self.kd_s_per_m, self.kd_s_per_m >= 0.0, ">= 0")?;
+        check(p, "derivative_filter_hz", self.derivative_filter_hz, self.derivative_filter_hz > 0.0, "> 0")?;
+        if let AutoOr::Value(v) = self.velocity_ff_s_per_m {
+            check(p, "velocity_ff_s_per_m", v, v >= 0.0, "\"auto\" or >= 0")?;
+        }
+        check(p, "ff_dp_pa", self.ff_dp_pa, self.ff_dp_pa > 0.0, "> 0")?;
+        check(p, "antiwindup_tracking_s", self.antiwindup_tracking_s, self.antiwindup_tracking_s > 0.0, "> 0")?;
+        check(p, "integral_limit", self.integral_limit, self.integral_limit >= 0.0 && self.integral_limit <= 1.0, "in [0, 1]")?;
+        Ok(())
+    }
+}
+
+/// The PID baseline of one joint.
+#[derive(Clone, Debug)]
+pub struct PidController {
+    pub params: PidParams,
+    nominal: PlantNominal,
+    dt: f64,
+    ff: f64,
+    integral: f64,
+    y_filter: LowPass,
+    y_f_prev: Option<f64>,
+    t_prev: Option<f64>,
+    vel: f64,
+    tel: Telemetry,
+}
+
+impl PidController {
+    pub fn new(params: &PidParams, nominal: &PlantNominal, dt_control: f64) -> Result<Self, ControlError> {
+        params.validate()?;
+        nominal.validate_at("plant")?;
+        check("controller", "dt_control", dt_control, dt_control > 0.0 && dt_control < 1.0, "in (0, 1)")?;
+        let ff = params.velocity_ff_s_per_m.resolve(|| nominal.area_a_m2 / (nominal.kv_a * params.ff_dp_pa.sqrt()));
+        Ok(Self { params: params.clone(), nominal: nominal.clone(), dt: dt_control, ff, integral: 0.0, y_filter: LowPass::new(params.derivative_filter_hz), y_f_prev: None, t_prev: None, vel: 0.0, tel: Telemetry::default() })
+    }
+
+    /// Velocity feed-forward in use [1/(m/s)].
+    pub fn feed_forward(&self) -> f64 {
+        self.ff
+    }
+}
+
+impl JointController for PidController {
+    fn update(&mut self, m: &Measurement, r: &Reference) -> Command {
+        let p = &self.params;
+        let dt = match self.t_prev {
+            Some(tp) if (m.t - tp).is_finite() && m.t > tp => m.t - tp,
+            _ => self.dt,
+        };
+        self.t_prev = Some(m.t);
+        let y = if m.position_m.is_finite() { m.position_m } else { self.y_filter.get() };
+        let (yd, vd) = (if r.position_m.is_finite() { r.position_m } else { y }, if r.velocity_m_s.is_finite() { r.velocity_m_s } else { 0.0 });
+        // Derivative of the filtered measurement.
+        let yf = self.y_filter.step(y, dt);
+        if let Some(prev) = self.y_f_prev {
+            self.vel = (yf - prev) / dt;
+        }
+        self.y_f_prev = Some(yf);
+        let e = yd - y;
+        let u_unsat = p.kp_per_m * e + self.integral + p.kd_s_per_m * (vd - self.vel) + self.ff * vd;
+        let u = u_unsat.clamp(-1.0, 1.0);
+        // Back-calculation anti-windup, then the integral bound.
+        self.integral += dt * (p.ki_per_m_s * e + (u - u_unsat) / p.antiwindup_tracking_s);
+        self.integral = self.integral.clamp(-p.integral_limit, p.integral_limit);
+        if !self.integral.is_finite() {
+            self.integral = 0.0;
+        }
+        let cmd = sanitize_command(Command { u_a: u, u_b: -u });
+        // The meter-out side is B when extending (u > 0), A when retracting.
+        let p_ret = if u >= 0.0 { m.p_b_pa } else { m.p_a_pa };
+        let p_drive = if u >= 0.0 { m.p_a_pa } else { m.p_b_pa };
+        let fin = |v: f64| if v.is_finite() { v } else { 0.0 };
+        self.tel = Telemetry {
+            velocity_estimate_m_s: fin(self.vel),
+            pressure_estimate_pa: fin(p_drive),
+            funnel_upper_m: 0.0,
+            funnel_lower_m: 0.0,
+            s1: fin(-e),
+            mode: if u >= 0.0 { 1 } else { -1 },
+            return_setpoint_pa: 0.0,
+            return_pressure_pa: fin(p_ret),
+            position_estimate_m: fin(yf),
+            error_m: fin(-e),
+            load_chamber: if u >= 0.0 { 0 } else { 1 },
+            blend: 1.0,
+            ..Telemetry::default()
+        };
+        let _ = &self.nominal;
+        cmd
+    }
+
+    fn telemetry(&self) -> Telemetry {
+        self.tel
+    }
+
+    fn funnel_violations(&self) -> u64 {
+        0
+    }
+
+    fn name(&self) -> &'static str {
+        "pid"
+    }
+}

@@ -1,0 +1,100 @@
+//! Valve layer: turn a desired port flow (or a pressure-rate command) into a
+//! spool command by inverting the orifice law `Q = kv u sqrt(dp)`.
+//!
+//! A 3-way port valve uses its supply edge for `Q > 0` (meter-in, `dp = p_s - p`)
+//! and its tank edge for `Q < 0` (meter-out, `dp = p - p_t`). The two inverse
+//! gains are blended by `w = (1 + tanh(Q / q_blend)) / 2`, so `u(Q)` is smooth,
+//! has no deadband and `u(0) = 0`. Each `dp` is floored at `dp_floor` so the
+//! inverse gain stays finite, and `u` saturates at +-1.
+
+use serde::{Deserialize, Serialize};
+
+use super::error::check;
+use super::ConfigError;
+
+/// Valve-layer settings (key `controller.c1.valve`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ValveLayerParams {
+    /// Floor on each edge's pressure drop in the inversion [Pa] (typical 0.05e6).
+    pub dp_floor_pa: f64,
+    /// Flow scale of the smooth supply/tank edge blend [m^3/s] (typical 1e-6 = 0.06 L/min).
+    pub flow_blend_m3_s: f64,
+    /// Cut-off of the low-pass on measured pressures used by the inversion [Hz] (typical 30).
+    pub pressure_filter_hz: f64,
+}
+
+impl Default for ValveLayerParams {
+    fn default() -> Self {
+        Self { dp_floor_pa: 0.05e6, flow_blend_m3_s: 1.0e-6, pressure_filter_hz: 30.0 }
+    }
+}
+
+impl ValveLayerParams {
+    pub fn validate_at(&self, p: &str) -> Result<(), ConfigError> {
+        check(p, "dp_floor_pa", self.dp_floor_pa, self.dp_floor_pa > 0.0 && self.dp_floor_pa < 5.0e6, "in (0, 5e6)")?;
+        check(p, "flow_blend_m3_s", self.flow_blend_m3_s, self.flow_blend_m3_s > 0.0 && self.flow_blend_m3_s < 1.0e-3, "in (0, 1e-3)")?;
+        check(p, "pressure_filter_hz", self.pressure_filter_hz, self.pressure_filter_hz > 0.0, "> 0")?;
+        Ok(())
+    }
+}
+
+/// Pressures around one port at a control tick [Pa].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PortPressures {
+    pub chamber_pa: f64,
+    pub supply_pa: f64,
+    pub tank_pa: f64,
+}
+
+/// Spool command for a desired flow `q` into the chamber [m^3/s].
+/// Returns `(u, q_achieved)`: `u` in [-1, 1] and the flow that `u` passes
+/// under the same model (equal to `q` unless `u` saturated).
+pub fn flow_to_spool(q: f64, kv: f64, pr: PortPressures, vp: &ValveLayerParams) -> (f64, f64) {
+    if !q.is_finite() || !(kv > 0.0) {
+        return (0.0, 0.0);
+    }
+    let dp_in = (pr.supply_pa - pr.chamber_pa).max(vp.dp_floor_pa);
+    let dp_out = (pr.chamber_pa - pr.tank_pa).max(vp.dp_floor_pa);
+    let w = 0.5 * (1.0 + (q / vp.flow_blend_m3_s).tanh());
+    // Inverse gain [1/(m^3/s)], finite thanks to the floors.
+    let g = w / (kv * dp_in.sqrt()) + (1.0 - w) / (kv * dp_out.sqrt());
+    let u = q * g;
+    if !u.is_finite() {
+        return (0.0, 0.0);
+    }
+    let us = u.clamp(-1.0, 1.0);
+    (us, if us == u { q } else { us / g })
+}
+
+/// First-order low-pass (exact discretisation for a held input).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LowPass {
+    pub cutoff_hz: f64,
+    pub value: Option<f64>,
+}
+
+impl LowPass {
+    pub fn new(cutoff_hz: f64) -> Self {
+        Self { cutoff_hz, value: None }
+    }
+    /// Filter `x` over `dt`; the first finite sample initialises the state; a
+    /// non-finite sample is ignored.
+    pub fn step(&mut self, x: f64, dt: f64) -> f64 {
+        if !x.is_finite() {
+            return self.value.unwrap_or(0.0);
+        }
+        let y = match self.value {
+            None => x,
+            Some(y) => {
+                let a = 1.0 - (-2.0 * std::f64::consts::PI * self.cutoff_hz * dt.max(0.0)).exp();
+                y + a * (x - y)
+            }
+        };
+        self.value = Some(y);
+        y
+    }
+    pub fn get(&self) -> f64 {
+        self.value.unwrap_or(0.0)
+    }
+}

@@ -1,0 +1,23 @@
+//! What a run leaves behind: an MCAP file for Foxglove (`McapLog`, the
+//! Foxglove message types in `foxglove`, a URDF built from MuJoCo's kinematic
+//! tree in `urdf`) and PNG plots for reports (`plot`).
+//!
+//! Pure Rust: nothing here talks to MuJoCo; the sim copies what it needs
+//! (body poses, joint signals) into these plain types.
+
+mod error;
+pub mod foxglove;
+mod mcap_writer;
+pub mod plot;
+pub mod urdf;
+
+pub use error::LogError;
+pub use mcap_writer::{ChannelId, McapLog, CHUNK_SIZE_BYTES, METADATA_NAME};
+
+pub mod recorder;
+pub mod report;
+pub mod trace;
+
+pub use foxglove::LogLevel;
+pub use recorder::Recorder;
+pub use trace::Trace;
