@@ -38,7 +38,11 @@ pub fn load_model(path: &Path) -> Result<Model> {
 }
 
 /// Load a scenario, apply `--controller` (checked) and return it.
-pub fn load_scenario(path: &Path, set: &[String], controller: Option<&str>) -> Result<LoadedScenario> {
+pub fn load_scenario(
+    path: &Path,
+    set: &[String],
+    controller: Option<&str>,
+) -> Result<LoadedScenario> {
     let mut loaded = scenario::load(path, set)?;
     if let Some(c) = controller {
         if !scenario::CONTROLLERS.contains(&c) {
@@ -103,7 +107,8 @@ pub fn run_loaded(model: &Model, loaded: &LoadedScenario, opts: &RunOptions) -> 
     let mut twin = Twin::new(model, sc, &controller, &file)?;
     let mut recorder = match opts.mcap {
         Some(p) => Some(
-            Recorder::create(p, &twin, loaded, &controller, &opts.command_line).map_err(|e| Error::output(p, e))?,
+            Recorder::create(p, &twin, loaded, &controller, &opts.command_line)
+                .map_err(|e| Error::output(p, e))?,
         ),
         None => None,
     };
@@ -116,10 +121,14 @@ pub fn run_loaded(model: &Model, loaded: &LoadedScenario, opts: &RunOptions) -> 
     };
     shots.sort_by(f64::total_cmp);
     if !shots.is_empty() {
-        renderer = Some(Renderer::new(model, sc.snapshots.width, sc.snapshots.height).map_err(|e| Error::Inconsistent {
-            file: file.clone(),
-            message: format!("snapshots: {e}"),
-        })?);
+        renderer = Some(
+            Renderer::new(model, sc.snapshots.width, sc.snapshots.height).map_err(|e| {
+                Error::Inconsistent {
+                    file: file.clone(),
+                    message: format!("snapshots: {e}"),
+                }
+            })?,
+        );
         glyphs = cylinder_glyphs(model, sc)?;
     }
     let mut trace = opts.trace.then(Trace::default);
@@ -139,15 +148,23 @@ pub fn run_loaded(model: &Model, loaded: &LoadedScenario, opts: &RunOptions) -> 
         }
         let t = twin.time();
         if let Some(r) = recorder.as_mut() {
-            r.record(&twin).map_err(|e| Error::output(opts.mcap.unwrap_or(Path::new("")), e))?;
+            r.record(&twin)
+                .map_err(|e| Error::output(opts.mcap.unwrap_or(Path::new("")), e))?;
         }
         while next_shot < shots.len() && t + 1e-9 >= shots[next_shot] {
             next_shot += 1;
             if let (Some(rend), Some(rec)) = (renderer.as_mut(), recorder.as_mut()) {
                 let camera = sc.snapshots.camera.clone();
-                match rend.render(twin.data_mut(), Some(&camera), &glyphs).and_then(|img| img.encode_png()) {
+                match rend
+                    .render(twin.data_mut(), Some(&camera), &glyphs)
+                    .and_then(|img| img.encode_png())
+                {
                     Ok(png) => rec.snapshot(t, png),
-                    Err(e) => rec.log(t, crate::log::LogLevel::Warning, &format!("snapshot failed: {e}")),
+                    Err(e) => rec.log(
+                        t,
+                        crate::log::LogLevel::Warning,
+                        &format!("snapshot failed: {e}"),
+                    ),
                 }
                 .map_err(|e| Error::output(opts.mcap.unwrap_or(Path::new("")), e))?;
             }
@@ -175,7 +192,8 @@ pub fn run_loaded(model: &Model, loaded: &LoadedScenario, opts: &RunOptions) -> 
     if let Some(r) = recorder {
         mcap_messages = r.messages();
         let path = opts.mcap.unwrap_or(Path::new(""));
-        r.finish(twin.time(), &metrics).map_err(|e| Error::output(path, e))?;
+        r.finish(twin.time(), &metrics)
+            .map_err(|e| Error::output(path, e))?;
     }
     Ok(RunOutcome {
         metrics,
@@ -190,7 +208,9 @@ fn progress_bar(enabled: bool, duration: f64) -> Option<indicatif::ProgressBar> 
         return None;
     }
     let bar = indicatif::ProgressBar::new((duration * 1000.0) as u64);
-    if let Ok(style) = indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} ms simulated  {elapsed} [{eta}]") {
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "{bar:40} {pos}/{len} ms simulated  {elapsed} [{eta}]",
+    ) {
         bar.set_style(style);
     }
     Some(bar)
@@ -316,7 +336,9 @@ pub fn compare(
     stop: StopFlag,
 ) -> Result<()> {
     if controllers.is_empty() {
-        return Err(Error::Usage("--controllers: give at least one controller".into()));
+        return Err(Error::Usage(
+            "--controllers: give at least one controller".into(),
+        ));
     }
     // Check every name before running anything.
     let mut runs = Vec::new();
@@ -353,9 +375,13 @@ pub fn compare(
         }
     }
     let table = crate::log::report::table_markdown(&all);
-    std::fs::write(out_dir.join("table.md"), &table).map_err(|e| Error::output(&out_dir.join("table.md"), e))?;
+    std::fs::write(out_dir.join("table.md"), &table)
+        .map_err(|e| Error::output(&out_dir.join("table.md"), e))?;
     crate::log::report::plots(out_dir, &traces, &all).map_err(|e| Error::output(out_dir, e))?;
-    println!("wrote {}/{{metrics.json, table.md, *.mcap, *.png}}", out_dir.display());
+    println!(
+        "wrote {}/{{metrics.json, table.md, *.mcap, *.png}}",
+        out_dir.display()
+    );
     match first_stop {
         Some(e) => Err(e),
         None => Ok(()),
@@ -382,7 +408,9 @@ pub fn snapshot(a: &SnapshotArgs) -> Result<()> {
         }
         None => {
             if a.time.is_some() || !a.set.is_empty() || a.controller.is_some() {
-                return Err(Error::Usage("--time, --set and --controller need a scenario".into()));
+                return Err(Error::Usage(
+                    "--time, --set and --controller need a scenario".into(),
+                ));
             }
             (None, load_model(&default_scene())?)
         }
@@ -407,7 +435,12 @@ pub fn snapshot(a: &SnapshotArgs) -> Result<()> {
                     l.scenario.duration
                 )));
             }
-            let mut twin = Twin::new(&model, &l.scenario, &l.scenario.controller.kind, &l.path.display().to_string())?;
+            let mut twin = Twin::new(
+                &model,
+                &l.scenario,
+                &l.scenario.controller.kind,
+                &l.path.display().to_string(),
+            )?;
             twin.data_mut().forward()?;
             while twin.time() + 0.5 * twin.physics_dt() < t {
                 twin.step()?;
@@ -420,7 +453,8 @@ pub fn snapshot(a: &SnapshotArgs) -> Result<()> {
             renderer.render(&mut data, Some(&a.camera), &glyphs)?
         }
     };
-    img.write_png(&a.out).map_err(|e| Error::output(&a.out, e))?;
+    img.write_png(&a.out)
+        .map_err(|e| Error::output(&a.out, e))?;
     println!("wrote {} ({}x{})", a.out.display(), a.width, a.height);
     Ok(())
 }
@@ -434,7 +468,10 @@ pub fn check(scenario: &Path, set: &[String]) -> Result<()> {
         sc.controller.kind = c.to_string();
         Twin::new(&model, &sc, c, &file)?;
     }
-    println!("{}: ok ({} s, controller {})", file, loaded.scenario.duration, loaded.scenario.controller.kind);
+    println!(
+        "{}: ok ({} s, controller {})",
+        file, loaded.scenario.duration, loaded.scenario.controller.kind
+    );
     Ok(())
 }
 

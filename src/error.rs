@@ -43,7 +43,10 @@ impl Error {
     /// 2 for the user's input, 1 for a failed run, 130 for an interrupt.
     pub fn exit_code(&self) -> i32 {
         match self {
-            Error::Scenario(_) | Error::Usage(_) | Error::Model { .. } | Error::Inconsistent { .. } => 2,
+            Error::Scenario(_)
+            | Error::Usage(_)
+            | Error::Model { .. }
+            | Error::Inconsistent { .. } => 2,
             Error::Interrupted { .. } => 130,
             _ => 1,
         }

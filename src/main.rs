@@ -164,7 +164,11 @@ fn main() -> ExitCode {
             controller,
             set,
         }),
-        Command::Bench { json, scenario, reps } => app::bench(scenario, reps, json),
+        Command::Bench {
+            json,
+            scenario,
+            reps,
+        } => app::bench(scenario, reps, json),
         Command::Sweep {
             scenario,
             runs,

@@ -41,9 +41,11 @@ fn peak_rss_mb() -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
         .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
-                .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse::<f64>().ok()))
+            s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| {
+                l.split_whitespace()
+                    .nth(1)
+                    .and_then(|v| v.parse::<f64>().ok())
+            })
         })
         .map(|kb| kb / 1024.0)
         .unwrap_or(0.0)
@@ -52,14 +54,22 @@ fn peak_rss_mb() -> f64 {
 fn machine() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
         .unwrap_or_else(|| "unknown CPU".into());
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
     format!("{cpu}, {cores} cores")
 }
 
 pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
-    let path = scenario.unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/flat-ground.toml"));
+    let path = scenario.unwrap_or_else(|| {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/flat-ground.toml")
+    });
     let loaded = load_scenario(&path, &[], None)?;
     let model = load_model(&loaded.mjcf_path)?;
     let sc = &loaded.scenario;
@@ -145,7 +155,10 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
         machine: machine(),
     };
     if json {
-        println!("{}", serde_json::to_string_pretty(&report).map_err(|e| Error::Usage(e.to_string()))?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).map_err(|e| Error::Usage(e.to_string()))?
+        );
     } else {
         println!(
             "{}: {:.0}x real time ({:.2} us/step), bare mj_step {:.2} us/step, overhead ratio {:.2}, \
@@ -197,7 +210,10 @@ pub struct SweepLine {
 
 /// SplitMix64 of (seed, index): independent, reproducible per-run seeds.
 pub fn run_seed(seed: u64, index: usize) -> u64 {
-    let mut z = seed ^ (index as u64).wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    let mut z = seed
+        ^ (index as u64)
+            .wrapping_add(1)
+            .wrapping_mul(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
@@ -208,7 +224,13 @@ pub fn draw(base: &Scenario, index: usize) -> (Scenario, u64, Draw) {
     let seed = run_seed(base.seed, index);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let w = &base.sweep;
-    let mut uniform = |lo: f64, hi: f64| if hi > lo { rng.random_range(lo..hi) } else { lo };
+    let mut uniform = |lo: f64, hi: f64| {
+        if hi > lo {
+            rng.random_range(lo..hi)
+        } else {
+            lo
+        }
+    };
     let d = Draw {
         payload_kg: uniform(w.payload_kg[0], w.payload_kg[1]),
         bulk_modulus_scale: uniform(1.0 - w.bulk_modulus_rel, 1.0 + w.bulk_modulus_rel),
@@ -240,7 +262,11 @@ pub fn draw(base: &Scenario, index: usize) -> (Scenario, u64, Draw) {
 
 /// Parse `K/N` (1-based K).
 pub fn parse_shard(s: &str) -> Result<(usize, usize)> {
-    let bad = || Error::Usage(format!("--shard {s}: expected K/N with 1 <= K <= N, e.g. 2/8"));
+    let bad = || {
+        Error::Usage(format!(
+            "--shard {s}: expected K/N with 1 <= K <= N, e.g. 2/8"
+        ))
+    };
     let (k, n) = s.split_once('/').ok_or_else(bad)?;
     let k: usize = k.trim().parse().map_err(|_| bad())?;
     let n: usize = n.trim().parse().map_err(|_| bad())?;
@@ -292,7 +318,10 @@ fn stats(values: &[(usize, f64)]) -> Stats {
 pub fn summarize(lines: &[SweepLine], wall_s: f64, interrupted: bool) -> SweepSummary {
     let mut joints = std::collections::BTreeMap::new();
     for j in JOINTS {
-        let v: Vec<(usize, f64)> = lines.iter().map(|l| (l.run, l.metrics.joints[j].mae_deg)).collect();
+        let v: Vec<(usize, f64)> = lines
+            .iter()
+            .map(|l| (l.run, l.metrics.joints[j].mae_deg))
+            .collect();
         joints.insert(format!("{j}_mae_deg"), stats(&v));
     }
     let violated = lines
@@ -303,15 +332,28 @@ pub fn summarize(lines: &[SweepLine], wall_s: f64, interrupted: bool) -> SweepSu
         runs: lines.len(),
         failed_runs: lines.iter().filter(|l| l.metrics.failure.is_some()).count(),
         interrupted,
-        funnel_violation_rate: if lines.is_empty() { 0.0 } else { violated as f64 / lines.len() as f64 },
+        funnel_violation_rate: if lines.is_empty() {
+            0.0
+        } else {
+            violated as f64 / lines.len() as f64
+        },
         joints,
-        pump_kj: stats(&lines.iter().map(|l| (l.run, l.metrics.energy.pump_j / 1e3)).collect::<Vec<_>>()),
+        pump_kj: stats(
+            &lines
+                .iter()
+                .map(|l| (l.run, l.metrics.energy.pump_j / 1e3))
+                .collect::<Vec<_>>(),
+        ),
         wall_s,
     }
 }
 
 /// Run the sweep's runs for this shard (or the one `only` run).
-pub fn sweep_lines(model: &crate::mujoco::Model, loaded: &LoadedScenario, a: &SweepArgs) -> Result<(Vec<SweepLine>, bool)> {
+pub fn sweep_lines(
+    model: &crate::mujoco::Model,
+    loaded: &LoadedScenario,
+    a: &SweepArgs,
+) -> Result<(Vec<SweepLine>, bool)> {
     let (k, n) = match &a.shard {
         Some(s) => parse_shard(s)?,
         None => (1, 1),
@@ -321,14 +363,24 @@ pub fn sweep_lines(model: &crate::mujoco::Model, loaded: &LoadedScenario, a: &Sw
     }
     let indices: Vec<usize> = match a.only {
         Some(i) if i >= a.runs => {
-            return Err(Error::Usage(format!("--run {i}: allowed range is [0, {}]", a.runs - 1)))
+            return Err(Error::Usage(format!(
+                "--run {i}: allowed range is [0, {}]",
+                a.runs - 1
+            )))
         }
         Some(i) => vec![i],
         None => (0..a.runs).filter(|i| i % n == k - 1).collect(),
     };
     // Validate one draw up front so bad input fails before any work.
     let file = loaded.path.display().to_string();
-    let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
+        })
+        .max(1);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
         .build()
@@ -394,7 +446,9 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
     if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| Error::output(dir, e))?;
     }
-    let mut f = std::io::BufWriter::new(std::fs::File::create(&a.out).map_err(|e| Error::output(&a.out, e))?);
+    let mut f = std::io::BufWriter::new(
+        std::fs::File::create(&a.out).map_err(|e| Error::output(&a.out, e))?,
+    );
     for l in &lines {
         let text = serde_json::to_string(l).map_err(|e| Error::output(&a.out, e))?;
         writeln!(f, "{text}").map_err(|e| Error::output(&a.out, e))?;
@@ -402,10 +456,21 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
     f.flush().map_err(|e| Error::output(&a.out, e))?;
     let summary = summarize(&lines, wall, interrupted);
     let summary_path = a.out.with_extension("summary.json");
-    std::fs::write(&summary_path, serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n")
-        .map_err(|e| Error::output(&summary_path, e))?;
-    println!("{}", serde_json::to_string_pretty(&summary).unwrap_or_default());
-    println!("wrote {} ({} runs) and {}", a.out.display(), lines.len(), summary_path.display());
+    std::fs::write(
+        &summary_path,
+        serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n",
+    )
+    .map_err(|e| Error::output(&summary_path, e))?;
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&summary).unwrap_or_default()
+    );
+    println!(
+        "wrote {} ({} runs) and {}",
+        a.out.display(),
+        lines.len(),
+        summary_path.display()
+    );
     if interrupted {
         return Err(Error::Interrupted { time: 0.0 });
     }

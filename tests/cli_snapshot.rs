@@ -26,11 +26,18 @@ fn snapshot_writes_a_png_of_the_requested_size_that_is_not_blank() {
     assert_eq!((info.width, info.height), (320, 240));
     let px = &buf[..info.buffer_size()];
     let mean = px.iter().map(|&v| v as f64).sum::<f64>() / px.len() as f64;
-    let spread = (px.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / px.len() as f64).sqrt();
+    let spread =
+        (px.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / px.len() as f64).sqrt();
     assert!(spread > 20.0, "picture looks blank: pixel spread {spread}");
     // The machine is yellow: some pixels must be strongly yellow (R, G high, B low).
-    let yellow = px.chunks_exact(3).filter(|p| p[0] > 180 && p[1] > 120 && p[2] < 80).count();
-    assert!(yellow > 500, "only {yellow} yellow pixels: is the machine in the picture?");
+    let yellow = px
+        .chunks_exact(3)
+        .filter(|p| p[0] > 180 && p[1] > 120 && p[2] < 80)
+        .count();
+    assert!(
+        yellow > 500,
+        "only {yellow} yellow pixels: is the machine in the picture?"
+    );
 }
 
 #[test]
@@ -44,5 +51,8 @@ fn snapshot_refuses_a_size_beyond_the_offscreen_buffer() {
         .unwrap();
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("5000x100") && err.contains("offwidth"), "{err}");
+    assert!(
+        err.contains("5000x100") && err.contains("offwidth"),
+        "{err}"
+    );
 }

@@ -13,7 +13,10 @@ fn scene() -> Model {
 #[test]
 fn scene_loads_and_every_name_is_found() {
     let m = scene();
-    assert_eq!(imstwin::mujoco::library_version(), imstwin::mujoco::HEADER_VERSION);
+    assert_eq!(
+        imstwin::mujoco::library_version(),
+        imstwin::mujoco::HEADER_VERSION
+    );
     assert_eq!(m.nq(), 3, "boom, arm, bucket hinges; swing locked");
     for j in JOINTS {
         let joint = m.id(ObjKind::Joint, j).unwrap();
@@ -22,12 +25,25 @@ fn scene_loads_and_every_name_is_found() {
         let cyl = format!("{j}_cyl");
         let t = m.id(ObjKind::Tendon, &cyl).unwrap();
         let a = m.id(ObjKind::Actuator, &cyl).unwrap();
-        assert_eq!(m.actuator_trnid()[a][0] as usize, t, "actuator {cyl} drives tendon {cyl}");
-        assert!(m.tendon_limited()[t] != 0, "tendon {cyl} has its stroke as range");
+        assert_eq!(
+            m.actuator_trnid()[a][0] as usize,
+            t,
+            "actuator {cyl} drives tendon {cyl}"
+        );
+        assert!(
+            m.tendon_limited()[t] != 0,
+            "tendon {cyl} has its stroke as range"
+        );
         let sites = m.tendon_sites(t).expect("site-to-site tendon");
         assert_eq!(sites.len(), 2);
-        assert_eq!(sites[0], m.id(ObjKind::Site, &format!("{cyl}_barrel")).unwrap());
-        assert_eq!(sites[1], m.id(ObjKind::Site, &format!("{cyl}_rod")).unwrap());
+        assert_eq!(
+            sites[0],
+            m.id(ObjKind::Site, &format!("{cyl}_barrel")).unwrap()
+        );
+        assert_eq!(
+            sites[1],
+            m.id(ObjKind::Site, &format!("{cyl}_rod")).unwrap()
+        );
     }
     for s in ["bucket_tip", "boom_pivot", "arm_pivot", "bucket_pivot"] {
         m.id(ObjKind::Site, s).unwrap();
@@ -46,7 +62,13 @@ fn quat_rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
     let [w, x, y, z] = q;
     // v' = v + 2 r x (r x v + w v), r = (x, y, z)
     let r = [x, y, z];
-    let cross = |a: [f64; 3], b: [f64; 3]| [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+    let cross = |a: [f64; 3], b: [f64; 3]| {
+        [
+            a[1] * b[2] - a[2] * b[1],
+            a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0],
+        ]
+    };
     let t = cross(r, v);
     let t = [t[0] + w * v[0], t[1] + w * v[1], t[2] + w * v[2]];
     let u = cross(r, t);
@@ -74,7 +96,11 @@ fn tendon_length_is_the_pin_triangle_law_of_cosines() {
         let t = m.id(ObjKind::Tendon, &cyl).unwrap();
         let barrel = m.id(ObjKind::Site, &format!("{cyl}_barrel")).unwrap();
         let rod = m.id(ObjKind::Site, &format!("{cyl}_rod")).unwrap();
-        assert_eq!(m.site_bodyid()[rod] as usize, body, "rod pin rides on the joint's body");
+        assert_eq!(
+            m.site_bodyid()[rod] as usize,
+            body,
+            "rod pin rides on the joint's body"
+        );
         assert_eq!(
             m.site_bodyid()[barrel],
             m.body_parent()[body],
@@ -146,13 +172,20 @@ fn arm_falls_onto_its_end_stops_without_warnings() {
     // The boom ends on its retracted stop, having moved there.
     let [lo, _] = m.tendon_range()[t];
     let l = d.ten_length()[t];
-    assert!((l - lo).abs() < 3e-3, "boom cylinder {l} m is not on its stop {lo} m");
+    assert!(
+        (l - lo).abs() < 3e-3,
+        "boom cylinder {l} m is not on its stop {lo} m"
+    );
     assert!(l0 - l > 0.1, "boom fell from {l0} m to {l} m");
     assert!(d.qvel()[0].abs() < 1e-3, "boom at rest on its stop");
     // No cylinder ever went meaningfully through its end stop.
     for k in 0..3 {
         let [lo, _] = m.tendon_range()[k];
-        assert!(min_len[k] > lo - 5e-3, "tendon {k} overran its stop: {} < {lo}", min_len[k]);
+        assert!(
+            min_len[k] > lo - 5e-3,
+            "tendon {k} overran its stop: {} < {lo}",
+            min_len[k]
+        );
     }
     // The fall dissipated energy (pin friction, the stop) and made none.
     d.compute_energy().unwrap();
@@ -174,7 +207,10 @@ fn a_broken_mjcf_gives_mujocos_message() {
         Err(MjError::Load { path: p, message }) => {
             assert!(p.ends_with("broken.xml"));
             // MuJoCo's own words about the box size.
-            assert!(message.to_lowercase().contains("size"), "message: {message}");
+            assert!(
+                message.to_lowercase().contains("size"),
+                "message: {message}"
+            );
         }
         other => panic!("expected a load error, got {:?}", other.map(|_| ())),
     }

@@ -45,7 +45,9 @@ impl<'de, T: Deserialize<'de>> Deserialize<'de> for AutoOr<T> {
         }
         match Repr::<T>::deserialize(d)? {
             Repr::Word(w) if w == "auto" => Ok(AutoOr::Auto),
-            Repr::Word(w) => Err(serde::de::Error::custom(format!("expected \"auto\" or a number, got \"{w}\""))),
+            Repr::Word(w) => Err(serde::de::Error::custom(format!(
+                "expected \"auto\" or a number, got \"{w}\""
+            ))),
             Repr::Value(v) => Ok(AutoOr::Value(v)),
         }
     }

@@ -20,9 +20,14 @@ use super::fuzzy::Fuzzy;
 use super::ims_mode::{is_overrunning, Chamber, ImsModeParams, ModeManager};
 use super::kfilter::{a0_matrix, gains_from_poles, lyapunov_certificate, KFilter, KInputs};
 use super::ppc::Funnel;
-use super::return_pressure::{ReturnInputs, ReturnPressureController, ReturnPressureParams, SetpointRamp};
+use super::return_pressure::{
+    ReturnInputs, ReturnPressureController, ReturnPressureParams, SetpointRamp,
+};
 use super::valve_layer::{flow_to_spool, LowPass, PortPressures, ValveLayerParams};
-use super::{sanitize_command, Command, ControlError, ConfigError, JointController, Measurement, PlantNominal, Reference, Telemetry};
+use super::{
+    sanitize_command, Command, ConfigError, ControlError, JointController, Measurement,
+    PlantNominal, Reference, Telemetry,
+};
 
 const MM: f64 = 1e3; // mm per m
 const MPA: f64 = 1e-6; // MPa per Pa
@@ -128,37 +133,152 @@ impl C1Params {
 
     pub fn validate_at(&self, p: &str) -> Result<(), ConfigError> {
         for (i, pole) in self.observer_poles.iter().enumerate() {
-            check(p, &format!("observer_poles[{i}]"), *pole, *pole < 0.0 && *pole > -1.0e4, "in (-1e4, 0)")?;
+            check(
+                p,
+                &format!("observer_poles[{i}]"),
+                *pole,
+                *pole < 0.0 && *pole > -1.0e4,
+                "in (-1e4, 0)",
+            )?;
         }
         let n = self.observer_substeps as f64;
-        check(p, "observer_substeps", n, self.observer_substeps >= 1 && self.observer_substeps <= 1000, "in [1, 1000]")?;
+        check(
+            p,
+            "observer_substeps",
+            n,
+            self.observer_substeps >= 1 && self.observer_substeps <= 1000,
+            "in [1, 1000]",
+        )?;
         check(p, "c1", self.c1, self.c1 > 0.0, "> 0")?;
         check(p, "c2", self.c2, self.c2 > 0.0, "> 0")?;
         check(p, "c3", self.c3, self.c3 > 0.0, "> 0")?;
-        check(p, "tau2_s", self.tau2_s, self.tau2_s > 0.0 && self.tau2_s < 10.0, "in (0, 10)")?;
-        check(p, "tau3_s", self.tau3_s, self.tau3_s > 0.0 && self.tau3_s < 10.0, "in (0, 10)")?;
+        check(
+            p,
+            "tau2_s",
+            self.tau2_s,
+            self.tau2_s > 0.0 && self.tau2_s < 10.0,
+            "in (0, 10)",
+        )?;
+        check(
+            p,
+            "tau3_s",
+            self.tau3_s,
+            self.tau3_s > 0.0 && self.tau3_s < 10.0,
+            "in (0, 10)",
+        )?;
         if let AutoOr::Value(l0) = self.funnel_l0_m {
-            check(p, "funnel_l0_m", l0, l0 >= self.funnel_l_inf_m, "\"auto\" or >= funnel_l_inf_m")?;
+            check(
+                p,
+                "funnel_l0_m",
+                l0,
+                l0 >= self.funnel_l_inf_m,
+                "\"auto\" or >= funnel_l_inf_m",
+            )?;
         }
-        check(p, "funnel_auto_margin", self.funnel_auto_margin, self.funnel_auto_margin > 1.0, "> 1")?;
-        check(p, "funnel_l_inf_m", self.funnel_l_inf_m, self.funnel_l_inf_m > 0.0, "> 0")?;
-        check(p, "funnel_kappa", self.funnel_kappa, self.funnel_kappa > 0.0, "> 0")?;
+        check(
+            p,
+            "funnel_auto_margin",
+            self.funnel_auto_margin,
+            self.funnel_auto_margin > 1.0,
+            "> 1",
+        )?;
+        check(
+            p,
+            "funnel_l_inf_m",
+            self.funnel_l_inf_m,
+            self.funnel_l_inf_m > 0.0,
+            "> 0",
+        )?;
+        check(
+            p,
+            "funnel_kappa",
+            self.funnel_kappa,
+            self.funnel_kappa > 0.0,
+            "> 0",
+        )?;
         check(p, "delta_lo", self.delta_lo, self.delta_lo > 0.0, "> 0")?;
         check(p, "delta_hi", self.delta_hi, self.delta_hi > 0.0, "> 0")?;
-        check(p, "funnel_edge_margin", self.funnel_edge_margin, self.funnel_edge_margin > 0.0 && self.funnel_edge_margin < 0.5, "in (0, 0.5)")?;
-        check(p, "fuzzy_gamma", self.fuzzy_gamma, self.fuzzy_gamma >= 0.0, ">= 0")?;
-        check(p, "fuzzy_sigma", self.fuzzy_sigma, self.fuzzy_sigma >= 0.0, ">= 0")?;
+        check(
+            p,
+            "funnel_edge_margin",
+            self.funnel_edge_margin,
+            self.funnel_edge_margin > 0.0 && self.funnel_edge_margin < 0.5,
+            "in (0, 0.5)",
+        )?;
+        check(
+            p,
+            "fuzzy_gamma",
+            self.fuzzy_gamma,
+            self.fuzzy_gamma >= 0.0,
+            ">= 0",
+        )?;
+        check(
+            p,
+            "fuzzy_sigma",
+            self.fuzzy_sigma,
+            self.fuzzy_sigma >= 0.0,
+            ">= 0",
+        )?;
         for (i, w) in self.fuzzy_init_weights.iter().enumerate() {
-            check(p, &format!("fuzzy_init_weights[{i}]"), *w, w.abs() <= self.fuzzy_max_weight, "within +-fuzzy_max_weight")?;
+            check(
+                p,
+                &format!("fuzzy_init_weights[{i}]"),
+                *w,
+                w.abs() <= self.fuzzy_max_weight,
+                "within +-fuzzy_max_weight",
+            )?;
         }
-        check(p, "fuzzy_input_scale", self.fuzzy_input_scale, self.fuzzy_input_scale > 0.0, "> 0")?;
-        check(p, "fuzzy_max_weight", self.fuzzy_max_weight, self.fuzzy_max_weight > 0.0, "> 0")?;
-        check(p, "robust_gain", self.robust_gain, self.robust_gain >= 0.0, ">= 0")?;
-        check(p, "smooth_eps", self.smooth_eps, self.smooth_eps > 0.0, "> 0")?;
-        check(p, "velocity_limit_m_s", self.velocity_limit_m_s, self.velocity_limit_m_s > 0.0, "> 0")?;
-        check(p, "c2_error_scale_m", self.c2_error_scale_m, self.c2_error_scale_m > 0.0, "> 0")?;
-        check(p, "ppc_gain_cap", self.ppc_gain_cap, self.ppc_gain_cap >= 1.0, ">= 1")?;
-        self.return_pressure.validate_at(&format!("{p}.return_pressure"))?;
+        check(
+            p,
+            "fuzzy_input_scale",
+            self.fuzzy_input_scale,
+            self.fuzzy_input_scale > 0.0,
+            "> 0",
+        )?;
+        check(
+            p,
+            "fuzzy_max_weight",
+            self.fuzzy_max_weight,
+            self.fuzzy_max_weight > 0.0,
+            "> 0",
+        )?;
+        check(
+            p,
+            "robust_gain",
+            self.robust_gain,
+            self.robust_gain >= 0.0,
+            ">= 0",
+        )?;
+        check(
+            p,
+            "smooth_eps",
+            self.smooth_eps,
+            self.smooth_eps > 0.0,
+            "> 0",
+        )?;
+        check(
+            p,
+            "velocity_limit_m_s",
+            self.velocity_limit_m_s,
+            self.velocity_limit_m_s > 0.0,
+            "> 0",
+        )?;
+        check(
+            p,
+            "c2_error_scale_m",
+            self.c2_error_scale_m,
+            self.c2_error_scale_m > 0.0,
+            "> 0",
+        )?;
+        check(
+            p,
+            "ppc_gain_cap",
+            self.ppc_gain_cap,
+            self.ppc_gain_cap >= 1.0,
+            ">= 1",
+        )?;
+        self.return_pressure
+            .validate_at(&format!("{p}.return_pressure"))?;
         self.valve.validate_at(&format!("{p}.valve"))?;
         self.ims.validate_at(&format!("{p}.ims"))?;
         Ok(())
@@ -166,9 +286,22 @@ impl C1Params {
 
     /// The funnel for an initial error `e0` [m] (resolves `funnel_l0_m = "auto"`).
     pub fn funnel(&self, e0: f64) -> Funnel {
-        let delta = if e0 >= 0.0 { self.delta_hi } else { self.delta_lo };
-        let l0 = self.funnel_l0_m.resolve(|| (4.0 * self.funnel_l_inf_m).max(self.funnel_auto_margin * e0.abs() / delta));
-        Funnel { l0, l_inf: self.funnel_l_inf_m, kappa: self.funnel_kappa, delta_lo: self.delta_lo, delta_hi: self.delta_hi, edge_margin: self.funnel_edge_margin }
+        let delta = if e0 >= 0.0 {
+            self.delta_hi
+        } else {
+            self.delta_lo
+        };
+        let l0 = self.funnel_l0_m.resolve(|| {
+            (4.0 * self.funnel_l_inf_m).max(self.funnel_auto_margin * e0.abs() / delta)
+        });
+        Funnel {
+            l0,
+            l_inf: self.funnel_l_inf_m,
+            kappa: self.funnel_kappa,
+            delta_lo: self.delta_lo,
+            delta_hi: self.delta_hi,
+            edge_margin: self.funnel_edge_margin,
+        }
     }
 }
 
@@ -227,20 +360,51 @@ pub struct C1Controller {
 impl C1Controller {
     /// Build C1 or C2; checks the parameters and that A0 is Hurwitz for both load chambers
     /// (Lyapunov `A0'P + P A0 = -I` has `P > 0`).
-    pub fn new(params: &C1Params, nominal: &PlantNominal, dt_control: f64, variant: Variant) -> Result<Self, ControlError> {
+    pub fn new(
+        params: &C1Params,
+        nominal: &PlantNominal,
+        dt_control: f64,
+        variant: Variant,
+    ) -> Result<Self, ControlError> {
         params.validate()?;
         nominal.validate_at("plant")?;
-        check("controller", "dt_control", dt_control, dt_control > 0.0 && dt_control < 1.0, "in (0, 1)")?;
+        check(
+            "controller",
+            "dt_control",
+            dt_control,
+            dt_control > 0.0 && dt_control < 1.0,
+            "in (0, 1)",
+        )?;
         // RK4 stability of the observer sub-steps.
-        let pmax = params.observer_poles.iter().fold(0.0_f64, |a, p| a.max(p.abs()));
+        let pmax = params
+            .observer_poles
+            .iter()
+            .fold(0.0_f64, |a, p| a.max(p.abs()));
         let hs = dt_control / params.observer_substeps as f64;
-        check(&C1Params::PREFIX, "observer_substeps", params.observer_substeps as f64, pmax * hs < 1.5, &format!(">= {:.0} for these poles and dt (|pole| * dt / substeps < 1.5)", (pmax * dt_control / 1.5).ceil()))?;
+        check(
+            &C1Params::PREFIX,
+            "observer_substeps",
+            params.observer_substeps as f64,
+            pmax * hs < 1.5,
+            &format!(
+                ">= {:.0} for these poles and dt (|pole| * dt / substeps < 1.5)",
+                (pmax * dt_control / 1.5).ceil()
+            ),
+        )?;
         for load in [Chamber::A, Chamber::B] {
             let h = h_of(load, nominal);
             let k = gains_from_poles(params.observer_poles, h);
-            lyapunov_certificate(&a0_matrix(&k, h)).map_err(|detail| ControlError::ObserverUnstable { detail: format!("load chamber {load:?}: {detail}") })?;
+            lyapunov_certificate(&a0_matrix(&k, h)).map_err(|detail| {
+                ControlError::ObserverUnstable {
+                    detail: format!("load chamber {load:?}: {detail}"),
+                }
+            })?;
         }
-        let kf = KFilter::new(params.observer_poles, h_of(Chamber::A, nominal), params.observer_substeps);
+        let kf = KFilter::new(
+            params.observer_poles,
+            h_of(Chamber::A, nominal),
+            params.observer_substeps,
+        );
         let vp = &params.valve;
         Ok(Self {
             params: params.clone(),
@@ -250,7 +414,12 @@ impl C1Controller {
             kf,
             dsc2: DscFilter::new(params.tau2_s),
             dsc3: DscFilter::new(params.tau3_s),
-            fuzzy: Fuzzy::new(params.fuzzy_init_weights, params.fuzzy_gamma, params.fuzzy_sigma, params.fuzzy_max_weight),
+            fuzzy: Fuzzy::new(
+                params.fuzzy_init_weights,
+                params.fuzzy_gamma,
+                params.fuzzy_sigma,
+                params.fuzzy_max_weight,
+            ),
             funnel: params.funnel(0.0),
             modes: ModeManager::new(&params.ims),
             rp: ReturnPressureController::new(&params.return_pressure, nominal.bulk_modulus_pa),
@@ -270,11 +439,19 @@ impl C1Controller {
         })
     }
 
-    pub fn c1(params: &C1Params, nominal: &PlantNominal, dt_control: f64) -> Result<Self, ControlError> {
+    pub fn c1(
+        params: &C1Params,
+        nominal: &PlantNominal,
+        dt_control: f64,
+    ) -> Result<Self, ControlError> {
         Self::new(params, nominal, dt_control, Variant::C1)
     }
 
-    pub fn c2(params: &C1Params, nominal: &PlantNominal, dt_control: f64) -> Result<Self, ControlError> {
+    pub fn c2(
+        params: &C1Params,
+        nominal: &PlantNominal,
+        dt_control: f64,
+    ) -> Result<Self, ControlError> {
         Self::new(params, nominal, dt_control, Variant::C2)
     }
 
@@ -289,7 +466,12 @@ impl C1Controller {
         if let AutoOr::Value(_) = self.params.funnel_l0_m {
             let f = self.params.funnel(e0);
             if e0 <= f.lower(0.0) || e0 >= f.upper(0.0) {
-                return Err(ControlError::InitialErrorOutsideFunnel { error_m: e0, lower_m: f.lower(0.0), upper_m: f.upper(0.0), t_s: m.t });
+                return Err(ControlError::InitialErrorOutsideFunnel {
+                    error_m: e0,
+                    lower_m: f.lower(0.0),
+                    upper_m: f.upper(0.0),
+                    t_s: m.t,
+                });
             }
         }
         Ok(())
@@ -308,7 +490,11 @@ impl C1Controller {
     /// Current low set point, by mode.
     fn low_target(&self) -> f64 {
         let rp = &self.params.return_pressure;
-        if is_overrunning(self.modes.load, self.modes.direction) { rp.anticavitation_setpoint_pa } else { rp.setpoint_pa }
+        if is_overrunning(self.modes.load, self.modes.direction) {
+            rp.anticavitation_setpoint_pa
+        } else {
+            rp.setpoint_pa
+        }
     }
 
     /// Known-force terms of the observer for the current roles: (f2_const [mm/s^2], f2_lin [1/s], f3_lin [MPa/mm]).
@@ -332,7 +518,11 @@ impl C1Controller {
     /// Supply pressure for the inversion: filtered measurement if plausible, else nominal.
     fn supply(&self) -> f64 {
         let ps = self.lp_s.get();
-        if ps.is_finite() && ps > self.nominal.tank_pressure_pa + 0.5e6 { ps } else { self.nominal.supply_pressure_pa }
+        if ps.is_finite() && ps > self.nominal.tank_pressure_pa + 0.5e6 {
+            ps
+        } else {
+            self.nominal.supply_pressure_pa
+        }
     }
 
     /// Initialise every state from the first measurement.
@@ -342,17 +532,36 @@ impl C1Controller {
         self.y_prev_mm = y_mm;
         let e0 = m.position_m - r.position_m;
         self.funnel = self.params.funnel(e0);
-        if self.variant == Variant::C1 && (e0 <= self.funnel.lower(0.0) || e0 >= self.funnel.upper(0.0)) {
+        if self.variant == Variant::C1
+            && (e0 <= self.funnel.lower(0.0) || e0 >= self.funnel.upper(0.0))
+        {
             // Fixed l0 too small: widen F(0) to fit (see check_initial) and count it.
-            let delta = if e0 >= 0.0 { self.params.delta_hi } else { self.params.delta_lo };
+            let delta = if e0 >= 0.0 {
+                self.params.delta_hi
+            } else {
+                self.params.delta_lo
+            };
             self.funnel.l0 = self.params.funnel_auto_margin * e0.abs() / delta;
             self.violations += 1;
         }
         let (pa, pb, _) = self.filtered();
-        let _ = self.modes.update(m.t, self.dt, r.velocity_m_s, pa, pb, self.params.return_pressure.setpoint_pa, &self.nominal);
+        let _ = self.modes.update(
+            m.t,
+            self.dt,
+            r.velocity_m_s,
+            pa,
+            pb,
+            self.params.return_pressure.setpoint_pa,
+            &self.nominal,
+        );
         self.apply_roles();
         let p_low = self.modes.load.other().pick(pa, pb);
-        self.ramp = SetpointRamp { from: p_low, to: self.low_target(), t_start: m.t, duration: self.params.return_pressure.setpoint_ramp_s };
+        self.ramp = SetpointRamp {
+            from: p_low,
+            to: self.low_target(),
+            t_start: m.t,
+            duration: self.params.return_pressure.setpoint_ramp_s,
+        };
         // Observer at rest and in static equilibrium of its own model: h x3 + f2 = 0.
         let (f2c, _, _) = self.observer_terms(m.position_m, p_low);
         self.kf.reset_to(Vector3::new(y_mm, 0.0, -f2c / self.kf.h));
@@ -388,34 +597,65 @@ impl C1Controller {
         let mut lambda = self.kf.lambda;
         lambda[2] *= scale;
         self.dsc3.value *= scale;
-        let xi = Vector3::new(x_hat[0] - lambda[0], x_hat[1] - lambda[1], x3_new - lambda[2]);
+        let xi = Vector3::new(
+            x_hat[0] - lambda[0],
+            x_hat[1] - lambda[1],
+            x3_new - lambda[2],
+        );
         self.kf.xi = xi;
         self.kf.lambda = lambda;
         self.kf.omega = Vector3::zeros();
         self.rp.reset();
         let p_low_now = self.modes.load.other().pick(pa, pb);
-        self.ramp = SetpointRamp { from: p_low_now, to: self.low_target(), t_start: t, duration: self.params.return_pressure.setpoint_ramp_s };
+        self.ramp = SetpointRamp {
+            from: p_low_now,
+            to: self.low_target(),
+            t_start: t,
+            duration: self.params.return_pressure.setpoint_ramp_s,
+        };
         self.blend_from = self.last_cmd;
     }
 
     fn states_finite(&self) -> bool {
-        self.kf.is_finite() && self.dsc2.value.is_finite() && self.dsc3.value.is_finite() && self.fuzzy.weights.iter().all(|w| w.is_finite()) && self.rp.rho_hat.is_finite() && self.rp.theta_q_lpm.is_finite()
+        self.kf.is_finite()
+            && self.dsc2.value.is_finite()
+            && self.dsc3.value.is_finite()
+            && self.fuzzy.weights.iter().all(|w| w.is_finite())
+            && self.rp.rho_hat.is_finite()
+            && self.rp.theta_q_lpm.is_finite()
     }
 
     fn step(&mut self, m: &Measurement, r: &Reference) -> Command {
         let n = self.nominal.clone();
         let p = self.params.clone();
         // Inputs, with non-finite samples replaced by the last good ones.
-        let y_mm = if m.position_m.is_finite() { m.position_m * MM } else { self.y_prev_mm };
+        let y_mm = if m.position_m.is_finite() {
+            m.position_m * MM
+        } else {
+            self.y_prev_mm
+        };
         let x_p = y_mm / MM;
-        let dt = if self.t0.is_some() && (m.t - self.t_prev).is_finite() && m.t - self.t_prev > 0.0 { m.t - self.t_prev } else { self.dt };
+        let dt = if self.t0.is_some() && (m.t - self.t_prev).is_finite() && m.t - self.t_prev > 0.0
+        {
+            m.t - self.t_prev
+        } else {
+            self.dt
+        };
         self.lp_a.step(m.p_a_pa, dt);
         self.lp_b.step(m.p_b_pa, dt);
         self.lp_s.step(m.p_s_pa, dt);
         let fin0 = |v: f64| if v.is_finite() { v } else { 0.0 };
-        let yd = if r.position_m.is_finite() { r.position_m } else { x_p };
+        let yd = if r.position_m.is_finite() {
+            r.position_m
+        } else {
+            x_p
+        };
         let (yd_dot, yd_ddot) = (fin0(r.velocity_m_s), fin0(r.accel_m_s2));
-        let r = Reference { position_m: yd, velocity_m_s: yd_dot, accel_m_s2: yd_ddot };
+        let r = Reference {
+            position_m: yd,
+            velocity_m_s: yd_dot,
+            accel_m_s2: yd_ddot,
+        };
         let first = self.t0.is_none();
         if first {
             self.initialise(m, &r, y_mm);
@@ -428,20 +668,34 @@ impl C1Controller {
         if !first {
             let p_low = self.modes.load.other().pick(pa, pb);
             let (f2c, f2l, f3l) = self.observer_terms(self.y_prev_mm / MM, p_low);
-            let inp = KInputs { y0: self.y_prev_mm, y1: y_mm, v: self.v_applied, f2_const: f2c, f2_lin: f2l, f3_lin: f3l };
+            let inp = KInputs {
+                y0: self.y_prev_mm,
+                y1: y_mm,
+                v: self.v_applied,
+                f2_const: f2c,
+                f2_lin: f2l,
+                f3_lin: f3l,
+            };
             self.kf.step(dt, &inp);
         }
 
         // 2. Mode logic.
         if !first {
-            let ev = self.modes.update(m.t, dt, yd_dot, pa, pb, self.low_target(), &n);
+            let ev = self
+                .modes
+                .update(m.t, dt, yd_dot, pa, pb, self.low_target(), &n);
             if ev.load_switched {
                 self.on_load_switch(m.t, x_p);
             } else if ev.direction_switched {
                 let (now, _) = self.ramp.eval(m.t);
                 let target = self.low_target();
                 if (target - self.ramp.to).abs() > 1.0 {
-                    self.ramp = SetpointRamp { from: now, to: target, t_start: m.t, duration: p.return_pressure.setpoint_ramp_s };
+                    self.ramp = SetpointRamp {
+                        from: now,
+                        to: target,
+                        t_start: m.t,
+                        duration: p.return_pressure.setpoint_ramp_s,
+                    };
                 }
             }
         }
@@ -461,10 +715,26 @@ impl C1Controller {
         // r0 = r at e_y = 0: the linear gain of the transform, so that C1 and C2
         // have the same linear gains and C1 only adds gain towards the edges.
         let (s1, r_mm, r0_mm, fdot_f, e_used_m) = match self.variant {
-            Variant::C1 => (ppc.s1, ppc.r / MM, self.funnel.transform(0.0, t_rel).r / MM, ppc.f_dot_over_f, ppc.e_used),
-            Variant::C2 => (e_m / p.c2_error_scale_m, 1.0 / (p.c2_error_scale_m * MM), 1.0 / (p.c2_error_scale_m * MM), 0.0, e_m),
+            Variant::C1 => (
+                ppc.s1,
+                ppc.r / MM,
+                self.funnel.transform(0.0, t_rel).r / MM,
+                ppc.f_dot_over_f,
+                ppc.e_used,
+            ),
+            Variant::C2 => (
+                e_m / p.c2_error_scale_m,
+                1.0 / (p.c2_error_scale_m * MM),
+                1.0 / (p.c2_error_scale_m * MM),
+                0.0,
+                e_m,
+            ),
         };
-        let delta_side = if e_used_m >= 0.0 { p.delta_hi } else { p.delta_lo };
+        let delta_side = if e_used_m >= 0.0 {
+            p.delta_hi
+        } else {
+            p.delta_lo
+        };
         let z_fuzzy = p.fuzzy_input_scale * e_used_m / (delta_side * ppc.f);
         let wphi = self.fuzzy.output(z_fuzzy);
         let xsq = p.robust_gain * p.robust_gain;
@@ -480,7 +750,9 @@ impl C1Controller {
         let gain = (r_mm / r0_mm).min(p.ppc_gain_cap);
         // The reference part y_d' is known analytically with its derivative y_d'':
         // it bypasses the DSC filter, which smooths only the feedback part.
-        let alpha2_fb = (e_used_m * MM * fdot_f - delta2 - (p.c1 * s1 * gain + wphi + robust) / r0_mm).clamp(-vlim, vlim);
+        let alpha2_fb =
+            (e_used_m * MM * fdot_f - delta2 - (p.c1 * s1 * gain + wphi + robust) / r0_mm)
+                .clamp(-vlim, vlim);
         if first {
             self.dsc2.reset(alpha2_fb);
         }
@@ -511,16 +783,31 @@ impl C1Controller {
 
         // 8. Valve layer of the load chamber.
         let q_c = v_c * (v / MPA) / n.bulk_modulus_pa;
-        let pr_c = PortPressures { chamber_pa: load.pick(pa, pb), supply_pa: ps, tank_pa: n.tank_pressure_pa };
+        let pr_c = PortPressures {
+            chamber_pa: load.pick(pa, pb),
+            supply_pa: ps,
+            tank_pa: n.tank_pressure_pa,
+        };
         let (u_c, q_c_ok) = flow_to_spool(q_c, kv_c, pr_c, &p.valve);
         self.v_applied = q_c_ok * n.bulk_modulus_pa / v_c * MPA;
 
         // 9. Low chamber: return / anti-cavitation pressure.
         let (p_d, p_d_dot) = self.ramp.eval(m.t);
         let v_l = low.volume(&n, x_p);
-        let ri = ReturnInputs { pressure_pa: low.pick(pa, pb), setpoint_pa: p_d, setpoint_rate_pa_s: p_d_dot, area_signed_m2: low.signed_area(&n), velocity_m_s: x_hat[1] / MM, volume_m3: v_l };
+        let ri = ReturnInputs {
+            pressure_pa: low.pick(pa, pb),
+            setpoint_pa: p_d,
+            setpoint_rate_pa_s: p_d_dot,
+            area_signed_m2: low.signed_area(&n),
+            velocity_m_s: x_hat[1] / MM,
+            volume_m3: v_l,
+        };
         let q_l = self.rp.update(dt, &ri);
-        let pr_l = PortPressures { chamber_pa: low.pick(pa, pb), supply_pa: ps, tank_pa: n.tank_pressure_pa };
+        let pr_l = PortPressures {
+            chamber_pa: low.pick(pa, pb),
+            supply_pa: ps,
+            tank_pa: n.tank_pressure_pa,
+        };
         let (u_l, _) = flow_to_spool(q_l, low.kv(&n), pr_l, &p.valve);
 
         // 10. Map roles to ports and blend after a swap.
@@ -530,7 +817,10 @@ impl C1Controller {
         };
         let w = self.modes.blend(m.t);
         if w < 1.0 {
-            cmd = Command { u_a: (1.0 - w) * self.blend_from.u_a + w * cmd.u_a, u_b: (1.0 - w) * self.blend_from.u_b + w * cmd.u_b };
+            cmd = Command {
+                u_a: (1.0 - w) * self.blend_from.u_a + w * cmd.u_a,
+                u_b: (1.0 - w) * self.blend_from.u_b + w * cmd.u_b,
+            };
         }
 
         self.tel = Telemetry {
@@ -566,19 +856,28 @@ impl C1Controller {
 impl JointController for C1Controller {
     fn update(&mut self, m: &Measurement, r: &Reference) -> Command {
         let mut cmd = self.step(m, r);
-        if !self.states_finite() || !self.tel.all_finite() || !cmd.u_a.is_finite() || !cmd.u_b.is_finite() {
+        if !self.states_finite()
+            || !self.tel.all_finite()
+            || !cmd.u_a.is_finite()
+            || !cmd.u_b.is_finite()
+        {
             // Never let a non-finite value out: restart from this measurement, valves closed.
             self.numeric_resets += 1;
             let keep_t0 = self.t0;
             let violations = self.violations;
             let resets = self.numeric_resets;
-            if let Ok(fresh) = C1Controller::new(&self.params, &self.nominal, self.dt, self.variant) {
+            if let Ok(fresh) = C1Controller::new(&self.params, &self.nominal, self.dt, self.variant)
+            {
                 *self = fresh;
             }
             self.violations = violations;
             self.numeric_resets = resets;
             cmd = Command::default();
-            self.tel = Telemetry { numeric_resets: resets, funnel_violations: violations, ..Telemetry::default() };
+            self.tel = Telemetry {
+                numeric_resets: resets,
+                funnel_violations: violations,
+                ..Telemetry::default()
+            };
             let _ = keep_t0;
         }
         let cmd = sanitize_command(cmd);

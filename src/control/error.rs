@@ -23,17 +23,41 @@ pub enum ControlError {
     #[error("observer is not stable: {detail}")]
     ObserverUnstable { detail: String },
     #[error("initial tracking error {error_m} m is outside the funnel [{lower_m}, {upper_m}] m at t = {t_s} s; set controller.c1.funnel_l0 = \"auto\" or a larger value")]
-    InitialErrorOutsideFunnel { error_m: f64, lower_m: f64, upper_m: f64, t_s: f64 },
+    InitialErrorOutsideFunnel {
+        error_m: f64,
+        lower_m: f64,
+        upper_m: f64,
+        t_s: f64,
+    },
     #[error("point (x = {x_m} m, z = {z_m} m) is unreachable: wrist at distance {distance_m} m from the boom pivot, reachable [{min_m}, {max_m}] m")]
-    Unreachable { x_m: f64, z_m: f64, distance_m: f64, min_m: f64, max_m: f64 },
+    Unreachable {
+        x_m: f64,
+        z_m: f64,
+        distance_m: f64,
+        min_m: f64,
+        max_m: f64,
+    },
     #[error("joint {joint} angle {q_rad} rad is outside its limits [{lo_rad}, {hi_rad}] rad at (x = {x_m} m, z = {z_m} m)")]
-    JointLimit { joint: usize, q_rad: f64, lo_rad: f64, hi_rad: f64, x_m: f64, z_m: f64 },
+    JointLimit {
+        joint: usize,
+        q_rad: f64,
+        lo_rad: f64,
+        hi_rad: f64,
+        x_m: f64,
+        z_m: f64,
+    },
     #[error("trajectory: {detail}")]
     Trajectory { detail: String },
 }
 
 /// Helper for `validate()`: fail with the key path if `ok` is false or `value` is not finite.
-pub(crate) fn check(prefix: &str, key: &str, value: f64, ok: bool, allowed: &str) -> Result<(), ConfigError> {
+pub(crate) fn check(
+    prefix: &str,
+    key: &str,
+    value: f64,
+    ok: bool,
+    allowed: &str,
+) -> Result<(), ConfigError> {
     if ok && value.is_finite() {
         Ok(())
     } else {

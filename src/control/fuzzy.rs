@@ -23,7 +23,11 @@ pub struct Fuzzy {
 /// Normalised fuzzy basis `phi_i = mu_i / sum(mu)`, `mu_i = exp(-(z - c_i)^2 / (2 w^2))`.
 /// The input is clamped to [-4, 4] so the sum never underflows.
 pub fn basis(z: f64) -> [f64; 5] {
-    let z = if z.is_finite() { z.clamp(-4.0, 4.0) } else { 0.0 };
+    let z = if z.is_finite() {
+        z.clamp(-4.0, 4.0)
+    } else {
+        0.0
+    };
     let mut mu = [0.0; 5];
     let mut sum = 0.0;
     for (m, c) in mu.iter_mut().zip(CENTRES) {
@@ -39,7 +43,12 @@ pub fn basis(z: f64) -> [f64; 5] {
 
 impl Fuzzy {
     pub fn new(init: [f64; 5], gamma: f64, sigma: f64, max_weight: f64) -> Self {
-        Self { weights: init, gamma, sigma, max_weight }
+        Self {
+            weights: init,
+            gamma,
+            sigma,
+            max_weight,
+        }
     }
 
     /// `W^T phi(z)`.

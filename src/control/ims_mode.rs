@@ -50,15 +50,39 @@ pub struct ImsModeParams {
 
 impl Default for ImsModeParams {
     fn default() -> Self {
-        Self { velocity_hysteresis_m_s: 2e-3, load_hysteresis_fraction: 0.5, load_filter_hz: 5.0, dwell_s: 0.05, blend_s: 0.05 }
+        Self {
+            velocity_hysteresis_m_s: 2e-3,
+            load_hysteresis_fraction: 0.5,
+            load_filter_hz: 5.0,
+            dwell_s: 0.05,
+            blend_s: 0.05,
+        }
     }
 }
 
 impl ImsModeParams {
     pub fn validate_at(&self, p: &str) -> Result<(), ConfigError> {
-        check(p, "velocity_hysteresis_m_s", self.velocity_hysteresis_m_s, self.velocity_hysteresis_m_s >= 0.0, ">= 0")?;
-        check(p, "load_hysteresis_fraction", self.load_hysteresis_fraction, self.load_hysteresis_fraction > 0.0 && self.load_hysteresis_fraction < 1.0, "in (0, 1)")?;
-        check(p, "load_filter_hz", self.load_filter_hz, self.load_filter_hz > 0.0, "> 0")?;
+        check(
+            p,
+            "velocity_hysteresis_m_s",
+            self.velocity_hysteresis_m_s,
+            self.velocity_hysteresis_m_s >= 0.0,
+            ">= 0",
+        )?;
+        check(
+            p,
+            "load_hysteresis_fraction",
+            self.load_hysteresis_fraction,
+            self.load_hysteresis_fraction > 0.0 && self.load_hysteresis_fraction < 1.0,
+            "in (0, 1)",
+        )?;
+        check(
+            p,
+            "load_filter_hz",
+            self.load_filter_hz,
+            self.load_filter_hz > 0.0,
+            "> 0",
+        )?;
         check(p, "dwell_s", self.dwell_s, self.dwell_s >= 0.0, ">= 0")?;
         check(p, "blend_s", self.blend_s, self.blend_s >= 0.0, ">= 0")?;
         Ok(())
@@ -142,7 +166,15 @@ pub struct ModeManager {
 
 impl ModeManager {
     pub fn new(params: &ImsModeParams) -> Self {
-        Self { params: params.clone(), load: Chamber::A, direction: 1, force_lpf: LowPass::new(params.load_filter_hz), pending_since: None, last_switch_t: None, initialised: false }
+        Self {
+            params: params.clone(),
+            load: Chamber::A,
+            direction: 1,
+            force_lpf: LowPass::new(params.load_filter_hz),
+            pending_since: None,
+            last_switch_t: None,
+            initialised: false,
+        }
     }
 
     /// Filtered net force [N].
@@ -153,24 +185,47 @@ impl ModeManager {
     /// Load-side thresholds `(F* - F_h, F* + F_h)` [N] for a low set point `p_low` [Pa].
     pub fn thresholds(&self, n: &PlantNominal, p_low: f64) -> (f64, f64) {
         let f_star = (n.area_a_m2 - n.area_b_m2) * p_low;
-        let f_h = self.params.load_hysteresis_fraction * n.area_b_m2 * (p_low - n.tank_pressure_pa).max(0.01e6);
+        let f_h = self.params.load_hysteresis_fraction
+            * n.area_b_m2
+            * (p_low - n.tank_pressure_pa).max(0.01e6);
         (f_star - f_h, f_star + f_h)
     }
 
     /// Update with the reference velocity, measured chamber pressures and the low set point.
-    pub fn update(&mut self, t: f64, dt: f64, v_ref: f64, p_a: f64, p_b: f64, p_low: f64, n: &PlantNominal) -> ModeEvent {
+    pub fn update(
+        &mut self,
+        t: f64,
+        dt: f64,
+        v_ref: f64,
+        p_a: f64,
+        p_b: f64,
+        p_low: f64,
+        n: &PlantNominal,
+    ) -> ModeEvent {
         let mut ev = ModeEvent::default();
-        let f = self.force_lpf.step(n.area_a_m2 * p_a - n.area_b_m2 * p_b, dt);
+        let f = self
+            .force_lpf
+            .step(n.area_a_m2 * p_a - n.area_b_m2 * p_b, dt);
         let (lo, hi) = self.thresholds(n, p_low);
         if !self.initialised {
             self.initialised = true;
-            self.load = if f >= 0.5 * (lo + hi) { Chamber::A } else { Chamber::B };
+            self.load = if f >= 0.5 * (lo + hi) {
+                Chamber::A
+            } else {
+                Chamber::B
+            };
             self.direction = if v_ref < 0.0 { -1 } else { 1 };
             return ev;
         }
         // Direction with hysteresis on the reference velocity.
         let h = self.params.velocity_hysteresis_m_s;
-        let new_dir = if v_ref > h { 1 } else if v_ref < -h { -1 } else { self.direction };
+        let new_dir = if v_ref > h {
+            1
+        } else if v_ref < -h {
+            -1
+        } else {
+            self.direction
+        };
         if new_dir != self.direction {
             self.direction = new_dir;
             ev.direction_switched = true;

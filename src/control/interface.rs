@@ -80,19 +80,85 @@ impl PlantNominal {
     /// Check every field is physical; the error names the key.
     pub fn validate_at(&self, prefix: &str) -> Result<(), super::ConfigError> {
         use super::error::check;
-        check(prefix, "area_a_m2", self.area_a_m2, self.area_a_m2 > 0.0, "> 0")?;
-        check(prefix, "area_b_m2", self.area_b_m2, self.area_b_m2 > 0.0 && self.area_b_m2 <= self.area_a_m2, "in (0, area_a_m2]")?;
-        check(prefix, "stroke_m", self.stroke_m, self.stroke_m > 0.0, "> 0")?;
-        check(prefix, "dead_volume_a_m3", self.dead_volume_a_m3, self.dead_volume_a_m3 > 0.0, "> 0")?;
-        check(prefix, "dead_volume_b_m3", self.dead_volume_b_m3, self.dead_volume_b_m3 > 0.0, "> 0")?;
-        check(prefix, "bulk_modulus_pa", self.bulk_modulus_pa, self.bulk_modulus_pa > 1.0e6, "> 1e6")?;
+        check(
+            prefix,
+            "area_a_m2",
+            self.area_a_m2,
+            self.area_a_m2 > 0.0,
+            "> 0",
+        )?;
+        check(
+            prefix,
+            "area_b_m2",
+            self.area_b_m2,
+            self.area_b_m2 > 0.0 && self.area_b_m2 <= self.area_a_m2,
+            "in (0, area_a_m2]",
+        )?;
+        check(
+            prefix,
+            "stroke_m",
+            self.stroke_m,
+            self.stroke_m > 0.0,
+            "> 0",
+        )?;
+        check(
+            prefix,
+            "dead_volume_a_m3",
+            self.dead_volume_a_m3,
+            self.dead_volume_a_m3 > 0.0,
+            "> 0",
+        )?;
+        check(
+            prefix,
+            "dead_volume_b_m3",
+            self.dead_volume_b_m3,
+            self.dead_volume_b_m3 > 0.0,
+            "> 0",
+        )?;
+        check(
+            prefix,
+            "bulk_modulus_pa",
+            self.bulk_modulus_pa,
+            self.bulk_modulus_pa > 1.0e6,
+            "> 1e6",
+        )?;
         check(prefix, "kv_a", self.kv_a, self.kv_a > 0.0, "> 0")?;
         check(prefix, "kv_b", self.kv_b, self.kv_b > 0.0, "> 0")?;
-        check(prefix, "supply_pressure_pa", self.supply_pressure_pa, self.supply_pressure_pa > self.tank_pressure_pa, "> tank_pressure_pa")?;
-        check(prefix, "tank_pressure_pa", self.tank_pressure_pa, self.tank_pressure_pa >= -1.0e5, ">= -1e5 (gauge)")?;
-        check(prefix, "mass_eq_kg", self.mass_eq_kg, self.mass_eq_kg > 0.0, "> 0")?;
-        check(prefix, "viscous_n_s_per_m", self.viscous_n_s_per_m, self.viscous_n_s_per_m >= 0.0, ">= 0")?;
-        check(prefix, "spool_bandwidth_hz", self.spool_bandwidth_hz, self.spool_bandwidth_hz > 0.0, "> 0")?;
+        check(
+            prefix,
+            "supply_pressure_pa",
+            self.supply_pressure_pa,
+            self.supply_pressure_pa > self.tank_pressure_pa,
+            "> tank_pressure_pa",
+        )?;
+        check(
+            prefix,
+            "tank_pressure_pa",
+            self.tank_pressure_pa,
+            self.tank_pressure_pa >= -1.0e5,
+            ">= -1e5 (gauge)",
+        )?;
+        check(
+            prefix,
+            "mass_eq_kg",
+            self.mass_eq_kg,
+            self.mass_eq_kg > 0.0,
+            "> 0",
+        )?;
+        check(
+            prefix,
+            "viscous_n_s_per_m",
+            self.viscous_n_s_per_m,
+            self.viscous_n_s_per_m >= 0.0,
+            ">= 0",
+        )?;
+        check(
+            prefix,
+            "spool_bandwidth_hz",
+            self.spool_bandwidth_hz,
+            self.spool_bandwidth_hz > 0.0,
+            "> 0",
+        )?;
         check(prefix, "load_force_n", self.load_force_n, true, "finite")?;
         Ok(())
     }
@@ -216,6 +282,15 @@ pub trait JointController: Send {
 
 /// Clamp to [-1, 1]; a non-finite command becomes 0 (valve closed).
 pub fn sanitize_command(c: Command) -> Command {
-    let f = |u: f64| if u.is_finite() { u.clamp(-1.0, 1.0) } else { 0.0 };
-    Command { u_a: f(c.u_a), u_b: f(c.u_b) }
+    let f = |u: f64| {
+        if u.is_finite() {
+            u.clamp(-1.0, 1.0)
+        } else {
+            0.0
+        }
+    };
+    Command {
+        u_a: f(c.u_a),
+        u_b: f(c.u_b),
+    }
 }

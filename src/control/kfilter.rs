@@ -64,16 +64,23 @@ pub fn solve_lyapunov(a: &Matrix3<f64>, q: &Matrix3<f64>) -> Option<Matrix3<f64>
 
 /// Smallest eigenvalue of a symmetric 3x3 matrix.
 pub fn min_eigenvalue(p: &Matrix3<f64>) -> f64 {
-    p.symmetric_eigenvalues().iter().cloned().fold(f64::INFINITY, f64::min)
+    p.symmetric_eigenvalues()
+        .iter()
+        .cloned()
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// Lyapunov certificate of A: P from `A'P + PA = -I`, and its smallest eigenvalue
 /// (> 0 iff A is Hurwitz). Error text if the solve fails or P is not positive definite.
 pub fn lyapunov_certificate(a: &Matrix3<f64>) -> Result<(Matrix3<f64>, f64), String> {
-    let p = solve_lyapunov(a, &Matrix3::identity()).ok_or_else(|| "Lyapunov equation is singular (an eigenvalue pair of A sums to 0)".to_string())?;
+    let p = solve_lyapunov(a, &Matrix3::identity()).ok_or_else(|| {
+        "Lyapunov equation is singular (an eigenvalue pair of A sums to 0)".to_string()
+    })?;
     let lmin = min_eigenvalue(&p);
     if !(lmin > 0.0) || !p.iter().all(|v| v.is_finite()) {
-        return Err(format!("P is not positive definite (smallest eigenvalue {lmin:e}); A = {a:?}"));
+        return Err(format!(
+            "P is not positive definite (smallest eigenvalue {lmin:e}); A = {a:?}"
+        ));
     }
     Ok((p, lmin))
 }
@@ -134,7 +141,13 @@ impl KFilter {
         self.omega = Vector3::zeros();
     }
 
-    fn deriv(&self, a0: &Matrix3<f64>, s: &[Vector3<f64>; 3], y: f64, inp: &KInputs) -> [Vector3<f64>; 3] {
+    fn deriv(
+        &self,
+        a0: &Matrix3<f64>,
+        s: &[Vector3<f64>; 3],
+        y: f64,
+        inp: &KInputs,
+    ) -> [Vector3<f64>; 3] {
         let x2 = s[0][1] + s[1][1] + s[2][1];
         let dxi = a0 * s[0] + self.k * y;
         let dl = a0 * s[1] + Vector3::new(0.0, 0.0, inp.v);
@@ -154,7 +167,9 @@ impl KFilter {
         let yat = |tau: f64| inp.y0 + (inp.y1 - inp.y0) * (tau / dt);
         for i in 0..n {
             let t0 = i as f64 * hs;
-            let add = |a: &[Vector3<f64>; 3], b: &[Vector3<f64>; 3], c: f64| [a[0] + b[0] * c, a[1] + b[1] * c, a[2] + b[2] * c];
+            let add = |a: &[Vector3<f64>; 3], b: &[Vector3<f64>; 3], c: f64| {
+                [a[0] + b[0] * c, a[1] + b[1] * c, a[2] + b[2] * c]
+            };
             let k1 = self.deriv(&a0, &s, yat(t0), inp);
             let k2 = self.deriv(&a0, &add(&s, &k1, hs / 2.0), yat(t0 + hs / 2.0), inp);
             let k3 = self.deriv(&a0, &add(&s, &k2, hs / 2.0), yat(t0 + hs / 2.0), inp);
@@ -170,6 +185,10 @@ impl KFilter {
 
     /// True if every state is finite.
     pub fn is_finite(&self) -> bool {
-        self.xi.iter().chain(self.lambda.iter()).chain(self.omega.iter()).all(|v| v.is_finite())
+        self.xi
+            .iter()
+            .chain(self.lambda.iter())
+            .chain(self.omega.iter())
+            .all(|v| v.is_finite())
     }
 }

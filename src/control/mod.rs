@@ -25,11 +25,16 @@ pub use auto::AutoOr;
 pub use c1::{C1Controller, C1Params, ErrorSource, Variant};
 pub use error::{ConfigError, ControlError};
 pub use ims_mode::{Chamber, ImsModeParams, ModeManager};
-pub use interface::{sanitize_command, Command, JointController, Measurement, PlantNominal, Reference, Telemetry};
+pub use interface::{
+    sanitize_command, Command, JointController, Measurement, PlantNominal, Reference, Telemetry,
+};
 pub use open_loop::{OpenLoopController, OpenLoopParams, Segment};
 pub use pid::{PidController, PidParams};
 pub use ppc::Funnel;
 pub use return_pressure::{ReturnPressureController, ReturnPressureParams};
 pub use sensors::{JointSensors, NoiseShape, SensorBank, SensorParams, TrueSignals};
-pub use trajectory::{ElbowBranch, JointProfile, JointState, JointTrajectory, PlanarArm, TipPath, TipPose, TipSegment, VelocityProfile, Waypoint};
+pub use trajectory::{
+    ElbowBranch, JointProfile, JointState, JointTrajectory, PlanarArm, TipPath, TipPose,
+    TipSegment, VelocityProfile, Waypoint,
+};
 pub use valve_layer::ValveLayerParams;

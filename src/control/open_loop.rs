@@ -9,7 +9,9 @@
 use serde::{Deserialize, Serialize};
 
 use super::error::{check, join_key};
-use super::{Command, ConfigError, ControlError, JointController, Measurement, Reference, Telemetry};
+use super::{
+    Command, ConfigError, ControlError, JointController, Measurement, Reference, Telemetry,
+};
 
 /// One schedule segment.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -18,7 +20,12 @@ pub enum Segment {
     /// From `t_s` on, command `u`.
     Step { t_s: f64, u: f64 },
     /// Linear from `u0` at `t0_s` to `u1` at `t1_s`, then `u1`.
-    Ramp { t0_s: f64, t1_s: f64, u0: f64, u1: f64 },
+    Ramp {
+        t0_s: f64,
+        t1_s: f64,
+        u0: f64,
+        u1: f64,
+    },
 }
 
 impl Segment {
@@ -100,18 +107,27 @@ pub struct OpenLoopController {
 impl OpenLoopController {
     pub fn new(params: &OpenLoopParams) -> Result<Self, ControlError> {
         params.validate()?;
-        Ok(Self { params: params.clone(), tel: Telemetry::default() })
+        Ok(Self {
+            params: params.clone(),
+            tel: Telemetry::default(),
+        })
     }
     /// Command at time `t`.
     pub fn command_at(&self, t: f64) -> Command {
-        Command { u_a: schedule_value(&self.params.port_a, t), u_b: schedule_value(&self.params.port_b, t) }
+        Command {
+            u_a: schedule_value(&self.params.port_a, t),
+            u_b: schedule_value(&self.params.port_b, t),
+        }
     }
 }
 
 impl JointController for OpenLoopController {
     fn update(&mut self, m: &Measurement, _r: &Reference) -> Command {
         let c = self.command_at(m.t);
-        self.tel = Telemetry { blend: 1.0, ..Telemetry::default() };
+        self.tel = Telemetry {
+            blend: 1.0,
+            ..Telemetry::default()
+        };
         c
     }
     fn telemetry(&self) -> Telemetry {

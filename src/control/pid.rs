@@ -9,7 +9,10 @@ use serde::{Deserialize, Serialize};
 use super::auto::AutoOr;
 use super::error::check;
 use super::valve_layer::LowPass;
-use super::{sanitize_command, Command, ConfigError, ControlError, JointController, Measurement, PlantNominal, Reference, Telemetry};
+use super::{
+    sanitize_command, Command, ConfigError, ControlError, JointController, Measurement,
+    PlantNominal, Reference, Telemetry,
+};
 
 /// PID gains (key `controller.pid`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -35,7 +38,16 @@ pub struct PidParams {
 
 impl Default for PidParams {
     fn default() -> Self {
-        Self { kp_per_m: 20.0, ki_per_m_s: 20.0, kd_s_per_m: 0.2, derivative_filter_hz: 10.0, velocity_ff_s_per_m: AutoOr::Auto, ff_dp_pa: 6.0e6, antiwindup_tracking_s: 0.1, integral_limit: 0.3 }
+        Self {
+            kp_per_m: 20.0,
+            ki_per_m_s: 20.0,
+            kd_s_per_m: 0.2,
+            derivative_filter_hz: 10.0,
+            velocity_ff_s_per_m: AutoOr::Auto,
+            ff_dp_pa: 6.0e6,
+            antiwindup_tracking_s: 0.1,
+            integral_limit: 0.3,
+        }
     }
 }
 
@@ -46,15 +58,45 @@ impl PidParams {
     }
     pub fn validate_at(&self, p: &str) -> Result<(), ConfigError> {
         check(p, "kp_per_m", self.kp_per_m, self.kp_per_m >= 0.0, ">= 0")?;
-        check(p, "ki_per_m_s", self.ki_per_m_s, self.ki_per_m_s >= 0.0, ">= 0")?;
-        check(p, "kd_s_per_m", self.kd_s_per_m, self.kd_s_per_m >= 0.0, ">= 0")?;
-        check(p, "derivative_filter_hz", self.derivative_filter_hz, self.derivative_filter_hz > 0.0, "> 0")?;
+        check(
+            p,
+            "ki_per_m_s",
+            self.ki_per_m_s,
+            self.ki_per_m_s >= 0.0,
+            ">= 0",
+        )?;
+        check(
+            p,
+            "kd_s_per_m",
+            self.kd_s_per_m,
+            self.kd_s_per_m >= 0.0,
+            ">= 0",
+        )?;
+        check(
+            p,
+            "derivative_filter_hz",
+            self.derivative_filter_hz,
+            self.derivative_filter_hz > 0.0,
+            "> 0",
+        )?;
         if let AutoOr::Value(v) = self.velocity_ff_s_per_m {
             check(p, "velocity_ff_s_per_m", v, v >= 0.0, "\"auto\" or >= 0")?;
         }
         check(p, "ff_dp_pa", self.ff_dp_pa, self.ff_dp_pa > 0.0, "> 0")?;
-        check(p, "antiwindup_tracking_s", self.antiwindup_tracking_s, self.antiwindup_tracking_s > 0.0, "> 0")?;
-        check(p, "integral_limit", self.integral_limit, self.integral_limit >= 0.0 && self.integral_limit <= 1.0, "in [0, 1]")?;
+        check(
+            p,
+            "antiwindup_tracking_s",
+            self.antiwindup_tracking_s,
+            self.antiwindup_tracking_s > 0.0,
+            "> 0",
+        )?;
+        check(
+            p,
+            "integral_limit",
+            self.integral_limit,
+            self.integral_limit >= 0.0 && self.integral_limit <= 1.0,
+            "in [0, 1]",
+        )?;
         Ok(())
     }
 }
@@ -75,12 +117,35 @@ pub struct PidController {
 }
 
 impl PidController {
-    pub fn new(params: &PidParams, nominal: &PlantNominal, dt_control: f64) -> Result<Self, ControlError> {
+    pub fn new(
+        params: &PidParams,
+        nominal: &PlantNominal,
+        dt_control: f64,
+    ) -> Result<Self, ControlError> {
         params.validate()?;
         nominal.validate_at("plant")?;
-        check("controller", "dt_control", dt_control, dt_control > 0.0 && dt_control < 1.0, "in (0, 1)")?;
-        let ff = params.velocity_ff_s_per_m.resolve(|| nominal.area_a_m2 / (nominal.kv_a * params.ff_dp_pa.sqrt()));
-        Ok(Self { params: params.clone(), nominal: nominal.clone(), dt: dt_control, ff, integral: 0.0, y_filter: LowPass::new(params.derivative_filter_hz), y_f_prev: None, t_prev: None, vel: 0.0, tel: Telemetry::default() })
+        check(
+            "controller",
+            "dt_control",
+            dt_control,
+            dt_control > 0.0 && dt_control < 1.0,
+            "in (0, 1)",
+        )?;
+        let ff = params
+            .velocity_ff_s_per_m
+            .resolve(|| nominal.area_a_m2 / (nominal.kv_a * params.ff_dp_pa.sqrt()));
+        Ok(Self {
+            params: params.clone(),
+            nominal: nominal.clone(),
+            dt: dt_control,
+            ff,
+            integral: 0.0,
+            y_filter: LowPass::new(params.derivative_filter_hz),
+            y_f_prev: None,
+            t_prev: None,
+            vel: 0.0,
+            tel: Telemetry::default(),
+        })
     }
 
     /// Velocity feed-forward in use [1/(m/s)].
@@ -97,8 +162,23 @@ impl JointController for PidController {
             _ => self.dt,
         };
         self.t_prev = Some(m.t);
-        let y = if m.position_m.is_finite() { m.position_m } else { self.y_filter.get() };
-        let (yd, vd) = (if r.position_m.is_finite() { r.position_m } else { y }, if r.velocity_m_s.is_finite() { r.velocity_m_s } else { 0.0 });
+        let y = if m.position_m.is_finite() {
+            m.position_m
+        } else {
+            self.y_filter.get()
+        };
+        let (yd, vd) = (
+            if r.position_m.is_finite() {
+                r.position_m
+            } else {
+                y
+            },
+            if r.velocity_m_s.is_finite() {
+                r.velocity_m_s
+            } else {
+                0.0
+            },
+        );
         // Derivative of the filtered measurement.
         let yf = self.y_filter.step(y, dt);
         if let Some(prev) = self.y_f_prev {
@@ -106,7 +186,8 @@ impl JointController for PidController {
         }
         self.y_f_prev = Some(yf);
         let e = yd - y;
-        let u_unsat = p.kp_per_m * e + self.integral + p.kd_s_per_m * (vd - self.vel) + self.ff * vd;
+        let u_unsat =
+            p.kp_per_m * e + self.integral + p.kd_s_per_m * (vd - self.vel) + self.ff * vd;
         let u = u_unsat.clamp(-1.0, 1.0);
         // Back-calculation anti-windup, then the integral bound.
         self.integral += dt * (p.ki_per_m_s * e + (u - u_unsat) / p.antiwindup_tracking_s);

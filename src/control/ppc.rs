@@ -73,7 +73,9 @@ impl Funnel {
 
     /// `G(eps)` for a normalised error already strictly inside `(-delta_lo, delta_hi)`.
     pub fn g(&self, eps: f64) -> f64 {
-        0.5 * ((self.delta_lo + eps).ln() - (self.delta_hi - eps).ln() - (self.delta_lo / self.delta_hi).ln())
+        0.5 * ((self.delta_lo + eps).ln()
+            - (self.delta_hi - eps).ln()
+            - (self.delta_lo / self.delta_hi).ln())
     }
 
     /// Inverse of [`Funnel::g`]: the normalised error with `G(eps) = s1`.
@@ -81,7 +83,11 @@ impl Funnel {
         // G = 0.5 ln( (dl + e) dh / ((dh - e) dl) )  =>  (dl + e)/(dh - e) = (dl/dh) exp(2 s1)
         let k = (self.delta_lo / self.delta_hi) * (2.0 * s1).exp();
         if !k.is_finite() {
-            return if s1 > 0.0 { self.delta_hi } else { -self.delta_lo };
+            return if s1 > 0.0 {
+                self.delta_hi
+            } else {
+                -self.delta_lo
+            };
         }
         (k * self.delta_hi - self.delta_lo) / (1.0 + k)
     }
@@ -97,6 +103,13 @@ impl Funnel {
         let eps = eps_raw.clamp(lo, hi);
         let s1 = self.g(eps);
         let r = (0.5 / f) * (1.0 / (self.delta_lo + eps) + 1.0 / (self.delta_hi - eps));
-        PpcOut { s1, r, f, f_dot_over_f, e_used: eps * f, violated }
+        PpcOut {
+            s1,
+            r,
+            f,
+            f_dot_over_f,
+            e_used: eps * f,
+            violated,
+        }
     }
 }

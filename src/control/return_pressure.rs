@@ -73,18 +73,84 @@ impl Default for ReturnPressureParams {
 
 impl ReturnPressureParams {
     pub fn validate_at(&self, p: &str) -> Result<(), ConfigError> {
-        check(p, "setpoint_pa", self.setpoint_pa, self.setpoint_pa > -0.05e6 && self.setpoint_pa < 10.0e6, "in (-0.05e6, 10e6)")?;
-        check(p, "anticavitation_setpoint_pa", self.anticavitation_setpoint_pa, self.anticavitation_setpoint_pa > -0.05e6 && self.anticavitation_setpoint_pa < 10.0e6, "in (-0.05e6, 10e6)")?;
+        check(
+            p,
+            "setpoint_pa",
+            self.setpoint_pa,
+            self.setpoint_pa > -0.05e6 && self.setpoint_pa < 10.0e6,
+            "in (-0.05e6, 10e6)",
+        )?;
+        check(
+            p,
+            "anticavitation_setpoint_pa",
+            self.anticavitation_setpoint_pa,
+            self.anticavitation_setpoint_pa > -0.05e6 && self.anticavitation_setpoint_pa < 10.0e6,
+            "in (-0.05e6, 10e6)",
+        )?;
         check(p, "kp", self.kp, self.kp > 0.0, "> 0")?;
-        check(p, "robust_pa_s", self.robust_pa_s, self.robust_pa_s >= 0.0, ">= 0")?;
-        check(p, "robust_eps_pa", self.robust_eps_pa, self.robust_eps_pa > 0.0, "> 0")?;
-        check(p, "gamma_bulk", self.gamma_bulk, self.gamma_bulk >= 0.0, ">= 0")?;
-        check(p, "gamma_flow", self.gamma_flow, self.gamma_flow >= 0.0, ">= 0")?;
-        check(p, "bulk_min_pa", self.bulk_min_pa, self.bulk_min_pa > 1.0e6, "> 1e6")?;
-        check(p, "bulk_max_pa", self.bulk_max_pa, self.bulk_max_pa > self.bulk_min_pa, "> bulk_min_pa")?;
-        check(p, "bulk_init_pa", self.bulk_init_pa, self.bulk_init_pa >= self.bulk_min_pa && self.bulk_init_pa <= self.bulk_max_pa, "in [bulk_min_pa, bulk_max_pa]")?;
-        check(p, "flow_error_max_m3_s", self.flow_error_max_m3_s, self.flow_error_max_m3_s > 0.0, "> 0")?;
-        check(p, "setpoint_ramp_s", self.setpoint_ramp_s, self.setpoint_ramp_s >= 0.0, ">= 0")?;
+        check(
+            p,
+            "robust_pa_s",
+            self.robust_pa_s,
+            self.robust_pa_s >= 0.0,
+            ">= 0",
+        )?;
+        check(
+            p,
+            "robust_eps_pa",
+            self.robust_eps_pa,
+            self.robust_eps_pa > 0.0,
+            "> 0",
+        )?;
+        check(
+            p,
+            "gamma_bulk",
+            self.gamma_bulk,
+            self.gamma_bulk >= 0.0,
+            ">= 0",
+        )?;
+        check(
+            p,
+            "gamma_flow",
+            self.gamma_flow,
+            self.gamma_flow >= 0.0,
+            ">= 0",
+        )?;
+        check(
+            p,
+            "bulk_min_pa",
+            self.bulk_min_pa,
+            self.bulk_min_pa > 1.0e6,
+            "> 1e6",
+        )?;
+        check(
+            p,
+            "bulk_max_pa",
+            self.bulk_max_pa,
+            self.bulk_max_pa > self.bulk_min_pa,
+            "> bulk_min_pa",
+        )?;
+        check(
+            p,
+            "bulk_init_pa",
+            self.bulk_init_pa,
+            self.bulk_init_pa >= self.bulk_min_pa && self.bulk_init_pa <= self.bulk_max_pa,
+            "in [bulk_min_pa, bulk_max_pa]",
+        )?;
+        check(
+            p,
+            "flow_error_max_m3_s",
+            self.flow_error_max_m3_s,
+            self.flow_error_max_m3_s > 0.0,
+            "> 0",
+        )?;
+        check(
+            p,
+            "setpoint_ramp_s",
+            self.setpoint_ramp_s,
+            self.setpoint_ramp_s >= 0.0,
+            ">= 0",
+        )?;
         Ok(())
     }
 }
@@ -121,13 +187,23 @@ pub struct ReturnPressureController {
 
 /// Discontinuous projection of one update `tau` on `theta` in [lo, hi].
 fn proj(theta: f64, tau: f64, lo: f64, hi: f64) -> f64 {
-    if (theta >= hi && tau > 0.0) || (theta <= lo && tau < 0.0) { 0.0 } else { tau }
+    if (theta >= hi && tau > 0.0) || (theta <= lo && tau < 0.0) {
+        0.0
+    } else {
+        tau
+    }
 }
 
 impl ReturnPressureController {
     pub fn new(params: &ReturnPressureParams, nominal_bulk_pa: f64) -> Self {
         let beta_n_mpa = nominal_bulk_pa * 1e-6;
-        Self { params: params.clone(), beta_n_mpa, rho_hat: params.bulk_init_pa * 1e-6 / beta_n_mpa, theta_q_lpm: 0.0, last_error_pa: 0.0 }
+        Self {
+            params: params.clone(),
+            beta_n_mpa,
+            rho_hat: params.bulk_init_pa * 1e-6 / beta_n_mpa,
+            theta_q_lpm: 0.0,
+            last_error_pa: 0.0,
+        }
     }
 
     /// Forget the estimates (a new chamber takes the low-pressure role).
@@ -137,7 +213,10 @@ impl ReturnPressureController {
     }
 
     fn rho_bounds(&self) -> (f64, f64) {
-        (self.params.bulk_min_pa * 1e-6 / self.beta_n_mpa, self.params.bulk_max_pa * 1e-6 / self.beta_n_mpa)
+        (
+            self.params.bulk_min_pa * 1e-6 / self.beta_n_mpa,
+            self.params.bulk_max_pa * 1e-6 / self.beta_n_mpa,
+        )
     }
 
     /// Bulk-modulus estimate [Pa].
@@ -162,7 +241,8 @@ impl ReturnPressureController {
             return i.area_signed_m2 * 0.0;
         }
         // Adaptive model compensation.
-        let q_a = i.area_signed_m2 * i.velocity_m_s - self.theta_q_lpm / rho / LPM + v * pd_dot / (bn * rho);
+        let q_a = i.area_signed_m2 * i.velocity_m_s - self.theta_q_lpm / rho / LPM
+            + v * pd_dot / (bn * rho);
         // Robust feedback with the lower bound of rho.
         let eps = self.params.robust_eps_pa * 1e-6;
         let hr = self.params.robust_pa_s * 1e-6;
@@ -174,10 +254,15 @@ impl ReturnPressureController {
         let tau2 = self.params.gamma_flow * phi2 * z;
         let qmax = self.params.flow_error_max_m3_s * LPM * rho_hi;
         self.rho_hat = (rho + dt * proj(rho, tau1, rho_lo, rho_hi)).clamp(rho_lo, rho_hi);
-        self.theta_q_lpm = (self.theta_q_lpm + dt * proj(self.theta_q_lpm, tau2, -qmax, qmax)).clamp(-qmax, qmax);
+        self.theta_q_lpm =
+            (self.theta_q_lpm + dt * proj(self.theta_q_lpm, tau2, -qmax, qmax)).clamp(-qmax, qmax);
         self.last_error_pa = z * 1e6;
         let q = q_a + q_s;
-        if q.is_finite() { q } else { 0.0 }
+        if q.is_finite() {
+            q
+        } else {
+            0.0
+        }
     }
 }
 
@@ -192,7 +277,12 @@ pub struct SetpointRamp {
 
 impl SetpointRamp {
     pub fn constant(v: f64) -> Self {
-        Self { from: v, to: v, t_start: 0.0, duration: 0.0 }
+        Self {
+            from: v,
+            to: v,
+            t_start: 0.0,
+            duration: 0.0,
+        }
     }
     /// Value and rate at `t`.
     pub fn eval(&self, t: f64) -> (f64, f64) {
@@ -206,6 +296,9 @@ impl SetpointRamp {
         let pi = std::f64::consts::PI;
         let w = 0.5 * (1.0 - (pi * s).cos());
         let wd = 0.5 * pi * (pi * s).sin() / self.duration;
-        (self.from + (self.to - self.from) * w, (self.to - self.from) * wd)
+        (
+            self.from + (self.to - self.from) * w,
+            (self.to - self.from) * wd,
+        )
     }
 }

@@ -71,11 +71,41 @@ impl SensorParams {
     }
 
     pub fn validate_at(&self, p: &str) -> Result<(), ConfigError> {
-        check(p, "position_noise_m", self.position_noise_m, self.position_noise_m >= 0.0 && self.position_noise_m < 0.1, "in [0, 0.1)")?;
-        check(p, "pressure_noise_pa", self.pressure_noise_pa, self.pressure_noise_pa >= 0.0 && self.pressure_noise_pa < 1.0e7, "in [0, 1e7)")?;
-        check(p, "position_quantum_m", self.position_quantum_m, self.position_quantum_m >= 0.0 && self.position_quantum_m < 0.01, "in [0, 0.01)")?;
-        check(p, "pressure_quantum_pa", self.pressure_quantum_pa, self.pressure_quantum_pa >= 0.0 && self.pressure_quantum_pa < 1.0e6, "in [0, 1e6)")?;
-        check(p, "sample_period_s", self.sample_period_s, self.sample_period_s >= 0.0 && self.sample_period_s <= 1.0, "in [0, 1]")?;
+        check(
+            p,
+            "position_noise_m",
+            self.position_noise_m,
+            self.position_noise_m >= 0.0 && self.position_noise_m < 0.1,
+            "in [0, 0.1)",
+        )?;
+        check(
+            p,
+            "pressure_noise_pa",
+            self.pressure_noise_pa,
+            self.pressure_noise_pa >= 0.0 && self.pressure_noise_pa < 1.0e7,
+            "in [0, 1e7)",
+        )?;
+        check(
+            p,
+            "position_quantum_m",
+            self.position_quantum_m,
+            self.position_quantum_m >= 0.0 && self.position_quantum_m < 0.01,
+            "in [0, 0.01)",
+        )?;
+        check(
+            p,
+            "pressure_quantum_pa",
+            self.pressure_quantum_pa,
+            self.pressure_quantum_pa >= 0.0 && self.pressure_quantum_pa < 1.0e6,
+            "in [0, 1e6)",
+        )?;
+        check(
+            p,
+            "sample_period_s",
+            self.sample_period_s,
+            self.sample_period_s >= 0.0 && self.sample_period_s <= 1.0,
+            "in [0, 1]",
+        )?;
         let _ = join_key(p, "seed");
         Ok(())
     }
@@ -105,7 +135,12 @@ impl JointSensors {
         params.validate()?;
         let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
         rng.set_stream(joint_index);
-        Ok(Self { params: params.clone(), rng, held: None, next_sample_t: f64::NEG_INFINITY })
+        Ok(Self {
+            params: params.clone(),
+            rng,
+            held: None,
+            next_sample_t: f64::NEG_INFINITY,
+        })
     }
 
     /// One noise draw for a band `band` (see [`NoiseShape`]).
@@ -129,22 +164,37 @@ impl JointSensors {
     }
 
     fn quantise(v: f64, q: f64) -> f64 {
-        if q > 0.0 { (v / q).round() * q } else { v }
+        if q > 0.0 {
+            (v / q).round() * q
+        } else {
+            v
+        }
     }
 
     /// Measurement at time `t`: a fresh sample when the sample period has
     /// elapsed (or at every call if it is 0), else the held one with `t` updated.
     pub fn sample(&mut self, t: f64, truth: &TrueSignals) -> Measurement {
-        let due = self.held.is_none() || self.params.sample_period_s <= 0.0 || t + 1e-12 >= self.next_sample_t;
+        let due = self.held.is_none()
+            || self.params.sample_period_s <= 0.0
+            || t + 1e-12 >= self.next_sample_t;
         if due {
-            let (pq, xq) = (self.params.pressure_quantum_pa, self.params.position_quantum_m);
+            let (pq, xq) = (
+                self.params.pressure_quantum_pa,
+                self.params.position_quantum_m,
+            );
             let (pn, xn) = (self.params.pressure_noise_pa, self.params.position_noise_m);
             // Fixed draw order per sample: x, p_a, p_b, p_s.
             let x = Self::quantise(truth.position_m + self.noise(xn), xq);
             let pa = Self::quantise(truth.p_a_pa + self.noise(pn), pq);
             let pb = Self::quantise(truth.p_b_pa + self.noise(pn), pq);
             let ps = Self::quantise(truth.p_s_pa + self.noise(pn), pq);
-            self.held = Some(Measurement { t, position_m: x, p_a_pa: pa, p_b_pa: pb, p_s_pa: ps });
+            self.held = Some(Measurement {
+                t,
+                position_m: x,
+                p_a_pa: pa,
+                p_b_pa: pb,
+                p_s_pa: ps,
+            });
             if self.params.sample_period_s > 0.0 {
                 // Keep a fixed sampling grid even if calls jitter.
                 self.next_sample_t = if self.next_sample_t.is_finite() {
@@ -172,7 +222,9 @@ pub struct SensorBank {
 
 impl SensorBank {
     pub fn new(params: &SensorParams, n_joints: usize) -> Result<Self, ConfigError> {
-        let joints = (0..n_joints).map(|j| JointSensors::new(params, j as u64)).collect::<Result<_, _>>()?;
+        let joints = (0..n_joints)
+            .map(|j| JointSensors::new(params, j as u64))
+            .collect::<Result<_, _>>()?;
         Ok(Self { joints })
     }
 }

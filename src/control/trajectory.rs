@@ -30,7 +30,11 @@ pub struct JointState {
 pub fn min_jerk(s: f64) -> (f64, f64, f64) {
     let s = s.clamp(0.0, 1.0);
     let (s2, s3) = (s * s, s * s * s);
-    (10.0 * s3 - 15.0 * s3 * s + 6.0 * s3 * s2, 30.0 * s2 - 60.0 * s3 + 30.0 * s2 * s2, 60.0 * s - 180.0 * s2 + 120.0 * s3)
+    (
+        10.0 * s3 - 15.0 * s3 * s + 6.0 * s3 * s2,
+        30.0 * s2 - 60.0 * s3 + 30.0 * s2 * s2,
+        60.0 * s - 180.0 * s2 + 120.0 * s3,
+    )
 }
 
 /// Trapezoidal-velocity blend with acceleration phases of `fa` (in (0, 0.5]) of the duration each.
@@ -80,43 +84,80 @@ pub struct JointTrajectory {
 impl JointTrajectory {
     pub fn new(waypoints: Vec<Waypoint>, profile: JointProfile) -> Result<Self, ControlError> {
         if waypoints.is_empty() {
-            return Err(ControlError::Trajectory { detail: "a joint trajectory needs at least one waypoint".into() });
+            return Err(ControlError::Trajectory {
+                detail: "a joint trajectory needs at least one waypoint".into(),
+            });
         }
         for (i, w) in waypoints.iter().enumerate() {
             if !w.t_s.is_finite() || !w.q_rad.is_finite() {
-                return Err(ControlError::Trajectory { detail: format!("waypoint {i} is not finite: {w:?}") });
+                return Err(ControlError::Trajectory {
+                    detail: format!("waypoint {i} is not finite: {w:?}"),
+                });
             }
             if i > 0 && w.t_s <= waypoints[i - 1].t_s {
-                return Err(ControlError::Trajectory { detail: format!("waypoint times must increase: waypoint {i} at t = {} s after {} s", w.t_s, waypoints[i - 1].t_s) });
+                return Err(ControlError::Trajectory {
+                    detail: format!(
+                        "waypoint times must increase: waypoint {i} at t = {} s after {} s",
+                        w.t_s,
+                        waypoints[i - 1].t_s
+                    ),
+                });
             }
         }
-        let m = if profile == JointProfile::CubicSpline { clamped_spline(&waypoints) } else { vec![0.0; waypoints.len()] };
-        Ok(Self { waypoints, profile, m })
+        let m = if profile == JointProfile::CubicSpline {
+            clamped_spline(&waypoints)
+        } else {
+            vec![0.0; waypoints.len()]
+        };
+        Ok(Self {
+            waypoints,
+            profile,
+            m,
+        })
     }
 
     pub fn sample(&self, t: f64) -> JointState {
         let w = &self.waypoints;
         let n = w.len();
         if n == 1 || t <= w[0].t_s {
-            return JointState { q: w[0].q_rad, qd: 0.0, qdd: 0.0 };
+            return JointState {
+                q: w[0].q_rad,
+                qd: 0.0,
+                qdd: 0.0,
+            };
         }
         if t >= w[n - 1].t_s {
-            return JointState { q: w[n - 1].q_rad, qd: 0.0, qdd: 0.0 };
+            return JointState {
+                q: w[n - 1].q_rad,
+                qd: 0.0,
+                qdd: 0.0,
+            };
         }
-        let i = w.partition_point(|p| p.t_s <= t).saturating_sub(1).min(n - 2);
+        let i = w
+            .partition_point(|p| p.t_s <= t)
+            .saturating_sub(1)
+            .min(n - 2);
         let (a, b) = (w[i], w[i + 1]);
         let h = b.t_s - a.t_s;
         match self.profile {
             JointProfile::MinimumJerk => {
                 let (s, sd, sdd) = min_jerk((t - a.t_s) / h);
                 let dq = b.q_rad - a.q_rad;
-                JointState { q: a.q_rad + dq * s, qd: dq * sd / h, qdd: dq * sdd / (h * h) }
+                JointState {
+                    q: a.q_rad + dq * s,
+                    qd: dq * sd / h,
+                    qdd: dq * sdd / (h * h),
+                }
             }
             JointProfile::CubicSpline => {
                 let (ma, mb) = (self.m[i], self.m[i + 1]);
                 let (u, v) = ((b.t_s - t) / h, (t - a.t_s) / h);
-                let q = ma * u * u * u * h * h / 6.0 + mb * v * v * v * h * h / 6.0 + (a.q_rad - ma * h * h / 6.0) * u + (b.q_rad - mb * h * h / 6.0) * v;
-                let qd = -ma * u * u * h / 2.0 + mb * v * v * h / 2.0 + (b.q_rad - a.q_rad) / h - (mb - ma) * h / 6.0;
+                let q = ma * u * u * u * h * h / 6.0
+                    + mb * v * v * v * h * h / 6.0
+                    + (a.q_rad - ma * h * h / 6.0) * u
+                    + (b.q_rad - mb * h * h / 6.0) * v;
+                let qd = -ma * u * u * h / 2.0 + mb * v * v * h / 2.0 + (b.q_rad - a.q_rad) / h
+                    - (mb - ma) * h / 6.0;
                 let qdd = ma * u + mb * v;
                 JointState { q, qd, qdd }
             }
@@ -131,7 +172,9 @@ fn clamped_spline(w: &[Waypoint]) -> Vec<f64> {
         return vec![0.0; n];
     }
     let h: Vec<f64> = (0..n - 1).map(|i| w[i + 1].t_s - w[i].t_s).collect();
-    let sl: Vec<f64> = (0..n - 1).map(|i| (w[i + 1].q_rad - w[i].q_rad) / h[i]).collect();
+    let sl: Vec<f64> = (0..n - 1)
+        .map(|i| (w[i + 1].q_rad - w[i].q_rad) / h[i])
+        .collect();
     let (mut a, mut b, mut c, mut d) = (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     b[0] = h[0] / 3.0;
     c[0] = h[0] / 6.0;
@@ -163,7 +206,11 @@ fn clamped_spline(w: &[Waypoint]) -> Vec<f64> {
 /// `x_p' = x_p,q q'`, `x_p'' = x_p,qq q'^2 + x_p,q q''`.
 pub fn piston_reference(js: &JointState, map: (f64, f64, f64)) -> Reference {
     let (x, dx, d2x) = map;
-    Reference { position_m: x, velocity_m_s: dx * js.qd, accel_m_s2: d2x * js.qd * js.qd + dx * js.qdd }
+    Reference {
+        position_m: x,
+        velocity_m_s: dx * js.qd,
+        accel_m_s2: d2x * js.qd * js.qd + dx * js.qdd,
+    }
 }
 
 /// Which of the two elbow solutions the IK returns: the sign of the arm's angle
@@ -227,36 +274,85 @@ fn perp(psi: f64) -> Vector2<f64> {
 
 impl PlanarArm {
     /// From world (x, z) positions at qpos = 0 of the sites boom_pivot, arm_pivot, bucket_pivot, bucket_tip.
-    pub fn from_sites(boom_pivot: [f64; 2], arm_pivot: [f64; 2], bucket_pivot: [f64; 2], bucket_tip: [f64; 2]) -> Result<Self, ControlError> {
-        let seg = |a: [f64; 2], b: [f64; 2]| ((b[0] - a[0]).hypot(b[1] - a[1]), (b[1] - a[1]).atan2(b[0] - a[0]));
+    pub fn from_sites(
+        boom_pivot: [f64; 2],
+        arm_pivot: [f64; 2],
+        bucket_pivot: [f64; 2],
+        bucket_tip: [f64; 2],
+    ) -> Result<Self, ControlError> {
+        let seg = |a: [f64; 2], b: [f64; 2]| {
+            (
+                (b[0] - a[0]).hypot(b[1] - a[1]),
+                (b[1] - a[1]).atan2(b[0] - a[0]),
+            )
+        };
         let (l1, p1) = seg(boom_pivot, arm_pivot);
         let (l2, p2) = seg(arm_pivot, bucket_pivot);
         let (l3, p3) = seg(bucket_pivot, bucket_tip);
         for (name, l) in [("boom", l1), ("arm", l2), ("bucket", l3)] {
             if !(l > 1e-6) {
-                return Err(ControlError::Trajectory { detail: format!("{name} link has zero length ({l} m): check the site positions") });
+                return Err(ControlError::Trajectory {
+                    detail: format!(
+                        "{name} link has zero length ({l} m): check the site positions"
+                    ),
+                });
             }
         }
-        let elbow = if (p2 - p1).sin() >= 0.0 { ElbowBranch::Positive } else { ElbowBranch::Negative };
-        Ok(Self { boom_pivot, boom_len: l1, arm_len: l2, bucket_len: l3, boom_angle0: p1, arm_angle0: p2, bucket_angle0: p3, elbow, joint_limits: None })
+        let elbow = if (p2 - p1).sin() >= 0.0 {
+            ElbowBranch::Positive
+        } else {
+            ElbowBranch::Negative
+        };
+        Ok(Self {
+            boom_pivot,
+            boom_len: l1,
+            arm_len: l2,
+            bucket_len: l3,
+            boom_angle0: p1,
+            arm_angle0: p2,
+            bucket_angle0: p3,
+            elbow,
+            joint_limits: None,
+        })
     }
 
     /// Same, from world (x, y, z) positions (y is dropped).
-    pub fn from_sites_xyz(boom_pivot: [f64; 3], arm_pivot: [f64; 3], bucket_pivot: [f64; 3], bucket_tip: [f64; 3]) -> Result<Self, ControlError> {
+    pub fn from_sites_xyz(
+        boom_pivot: [f64; 3],
+        arm_pivot: [f64; 3],
+        bucket_pivot: [f64; 3],
+        bucket_tip: [f64; 3],
+    ) -> Result<Self, ControlError> {
         let xz = |p: [f64; 3]| [p[0], p[2]];
-        Self::from_sites(xz(boom_pivot), xz(arm_pivot), xz(bucket_pivot), xz(bucket_tip))
+        Self::from_sites(
+            xz(boom_pivot),
+            xz(arm_pivot),
+            xz(bucket_pivot),
+            xz(bucket_tip),
+        )
     }
 
     /// Absolute link angles for joint angles q.
     pub fn link_angles(&self, q: [f64; 3]) -> [f64; 3] {
-        [self.boom_angle0 - q[0], self.arm_angle0 - q[0] - q[1], self.bucket_angle0 - q[0] - q[1] - q[2]]
+        [
+            self.boom_angle0 - q[0],
+            self.arm_angle0 - q[0] - q[1],
+            self.bucket_angle0 - q[0] - q[1] - q[2],
+        ]
     }
 
     /// Forward kinematics: tip pose for joint angles q.
     pub fn forward(&self, q: [f64; 3]) -> TipPose {
         let [p1, p2, p3] = self.link_angles(q);
-        let tip = Vector2::new(self.boom_pivot[0], self.boom_pivot[1]) + unit(p1) * self.boom_len + unit(p2) * self.arm_len + unit(p3) * self.bucket_len;
-        TipPose { x_m: tip[0], z_m: tip[1], phi_rad: p3 }
+        let tip = Vector2::new(self.boom_pivot[0], self.boom_pivot[1])
+            + unit(p1) * self.boom_len
+            + unit(p2) * self.arm_len
+            + unit(p3) * self.bucket_len;
+        TipPose {
+            x_m: tip[0],
+            z_m: tip[1],
+            phi_rad: p3,
+        }
     }
 
     /// Inverse kinematics (closed form) on the configured elbow branch.
@@ -268,7 +364,13 @@ impl PlanarArm {
         let (dmin, dmax) = ((l1 - l2).abs(), l1 + l2);
         let tol = 1e-9 * dmax;
         if !d.is_finite() || d > dmax + tol || d < dmin - tol {
-            return Err(ControlError::Unreachable { x_m: pose.x_m, z_m: pose.z_m, distance_m: d, min_m: dmin, max_m: dmax });
+            return Err(ControlError::Unreachable {
+                x_m: pose.x_m,
+                z_m: pose.z_m,
+                distance_m: d,
+                min_m: dmin,
+                max_m: dmax,
+            });
         }
         let cg = ((d * d - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)).clamp(-1.0, 1.0);
         let gamma = match self.elbow {
@@ -285,7 +387,14 @@ impl PlanarArm {
         if let Some(lims) = self.joint_limits {
             for (j, (qj, l)) in q.iter().zip(lims).enumerate() {
                 if *qj < l[0] || *qj > l[1] {
-                    return Err(ControlError::JointLimit { joint: j, q_rad: *qj, lo_rad: l[0], hi_rad: l[1], x_m: pose.x_m, z_m: pose.z_m });
+                    return Err(ControlError::JointLimit {
+                        joint: j,
+                        q_rad: *qj,
+                        lo_rad: l[0],
+                        hi_rad: l[1],
+                        x_m: pose.x_m,
+                        z_m: pose.z_m,
+                    });
                 }
             }
         }
@@ -304,18 +413,38 @@ impl PlanarArm {
         let j = Matrix2::from_columns(&[perp(p1) * l1, perp(p2) * l2]);
         let det = j.determinant();
         if det.abs() < 1e-6 * l1 * l2 {
-            return Err(ControlError::Trajectory { detail: format!("boom and arm are aligned (singular) at (x = {} m, z = {} m)", s.pose.x_m, s.pose.z_m) });
+            return Err(ControlError::Trajectory {
+                detail: format!(
+                    "boom and arm are aligned (singular) at (x = {} m, z = {} m)",
+                    s.pose.x_m, s.pose.z_m
+                ),
+            });
         }
-        let ji = j.try_inverse().ok_or_else(|| ControlError::Trajectory { detail: "singular Jacobian".into() })?;
+        let ji = j.try_inverse().ok_or_else(|| ControlError::Trajectory {
+            detail: "singular Jacobian".into(),
+        })?;
         let psid = ji * wd;
-        let psidd = ji * (wdd + unit(p1) * (l1 * psid[0] * psid[0]) + unit(p2) * (l2 * psid[1] * psid[1]));
+        let psidd =
+            ji * (wdd + unit(p1) * (l1 * psid[0] * psid[0]) + unit(p2) * (l2 * psid[1] * psid[1]));
         let (p1d, p2d, p3d) = (psid[0], psid[1], s.phid);
         let (p1dd, p2dd, p3dd) = (psidd[0], psidd[1], s.phidd);
         // q1 = psi10 - psi1, q2 = psi1 - psi2 + const, q3 = psi2 - psi3 + const.
         Ok([
-            JointState { q: q[0], qd: -p1d, qdd: -p1dd },
-            JointState { q: q[1], qd: p1d - p2d, qdd: p1dd - p2dd },
-            JointState { q: q[2], qd: p2d - p3d, qdd: p2dd - p3dd },
+            JointState {
+                q: q[0],
+                qd: -p1d,
+                qdd: -p1dd,
+            },
+            JointState {
+                q: q[1],
+                qd: p1d - p2d,
+                qdd: p1dd - p2dd,
+            },
+            JointState {
+                q: q[2],
+                qd: p2d - p3d,
+                qdd: p2dd - p3dd,
+            },
         ])
     }
 }
@@ -367,7 +496,12 @@ impl TipPath {
     pub fn validate(&self) -> Result<(), ControlError> {
         for (i, s) in self.segments.iter().enumerate() {
             if !(s.duration_s > 0.0) {
-                return Err(ControlError::Trajectory { detail: format!("tip segment {i}: duration_s must be > 0, got {}", s.duration_s) });
+                return Err(ControlError::Trajectory {
+                    detail: format!(
+                        "tip segment {i}: duration_s must be > 0, got {}",
+                        s.duration_s
+                    ),
+                });
             }
             if let VelocityProfile::Trapezoid { accel_fraction } = s.profile {
                 if !(accel_fraction > 0.0 && accel_fraction <= 0.5) {
@@ -393,11 +527,19 @@ impl TipPath {
                     VelocityProfile::MinimumJerk => min_jerk(tau),
                     VelocityProfile::Trapezoid { accel_fraction } => trapezoid(tau, accel_fraction),
                 };
-                let (sd, sdd) = if t < ts { (0.0, 0.0) } else { (sd / seg.duration_s, sdd / (seg.duration_s * seg.duration_s)) };
+                let (sd, sdd) = if t < ts {
+                    (0.0, 0.0)
+                } else {
+                    (sd / seg.duration_s, sdd / (seg.duration_s * seg.duration_s))
+                };
                 let d = Vector2::new(seg.to.x_m - from.x_m, seg.to.z_m - from.z_m);
                 let dphi = seg.to.phi_rad - from.phi_rad;
                 return TipState {
-                    pose: TipPose { x_m: from.x_m + d[0] * s, z_m: from.z_m + d[1] * s, phi_rad: from.phi_rad + dphi * s },
+                    pose: TipPose {
+                        x_m: from.x_m + d[0] * s,
+                        z_m: from.z_m + d[1] * s,
+                        phi_rad: from.phi_rad + dphi * s,
+                    },
                     vel: d * sd,
                     acc: d * sdd,
                     phid: dphi * sd,
@@ -407,7 +549,13 @@ impl TipPath {
             ts += seg.duration_s;
             from = seg.to;
         }
-        TipState { pose: from, vel: Vector2::zeros(), acc: Vector2::zeros(), phid: 0.0, phidd: 0.0 }
+        TipState {
+            pose: from,
+            vel: Vector2::zeros(),
+            acc: Vector2::zeros(),
+            phid: 0.0,
+            phidd: 0.0,
+        }
     }
 
     /// Joint states at `t` through the arm's IK.
@@ -417,7 +565,12 @@ impl TipPath {
 
     /// Piston references at `t`: IK, then the caller's joint -> piston map
     /// `map(joint_index, q) = (x_p, dx_p/dq, d2x_p/dq2)` and the chain rule.
-    pub fn piston_references(&self, t: f64, arm: &PlanarArm, map: &dyn Fn(usize, f64) -> (f64, f64, f64)) -> Result<[Reference; 3], ControlError> {
+    pub fn piston_references(
+        &self,
+        t: f64,
+        arm: &PlanarArm,
+        map: &dyn Fn(usize, f64) -> (f64, f64, f64),
+    ) -> Result<[Reference; 3], ControlError> {
         let js = self.joint_states(t, arm)?;
         Ok([0, 1, 2].map(|j| piston_reference(&js[j], map(j, js[j].q))))
     }

@@ -26,15 +26,37 @@ pub struct ValveLayerParams {
 
 impl Default for ValveLayerParams {
     fn default() -> Self {
-        Self { dp_floor_pa: 0.05e6, flow_blend_m3_s: 1.0e-6, pressure_filter_hz: 30.0 }
+        Self {
+            dp_floor_pa: 0.05e6,
+            flow_blend_m3_s: 1.0e-6,
+            pressure_filter_hz: 30.0,
+        }
     }
 }
 
 impl ValveLayerParams {
     pub fn validate_at(&self, p: &str) -> Result<(), ConfigError> {
-        check(p, "dp_floor_pa", self.dp_floor_pa, self.dp_floor_pa > 0.0 && self.dp_floor_pa < 5.0e6, "in (0, 5e6)")?;
-        check(p, "flow_blend_m3_s", self.flow_blend_m3_s, self.flow_blend_m3_s > 0.0 && self.flow_blend_m3_s < 1.0e-3, "in (0, 1e-3)")?;
-        check(p, "pressure_filter_hz", self.pressure_filter_hz, self.pressure_filter_hz > 0.0, "> 0")?;
+        check(
+            p,
+            "dp_floor_pa",
+            self.dp_floor_pa,
+            self.dp_floor_pa > 0.0 && self.dp_floor_pa < 5.0e6,
+            "in (0, 5e6)",
+        )?;
+        check(
+            p,
+            "flow_blend_m3_s",
+            self.flow_blend_m3_s,
+            self.flow_blend_m3_s > 0.0 && self.flow_blend_m3_s < 1.0e-3,
+            "in (0, 1e-3)",
+        )?;
+        check(
+            p,
+            "pressure_filter_hz",
+            self.pressure_filter_hz,
+            self.pressure_filter_hz > 0.0,
+            "> 0",
+        )?;
         Ok(())
     }
 }
@@ -76,7 +98,10 @@ pub struct LowPass {
 
 impl LowPass {
     pub fn new(cutoff_hz: f64) -> Self {
-        Self { cutoff_hz, value: None }
+        Self {
+            cutoff_hz,
+            value: None,
+        }
     }
     /// Filter `x` over `dt`; the first finite sample initialises the state; a
     /// non-finite sample is ignored.

@@ -3,11 +3,13 @@
 //! snapshots and a log, with the scenario and MJCF attached.
 
 use super::foxglove::{
-    number_object_schema, CompressedImage, FoxgloveSchema, FrameTransform, FrameTransforms, Log, LogLevel, Quaternion,
-    RobotDescription, Timestamp, Vector3,
+    number_object_schema, CompressedImage, FoxgloveSchema, FrameTransform, FrameTransforms, Log,
+    LogLevel, Quaternion, RobotDescription, Timestamp, Vector3,
 };
 use super::mcap_writer::{ChannelId, McapLog};
-use super::urdf::{body_pose_in_parent, urdf_from_bodies, BodyInfo, GeomInfo, GeomShape, JointInfo};
+use super::urdf::{
+    body_pose_in_parent, urdf_from_bodies, BodyInfo, GeomInfo, GeomShape, JointInfo,
+};
 use super::LogError;
 use crate::mujoco::{GeomType, Model, ObjKind};
 use crate::scenario::{LoadedScenario, JOINTS};
@@ -188,18 +190,28 @@ impl Recorder {
         command_line: &str,
     ) -> Result<Recorder, LogError> {
         let mut meta = BTreeMap::new();
-        meta.insert("imstwin_version".into(), env!("CARGO_PKG_VERSION").to_string());
+        meta.insert(
+            "imstwin_version".into(),
+            env!("CARGO_PKG_VERSION").to_string(),
+        );
         meta.insert("scenario".into(), loaded.path.display().to_string());
         meta.insert("controller".into(), controller.to_string());
         meta.insert("seed".into(), loaded.scenario.seed.to_string());
         meta.insert("command_line".into(), command_line.to_string());
         meta.insert("overrides".into(), loaded.overrides.join(" "));
-        meta.insert("mujoco_version".into(), crate::mujoco::library_version().to_string());
+        meta.insert(
+            "mujoco_version".into(),
+            crate::mujoco::library_version().to_string(),
+        );
         let mut mcap = McapLog::create(path, &meta)?;
 
         // What the run was made of.
         mcap.attach(
-            &loaded.path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+            &loaded
+                .path
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default(),
             "application/toml",
             loaded.text.as_bytes(),
             0,
@@ -213,7 +225,10 @@ impl Recorder {
                 files.sort();
                 for f in files {
                     if let Ok(bytes) = std::fs::read(&f) {
-                        let name = format!("mjcf/{}", f.file_name().unwrap_or_default().to_string_lossy());
+                        let name = format!(
+                            "mjcf/{}",
+                            f.file_name().unwrap_or_default().to_string_lossy()
+                        );
                         mcap.attach(&name, "application/xml", &bytes, 0)?;
                     }
                 }
@@ -223,10 +238,18 @@ impl Recorder {
         let model = twin.data().model();
         let bodies = urdf_bodies(model);
         let urdf = urdf_from_bodies("excavator", &bodies)?;
-        let rd = mcap.channel("/robot_description", RobotDescription::NAME, RobotDescription::JSON_SCHEMA)?;
+        let rd = mcap.channel(
+            "/robot_description",
+            RobotDescription::NAME,
+            RobotDescription::JSON_SCHEMA,
+        )?;
         mcap.write(rd, 0, &RobotDescription { data: urdf })?;
 
-        let tf = mcap.channel("/tf", "foxglove.FrameTransforms", FrameTransforms::JSON_SCHEMA)?;
+        let tf = mcap.channel(
+            "/tf",
+            "foxglove.FrameTransforms",
+            FrameTransforms::JSON_SCHEMA,
+        )?;
         let control_fields = fields(&ControlMsg::default());
         let hyd_fields = fields(&HydraulicsMsg::default());
         let cf: Vec<&str> = control_fields.iter().map(|s| s.as_str()).collect();
@@ -250,14 +273,24 @@ impl Recorder {
         let supply = mcap.channel(
             "/hydraulics/supply",
             "imstwin.Supply",
-            &number_object_schema("imstwin.Supply", &sf.iter().map(|s| s.as_str()).collect::<Vec<_>>()),
+            &number_object_schema(
+                "imstwin.Supply",
+                &sf.iter().map(|s| s.as_str()).collect::<Vec<_>>(),
+            ),
         )?;
         let energy = mcap.channel(
             "/energy",
             "imstwin.Energy",
-            &number_object_schema("imstwin.Energy", &ef.iter().map(|s| s.as_str()).collect::<Vec<_>>()),
+            &number_object_schema(
+                "imstwin.Energy",
+                &ef.iter().map(|s| s.as_str()).collect::<Vec<_>>(),
+            ),
         )?;
-        let snapshot = mcap.channel("/snapshot", "foxglove.CompressedImage", CompressedImage::JSON_SCHEMA)?;
+        let snapshot = mcap.channel(
+            "/snapshot",
+            "foxglove.CompressedImage",
+            CompressedImage::JSON_SCHEMA,
+        )?;
         let log = mcap.channel("/log", "foxglove.Log", Log::JSON_SCHEMA)?;
 
         let body_names = bodies.iter().map(|b| b.name.clone()).collect();
@@ -334,7 +367,8 @@ impl Recorder {
                 }
             })
             .collect();
-        self.mcap.write(self.ch.tf, ns(twin.time()), &FrameTransforms { transforms })?;
+        self.mcap
+            .write(self.ch.tf, ns(twin.time()), &FrameTransforms { transforms })?;
         self.messages += 1;
         Ok(())
     }
@@ -459,7 +493,8 @@ impl Recorder {
         };
         self.log(t, level, &what)?;
         let json = serde_json::to_vec_pretty(metrics).unwrap_or_default();
-        self.mcap.attach("metrics.json", "application/json", &json, ns(t))?;
+        self.mcap
+            .attach("metrics.json", "application/json", &json, ns(t))?;
         let path = self.path.clone();
         self.mcap.finish()?;
         Ok(path)

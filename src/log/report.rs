@@ -14,7 +14,11 @@ use std::path::Path;
 /// controller, then the energy ledger.
 pub fn table_markdown(all: &BTreeMap<String, Metrics>) -> String {
     let mut s = String::new();
-    let scenario = all.values().next().map(|m| m.scenario.clone()).unwrap_or_default();
+    let scenario = all
+        .values()
+        .next()
+        .map(|m| m.scenario.clone())
+        .unwrap_or_default();
     let _ = writeln!(s, "# {scenario}: controller comparison\n");
     let _ = writeln!(s, "Tracking from the true joint angles (the twin knows them); measured = what the controller saw.\n");
     let _ = writeln!(s, "## Table 1: tracking\n");
@@ -29,7 +33,12 @@ pub fn table_markdown(all: &BTreeMap<String, Metrics>) -> String {
             let _ = writeln!(
                 s,
                 "| {j} | {c} | {:.4} | {:.4} | {:.3} | {:.4} | {} | {:.4} |",
-                jm.mae_deg, jm.std_deg, jm.itae_deg_s, jm.max_abs_deg, jm.funnel_violations, jm.measured_mae_deg
+                jm.mae_deg,
+                jm.std_deg,
+                jm.itae_deg_s,
+                jm.max_abs_deg,
+                jm.funnel_violations,
+                jm.measured_mae_deg
             );
         }
     }
@@ -74,16 +83,30 @@ pub fn table_markdown(all: &BTreeMap<String, Metrics>) -> String {
 
 /// Tracking per joint, error against the funnel, chamber and return
 /// pressures, and energy per controller, as PNGs in `dir`.
-pub fn plots(dir: &Path, traces: &[(String, Trace)], all: &BTreeMap<String, Metrics>) -> Result<(), LogError> {
+pub fn plots(
+    dir: &Path,
+    traces: &[(String, Trace)],
+    all: &BTreeMap<String, Metrics>,
+) -> Result<(), LogError> {
     let size = (1200, 900);
     for (j, joint) in JOINTS.iter().enumerate() {
         // Tracking: the reference once, then each controller.
         let mut series = Vec::new();
         if let Some((_, tr)) = traces.first() {
-            series.push(Series { name: "reference", xs: &tr.t, ys: &tr.joints[j].q_ref_deg, dashed: true });
+            series.push(Series {
+                name: "reference",
+                xs: &tr.t,
+                ys: &tr.joints[j].q_ref_deg,
+                dashed: true,
+            });
         }
         for (c, tr) in traces {
-            series.push(Series { name: c, xs: &tr.t, ys: &tr.joints[j].q_deg, dashed: false });
+            series.push(Series {
+                name: c,
+                xs: &tr.t,
+                ys: &tr.joints[j].q_deg,
+                dashed: false,
+            });
         }
         line_plot(
             &dir.join(format!("tracking_{joint}.png")),
@@ -94,7 +117,10 @@ pub fn plots(dir: &Path, traces: &[(String, Trace)], all: &BTreeMap<String, Metr
             (1200, 600),
         )?;
         // Error against the funnel, one panel per controller.
-        let names: Vec<String> = traces.iter().map(|(c, _)| format!("{c}: piston error")).collect();
+        let names: Vec<String> = traces
+            .iter()
+            .map(|(c, _)| format!("{c}: piston error"))
+            .collect();
         let panels: Vec<Panel> = traces
             .iter()
             .zip(&names)
@@ -102,15 +128,38 @@ pub fn plots(dir: &Path, traces: &[(String, Trace)], all: &BTreeMap<String, Metr
                 title,
                 y_label: "error [mm]",
                 series: vec![
-                    Series { name: "error", xs: &tr.t, ys: &tr.joints[j].error_mm, dashed: false },
-                    Series { name: "funnel upper", xs: &tr.t, ys: &tr.joints[j].funnel_upper_mm, dashed: true },
-                    Series { name: "funnel lower", xs: &tr.t, ys: &tr.joints[j].funnel_lower_mm, dashed: true },
+                    Series {
+                        name: "error",
+                        xs: &tr.t,
+                        ys: &tr.joints[j].error_mm,
+                        dashed: false,
+                    },
+                    Series {
+                        name: "funnel upper",
+                        xs: &tr.t,
+                        ys: &tr.joints[j].funnel_upper_mm,
+                        dashed: true,
+                    },
+                    Series {
+                        name: "funnel lower",
+                        xs: &tr.t,
+                        ys: &tr.joints[j].funnel_lower_mm,
+                        dashed: true,
+                    },
                 ],
             })
             .collect();
-        stacked_line_plots(&dir.join(format!("error_funnel_{joint}.png")), &format!("{joint}: tracking error and funnel"), &panels, size)?;
+        stacked_line_plots(
+            &dir.join(format!("error_funnel_{joint}.png")),
+            &format!("{joint}: tracking error and funnel"),
+            &panels,
+            size,
+        )?;
         // Pressures: chambers per controller, and the return side together.
-        let titles: Vec<String> = traces.iter().map(|(c, _)| format!("{c}: chamber pressures")).collect();
+        let titles: Vec<String> = traces
+            .iter()
+            .map(|(c, _)| format!("{c}: chamber pressures"))
+            .collect();
         let mut panels: Vec<Panel> = traces
             .iter()
             .zip(&titles)
@@ -118,8 +167,18 @@ pub fn plots(dir: &Path, traces: &[(String, Trace)], all: &BTreeMap<String, Metr
                 title,
                 y_label: "p [MPa]",
                 series: vec![
-                    Series { name: "p_A (cap)", xs: &tr.t, ys: &tr.joints[j].p_a_mpa, dashed: false },
-                    Series { name: "p_B (rod)", xs: &tr.t, ys: &tr.joints[j].p_b_mpa, dashed: false },
+                    Series {
+                        name: "p_A (cap)",
+                        xs: &tr.t,
+                        ys: &tr.joints[j].p_a_mpa,
+                        dashed: false,
+                    },
+                    Series {
+                        name: "p_B (rod)",
+                        xs: &tr.t,
+                        ys: &tr.joints[j].p_b_mpa,
+                        dashed: false,
+                    },
                 ],
             })
             .collect();
@@ -128,18 +187,49 @@ pub fn plots(dir: &Path, traces: &[(String, Trace)], all: &BTreeMap<String, Metr
             y_label: "p [MPa]",
             series: traces
                 .iter()
-                .map(|(c, tr)| Series { name: c, xs: &tr.t, ys: &tr.joints[j].p_return_mpa, dashed: false })
+                .map(|(c, tr)| Series {
+                    name: c,
+                    xs: &tr.t,
+                    ys: &tr.joints[j].p_return_mpa,
+                    dashed: false,
+                })
                 .collect(),
         });
-        stacked_line_plots(&dir.join(format!("pressures_{joint}.png")), &format!("{joint}_cyl: pressures"), &panels, size)?;
+        stacked_line_plots(
+            &dir.join(format!("pressures_{joint}.png")),
+            &format!("{joint}_cyl: pressures"),
+            &panels,
+            size,
+        )?;
     }
     // Energy per controller.
     let groups: Vec<&str> = all.keys().map(|s| s.as_str()).collect();
     let terms: Vec<(&str, Vec<f64>)> = vec![
-        ("pump", all.values().map(|m| m.energy.pump_j / 1e3).collect()),
-        ("cylinder work", all.values().map(|m| m.energy.useful_work_j / 1e3).collect()),
-        ("throttle loss", all.values().map(|m| m.energy.throttle_loss_j / 1e3).collect()),
-        ("relief loss", all.values().map(|m| m.energy.relief_loss_j / 1e3).collect()),
+        (
+            "pump",
+            all.values().map(|m| m.energy.pump_j / 1e3).collect(),
+        ),
+        (
+            "cylinder work",
+            all.values().map(|m| m.energy.useful_work_j / 1e3).collect(),
+        ),
+        (
+            "throttle loss",
+            all.values()
+                .map(|m| m.energy.throttle_loss_j / 1e3)
+                .collect(),
+        ),
+        (
+            "relief loss",
+            all.values().map(|m| m.energy.relief_loss_j / 1e3).collect(),
+        ),
     ];
-    bar_chart(&dir.join("energy.png"), "energy per controller", "energy [kJ]", &groups, &terms, (1000, 700))
+    bar_chart(
+        &dir.join("energy.png"),
+        "energy per controller",
+        "energy [kJ]",
+        &groups,
+        &terms,
+        (1000, 700),
+    )
 }

@@ -108,7 +108,9 @@ struct MujocoPanic(String);
 
 extern "C-unwind" fn on_mujoco_error(msg: *const c_char) {
     // SAFETY: MuJoCo passes a NUL-terminated message that lives for the call.
-    let text = unsafe { CStr::from_ptr(msg) }.to_string_lossy().into_owned();
+    let text = unsafe { CStr::from_ptr(msg) }
+        .to_string_lossy()
+        .into_owned();
     // Unwind to the guarded wrapper call: MuJoCo must not carry on after an
     // error, and its default handler would end the process.
     std::panic::panic_any(MujocoPanic(text));
@@ -116,7 +118,9 @@ extern "C-unwind" fn on_mujoco_error(msg: *const c_char) {
 
 extern "C-unwind" fn on_mujoco_warning(msg: *const c_char) {
     // SAFETY: as above.
-    let text = unsafe { CStr::from_ptr(msg) }.to_string_lossy().into_owned();
+    let text = unsafe { CStr::from_ptr(msg) }
+        .to_string_lossy()
+        .into_owned();
     WARNINGS.with(|w| w.borrow_mut().push(text));
 }
 
@@ -227,10 +231,11 @@ impl Model {
                 header: HEADER_VERSION,
             });
         }
-        let c_path = CString::new(path.to_string_lossy().as_bytes()).map_err(|_| MjError::Load {
-            path: shown.clone(),
-            message: "path contains a NUL byte".into(),
-        })?;
+        let c_path =
+            CString::new(path.to_string_lossy().as_bytes()).map_err(|_| MjError::Load {
+                path: shown.clone(),
+                message: "path contains a NUL byte".into(),
+            })?;
         let mut err = [0 as c_char; 1000];
         // SAFETY: valid C string, null VFS, error buffer with its length.
         let raw = guarded(|| unsafe {
@@ -410,6 +415,10 @@ impl Model {
     pub fn jnt_range(&self) -> &[[f64; 2]] {
         slice!(self.raw().jnt_range as *const [f64; 2], self.njnt())
     }
+    /// Joint damping per dof [N m s/rad].
+    pub fn dof_damping(&self) -> &[f64] {
+        slice!(self.raw().dof_damping, self.nv())
+    }
     pub fn site_bodyid(&self) -> &[i32] {
         slice!(self.raw().site_bodyid, self.nsite())
     }
@@ -557,19 +566,48 @@ impl<'m> Data<'m> {
         }
     }
 
+    /// Set the damping of `dof` [N m s/rad] on the private model. MuJoCo's
+    /// Euler integrator treats dof damping implicitly, which is how the twin
+    /// makes the stiff slope of cylinder friction stable.
+    pub fn set_dof_damping(&mut self, dof: usize, damping: f64) -> Result<(), MjError> {
+        let ModelRef::Private(model) = &mut self.model else {
+            return Err(MjError::Fatal(
+                "set_dof_damping needs Data::with_private_model".into(),
+            ));
+        };
+        if dof >= model.nv() {
+            return Err(MjError::NotFound {
+                kind: "dof",
+                name: format!("#{dof}"),
+            });
+        }
+        // SAFETY: private model owned and mutably borrowed; dof < nv checked.
+        unsafe { *model.ptr.as_mut().dof_damping.add(dof) = damping };
+        Ok(())
+    }
+
     /// The private model copy, to change options for this run only.
     pub fn private_model_mut(&mut self) -> Result<&mut Model, MjError> {
         match &mut self.model {
             ModelRef::Private(m) => Ok(m),
-            ModelRef::Shared(_) => Err(MjError::Fatal("this data runs a shared model; use Data::with_private_model".into())),
+            ModelRef::Shared(_) => Err(MjError::Fatal(
+                "this data runs a shared model; use Data::with_private_model".into(),
+            )),
         }
     }
 
     /// Set the mass [kg] and principal moments of inertia [kg m^2] of
     /// `body` (its inertial frame stays). Only on a private model.
-    pub fn set_body_inertial(&mut self, body: usize, mass: f64, inertia: [f64; 3]) -> Result<(), MjError> {
+    pub fn set_body_inertial(
+        &mut self,
+        body: usize,
+        mass: f64,
+        inertia: [f64; 3],
+    ) -> Result<(), MjError> {
         let ModelRef::Private(model) = &mut self.model else {
-            return Err(MjError::Fatal("set_body_inertial needs Data::with_private_model".into()));
+            return Err(MjError::Fatal(
+                "set_body_inertial needs Data::with_private_model".into(),
+            ));
         };
         if body >= model.nbody() {
             return Err(MjError::NotFound {
@@ -595,7 +633,10 @@ impl<'m> Data<'m> {
     }
 
     /// Call into MuJoCo on this data, then fail on any new warning.
-    fn call(&mut self, f: unsafe extern "C-unwind" fn(*const ffi::mjModel, *mut ffi::mjData)) -> Result<(), MjError> {
+    fn call(
+        &mut self,
+        f: unsafe extern "C-unwind" fn(*const ffi::mjModel, *mut ffi::mjData),
+    ) -> Result<(), MjError> {
         if self.poisoned {
             return Err(MjError::Poisoned);
         }
@@ -720,6 +761,27 @@ impl<'m> Data<'m> {
     pub fn ten_velocity(&self) -> &[f64] {
         slice!(self.raw().ten_velocity, self.model().ntendon())
     }
+    /// d(tendon length)/d(qvel of `dof`) for tendon `t`, without allocating.
+    pub fn ten_moment_dof(&self, t: usize, dof: usize) -> f64 {
+        let nv = self.model().nv();
+        let m = self.model().as_ptr();
+        // SAFETY: valid model.
+        let sparse = unsafe { ffi::mj_isSparse(m) } != 0;
+        let d = self.raw();
+        let nt = self.model().ntendon();
+        if sparse {
+            let nnz = slice!(d.ten_J_rownnz, nt)[t] as usize;
+            let adr = slice!(d.ten_J_rowadr, nt)[t] as usize;
+            let col = slice!(d.ten_J_colind, nt * nv);
+            let val = slice!(d.ten_J, nt * nv);
+            (adr..adr + nnz)
+                .find(|&k| col[k] as usize == dof)
+                .map(|k| val[k])
+                .unwrap_or(0.0)
+        } else {
+            slice!(d.ten_J, nt * nv)[t * nv + dof]
+        }
+    }
     /// d(tendon length)/d(qvel) for tendon `t` (its row of the Jacobian, nv).
     pub fn ten_moment(&self, t: usize) -> Vec<f64> {
         let nv = self.model().nv();
@@ -755,7 +817,10 @@ impl<'m> Data<'m> {
     }
     /// Site positions in world (nsite x 3).
     pub fn site_xpos(&self) -> &[[f64; 3]] {
-        slice!(self.raw().site_xpos as *const [f64; 3], self.model().nsite())
+        slice!(
+            self.raw().site_xpos as *const [f64; 3],
+            self.model().nsite()
+        )
     }
     /// Potential and kinetic energy [J] (needs the energy flag).
     pub fn energy(&self) -> [f64; 2] {
@@ -783,7 +848,15 @@ impl<'m> Data<'m> {
         // SAFETY: valid model/data; qfrc_applied has nv entries; body < nbody
         // is checked by the caller through Model::id.
         unsafe {
-            ffi::mj_applyFT(m, d, force.as_ptr(), torque.as_ptr(), point.as_ptr(), body as i32, (*d).qfrc_applied)
+            ffi::mj_applyFT(
+                m,
+                d,
+                force.as_ptr(),
+                torque.as_ptr(),
+                point.as_ptr(),
+                body as i32,
+                (*d).qfrc_applied,
+            )
         };
     }
     /// Linear velocity of a site in world coordinates [m/s] (after step1 or

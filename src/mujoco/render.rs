@@ -61,7 +61,13 @@ impl Image {
     pub fn pixel_spread(&self) -> f64 {
         let n = self.rgb.len().max(1) as f64;
         let mean = self.rgb.iter().map(|&v| v as f64).sum::<f64>() / n;
-        (self.rgb.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n).sqrt()
+        (self
+            .rgb
+            .iter()
+            .map(|&v| (v as f64 - mean).powi(2))
+            .sum::<f64>()
+            / n)
+            .sqrt()
     }
 }
 
@@ -93,9 +99,13 @@ impl<'m> Renderer<'m> {
         let mut buffer = vec![0u8; (width * height * 4) as usize];
         // SAFETY: plain OSMesa calls; the buffer outlives the context (both
         // owned by self, the context destroyed first in Drop).
-        let ctx = unsafe { ffi::OSMesaCreateContextExt(ffi::OSMESA_RGBA, 24, 8, 0, std::ptr::null_mut()) };
+        let ctx = unsafe {
+            ffi::OSMesaCreateContextExt(ffi::OSMESA_RGBA, 24, 8, 0, std::ptr::null_mut())
+        };
         if ctx.is_null() {
-            return Err(MjError::Render("OSMesaCreateContextExt failed (is libosmesa6 installed?)".into()));
+            return Err(MjError::Render(
+                "OSMesaCreateContextExt failed (is libosmesa6 installed?)".into(),
+            ));
         }
         // SAFETY: valid context and buffer of width*height RGBA bytes.
         let ok = unsafe {
@@ -142,7 +152,9 @@ impl<'m> Renderer<'m> {
         };
         made?;
         if renderer.context.currentBuffer != ffi::mjFB_OFFSCREEN as i32 {
-            return Err(MjError::Render("MuJoCo could not use its offscreen framebuffer".into()));
+            return Err(MjError::Render(
+                "MuJoCo could not use its offscreen framebuffer".into(),
+            ));
         }
         Ok(renderer)
     }
@@ -194,7 +206,15 @@ impl<'m> Renderer<'m> {
                     self.width as i32,
                     self.height as i32,
                 );
-                ffi::mjv_updateScene(m, d, option, std::ptr::null(), cam, ffi::mjCAT_ALL as i32, scene);
+                ffi::mjv_updateScene(
+                    m,
+                    d,
+                    option,
+                    std::ptr::null(),
+                    cam,
+                    ffi::mjCAT_ALL as i32,
+                    scene,
+                );
                 for c in cylinders {
                     add_cylinder(scene, &site_xpos[c.barrel_site], &site_xpos[c.rod_site], c);
                 }
@@ -250,7 +270,14 @@ unsafe fn add_cylinder(scene: &mut ffi::mjvScene, a: &[f64; 3], b: &[f64; 3], c:
         let size = [radius, radius, radius];
         let pos = [0.0; 3];
         let mat = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
-        ffi::mjv_initGeom(g, ffi::mjGEOM_CYLINDER as i32, size.as_ptr(), pos.as_ptr(), mat.as_ptr(), rgba.as_ptr());
+        ffi::mjv_initGeom(
+            g,
+            ffi::mjGEOM_CYLINDER as i32,
+            size.as_ptr(),
+            pos.as_ptr(),
+            mat.as_ptr(),
+            rgba.as_ptr(),
+        );
         ffi::mjv_makeConnector(
             g,
             ffi::mjGEOM_CYLINDER as i32,

@@ -48,7 +48,13 @@ impl Check {
     }
 
     /// A relation between keys that does not hold.
-    pub fn require(&mut self, ok: bool, key: &str, value: impl std::fmt::Display, allowed: impl Into<String>) {
+    pub fn require(
+        &mut self,
+        ok: bool,
+        key: &str,
+        value: impl std::fmt::Display,
+        allowed: impl Into<String>,
+    ) {
         if !ok {
             self.fail(key, value, allowed);
         }

@@ -4,7 +4,10 @@
 
 use super::Check;
 use crate::control::{C1Params, ConfigError, OpenLoopParams, PidParams, SensorParams};
-use crate::hydraulics::{CylinderParams, EdgeLinearisation, ForceOutput, FluidParams, ParamError, SupplyParams, ValveParams};
+use crate::hydraulics::{
+    CylinderParams, EdgeLinearisation, FluidParams, ForceOutput, ParamError, SupplyParams,
+    ValveParams,
+};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -418,7 +421,12 @@ impl Scenario {
         c.range("sim.log_hz", s.log_hz, 1.0, 10_000.0);
         c.range("sim.tf_hz", s.tf_hz, 1.0, 1000.0);
         c.range("sim.hydraulic_substep", s.hydraulic_substep, 1e-6, 0.01);
-        c.range("machine.tank_pressure_pa", self.machine.tank_pressure_pa, 0.0, 2.0e6);
+        c.range(
+            "machine.tank_pressure_pa",
+            self.machine.tank_pressure_pa,
+            0.0,
+            2.0e6,
+        );
         c.require(
             CONTROLLERS.contains(&self.controller.kind.as_str()),
             "controller.kind",
@@ -427,19 +435,44 @@ impl Scenario {
         );
         for (j, name) in JOINTS.iter().enumerate() {
             let a = self.machine.actuator(j);
-            hyd(c, &format!("machine.{name}.cylinder"), a.cylinder.validate());
+            hyd(
+                c,
+                &format!("machine.{name}.cylinder"),
+                a.cylinder.validate(),
+            );
             hyd(c, &format!("machine.{name}.valve"), a.valve.validate());
             if a.cylinder.rod_m.is_finite() && a.cylinder.bore_m.is_finite() {
                 c.require(
                     a.cylinder.rod_m < a.cylinder.bore_m,
                     &format!("machine.{name}.cylinder.rod_m"),
                     a.cylinder.rod_m,
-                    format!("must be smaller than the bore machine.{name}.cylinder.bore_m = {}", a.cylinder.bore_m),
+                    format!(
+                        "must be smaller than the bore machine.{name}.cylinder.bore_m = {}",
+                        a.cylinder.bore_m
+                    ),
                 );
             }
-            ctl(c, self.controller.c1.get(j).validate_at(&format!("controller.c1.{name}")));
-            ctl(c, self.controller.pid.get(j).validate_at(&format!("controller.pid.{name}")));
-            ctl(c, self.controller.open_loop.get(j).validate_at(&format!("controller.open_loop.{name}")));
+            ctl(
+                c,
+                self.controller
+                    .c1
+                    .get(j)
+                    .validate_at(&format!("controller.c1.{name}")),
+            );
+            ctl(
+                c,
+                self.controller
+                    .pid
+                    .get(j)
+                    .validate_at(&format!("controller.pid.{name}")),
+            );
+            ctl(
+                c,
+                self.controller
+                    .open_loop
+                    .get(j)
+                    .validate_at(&format!("controller.open_loop.{name}")),
+            );
         }
         hyd(c, "machine.fluid", self.machine.fluid.validate());
         hyd(c, "supply", self.supply.validate());
@@ -454,7 +487,10 @@ impl Scenario {
                 p.dump_s >= p.start_s,
                 "payload.dump_s",
                 p.dump_s,
-                format!("must be >= payload.start_s = {} (or negative for never)", p.start_s),
+                format!(
+                    "must be >= payload.start_s = {} (or negative for never)",
+                    p.start_s
+                ),
             );
         }
         for (i, v) in p.point.iter().enumerate() {
@@ -478,16 +514,31 @@ impl Scenario {
         c.range("snapshots.width", sn.width as f64, 16.0, 1920.0);
         c.range("snapshots.height", sn.height as f64, 16.0, 1080.0);
         for (i, t) in sn.times.iter().enumerate() {
-            c.range(&format!("snapshots.times[{i}]"), *t, 0.0, self.duration.max(0.0));
+            c.range(
+                &format!("snapshots.times[{i}]"),
+                *t,
+                0.0,
+                self.duration.max(0.0),
+            );
         }
         let w = &self.sweep;
         c.range("sweep.payload_kg[0]", w.payload_kg[0], 0.0, 5000.0);
-        c.range("sweep.payload_kg[1]", w.payload_kg[1], w.payload_kg[0].max(0.0), 5000.0);
+        c.range(
+            "sweep.payload_kg[1]",
+            w.payload_kg[1],
+            w.payload_kg[0].max(0.0),
+            5000.0,
+        );
         c.range("sweep.bulk_modulus_rel", w.bulk_modulus_rel, 0.0, 0.9);
         c.range("sweep.friction_rel", w.friction_rel, 0.0, 0.9);
         c.range("sweep.valve_gain_rel", w.valve_gain_rel, 0.0, 0.9);
         c.range("sweep.noise_scale[0]", w.noise_scale[0], 0.0, 100.0);
-        c.range("sweep.noise_scale[1]", w.noise_scale[1], w.noise_scale[0].max(0.0), 100.0);
+        c.range(
+            "sweep.noise_scale[1]",
+            w.noise_scale[1],
+            w.noise_scale[0].max(0.0),
+            100.0,
+        );
     }
 
     fn validate_trajectory(&self, c: &mut Check) {
@@ -495,7 +546,11 @@ impl Scenario {
             TrajectoryConfig::Hold => return,
             TrajectoryConfig::Joint { waypoints } => {
                 for (i, w) in waypoints.iter().enumerate() {
-                    for (k, v) in [("boom_deg", w.boom_deg), ("arm_deg", w.arm_deg), ("bucket_deg", w.bucket_deg)] {
+                    for (k, v) in [
+                        ("boom_deg", w.boom_deg),
+                        ("arm_deg", w.arm_deg),
+                        ("bucket_deg", w.bucket_deg),
+                    ] {
                         c.range(&format!("trajectory.waypoints[{i}].{k}"), v, -180.0, 180.0);
                     }
                 }
@@ -503,9 +558,24 @@ impl Scenario {
             }
             TrajectoryConfig::Tip { waypoints } => {
                 for (i, w) in waypoints.iter().enumerate() {
-                    c.range(&format!("trajectory.waypoints[{i}].x_m"), w.x_m, -20.0, 20.0);
-                    c.range(&format!("trajectory.waypoints[{i}].z_m"), w.z_m, -20.0, 20.0);
-                    c.range(&format!("trajectory.waypoints[{i}].pitch_deg"), w.pitch_deg, -360.0, 360.0);
+                    c.range(
+                        &format!("trajectory.waypoints[{i}].x_m"),
+                        w.x_m,
+                        -20.0,
+                        20.0,
+                    );
+                    c.range(
+                        &format!("trajectory.waypoints[{i}].z_m"),
+                        w.z_m,
+                        -20.0,
+                        20.0,
+                    );
+                    c.range(
+                        &format!("trajectory.waypoints[{i}].pitch_deg"),
+                        w.pitch_deg,
+                        -360.0,
+                        360.0,
+                    );
                 }
                 waypoints.iter().map(|w| w.t).collect()
             }
@@ -520,7 +590,10 @@ impl Scenario {
                 c.fail(
                     &format!("trajectory.waypoints[{i}].t"),
                     t,
-                    format!("waypoint times must increase (previous is {})", times[i - 1]),
+                    format!(
+                        "waypoint times must increase (previous is {})",
+                        times[i - 1]
+                    ),
                 );
             }
         }
@@ -531,11 +604,21 @@ impl Scenario {
 fn hyd(c: &mut Check, prefix: &str, r: Result<(), ParamError>) {
     match r {
         Ok(()) => {}
-        Err(ParamError::OutOfRange { key, value, allowed }) => {
-            c.fail(&format!("{prefix}.{key}"), value, format!("allowed range is {allowed}"))
+        Err(ParamError::OutOfRange {
+            key,
+            value,
+            allowed,
+        }) => c.fail(
+            &format!("{prefix}.{key}"),
+            value,
+            format!("allowed range is {allowed}"),
+        ),
+        Err(ParamError::Inconsistent { key, value, detail }) => {
+            c.fail(&format!("{prefix}.{key}"), value, detail)
         }
-        Err(ParamError::Inconsistent { key, value, detail }) => c.fail(&format!("{prefix}.{key}"), value, detail),
-        Err(ParamError::Missing { key, detail }) => c.fail(&format!("{prefix}.{key}"), "(missing)", detail),
+        Err(ParamError::Missing { key, detail }) => {
+            c.fail(&format!("{prefix}.{key}"), "(missing)", detail)
+        }
     }
 }
 

@@ -93,7 +93,11 @@ pub fn parse(text: &str, file: &str, overrides: &[String]) -> Result<Scenario, S
         let msg = e.message().to_string();
         ScenarioError::Key {
             file: file.to_string(),
-            key: if path == "." { "(top level)".into() } else { path },
+            key: if path == "." {
+                "(top level)".into()
+            } else {
+                path
+            },
             message: msg.trim_end().to_string(),
         }
     };

@@ -22,7 +22,9 @@ pub fn soil_force(s: &SoilConfig, tip: [f64; 3], vel: [f64; 3], g: f64) -> [f64;
         return [0.0; 3];
     }
     let ft = s.width_m
-        * (s.density_kg_m3 * g * d * d * s.n_gamma + s.cohesion_pa * d * s.n_c + s.surcharge_pa * d * s.n_q);
+        * (s.density_kg_m3 * g * d * d * s.n_gamma
+            + s.cohesion_pa * d * s.n_c
+            + s.surcharge_pa * d * s.n_q);
     let speed2 = vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2];
     let scale = 1.0 / (speed2 + s.velocity_scale_m_s * s.velocity_scale_m_s).sqrt();
     let moving = speed2.sqrt() * scale;
@@ -75,12 +77,16 @@ mod tests {
         let d = 0.2;
         let v = 0.5; // >> velocity scale
         let f = soil_force(&s, [3.0, 0.0, -d], [-v, 0.0, 0.0], 9.81);
-        let ft = s.width_m * (s.density_kg_m3 * 9.81 * d * d * s.n_gamma + s.cohesion_pa * d * s.n_c);
+        let ft =
+            s.width_m * (s.density_kg_m3 * 9.81 * d * d * s.n_gamma + s.cohesion_pa * d * s.n_c);
         let dir = v / (v * v + s.velocity_scale_m_s.powi(2)).sqrt();
         assert!((f[0] - ft * dir).abs() < 1e-9 * ft);
         assert!((f[2] - s.normal_ratio * ft * dir).abs() < 1e-9 * ft);
         // Above the ground: nothing. Standstill: no tangential force.
-        assert_eq!(soil_force(&s, [3.0, 0.0, 0.1], [-v, 0.0, 0.0], 9.81), [0.0; 3]);
+        assert_eq!(
+            soil_force(&s, [3.0, 0.0, 0.1], [-v, 0.0, 0.0], 9.81),
+            [0.0; 3]
+        );
         let still = soil_force(&s, [3.0, 0.0, -d], [0.0; 3], 9.81);
         assert!(still.iter().all(|x| x.abs() < 1e-12));
     }

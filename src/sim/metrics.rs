@@ -136,7 +136,8 @@ pub struct EnergyMetrics {
 /// end-stop work.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct MechanicalMetrics {
-    /// Hydraulic work on the pistons (as in `energy.useful_work_j`).
+    /// Work of the cylinders' pressure forces on the pins as MuJoCo moved
+    /// them, (A_A p_A - A_B p_B) times the step-mean pin velocity [J].
     pub cylinder_work_j: f64,
     pub friction_loss_j: f64,
     pub kinetic_change_j: f64,
@@ -149,11 +150,12 @@ pub struct MechanicalMetrics {
     pub end_stop_work_j: f64,
     /// Energy brought in by payload mass entering the bucket [J].
     pub payload_energy_j: f64,
-    /// Work of the cylinder forces as MuJoCo integrated it (sum of actuator
-    /// force times pin velocity, step-mean velocity) [J]; it differs from
-    /// `cylinder_work_j - friction_loss_j` by the coupling error of the
-    /// explicit hydraulic-mechanical split, which shrinks with the step.
-    pub actuator_work_mujoco_j: f64,
+    /// The same work as the hydraulic ledger books it (pressures within the
+    /// step, the step's starting pin velocity): `energy.useful_work_j` [J].
+    pub hydraulic_work_j: f64,
+    /// (hydraulic_work - cylinder_work) / max of both: the energy error of
+    /// the explicit hydraulic-mechanical coupling; first order in the step.
+    pub coupling_error: f64,
     /// Residual as a fraction of the cylinder work (absolute value scale).
     pub balance_error: f64,
 }
@@ -204,7 +206,7 @@ mod tests {
             s.add(t, e, 1.0);
         }
         assert_eq!(s.mae(), 1.0); // (1+1+2+0)/4
-        // mean 0.5; mean of squares 6/4 = 1.5; var = 1.5 - 0.25 = 1.25
+                                  // mean 0.5; mean of squares 6/4 = 1.5; var = 1.5 - 0.25 = 1.25
         assert!((s.std() - 1.25f64.sqrt()).abs() < 1e-15);
         assert_eq!(s.itae(), 0.0 * 1.0 + 1.0 * 1.0 + 2.0 * 2.0 + 3.0 * 0.0);
         assert_eq!(s.max_abs(), 2.0);

@@ -119,7 +119,10 @@ pub enum Reference {
     /// (t, q) waypoints, minimum-jerk between them.
     Joint(Vec<(f64, [f64; 3])>),
     /// Tip waypoints through the IK.
-    Tip { arm: PlanarArm, waypoints: Vec<TipWaypoint> },
+    Tip {
+        arm: PlanarArm,
+        waypoints: Vec<TipWaypoint>,
+    },
 }
 
 impl Reference {
@@ -130,7 +133,16 @@ impl Reference {
             TrajectoryConfig::Joint { waypoints } => Reference::Joint(
                 waypoints
                     .iter()
-                    .map(|w| (w.t, [w.boom_deg.to_radians(), w.arm_deg.to_radians(), w.bucket_deg.to_radians()]))
+                    .map(|w| {
+                        (
+                            w.t,
+                            [
+                                w.boom_deg.to_radians(),
+                                w.arm_deg.to_radians(),
+                                w.bucket_deg.to_radians(),
+                            ],
+                        )
+                    })
                     .collect(),
             ),
             TrajectoryConfig::Tip { waypoints } => Reference::Tip {
@@ -173,7 +185,11 @@ impl Reference {
                 let span = (w[b].0 - w[a].0).max(1e-12);
                 let (s0, s1, s2) = min_jerk(s);
                 let moving = a != b && t > w[a].0 && t < w[b].0;
-                let (s1, s2) = if moving { (s1 / span, s2 / (span * span)) } else { (0.0, 0.0) };
+                let (s1, s2) = if moving {
+                    (s1 / span, s2 / (span * span))
+                } else {
+                    (0.0, 0.0)
+                };
                 let (qa, qb) = (w[a].1, w[b].1);
                 Ok([0, 1, 2].map(|k| {
                     let d = qb[k] - qa[k];
@@ -223,19 +239,31 @@ mod tests {
     #[test]
     fn inverse_kinematics_round_trips() {
         let a = arm();
-        for q in [[0.0, 0.0, 0.0], [0.3, -0.4, 0.5], [-0.5, 0.6, -0.3], [0.7, 0.2, 1.0]] {
+        for q in [
+            [0.0, 0.0, 0.0],
+            [0.3, -0.4, 0.5],
+            [-0.5, 0.6, -0.3],
+            [0.7, 0.2, 1.0],
+        ] {
             let (tip, pitch) = a.forward(q);
             let back = a.inverse(tip, pitch).unwrap();
             for k in 0..3 {
                 assert!((back[k] - q[k]).abs() < 1e-9, "{q:?} -> {back:?}");
             }
         }
-        assert!(a.inverse([20.0, 0.0], 0.0).unwrap_err().contains("reachable"));
+        assert!(a
+            .inverse([20.0, 0.0], 0.0)
+            .unwrap_err()
+            .contains("reachable"));
     }
 
     #[test]
     fn joint_reference_derivatives_match_finite_differences() {
-        let r = Reference::Joint(vec![(0.0, [0.0; 3]), (2.0, [0.5, -0.3, 0.2]), (3.0, [0.1, 0.1, 0.1])]);
+        let r = Reference::Joint(vec![
+            (0.0, [0.0; 3]),
+            (2.0, [0.5, -0.3, 0.2]),
+            (3.0, [0.1, 0.1, 0.1]),
+        ]);
         let h = 1e-5;
         for t in [0.3, 1.1, 1.9, 2.4] {
             let s = r.sample(t).unwrap();

@@ -18,11 +18,13 @@ use super::kinematics::{site_xz_at_home, CylinderMap, JointIds};
 use super::metrics::*;
 use super::reference::{JointSample, PlanarArm, Reference};
 use crate::control::{
-    self, Command, JointController, JointSensors, Measurement, PlantNominal, Reference as PistonRef, Telemetry,
-    TrueSignals,
+    self, Command, JointController, JointSensors, Measurement, PlantNominal,
+    Reference as PistonRef, Telemetry, TrueSignals,
 };
 use crate::error::{Error, Result};
-use crate::hydraulics::{ActuatorParams, ActuatorState, Circuit, CircuitParams, SupplyParams, SupplyState, P_ATM};
+use crate::hydraulics::{
+    ActuatorParams, ActuatorState, Circuit, CircuitParams, SupplyParams, SupplyState, P_ATM,
+};
 use crate::mujoco::{Data, Model, ObjKind};
 use crate::scenario::{Scenario, JOINTS};
 use std::collections::BTreeMap;
@@ -47,7 +49,10 @@ pub struct JointSnapshot {
 /// Running energy bookkeeping on the MuJoCo side [J].
 #[derive(Debug, Clone, Default)]
 struct MechLedger {
-    actuator_work: f64,
+    /// Pressure-force work on the pins, with MuJoCo's pin velocities.
+    pressure_work: f64,
+    /// Cylinder friction work as MuJoCo applied it (implicit slope).
+    friction_loss: f64,
     damping_loss: f64,
     end_stop_work: f64,
     external_work: f64,
@@ -80,6 +85,14 @@ pub struct Twin {
     x_p: [f64; 3],
     v_p: [f64; 3],
     force: [f64; 3],
+    /// Pressure force, friction force at v_n, friction slope dF/dv >= 0,
+    /// moment arm dL/dq, per cylinder, this step.
+    press_force: [f64; 3],
+    fric_force: [f64; 3],
+    fric_slope: [f64; 3],
+    moment: [f64; 3],
+    /// The MJCF's own joint damping (pin friction) per dof.
+    base_damping: Vec<f64>,
     qvel_prev: Vec<f64>,
     // Accounting.
     mech: MechLedger,
@@ -123,7 +136,10 @@ impl Twin {
         let tip_site = m.id(ObjKind::Site, "bucket_tip")?;
         let payload_body = m.id(ObjKind::Body, "payload")?;
         let payload_site = m.id(ObjKind::Site, "payload")?;
-        let home = site_xz_at_home(m, &["boom_pivot", "arm_pivot", "bucket_pivot", "bucket_tip"])?;
+        let home = site_xz_at_home(
+            m,
+            &["boom_pivot", "arm_pivot", "bucket_pivot", "bucket_tip"],
+        )?;
         let arm = PlanarArm::from_home_points(&[home[0], home[1], home[2], home[3]]);
         let reference = Reference::new(&scenario.trajectory, &arm);
         check_reference(&reference, &maps, scenario.duration).map_err(inconsistent)?;
@@ -167,8 +183,11 @@ impl Twin {
                 valve: a.valve.clone(),
             });
         }
-        params.validate().map_err(|e| inconsistent(format!("hydraulics: {e}")))?;
-        let mut circuit = Circuit::new(&params).map_err(|e| inconsistent(format!("hydraulics: {e}")))?;
+        params
+            .validate()
+            .map_err(|e| inconsistent(format!("hydraulics: {e}")))?;
+        let mut circuit =
+            Circuit::new(&params).map_err(|e| inconsistent(format!("hydraulics: {e}")))?;
         // Chamber pressures that hold the arm still against gravity.
         let bias = data.qfrc_bias().to_vec();
         let mut holding = [0.0; 3];
@@ -210,10 +229,15 @@ impl Twin {
                 spool_bandwidth_hz: params.actuators[j].valve.spool_frequency_hz,
                 load_force_n: 0.0,
             };
-            controllers.push(make_controller(kind, j, scenario, &nominal).map_err(|e| inconsistent(e))?);
-            sensors.push(JointSensors::new(&sensor_params, j as u64).map_err(|e| inconsistent(e.to_string()))?);
+            controllers
+                .push(make_controller(kind, j, scenario, &nominal).map_err(|e| inconsistent(e))?);
+            sensors.push(
+                JointSensors::new(&sensor_params, j as u64)
+                    .map_err(|e| inconsistent(e.to_string()))?,
+            );
         }
         let qvel_prev = data.qvel().to_vec();
+        let base_damping = m.dof_damping().to_vec();
         Ok(Twin {
             data,
             ids,
@@ -237,6 +261,11 @@ impl Twin {
             x_p: [0.0; 3],
             v_p: [0.0; 3],
             force: [0.0; 3],
+            press_force: [0.0; 3],
+            fric_force: [0.0; 3],
+            fric_slope: [0.0; 3],
+            moment: [0.0; 3],
+            base_damping,
             qvel_prev,
             mech: MechLedger::default(),
             err_true: Default::default(),
@@ -293,7 +322,9 @@ impl Twin {
         self.update_payload(t)?;
 
         // 2. Kinematics and velocities at t (and energies, flag on).
-        self.data.step1().map_err(|e| self.numerical(format!("MuJoCo: {e}")))?;
+        self.data
+            .step1()
+            .map_err(|e| self.numerical(format!("MuJoCo: {e}")))?;
         if self.mech.e_start.is_none() {
             self.mech.e_start = Some(self.data.energy());
         }
@@ -311,13 +342,19 @@ impl Twin {
 
         // 4. Hydraulics over [t, t + dt].
         for j in 0..3 {
-            self.circuit.set_command(j, self.commands[j].u_a, self.commands[j].u_b);
+            self.circuit
+                .set_command(j, self.commands[j].u_a, self.commands[j].u_b);
         }
-        self.circuit.advance(dt, &self.x_p, &self.v_p, &mut self.force);
+        self.circuit
+            .advance(dt, &self.x_p, &self.v_p, &mut self.force);
 
         // 5. Forces into MuJoCo: cylinders on their tendons, soil on the tip.
+        //    Cylinder friction is stiff near standstill (slope ~ r F_c / v_t);
+        //    its slope goes in as extra dof damping, which MuJoCo's Euler
+        //    integrates implicitly, and the actuator force carries the rest:
+        //    F(v_n) + c (v_n - v_next) overall (docs/hydraulics.md).
         for j in 0..3 {
-            self.data.ctrl_mut()[self.ids[j].actuator] = self.force[j];
+            self.apply_cylinder(j)?;
         }
         self.data.qfrc_applied_mut().fill(0.0);
         if self.scenario.soil.enabled {
@@ -330,11 +367,38 @@ impl Twin {
         self.qvel_prev.copy_from_slice(self.data.qvel());
 
         // 6. Accelerations and integration to t + dt.
-        self.data.step2().map_err(|e| self.numerical(format!("MuJoCo: {e}")))?;
+        self.data
+            .step2()
+            .map_err(|e| self.numerical(format!("MuJoCo: {e}")))?;
 
         // 7. Bookkeeping at t + dt.
         self.step_index += 1;
         self.account(dt)
+    }
+
+    fn apply_cylinder(&mut self, j: usize) -> Result<()> {
+        let st = self.circuit.actuator_state(j);
+        let friction = &self.circuit.cylinder(j).friction;
+        let v = self.v_p[j];
+        const DV: f64 = 1e-5;
+        let slope = (friction.force(v + DV, st.p_a_pa, st.p_b_pa)
+            - friction.force(v - DV, st.p_a_pa, st.p_b_pa))
+            / (2.0 * DV);
+        let slope = if slope.is_finite() {
+            slope.max(0.0)
+        } else {
+            0.0
+        };
+        let (dof, tendon) = (self.ids[j].dof, self.ids[j].tendon);
+        let moment = self.data.ten_moment_dof(tendon, dof);
+        self.moment[j] = moment;
+        self.fric_slope[j] = slope;
+        self.fric_force[j] = st.friction_n;
+        self.press_force[j] = self.force[j] + st.friction_n;
+        self.data
+            .set_dof_damping(dof, self.base_damping[dof] + slope * moment * moment)?;
+        self.data.ctrl_mut()[self.ids[j].actuator] = self.force[j] + slope * v;
+        Ok(())
     }
 
     fn numerical(&self, message: String) -> Error {
@@ -359,8 +423,11 @@ impl Twin {
             self.mech.payload_energy += dm * (self.gravity * z + 0.5 * v2);
         }
         let inertia = payload_inertia(m, [0.5, 0.6, 0.4]);
-        self.data
-            .set_body_inertial(self.payload_body, m.max(1e-6), inertia.map(|i| i.max(1e-9)))?;
+        self.data.set_body_inertial(
+            self.payload_body,
+            m.max(1e-6),
+            inertia.map(|i| i.max(1e-9)),
+        )?;
         self.payload_now_kg = m;
         Ok(())
     }
@@ -393,7 +460,11 @@ impl Twin {
             };
             // Measured tracking error, as the controller saw it, in joint angle.
             let q_meas = self.maps[j].joint_angle(meas.position_m + self.maps[j].retracted_m);
-            self.err_meas[j].add(t, (q_meas - sample[j].0).to_degrees(), self.scenario.sim.control_dt);
+            self.err_meas[j].add(
+                t,
+                (q_meas - sample[j].0).to_degrees(),
+                self.scenario.sim.control_dt,
+            );
         }
         Ok(())
     }
@@ -412,30 +483,35 @@ impl Twin {
 
     fn account(&mut self, dt: f64) -> Result<()> {
         let t = self.data.time();
-        // Mechanical ledger: power with the step's mean velocity.
+        // Mechanical ledger, with each step's mean velocity (v_n + v_n+1)/2,
+        // which makes the kinetic energy change of the discrete update exact.
         let nv = self.qvel_prev.len();
         {
             let qvel = self.data.qvel();
-            let (act, pas, con) = (
-                self.data.qfrc_actuator(),
-                self.data.qfrc_passive(),
-                self.data.qfrc_constraint(),
-            );
-            let mut applied = 0.0;
+            let con = self.data.qfrc_constraint();
             let qfrc_applied = self.data.qfrc_applied();
+            let mut applied = 0.0;
             for k in 0..nv {
                 let v = 0.5 * (qvel[k] + self.qvel_prev[k]);
                 if !v.is_finite() {
                     return Err(self.numerical(format!("joint velocity of dof {k} is {v}")));
                 }
-                self.mech.actuator_work += act[k] * v * dt;
-                self.mech.damping_loss -= pas[k] * v * dt;
+                // Pin friction: the MJCF damping, applied implicitly (v_n+1).
+                self.mech.damping_loss += self.base_damping[k] * qvel[k] * v * dt;
                 self.mech.end_stop_work += con[k] * v * dt;
                 applied += qfrc_applied[k] * v * dt;
             }
             // Work done BY the arm on the environment is minus the work the
             // soil force does on the arm.
             self.mech.external_work -= applied;
+            for j in 0..3 {
+                let dof = self.ids[j].dof;
+                let (vn, vn1) = (self.v_p[j], self.moment[j] * qvel[dof]);
+                let vmid = 0.5 * (vn + vn1);
+                self.mech.pressure_work += self.press_force[j] * vmid * dt;
+                self.mech.friction_loss +=
+                    (self.fric_force[j] + self.fric_slope[j] * (vn1 - vn)) * vmid * dt;
+            }
         }
         // Tracking against the reference at t (true joint angles).
         let sample = self
@@ -516,25 +592,38 @@ impl Twin {
         }
         let e0 = self.mech.e_start.unwrap_or(self.mech.e_last);
         let e1 = self.end_energy();
-        let friction: f64 = ledger.actuators.iter().map(|a| a.friction_j).sum();
         let mech = MechanicalMetrics {
-            cylinder_work_j: ledger.useful_work_j,
-            friction_loss_j: friction,
+            cylinder_work_j: self.mech.pressure_work,
+            friction_loss_j: self.mech.friction_loss,
             kinetic_change_j: e1[1] - e0[1],
             potential_change_j: e1[0] - e0[0],
             external_work_j: self.mech.external_work,
             joint_damping_loss_j: self.mech.damping_loss,
             end_stop_work_j: -self.mech.end_stop_work,
             payload_energy_j: self.mech.payload_energy,
-            actuator_work_mujoco_j: self.mech.actuator_work,
+            hydraulic_work_j: ledger.useful_work_j,
+            coupling_error: (ledger.useful_work_j - self.mech.pressure_work)
+                / ledger
+                    .useful_work_j
+                    .abs()
+                    .max(self.mech.pressure_work.abs())
+                    .max(1.0),
             balance_error: 0.0,
         };
-        let residual = mech.cylinder_work_j - mech.friction_loss_j - mech.kinetic_change_j - mech.potential_change_j
+        let residual = mech.cylinder_work_j
+            - mech.friction_loss_j
+            - mech.kinetic_change_j
+            - mech.potential_change_j
             - mech.external_work_j
             - mech.joint_damping_loss_j
             - mech.end_stop_work_j
             + mech.payload_energy_j;
-        let scale = mech.cylinder_work_j.abs().max(mech.potential_change_j.abs()).max(1.0);
+        let scale = mech
+            .cylinder_work_j
+            .abs()
+            .max(mech.potential_change_j.abs())
+            .max(mech.friction_loss_j.abs())
+            .max(1.0);
         let mechanical = MechanicalMetrics {
             balance_error: residual / scale,
             ..mech
@@ -640,8 +729,14 @@ fn make_controller(
         "c1" => control::C1Controller::c1(ctl.c1.get(j), nominal, dt).map(|c| Box::new(c) as _),
         "c2" => control::C1Controller::c2(ctl.c1.get(j), nominal, dt).map(|c| Box::new(c) as _),
         "pid" => control::PidController::new(ctl.pid.get(j), nominal, dt).map(|c| Box::new(c) as _),
-        "open-loop" => control::OpenLoopController::new(ctl.open_loop.get(j)).map(|c| Box::new(c) as _),
-        other => return Err(format!("unknown controller \"{other}\"; allowed: c1, c2, pid, open-loop")),
+        "open-loop" => {
+            control::OpenLoopController::new(ctl.open_loop.get(j)).map(|c| Box::new(c) as _)
+        }
+        other => {
+            return Err(format!(
+                "unknown controller \"{other}\"; allowed: c1, c2, pid, open-loop"
+            ))
+        }
     };
     r.map_err(|e| format!("controller.{kind}.{name}: {e}"))
 }
