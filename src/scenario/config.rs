@@ -38,6 +38,9 @@ pub struct Scenario {
     pub controller: ControllerConfig,
     #[serde(default)]
     pub trajectory: TrajectoryConfig,
+    /// Where the machine starts (default: on the reference at t = 0).
+    #[serde(default)]
+    pub initial: InitialConfig,
     #[serde(default)]
     pub payload: PayloadConfig,
     #[serde(default)]
@@ -248,6 +251,15 @@ pub struct TipWaypoint {
     pub pitch_deg: f64,
 }
 
+/// The machine's initial state.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InitialConfig {
+    /// Joint angles [deg] (boom, arm, bucket) at t = 0; absent: the
+    /// reference's angles at t = 0, so the run starts with zero error.
+    pub pose_deg: Option<[f64; 3]>,
+}
+
 /// A payload in the bucket: a point mass that appears with a ramp.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -396,6 +408,7 @@ impl Scenario {
             sim: SimConfig::default(),
             controller: ControllerConfig::default(),
             trajectory: TrajectoryConfig::Hold,
+            initial: InitialConfig::default(),
             payload: PayloadConfig::default(),
             soil: SoilConfig::default(),
             snapshots: SnapshotConfig::default(),
@@ -435,23 +448,9 @@ impl Scenario {
         );
         for (j, name) in JOINTS.iter().enumerate() {
             let a = self.machine.actuator(j);
-            hyd(
-                c,
-                &format!("machine.{name}.cylinder"),
-                a.cylinder.validate(),
-            );
-            hyd(c, &format!("machine.{name}.valve"), a.valve.validate());
-            if a.cylinder.rod_m.is_finite() && a.cylinder.bore_m.is_finite() {
-                c.require(
-                    a.cylinder.rod_m < a.cylinder.bore_m,
-                    &format!("machine.{name}.cylinder.rod_m"),
-                    a.cylinder.rod_m,
-                    format!(
-                        "must be smaller than the bore machine.{name}.cylinder.bore_m = {}",
-                        a.cylinder.bore_m
-                    ),
-                );
-            }
+            // The cylinder's and valve's own checks prefix their table names.
+            hyd(c, &format!("machine.{name}"), a.cylinder.validate());
+            hyd(c, &format!("machine.{name}"), a.valve.validate());
             ctl(
                 c,
                 self.controller
@@ -478,6 +477,11 @@ impl Scenario {
         hyd(c, "supply", self.supply.validate());
         ctl(c, self.sensors.validate_at("sensors"));
         self.validate_trajectory(c);
+        if let Some(p) = self.initial.pose_deg {
+            for (k, v) in p.iter().enumerate() {
+                c.range(&format!("initial.pose_deg[{k}]"), *v, -180.0, 180.0);
+            }
+        }
         let p = &self.payload;
         c.non_negative("payload.mass_kg", p.mass_kg, 5000.0);
         c.non_negative("payload.start_s", p.start_s, 3600.0);

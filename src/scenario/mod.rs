@@ -32,8 +32,12 @@ pub enum ScenarioError {
         value: String,
         allowed: String,
     },
-    #[error("--set {arg}: {message}")]
-    Override { arg: String, message: String },
+    #[error("{file}: --set {arg}: {message}")]
+    Override {
+        file: String,
+        arg: String,
+        message: String,
+    },
 }
 
 /// A parsed, validated scenario and where it came from.
@@ -122,7 +126,14 @@ pub fn parse(text: &str, file: &str, overrides: &[String]) -> Result<Scenario, S
     } else {
         let mut table: toml::Table = toml::from_str(text).map_err(syntax)?;
         for arg in overrides {
-            apply_override(&mut table, arg)?;
+            apply_override(&mut table, arg).map_err(|e| match e {
+                ScenarioError::Override { arg, message, .. } => ScenarioError::Override {
+                    file: file.to_string(),
+                    arg,
+                    message,
+                },
+                other => other,
+            })?;
         }
         serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
             let path = e.path().to_string();
@@ -146,6 +157,7 @@ fn line_col(text: &str, offset: usize) -> (usize, usize) {
 /// string in quotes, array, inline table) or, failing that, a bare string.
 pub fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ScenarioError> {
     let bad = |message: String| ScenarioError::Override {
+        file: String::new(),
         arg: arg.to_string(),
         message,
     };

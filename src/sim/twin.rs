@@ -156,10 +156,24 @@ impl Twin {
             }
         }
 
-        // Start on the reference, at rest.
+        // Start at rest, on the reference unless the scenario says otherwise.
         let q0 = reference.sample(0.0).map_err(inconsistent)?;
+        let start: [f64; 3] = match scenario.initial.pose_deg {
+            Some(p) => p.map(f64::to_radians),
+            None => [q0[0].0, q0[1].0, q0[2].0],
+        };
         for j in 0..3 {
-            data.qpos_mut()[ids[j].qpos] = q0[j].0;
+            let [lo, hi] = maps[j].q_stroke;
+            if start[j] < lo || start[j] > hi {
+                return Err(inconsistent(format!(
+                    "initial.pose_deg[{j}] = {:.2}: the {} cylinder's stroke allows {:.2} .. {:.2} deg",
+                    start[j].to_degrees(),
+                    JOINTS[j],
+                    lo.to_degrees(),
+                    hi.to_degrees()
+                )));
+            }
+            data.qpos_mut()[ids[j].qpos] = start[j];
         }
         data.forward()?;
 
@@ -229,8 +243,18 @@ impl Twin {
                 spool_bandwidth_hz: params.actuators[j].valve.spool_frequency_hz,
                 load_force_n: 0.0,
             };
-            controllers
-                .push(make_controller(kind, j, scenario, &nominal).map_err(|e| inconsistent(e))?);
+            // What the controller will see first (noise-free) and is asked.
+            let x0 = data.ten_length()[ids[j].tendon] - maps[j].retracted_m;
+            let st = circuit.actuator_state(j);
+            let first = Measurement {
+                t: 0.0,
+                position_m: x0,
+                p_a_pa: st.p_a_pa,
+                p_b_pa: st.p_b_pa,
+                p_s_pa: circuit.supply_state().pressure_pa,
+            };
+            let r0 = piston_reference(&maps[j], q0[j]);
+            controllers.push(make_controller(kind, j, scenario, &nominal, &first, &r0).map_err(inconsistent)?);
             sensors.push(
                 JointSensors::new(&sensor_params, j as u64)
                     .map_err(|e| inconsistent(e.to_string()))?,
@@ -469,16 +493,8 @@ impl Twin {
         Ok(())
     }
 
-    /// Joint reference -> piston reference by the chain rule through the
-    /// cylinder's length map: x = L(q) - L0, x' = L' q', x'' = L'' q'^2 + L' q''.
     fn piston_reference(&self, j: usize, s: &JointSample) -> PistonRef {
-        let (q, qd, qdd) = s[j];
-        let (x, d1, d2) = self.maps[j].piston(q);
-        PistonRef {
-            position_m: x,
-            velocity_m_s: d1 * qd,
-            accel_m_s2: d2 * qd * qd + d1 * qdd,
-        }
+        piston_reference(&self.maps[j], s[j])
     }
 
     fn account(&mut self, dt: f64) -> Result<()> {
@@ -683,6 +699,17 @@ fn nominal_supply_pa(s: &SupplyParams) -> f64 {
     }
 }
 
+/// Joint reference -> piston reference by the chain rule through the
+/// cylinder's length map: x = L(q) - L0, x' = L' q', x'' = L'' q'^2 + L' q''.
+fn piston_reference(map: &CylinderMap, (q, qd, qdd): (f64, f64, f64)) -> PistonRef {
+    let (x, d1, d2) = map.piston(q);
+    PistonRef {
+        position_m: x,
+        velocity_m_s: d1 * qd,
+        accel_m_s2: d2 * qd * qd + d1 * qdd,
+    }
+}
+
 fn finite_or_zero(v: f64) -> f64 {
     if v.is_finite() {
         v
@@ -721,12 +748,16 @@ fn make_controller(
     j: usize,
     scenario: &Scenario,
     nominal: &PlantNominal,
+    first: &Measurement,
+    r0: &PistonRef,
 ) -> std::result::Result<Box<dyn JointController>, String> {
     let dt = scenario.sim.control_dt;
     let name = JOINTS[j];
     let ctl = &scenario.controller;
     let r: std::result::Result<Box<dyn JointController>, control::ControlError> = match kind {
-        "c1" => control::C1Controller::c1(ctl.c1.get(j), nominal, dt).map(|c| Box::new(c) as _),
+        "c1" => control::C1Controller::c1(ctl.c1.get(j), nominal, dt)
+            .and_then(|c| c.check_initial(first, r0).map(|_| c))
+            .map(|c| Box::new(c) as _),
         "c2" => control::C1Controller::c2(ctl.c1.get(j), nominal, dt).map(|c| Box::new(c) as _),
         "pid" => control::PidController::new(ctl.pid.get(j), nominal, dt).map(|c| Box::new(c) as _),
         "open-loop" => {

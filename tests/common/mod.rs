@@ -1,0 +1,57 @@
+//! Shared helpers for the integration tests.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn scenario(name: &str) -> PathBuf {
+    root().join("scenarios").join(name)
+}
+
+/// A fresh folder under the system temp dir for one test.
+pub fn temp_dir(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("imstwin-test-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+pub fn imstwin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_imstwin"))
+}
+
+/// Run the CLI with `args`; returns (exit code, stdout, stderr).
+pub fn run_cli(args: &[&str]) -> (i32, String, String) {
+    let o: Output = imstwin().args(args).output().expect("imstwin runs");
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+/// Write a scenario file with `body` in `dir` and return its path. The MJCF
+/// path is made absolute so the file can live anywhere.
+pub fn write_scenario(dir: &Path, name: &str, body: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, body).unwrap();
+    p
+}
+
+/// The shipped scene as an absolute path string for scenario files.
+pub fn scene_path() -> String {
+    root().join("mjcf/scene.xml").display().to_string()
+}
+
+/// Whether python3 with the `mcap` package is available.
+pub fn python_mcap() -> bool {
+    Command::new("python3")
+        .args(["-c", "import mcap"])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false)
+}
