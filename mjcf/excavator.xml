@@ -25,6 +25,7 @@
   -->
   <compiler angle="radian" autolimits="true"/>
 
+  <size njmax="80" nconmax="20"/>
   <option timestep="0.001" integrator="Euler" gravity="0 0 -9.81">
     <flag energy="enable"/>
   </option>

@@ -6,7 +6,8 @@
   <visual>
     <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>
     <rgba haze="0.15 0.25 0.35 1"/>
-    <global azimuth="90" elevation="-12" offwidth="1920" offheight="1080"/>
+    <global azimuth="90" elevation="-12" offwidth="1280" offheight="960"/>
+    <quality offsamples="2"/>
   </visual>
 
   <asset>

@@ -26,22 +26,41 @@ fn rejects(tag: &str, body: &str, set: &[&str], needles: &[&str]) {
     }
     let (code, _out, err) = run_cli(&args);
     assert_eq!(code, 2, "{tag}: exit code {code}, stderr:\n{err}");
-    assert!(err.contains(&format!("{tag}.toml")), "{tag}: the message names the file:\n{err}");
+    assert!(
+        err.contains(&format!("{tag}.toml")),
+        "{tag}: the message names the file:\n{err}"
+    );
     for n in needles {
         assert!(err.contains(n), "{tag}: expected `{n}` in:\n{err}");
     }
-    assert!(!err.contains("panicked") && !err.contains("RUST_BACKTRACE"), "{tag}: no panic:\n{err}");
-    assert!(!dir.join("m.json").exists(), "{tag}: nothing written for bad input");
+    assert!(
+        !err.contains("panicked") && !err.contains("RUST_BACKTRACE"),
+        "{tag}: no panic:\n{err}"
+    );
+    assert!(
+        !dir.join("m.json").exists(),
+        "{tag}: nothing written for bad input"
+    );
 }
 
 #[test]
 fn unknown_key_names_key_line_and_column() {
-    rejects("unknown", &base("[sim]\nphysics_dtt = 0.001\n"), &[], &["sim", "physics_dtt", "line 6"]);
+    rejects(
+        "unknown",
+        &base("[sim]\nphysics_dtt = 0.001\n"),
+        &[],
+        &["sim", "physics_dtt", "line 6"],
+    );
 }
 
 #[test]
 fn wrong_type_names_key() {
-    rejects("wrongtype", &base("[sim]\ncontrol_dt = \"fast\"\n"), &[], &["sim.control_dt"]);
+    rejects(
+        "wrongtype",
+        &base("[sim]\ncontrol_dt = \"fast\"\n"),
+        &[],
+        &["sim.control_dt"],
+    );
 }
 
 #[test]
@@ -51,7 +70,12 @@ fn toml_syntax_error_gives_line_and_column() {
 
 #[test]
 fn negative_duration_names_the_range() {
-    rejects("negdur", &base("").replace("duration = 1.0", "duration = -3.0"), &[], &["duration", "-3", "(0, 3600]"]);
+    rejects(
+        "negdur",
+        &base("").replace("duration = 1.0", "duration = -3.0"),
+        &[],
+        &["duration", "-3", "(0, 3600]"],
+    );
 }
 
 #[test]
@@ -86,14 +110,34 @@ fn control_step_not_a_multiple_of_physics_step_is_refused() {
 
 #[test]
 fn unknown_controller_lists_the_allowed_ones() {
-    rejects("ctrl", &base("[controller]\nkind = \"lqr\"\n"), &[], &["controller.kind", "c1, c2, pid, open-loop"]);
+    rejects(
+        "ctrl",
+        &base("[controller]\nkind = \"lqr\"\n"),
+        &[],
+        &["controller.kind", "c1, c2, pid, open-loop"],
+    );
 }
 
 #[test]
 fn bad_override_is_refused() {
-    rejects("setnoeq", &base(""), &["sim.physics_dt"], &["--set sim.physics_dt", "key.path=value"]);
-    rejects("setrange", &base(""), &["sim.physics_dt=1.0"], &["sim.physics_dt", "[0.00001, 0.01]"]);
-    rejects("settable", &base(""), &["duration.x=1"], &["duration", "not a table"]);
+    rejects(
+        "setnoeq",
+        &base(""),
+        &["sim.physics_dt"],
+        &["--set sim.physics_dt", "key.path=value"],
+    );
+    rejects(
+        "setrange",
+        &base(""),
+        &["sim.physics_dt=1.0"],
+        &["sim.physics_dt", "[0.00001, 0.01]"],
+    );
+    rejects(
+        "settable",
+        &base(""),
+        &["duration.x=1"],
+        &["duration", "not a table"],
+    );
 }
 
 #[test]
@@ -132,19 +176,29 @@ fn funnel_that_excludes_the_initial_error_is_refused() {
 fn missing_scenario_file() {
     let (code, _, err) = run_cli(&["run", "/nonexistent/none.toml"]);
     assert_eq!(code, 2);
-    assert!(err.contains("/nonexistent/none.toml") && err.contains("cannot read"), "{err}");
+    assert!(
+        err.contains("/nonexistent/none.toml") && err.contains("cannot read"),
+        "{err}"
+    );
 }
 
 #[test]
 fn mjcf_that_mujoco_rejects_gives_mujocos_message() {
     let dir = temp_dir("badmjcf");
     let xml = dir.join("broken.xml");
-    std::fs::write(&xml, "<mujoco><worldbody><geom type=\"box\" size=\"1 1\"/></worldbody></mujoco>").unwrap();
+    std::fs::write(
+        &xml,
+        "<mujoco><worldbody><geom type=\"box\" size=\"1 1\"/></worldbody></mujoco>",
+    )
+    .unwrap();
     let body = format!("duration = 1.0\n[machine]\nmjcf = \"{}\"\n", xml.display());
     let file = write_scenario(&dir, "badmjcf.toml", &body);
     let (code, _, err) = run_cli(&["run", &file.display().to_string()]);
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("broken.xml") && err.to_lowercase().contains("size"), "{err}");
+    assert!(
+        err.contains("broken.xml") && err.to_lowercase().contains("size"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -152,11 +206,33 @@ fn bad_cli_values_are_refused() {
     let s = scenario("flat-ground.toml").display().to_string();
     let (code, _, err) = run_cli(&["run", &s, "--controller", "mpc"]);
     assert_eq!(code, 2);
-    assert!(err.contains("--controller mpc") && err.contains("c1, c2, pid, open-loop"), "{err}");
-    let (code, _, err) = run_cli(&["snapshot", &s, "--out", "/tmp/imstwin-x.png", "--time", "99"]);
+    assert!(
+        err.contains("--controller mpc") && err.contains("c1, c2, pid, open-loop"),
+        "{err}"
+    );
+    let (code, _, err) = run_cli(&[
+        "snapshot",
+        &s,
+        "--out",
+        "/tmp/imstwin-x.png",
+        "--time",
+        "99",
+    ]);
     assert_eq!(code, 2);
-    assert!(err.contains("--time 99") && err.contains("[0, 12]"), "{err}");
-    let (code, _, err) = run_cli(&["sweep", &s, "--runs", "4", "--shard", "5/4", "--out", "/tmp/x.jsonl"]);
+    assert!(
+        err.contains("--time 99") && err.contains("[0, 12]"),
+        "{err}"
+    );
+    let (code, _, err) = run_cli(&[
+        "sweep",
+        &s,
+        "--runs",
+        "4",
+        "--shard",
+        "5/4",
+        "--out",
+        "/tmp/x.jsonl",
+    ]);
     assert_eq!(code, 2);
     assert!(err.contains("--shard 5/4"), "{err}");
 }

@@ -28,10 +28,15 @@ fn read_mcap(path: &Path) -> Read {
             schemas.insert(topic.clone(), s.name.clone());
         }
         let v: serde_json::Value = serde_json::from_slice(&m.data).expect("JSON message");
-        topics.entry(topic.clone()).or_default().push((m.log_time, v));
+        topics
+            .entry(topic.clone())
+            .or_default()
+            .push((m.log_time, v));
         raw.push((topic, m.log_time, m.data.to_vec()));
     }
-    let summary = mcap::Summary::read(&bytes).unwrap().expect("summary section");
+    let summary = mcap::Summary::read(&bytes)
+        .unwrap()
+        .expect("summary section");
     let attachments = summary
         .attachment_indexes
         .iter()
@@ -90,12 +95,16 @@ fn flat_ground_mcap_round_trip_matches_the_metrics() {
     ]);
     assert_eq!(code, 0, "{out}\n{err}");
     assert!(out.contains("MAE[deg]"), "summary table on stdout:\n{out}");
-    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
     let r = read_mcap(&mcap);
 
     // Every channel, with the schemas Foxglove knows.
     for t in TOPICS {
-        assert!(r.topics.get(t).is_some_and(|v| !v.is_empty()), "topic {t} missing");
+        assert!(
+            r.topics.get(t).is_some_and(|v| !v.is_empty()),
+            "topic {t} missing"
+        );
     }
     assert_eq!(r.schemas["/tf"], "foxglove.FrameTransforms");
     assert_eq!(r.schemas["/snapshot"], "foxglove.CompressedImage");
@@ -103,7 +112,11 @@ fn flat_ground_mcap_round_trip_matches_the_metrics() {
 
     // /tf at >= 30 Hz, one transform per body, frames named as the bodies.
     let tf = &r.topics["/tf"];
-    assert!(tf.len() as f64 >= 30.0 * 3.0, "{} /tf messages in 3 s", tf.len());
+    assert!(
+        tf.len() as f64 >= 30.0 * 3.0,
+        "{} /tf messages in 3 s",
+        tf.len()
+    );
     let frames: Vec<&str> = tf[0].1["transforms"]
         .as_array()
         .unwrap()
@@ -114,10 +127,16 @@ fn flat_ground_mcap_round_trip_matches_the_metrics() {
         assert!(frames.contains(&b), "/tf lacks {b}: {frames:?}");
     }
     // The URDF has the same links and the hinge joints.
-    let urdf = r.topics["/robot_description"][0].1["data"].as_str().unwrap().to_string();
+    let urdf = r.topics["/robot_description"][0].1["data"]
+        .as_str()
+        .unwrap()
+        .to_string();
     let robot = urdf_rs::read_from_string(&urdf).unwrap();
     for b in ["world", "base", "boom", "arm", "bucket"] {
-        assert!(robot.links.iter().any(|l| l.name == b), "URDF lacks link {b}");
+        assert!(
+            robot.links.iter().any(|l| l.name == b),
+            "URDF lacks link {b}"
+        );
     }
     assert!(robot.joints.iter().any(|j| j.name == "boom"));
 
@@ -133,7 +152,10 @@ fn flat_ground_mcap_round_trip_matches_the_metrics() {
     // The last /energy message is the metrics' ledger (same numbers).
     let last = &r.topics["/energy"].last().unwrap().1;
     let pump = m["energy"]["pump_j"].as_f64().unwrap();
-    assert!((num(last, "pump_j") - pump).abs() <= 1e-6 * pump.abs().max(1.0), "{last} vs {pump}");
+    assert!(
+        (num(last, "pump_j") - pump).abs() <= 1e-6 * pump.abs().max(1.0),
+        "{last} vs {pump}"
+    );
     // The control channel's true position agrees with the hydraulic channel's.
     let c = &r.topics["/control/boom"].last().unwrap().1;
     let h = &r.topics["/hydraulics/boom_cyl"].last().unwrap().1;
@@ -143,24 +165,54 @@ fn flat_ground_mcap_round_trip_matches_the_metrics() {
     assert!((*t_ns as f64 * 1e-9 - num(msg, "t")).abs() < 1e-6);
 
     // Attachments: the scenario and the MJCF; metadata: version, seed, command line.
-    assert!(r.attachments.iter().any(|a| a == "flat-ground.toml"), "{:?}", r.attachments);
-    assert!(r.attachments.iter().any(|a| a == "mjcf/excavator.xml"), "{:?}", r.attachments);
+    assert!(
+        r.attachments.iter().any(|a| a == "flat-ground.toml"),
+        "{:?}",
+        r.attachments
+    );
+    assert!(
+        r.attachments.iter().any(|a| a == "mjcf/excavator.xml"),
+        "{:?}",
+        r.attachments
+    );
     assert!(r.attachments.iter().any(|a| a == "metrics.json"));
     assert_eq!(r.metadata["seed"], "1");
     assert!(r.metadata["command_line"].contains("flat-ground.toml"));
     assert!(r.metadata.contains_key("imstwin_version"));
 
     // Metrics contract.
-    for k in ["scenario", "controller", "seed", "duration_s", "sim", "joints", "actuators", "energy", "wall_s", "realtime_factor"] {
+    for k in [
+        "scenario",
+        "controller",
+        "seed",
+        "duration_s",
+        "sim",
+        "joints",
+        "actuators",
+        "energy",
+        "wall_s",
+        "realtime_factor",
+    ] {
         assert!(m.get(k).is_some(), "metrics lack {k}");
     }
     for j in ["boom", "arm", "bucket"] {
-        for k in ["mae_deg", "std_deg", "itae_deg_s", "max_abs_deg", "funnel_violations"] {
+        for k in [
+            "mae_deg",
+            "std_deg",
+            "itae_deg_s",
+            "max_abs_deg",
+            "funnel_violations",
+        ] {
             assert!(m["joints"][j].get(k).is_some(), "joints.{j}.{k}");
         }
     }
     for a in ["boom_cyl", "arm_cyl", "bucket_cyl"] {
-        for k in ["avg_return_pressure_mpa", "peak_pressure_mpa", "throttle_loss_j", "useful_work_j"] {
+        for k in [
+            "avg_return_pressure_mpa",
+            "peak_pressure_mpa",
+            "throttle_loss_j",
+            "useful_work_j",
+        ] {
             assert!(m["actuators"][a].get(k).is_some(), "actuators.{a}.{k}");
         }
     }
@@ -175,7 +227,12 @@ fn flat_ground_mcap_round_trip_matches_the_metrics() {
             .args(TOPICS)
             .output()
             .unwrap();
-        assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+        assert!(
+            o.status.success(),
+            "{}\n{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
     } else {
         println!("note: python3 -m mcap missing; skipped the Python reader");
     }
@@ -204,23 +261,44 @@ fn the_same_seed_gives_identical_metrics_and_messages() {
             "snapshots.times=[]",
         ]);
         assert_eq!(code, 0, "{err}");
-        let mut m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
+        let mut m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
         m["wall_s"] = 0.into();
         m["realtime_factor"] = 0.into();
         runs.push((m, read_mcap(&mcap).raw));
     }
-    assert_eq!(runs[0].0, runs[1].0, "metrics differ between identical runs");
+    assert_eq!(
+        runs[0].0, runs[1].0,
+        "metrics differ between identical runs"
+    );
     assert_eq!(runs[0].1.len(), runs[1].1.len());
-    assert!(runs[0].1 == runs[1].1, "MCAP messages differ between identical runs");
+    assert!(
+        runs[0].1 == runs[1].1,
+        "MCAP messages differ between identical runs"
+    );
     // And a different seed changes the noise, so the check above means something.
     let metrics = dir.join("m_seed.json");
     let (code, _, _) = run_cli(&[
-        "run", &s, "--controller", "c1", "--metrics", &metrics.display().to_string(),
-        "--set", "duration=2.0", "--set", "seed=99", "--set", "snapshots.times=[]",
+        "run",
+        &s,
+        "--controller",
+        "c1",
+        "--metrics",
+        &metrics.display().to_string(),
+        "--set",
+        "duration=2.0",
+        "--set",
+        "seed=99",
+        "--set",
+        "snapshots.times=[]",
     ]);
     assert_eq!(code, 0);
-    let other: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
-    assert_ne!(other["joints"]["boom"]["measured_mae_deg"], runs[0].0["joints"]["boom"]["measured_mae_deg"]);
+    let other: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
+    assert_ne!(
+        other["joints"]["boom"]["measured_mae_deg"],
+        runs[0].0["joints"]["boom"]["measured_mae_deg"]
+    );
 }
 
 #[test]
@@ -229,11 +307,21 @@ fn sigint_finishes_the_mcap_and_marks_the_metrics_interrupted() {
     let mcap = dir.join("r.mcap");
     let metrics = dir.join("m.json");
     let child = imstwin()
-        .args(["run", &scenario("flat-ground.toml").display().to_string(), "--out"])
+        .args([
+            "run",
+            &scenario("flat-ground.toml").display().to_string(),
+            "--out",
+        ])
         .arg(&mcap)
         .arg("--metrics")
         .arg(&metrics)
-        .args(["--set", "duration=3000", "--set", "snapshots.times=[]", "--quiet"])
+        .args([
+            "--set",
+            "duration=3000",
+            "--set",
+            "snapshots.times=[]",
+            "--quiet",
+        ])
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
@@ -248,13 +336,17 @@ fn sigint_finishes_the_mcap_and_marks_the_metrics_interrupted() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(130), "exit code; stderr: {err}");
     assert!(err.contains("interrupted"), "{err}");
-    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
     assert_eq!(m["interrupted"], true);
     let t_end = m["duration_s"].as_f64().unwrap();
     assert!(t_end > 0.0 && t_end < 3000.0, "stopped at {t_end}");
     let r = read_mcap(&mcap);
     let logs = &r.topics["/log"];
-    assert!(logs.last().unwrap().1["message"].as_str().unwrap().contains("INTERRUPTED"));
+    assert!(logs.last().unwrap().1["message"]
+        .as_str()
+        .unwrap()
+        .contains("INTERRUPTED"));
     assert!(r.topics["/control/boom"].len() > 10);
     assert!(r.attachments.iter().any(|a| a == "metrics.json"));
 }
@@ -305,12 +397,16 @@ port_b = [{{ kind = "step", t_s = 0.1, u = -1.0 }}]
     ]);
     assert_eq!(code, 1, "a failed run exits 1; stderr: {err}");
     assert!(err.contains("simulation failed at t ="), "{err}");
-    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
     let failure = m["failure"].as_str().expect("failure recorded");
     assert!(
         failure.contains("pressure") || failure.contains("velocity") || failure.contains("MuJoCo"),
         "names the quantity: {failure}"
     );
     let r = read_mcap(&mcap);
-    assert!(r.topics["/log"].last().unwrap().1["message"].as_str().unwrap().contains("FAILED"));
+    assert!(r.topics["/log"].last().unwrap().1["message"]
+        .as_str()
+        .unwrap()
+        .contains("FAILED"));
 }

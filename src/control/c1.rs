@@ -36,30 +36,30 @@ const MPA: f64 = 1e-6; // MPa per Pa
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct C1Params {
-    /// Eigenvalues of the observer matrix A0 [1/s], real and < 0 (typical -60 each).
+    /// Eigenvalues of the observer matrix A0 [1/s], real and < 0 (rig: -50 each).
     pub observer_poles: [f64; 3],
     /// RK4 sub-steps of the observer per control period [-] (typical 10).
     pub observer_substeps: usize,
-    /// Backstepping gains c1, c2, c3 [1/s] (typical 8, 30, 60; c1 < c2 < c3).
+    /// Backstepping gains c1, c2, c3 [1/s] (rig: 10, 50, 40).
     pub c1: f64,
     pub c2: f64,
     pub c3: f64,
-    /// DSC filter time constants [s] (paper: tau2 = 0.05; its tau3 = 1500 is not a time constant).
+    /// DSC filter time constants [s] (rig: 0.005 each; paper: tau2 = 0.05, its tau3 = 1500 is not a time constant).
     pub tau2_s: f64,
     pub tau3_s: f64,
-    /// Funnel start F(0) [m] of piston travel, or "auto": `max(4 l_inf, funnel_auto_margin |e0| / delta)`.
-    pub funnel_l0_m: AutoOr<f64>,
+    /// Funnel start F(0) [m] of piston travel, or "auto": `max(4 l_inf, l0_auto_margin |e0| / delta)`.
+    pub l0_m: AutoOr<f64>,
     /// Margin of the automatic F(0): the initial error sits at 1/margin of the edge [-] (typical 2).
-    pub funnel_auto_margin: f64,
-    /// Funnel end F(inf) [m] (the steady bound is delta * l_inf; typical 0.02).
-    pub funnel_l_inf_m: f64,
+    pub l0_auto_margin: f64,
+    /// Funnel end F(inf) [m] (the steady bound is delta * l_inf; rig 0.016 -> about +-1.5 mm; 0.008 is tighter and better under a heavy load but unstable under +-20 kN).
+    pub l_inf_m: f64,
     /// Funnel decay rate kappa [1/s] (paper 0.5).
-    pub funnel_kappa: f64,
+    pub kappa: f64,
     /// Edge factors: -delta_lo F < e_y < delta_hi F (paper 0.1 and 0.095).
     pub delta_lo: f64,
     pub delta_hi: f64,
     /// Fraction of the half-width kept free when a measured error is clamped [-] (typical 0.01).
-    pub funnel_edge_margin: f64,
+    pub edge_margin: f64,
     /// Fuzzy adaptation gain gamma [1/s^2 per unit of s1] (paper 1).
     pub fuzzy_gamma: f64,
     /// Fuzzy sigma-modification [1/s... as in W' = gamma (s1 phi - sigma W)] (paper 1).
@@ -81,6 +81,8 @@ pub struct C1Params {
     /// Cap on the barrier gain r/r0 in step 1 [-] (>= 1; typical 3). Unbounded in the
     /// continuous-time proof; a sampled loop with noisy measurements needs a bound.
     pub ppc_gain_cap: f64,
+    /// Cut-off of the low-pass on the barrier gain [Hz] (typical 5).
+    pub ppc_gain_filter_hz: f64,
     /// Error fed to the PPC transform and counted for violations: "measured" (y - y_d)
     /// or "observer" (x1_hat - y_d, less noisy).
     pub ppc_error_source: ErrorSource,
@@ -92,20 +94,20 @@ pub struct C1Params {
 impl Default for C1Params {
     fn default() -> Self {
         Self {
-            observer_poles: [-60.0, -60.0, -60.0],
+            observer_poles: [-50.0, -50.0, -50.0],
             observer_substeps: 10,
-            c1: 8.0,
-            c2: 30.0,
-            c3: 60.0,
-            tau2_s: 0.01,
-            tau3_s: 0.01,
-            funnel_l0_m: AutoOr::Auto,
-            funnel_auto_margin: 2.0,
-            funnel_l_inf_m: 0.02,
-            funnel_kappa: 0.5,
+            c1: 10.0,
+            c2: 50.0,
+            c3: 40.0,
+            tau2_s: 0.005,
+            tau3_s: 0.005,
+            l0_m: AutoOr::Auto,
+            l0_auto_margin: 2.0,
+            l_inf_m: 0.016,
+            kappa: 0.5,
             delta_lo: 0.1,
             delta_hi: 0.095,
-            funnel_edge_margin: 0.01,
+            edge_margin: 0.01,
             fuzzy_gamma: 1.0,
             fuzzy_sigma: 1.0,
             fuzzy_init_weights: [0.0; 5],
@@ -115,8 +117,9 @@ impl Default for C1Params {
             smooth_eps: 0.1,
             velocity_limit_m_s: 0.5,
             c2_error_scale_m: 1.0,
-            ppc_gain_cap: 3.0,
-            ppc_error_source: ErrorSource::Measured,
+            ppc_gain_cap: 2.0,
+            ppc_gain_filter_hz: 5.0,
+            ppc_error_source: ErrorSource::Observer,
             return_pressure: ReturnPressureParams::default(),
             valve: ValveLayerParams::default(),
             ims: ImsModeParams::default(),
@@ -166,43 +169,25 @@ impl C1Params {
             self.tau3_s > 0.0 && self.tau3_s < 10.0,
             "in (0, 10)",
         )?;
-        if let AutoOr::Value(l0) = self.funnel_l0_m {
-            check(
-                p,
-                "funnel_l0_m",
-                l0,
-                l0 >= self.funnel_l_inf_m,
-                "\"auto\" or >= funnel_l_inf_m",
-            )?;
+        if let AutoOr::Value(l0) = self.l0_m {
+            check(p, "l0_m", l0, l0 >= self.l_inf_m, "\"auto\" or >= l_inf_m")?;
         }
         check(
             p,
-            "funnel_auto_margin",
-            self.funnel_auto_margin,
-            self.funnel_auto_margin > 1.0,
+            "l0_auto_margin",
+            self.l0_auto_margin,
+            self.l0_auto_margin > 1.0,
             "> 1",
         )?;
-        check(
-            p,
-            "funnel_l_inf_m",
-            self.funnel_l_inf_m,
-            self.funnel_l_inf_m > 0.0,
-            "> 0",
-        )?;
-        check(
-            p,
-            "funnel_kappa",
-            self.funnel_kappa,
-            self.funnel_kappa > 0.0,
-            "> 0",
-        )?;
+        check(p, "l_inf_m", self.l_inf_m, self.l_inf_m > 0.0, "> 0")?;
+        check(p, "kappa", self.kappa, self.kappa > 0.0, "> 0")?;
         check(p, "delta_lo", self.delta_lo, self.delta_lo > 0.0, "> 0")?;
         check(p, "delta_hi", self.delta_hi, self.delta_hi > 0.0, "> 0")?;
         check(
             p,
-            "funnel_edge_margin",
-            self.funnel_edge_margin,
-            self.funnel_edge_margin > 0.0 && self.funnel_edge_margin < 0.5,
+            "edge_margin",
+            self.edge_margin,
+            self.edge_margin > 0.0 && self.edge_margin < 0.5,
             "in (0, 0.5)",
         )?;
         check(
@@ -277,6 +262,13 @@ impl C1Params {
             self.ppc_gain_cap >= 1.0,
             ">= 1",
         )?;
+        check(
+            p,
+            "ppc_gain_filter_hz",
+            self.ppc_gain_filter_hz,
+            self.ppc_gain_filter_hz > 0.0,
+            "> 0",
+        )?;
         self.return_pressure
             .validate_at(&format!("{p}.return_pressure"))?;
         self.valve.validate_at(&format!("{p}.valve"))?;
@@ -284,23 +276,23 @@ impl C1Params {
         Ok(())
     }
 
-    /// The funnel for an initial error `e0` [m] (resolves `funnel_l0_m = "auto"`).
+    /// The funnel for an initial error `e0` [m] (resolves `l0_m = "auto"`).
     pub fn funnel(&self, e0: f64) -> Funnel {
         let delta = if e0 >= 0.0 {
             self.delta_hi
         } else {
             self.delta_lo
         };
-        let l0 = self.funnel_l0_m.resolve(|| {
-            (4.0 * self.funnel_l_inf_m).max(self.funnel_auto_margin * e0.abs() / delta)
-        });
+        let l0 = self
+            .l0_m
+            .resolve(|| (4.0 * self.l_inf_m).max(self.l0_auto_margin * e0.abs() / delta));
         Funnel {
             l0,
-            l_inf: self.funnel_l_inf_m,
-            kappa: self.funnel_kappa,
+            l_inf: self.l_inf_m,
+            kappa: self.kappa,
             delta_lo: self.delta_lo,
             delta_hi: self.delta_hi,
-            edge_margin: self.funnel_edge_margin,
+            edge_margin: self.edge_margin,
         }
     }
 }
@@ -346,6 +338,8 @@ pub struct C1Controller {
     lp_a: LowPass,
     lp_b: LowPass,
     lp_s: LowPass,
+    gain_lpf: LowPass,
+    raise_lpf: LowPass,
     t0: Option<f64>,
     t_prev: f64,
     y_prev_mm: f64,
@@ -382,7 +376,7 @@ impl C1Controller {
             .fold(0.0_f64, |a, p| a.max(p.abs()));
         let hs = dt_control / params.observer_substeps as f64;
         check(
-            &C1Params::PREFIX,
+            C1Params::PREFIX,
             "observer_substeps",
             params.observer_substeps as f64,
             pmax * hs < 1.5,
@@ -400,6 +394,23 @@ impl C1Controller {
                 }
             })?;
         }
+        // The low set points must be reachable through a meter-out edge.
+        let rp = &params.return_pressure;
+        let p_min = nominal.tank_pressure_pa + 0.02e6;
+        check(
+            &format!("{}.return_pressure", C1Params::PREFIX),
+            "setpoint_pa",
+            rp.setpoint_pa,
+            rp.setpoint_pa >= p_min,
+            &format!(">= plant.tank_pressure_pa + 0.02e6 = {p_min}"),
+        )?;
+        check(
+            &format!("{}.return_pressure", C1Params::PREFIX),
+            "anticavitation_setpoint_pa",
+            rp.anticavitation_setpoint_pa,
+            rp.anticavitation_setpoint_pa >= p_min,
+            &format!(">= plant.tank_pressure_pa + 0.02e6 = {p_min}"),
+        )?;
         let kf = KFilter::new(
             params.observer_poles,
             h_of(Chamber::A, nominal),
@@ -427,6 +438,8 @@ impl C1Controller {
             lp_a: LowPass::new(vp.pressure_filter_hz),
             lp_b: LowPass::new(vp.pressure_filter_hz),
             lp_s: LowPass::new(vp.pressure_filter_hz),
+            gain_lpf: LowPass::new(params.ppc_gain_filter_hz),
+            raise_lpf: LowPass::new(params.return_pressure.setpoint_filter_hz),
             t0: None,
             t_prev: 0.0,
             y_prev_mm: 0.0,
@@ -456,14 +469,14 @@ impl C1Controller {
     }
 
     /// Refuse a start whose initial error lies outside a fixed (non-"auto") funnel.
-    /// With `funnel_l0_m = "auto"` this never fails. `update` itself never refuses:
+    /// With `l0_m = "auto"` this never fails. `update` itself never refuses:
     /// it widens F(0) to fit and counts one violation.
     pub fn check_initial(&self, m: &Measurement, r: &Reference) -> Result<(), ControlError> {
         if self.variant == Variant::C2 {
             return Ok(());
         }
         let e0 = m.position_m - r.position_m;
-        if let AutoOr::Value(_) = self.params.funnel_l0_m {
+        if let AutoOr::Value(_) = self.params.l0_m {
             let f = self.params.funnel(e0);
             if e0 <= f.lower(0.0) || e0 >= f.upper(0.0) {
                 return Err(ControlError::InitialErrorOutsideFunnel {
@@ -497,6 +510,30 @@ impl C1Controller {
         }
     }
 
+    /// Pressure level the two chambers meet at when the load crosses over [Pa]:
+    /// the low set point, or the minimum load-chamber pressure if higher.
+    fn crossover_level(&self) -> f64 {
+        self.low_target()
+            .max(self.params.return_pressure.min_load_pressure_pa)
+    }
+
+    /// Low set point that keeps the load chamber at `min_load_pressure_pa` under the
+    /// measured net force: `p_l >= (|a_c| p_min - F_c) / |a_l|`, `F_c` the force the load
+    /// chamber carries (`+F` for A, `-F` for B).
+    fn raised_low_setpoint(&self) -> f64 {
+        let rp = &self.params.return_pressure;
+        if rp.min_load_pressure_pa <= 0.0 {
+            return 0.0;
+        }
+        let n = &self.nominal;
+        let f = self.modes.net_force_n();
+        let (ac, al, fc) = match self.modes.load {
+            Chamber::A => (n.area_a_m2, n.area_b_m2, f),
+            Chamber::B => (n.area_b_m2, n.area_a_m2, -f),
+        };
+        ((ac * rp.min_load_pressure_pa - fc) / al).clamp(0.0, rp.max_setpoint_pa)
+    }
+
     /// Known-force terms of the observer for the current roles: (f2_const [mm/s^2], f2_lin [1/s], f3_lin [MPa/mm]).
     fn observer_terms(&self, x_p: f64, p_low_pa: f64) -> (f64, f64, f64) {
         let n = &self.nominal;
@@ -507,7 +544,8 @@ impl C1Controller {
         let f2_const = MM * (a_l * p_low_pa + n.load_force_n) / n.mass_eq_kg;
         let f2_lin = -n.viscous_n_s_per_m / n.mass_eq_kg;
         // -(beta/V) a_c x2: x2 [mm/s] -> [m/s] /MM ; Pa -> MPa
-        let f3_lin = -(n.bulk_modulus_pa / v_c) * a_c / MM * MPA;
+        let beta = n.bulk_modulus_at(load.pick(self.lp_a.get(), self.lp_b.get()));
+        let f3_lin = -(beta / v_c) * a_c / MM * MPA;
         (f2_const, f2_lin, f3_lin)
     }
 
@@ -541,19 +579,18 @@ impl C1Controller {
             } else {
                 self.params.delta_lo
             };
-            self.funnel.l0 = self.params.funnel_auto_margin * e0.abs() / delta;
+            self.funnel.l0 = self.params.l0_auto_margin * e0.abs() / delta;
             self.violations += 1;
         }
         let (pa, pb, _) = self.filtered();
-        let _ = self.modes.update(
-            m.t,
-            self.dt,
-            r.velocity_m_s,
-            pa,
-            pb,
-            self.params.return_pressure.setpoint_pa,
-            &self.nominal,
-        );
+        let level = self
+            .params
+            .return_pressure
+            .setpoint_pa
+            .max(self.params.return_pressure.min_load_pressure_pa);
+        let _ = self
+            .modes
+            .update(m.t, self.dt, r.velocity_m_s, pa, pb, level, &self.nominal);
         self.apply_roles();
         let p_low = self.modes.load.other().pick(pa, pb);
         self.ramp = SetpointRamp {
@@ -607,6 +644,7 @@ impl C1Controller {
         self.kf.omega = Vector3::zeros();
         self.rp.reset();
         let p_low_now = self.modes.load.other().pick(pa, pb);
+        self.raise_lpf.value = Some(p_low_now);
         self.ramp = SetpointRamp {
             from: p_low_now,
             to: self.low_target(),
@@ -683,7 +721,7 @@ impl C1Controller {
         if !first {
             let ev = self
                 .modes
-                .update(m.t, dt, yd_dot, pa, pb, self.low_target(), &n);
+                .update(m.t, dt, yd_dot, pa, pb, self.crossover_level(), &n);
             if ev.load_switched {
                 self.on_load_switch(m.t, x_p);
             } else if ev.direction_switched {
@@ -747,12 +785,16 @@ impl C1Controller {
         let vlim = p.velocity_limit_m_s * MM;
         // s1' = r (x2 - y_d' - e F'/F): with x2 -> alpha2 below, s1' = -c1 (r/r0)^2 s1 - r/r0 (W^T phi + robust) + ...
         // Barrier gain r/r0 >= ~1, capped so the sampled loop stays stable near the edges.
-        let gain = (r_mm / r0_mm).min(p.ppc_gain_cap);
+        // It is low-passed: the stiffening is meant for the slow error, not for the noise on it.
+        let gain = self.gain_lpf.step((r_mm / r0_mm).min(p.ppc_gain_cap), dt);
         // The reference part y_d' is known analytically with its derivative y_d'':
         // it bypasses the DSC filter, which smooths only the feedback part.
-        let alpha2_fb =
-            (e_used_m * MM * fdot_f - delta2 - (p.c1 * s1 * gain + wphi + robust) / r0_mm)
-                .clamp(-vlim, vlim);
+        // The clamp acts on the physical velocity asked of the piston, y_d' + feedback
+        // (= x2_hat once lambda2 = alpha2), never on the K-filter components, which
+        // are individually large during motion.
+        let v_fb = (e_used_m * MM * fdot_f - (p.c1 * s1 * gain + wphi + robust) / r0_mm)
+            .clamp(-vlim - yd_dot * MM, vlim - yd_dot * MM);
+        let alpha2_fb = v_fb - delta2;
         if first {
             self.dsc2.reset(alpha2_fb);
         }
@@ -765,7 +807,10 @@ impl C1Controller {
         let h = self.kf.h;
         let k = self.kf.k;
         let plim = 4.0 * n.supply_pressure_pa * MPA;
-        let alpha3 = ((a2bar_dot + k[1] * lam[0] - p.c2 * s2) / h).clamp(-plim, plim);
+        // Physical pressure asked of the load chamber is xi3 + omega3 + alpha3: clamp that.
+        let x3_known = x_hat[2] - lam[2];
+        let alpha3 =
+            ((a2bar_dot + k[1] * lam[0] - p.c2 * s2) / h).clamp(-plim - x3_known, plim - x3_known);
         if first {
             self.dsc3.reset(alpha3);
         }
@@ -775,24 +820,39 @@ impl C1Controller {
         // 6. Step 3: pressure-rate command v [MPa/s].
         let v_c = load.volume(&n, x_p);
         let kv_c = load.kv(&n);
-        let vmax = n.bulk_modulus_pa / v_c * kv_c * ps.max(1e5).sqrt() * MPA;
+        let beta_c = n.bulk_modulus_at(load.pick(pa, pb));
+        let vmax = beta_c / v_c * kv_c * ps.max(1e5).sqrt() * MPA;
         let v = (k[2] * lam[0] - p.c3 * s3 + a3bar_dot).clamp(-vmax, vmax);
 
         // 7. Fuzzy adaptation (after use).
         self.fuzzy.adapt(s1, z_fuzzy, dt);
 
         // 8. Valve layer of the load chamber.
-        let q_c = v_c * (v / MPA) / n.bulk_modulus_pa;
+        let q_c = v_c * (v / MPA) / beta_c;
         let pr_c = PortPressures {
             chamber_pa: load.pick(pa, pb),
             supply_pa: ps,
             tank_pa: n.tank_pressure_pa,
         };
         let (u_c, q_c_ok) = flow_to_spool(q_c, kv_c, pr_c, &p.valve);
-        self.v_applied = q_c_ok * n.bulk_modulus_pa / v_c * MPA;
+        self.v_applied = q_c_ok * beta_c / v_c * MPA;
 
         // 9. Low chamber: return / anti-cavitation pressure.
-        let (p_d, p_d_dot) = self.ramp.eval(m.t);
+        let (p_ramp, p_ramp_dot) = self.ramp.eval(m.t);
+        let raise_prev = self.raise_lpf.get();
+        let raise = self.raise_lpf.step(self.raised_low_setpoint(), dt);
+        let (p_d, p_d_dot) = if raise > p_ramp {
+            (
+                raise,
+                if first {
+                    0.0
+                } else {
+                    (raise - raise_prev) / dt
+                },
+            )
+        } else {
+            (p_ramp, p_ramp_dot)
+        };
         let v_l = low.volume(&n, x_p);
         let ri = ReturnInputs {
             pressure_pa: low.pick(pa, pb),

@@ -22,7 +22,7 @@ pub enum ControlError {
     Config(#[from] ConfigError),
     #[error("observer is not stable: {detail}")]
     ObserverUnstable { detail: String },
-    #[error("initial tracking error {error_m} m is outside the funnel [{lower_m}, {upper_m}] m at t = {t_s} s; set controller.c1.funnel_l0 = \"auto\" or a larger value")]
+    #[error("initial tracking error {error_m} m is outside the funnel [{lower_m}, {upper_m}] m at t = {t_s} s; set controller.c1.l0_m = \"auto\" or a larger value")]
     InitialErrorOutsideFunnel {
         error_m: f64,
         lower_m: f64,

@@ -192,6 +192,7 @@ impl ModeManager {
     }
 
     /// Update with the reference velocity, measured chamber pressures and the low set point.
+    #[allow(clippy::too_many_arguments)]
     pub fn update(
         &mut self,
         t: f64,

@@ -5,6 +5,8 @@
 //! (`u > 0` meter-in from supply, `u < 0` meter-out to tank). See
 //! `docs/architecture.md`.
 
+#![allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0.0)` also rejects NaN, on purpose
+
 use serde::{Deserialize, Serialize};
 
 /// Nominal plant data the controller may know (from the machine config), SI units.
@@ -42,7 +44,17 @@ pub struct PlantNominal {
     /// pressure estimate then carries the unknown load as a bias of
     /// `F_unknown / A_in` (see `docs/controllers.md`).
     pub load_force_n: f64,
+    /// Free-air volume fraction at atmospheric pressure [-] for the effective
+    /// bulk modulus `beta(P) = (1 + x_g) / (1/beta + x_g/(n P))`,
+    /// `x_g = a/(1-a) (P_atm/P)^(1/n)`, P absolute (0 = constant `bulk_modulus_pa`;
+    /// typical 0.005). Matters at low pressures, where air makes oil soft.
+    pub air_fraction: f64,
+    /// Polytropic index n of the air [-] (1..2, typical 1.4).
+    pub polytropic_index: f64,
 }
+
+/// Atmospheric pressure [Pa abs]; gauge zero.
+pub const P_ATM: f64 = 101_325.0;
 
 impl Default for PlantNominal {
     fn default() -> Self {
@@ -63,6 +75,8 @@ impl Default for PlantNominal {
             viscous_n_s_per_m: 5.0e3,
             spool_bandwidth_hz: 30.0,
             load_force_n: 0.0,
+            air_fraction: 0.0,
+            polytropic_index: 1.4,
         }
     }
 }
@@ -75,6 +89,23 @@ impl PlantNominal {
     /// Chamber B volume at piston position `x_p` [m^3].
     pub fn volume_b_m3(&self, x_p: f64) -> f64 {
         self.dead_volume_b_m3 + self.area_b_m2 * (self.stroke_m - x_p.clamp(0.0, self.stroke_m))
+    }
+
+    /// Effective bulk modulus the controller assumes at gauge pressure `p` [Pa].
+    pub fn bulk_modulus_at(&self, p_gauge_pa: f64) -> f64 {
+        if !(self.air_fraction > 0.0) {
+            return self.bulk_modulus_pa;
+        }
+        let p_abs = (if p_gauge_pa.is_finite() {
+            p_gauge_pa
+        } else {
+            0.0
+        } + P_ATM)
+            .max(2.0e3);
+        let n = self.polytropic_index;
+        let a = self.air_fraction;
+        let xg = a / (1.0 - a) * (P_ATM / p_abs).powf(1.0 / n);
+        (1.0 + xg) / (1.0 / self.bulk_modulus_pa + xg / (n * p_abs))
     }
 
     /// Check every field is physical; the error names the key.
@@ -160,6 +191,20 @@ impl PlantNominal {
             "> 0",
         )?;
         check(prefix, "load_force_n", self.load_force_n, true, "finite")?;
+        check(
+            prefix,
+            "air_fraction",
+            self.air_fraction,
+            (0.0..0.5).contains(&self.air_fraction),
+            "in [0, 0.5)",
+        )?;
+        check(
+            prefix,
+            "polytropic_index",
+            self.polytropic_index,
+            (1.0..=2.0).contains(&self.polytropic_index),
+            "in [1, 2]",
+        )?;
         Ok(())
     }
 }

@@ -15,6 +15,8 @@
 //! known, the paper's matrix filter `Omega theta` is one vector filter.
 //! Characteristic polynomial of A0: `s^3 + k1 s^2 + k2 s + h k3`.
 
+#![allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0.0)` also rejects NaN, on purpose
+
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 /// Observer gains `[k1, k2, k3]` placing the eigenvalues of A0 at `poles` (real, < 0) for a given `h`.

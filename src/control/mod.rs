@@ -27,6 +27,7 @@ pub use error::{ConfigError, ControlError};
 pub use ims_mode::{Chamber, ImsModeParams, ModeManager};
 pub use interface::{
     sanitize_command, Command, JointController, Measurement, PlantNominal, Reference, Telemetry,
+    P_ATM,
 };
 pub use open_loop::{OpenLoopController, OpenLoopParams, Segment};
 pub use pid::{PidController, PidParams};

@@ -90,6 +90,7 @@ impl OpenLoopParams {
 pub fn schedule_value(segs: &[Segment], t: f64) -> f64 {
     let mut best: Option<&Segment> = None;
     for s in segs {
+        #[allow(clippy::unnecessary_map_or)] // is_none_or needs Rust 1.82; the crate targets 1.80
         if s.start() <= t && best.map_or(true, |b| s.start() >= b.start()) {
             best = Some(s);
         }

@@ -12,7 +12,9 @@
 //! [rho_hat, theta_q_hat]' = Proj( Gamma phi z )
 //! ```
 //!
-//! Internally pressures are in MPa and theta_q in L/min; the interface is SI.
+//! `beta_n` is `plant.bulk_modulus_pa`; rho absorbs the softening by entrained
+//! air at the low pressures this loop works at. Internally pressures are in MPa
+//! and theta_q in L/min; the interface is SI.
 //! The projection stops an estimate at its bound when the update would push
 //! it outward (discontinuous projection), and the estimate is clamped there.
 
@@ -41,15 +43,24 @@ pub struct ReturnPressureParams {
     pub gamma_bulk: f64,
     /// Adaptation gain of the flow error [(L/min) per (MPa/s per L/min) per MPa per s] (typical 30).
     pub gamma_flow: f64,
-    /// Projection bounds and initial value of the bulk-modulus estimate [Pa]
-    /// (at 0.1-0.3 MPa with entrained air the true value is far below the oil's).
-    pub bulk_min_pa: f64,
-    pub bulk_max_pa: f64,
-    pub bulk_init_pa: f64,
+    /// Projection bounds and initial value of the bulk-modulus estimate as a ratio
+    /// `rho = theta_beta / plant.bulk_modulus_pa` [-] (typical 0.04, 1.7, 0.25: at
+    /// 0.1-0.3 MPa with entrained air the true value is a tenth of the oil's).
+    pub bulk_ratio_min: f64,
+    pub bulk_ratio_max: f64,
+    pub bulk_ratio_init: f64,
     /// Projection bound on |flow error| [m^3/s] (typical 3e-4 = 18 L/min).
     pub flow_error_max_m3_s: f64,
     /// Duration of the set-point ramp after a mode change [s] (typical 0.2).
     pub setpoint_ramp_s: f64,
+    /// Lowest pressure the load chamber is allowed [Pa] (default 0 = off; experimental,
+    /// e.g. 2e6): under a light load the low chamber's set point is raised until the
+    /// load chamber reaches it (stiffer oil, no cavitation). See docs/controllers.md.
+    pub min_load_pressure_pa: f64,
+    /// Upper bound of the raised low set point [Pa] (typical 6e6).
+    pub max_setpoint_pa: f64,
+    /// Cut-off of the low-pass on the raised set point [Hz] (typical 2).
+    pub setpoint_filter_hz: f64,
 }
 
 impl Default for ReturnPressureParams {
@@ -62,11 +73,14 @@ impl Default for ReturnPressureParams {
             robust_eps_pa: 0.05e6,
             gamma_bulk: 1.0,
             gamma_flow: 30.0,
-            bulk_min_pa: 5.0e7,
-            bulk_max_pa: 2.0e9,
-            bulk_init_pa: 3.0e8,
+            bulk_ratio_min: 0.04,
+            bulk_ratio_max: 1.7,
+            bulk_ratio_init: 0.25,
             flow_error_max_m3_s: 3.0e-4,
             setpoint_ramp_s: 0.2,
+            min_load_pressure_pa: 0.0,
+            max_setpoint_pa: 6.0e6,
+            setpoint_filter_hz: 2.0,
         }
     }
 }
@@ -118,24 +132,25 @@ impl ReturnPressureParams {
         )?;
         check(
             p,
-            "bulk_min_pa",
-            self.bulk_min_pa,
-            self.bulk_min_pa > 1.0e6,
-            "> 1e6",
+            "bulk_ratio_min",
+            self.bulk_ratio_min,
+            self.bulk_ratio_min > 0.01,
+            "> 0.01",
         )?;
         check(
             p,
-            "bulk_max_pa",
-            self.bulk_max_pa,
-            self.bulk_max_pa > self.bulk_min_pa,
-            "> bulk_min_pa",
+            "bulk_ratio_max",
+            self.bulk_ratio_max,
+            self.bulk_ratio_max > self.bulk_ratio_min,
+            "> bulk_ratio_min",
         )?;
         check(
             p,
-            "bulk_init_pa",
-            self.bulk_init_pa,
-            self.bulk_init_pa >= self.bulk_min_pa && self.bulk_init_pa <= self.bulk_max_pa,
-            "in [bulk_min_pa, bulk_max_pa]",
+            "bulk_ratio_init",
+            self.bulk_ratio_init,
+            self.bulk_ratio_init >= self.bulk_ratio_min
+                && self.bulk_ratio_init <= self.bulk_ratio_max,
+            "in [bulk_ratio_min, bulk_ratio_max]",
         )?;
         check(
             p,
@@ -150,6 +165,27 @@ impl ReturnPressureParams {
             self.setpoint_ramp_s,
             self.setpoint_ramp_s >= 0.0,
             ">= 0",
+        )?;
+        check(
+            p,
+            "min_load_pressure_pa",
+            self.min_load_pressure_pa,
+            self.min_load_pressure_pa >= 0.0 && self.min_load_pressure_pa < 20e6,
+            "in [0, 20e6)",
+        )?;
+        check(
+            p,
+            "max_setpoint_pa",
+            self.max_setpoint_pa,
+            self.max_setpoint_pa >= self.setpoint_pa.max(self.anticavitation_setpoint_pa),
+            ">= setpoint_pa and anticavitation_setpoint_pa",
+        )?;
+        check(
+            p,
+            "setpoint_filter_hz",
+            self.setpoint_filter_hz,
+            self.setpoint_filter_hz > 0.0,
+            "> 0",
         )?;
         Ok(())
     }
@@ -196,11 +232,10 @@ fn proj(theta: f64, tau: f64, lo: f64, hi: f64) -> f64 {
 
 impl ReturnPressureController {
     pub fn new(params: &ReturnPressureParams, nominal_bulk_pa: f64) -> Self {
-        let beta_n_mpa = nominal_bulk_pa * 1e-6;
         Self {
             params: params.clone(),
-            beta_n_mpa,
-            rho_hat: params.bulk_init_pa * 1e-6 / beta_n_mpa,
+            beta_n_mpa: nominal_bulk_pa * 1e-6,
+            rho_hat: params.bulk_ratio_init,
             theta_q_lpm: 0.0,
             last_error_pa: 0.0,
         }
@@ -208,15 +243,12 @@ impl ReturnPressureController {
 
     /// Forget the estimates (a new chamber takes the low-pressure role).
     pub fn reset(&mut self) {
-        self.rho_hat = self.params.bulk_init_pa * 1e-6 / self.beta_n_mpa;
+        self.rho_hat = self.params.bulk_ratio_init;
         self.theta_q_lpm = 0.0;
     }
 
     fn rho_bounds(&self) -> (f64, f64) {
-        (
-            self.params.bulk_min_pa * 1e-6 / self.beta_n_mpa,
-            self.params.bulk_max_pa * 1e-6 / self.beta_n_mpa,
-        )
+        (self.params.bulk_ratio_min, self.params.bulk_ratio_max)
     }
 
     /// Bulk-modulus estimate [Pa].

@@ -10,6 +10,8 @@
 //! `psi_3 = psi_3^0 - q1 - q2 - q3`. The bucket orientation `phi` is `psi_3`,
 //! the absolute angle of the line bucket pivot -> bucket tip.
 
+#![allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0.0)` also rejects NaN, on purpose
+
 use nalgebra::{Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 

@@ -7,6 +7,8 @@
 //! has no deadband and `u(0) = 0`. Each `dp` is floored at `dp_floor` so the
 //! inverse gain stays finite, and `u` saturates at +-1.
 
+#![allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0.0)` also rejects NaN, on purpose
+
 use serde::{Deserialize, Serialize};
 
 use super::error::check;

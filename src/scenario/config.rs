@@ -74,7 +74,7 @@ impl Default for MachineConfig {
     fn default() -> Self {
         MachineConfig {
             mjcf: PathBuf::from("../mjcf/scene.xml"),
-            tank_pressure_pa: 2.0e5,
+            tank_pressure_pa: 0.02e6,
             edge_linearisation: EdgeLinearisation::default(),
             force_output: ForceOutput::default(),
             fluid: FluidParams::default(),
@@ -515,8 +515,8 @@ impl Scenario {
             c.non_negative("soil.damping_n_s_m2", s.damping_n_s_m2, 1e7);
         }
         let sn = &self.snapshots;
-        c.range("snapshots.width", sn.width as f64, 16.0, 1920.0);
-        c.range("snapshots.height", sn.height as f64, 16.0, 1080.0);
+        c.range("snapshots.width", sn.width as f64, 16.0, 1280.0);
+        c.range("snapshots.height", sn.height as f64, 16.0, 960.0);
         for (i, t) in sn.times.iter().enumerate() {
             c.range(
                 &format!("snapshots.times[{i}]"),

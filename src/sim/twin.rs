@@ -57,8 +57,8 @@ struct MechLedger {
     end_stop_work: f64,
     external_work: f64,
     payload_energy: f64,
-    e_start: Option<[f64; 2]>,
-    e_last: [f64; 2],
+    /// Potential and kinetic energy at the start [J].
+    e_start: [f64; 2],
 }
 
 pub struct Twin {
@@ -149,7 +149,9 @@ impl Twin {
         {
             let pm = data.private_model_mut()?;
             pm.set_timestep(dt);
-            pm.set_energy_enabled(true);
+            // Energies are computed at the start and the end only (a
+            // scratch evaluation), not every step: the flag costs ~1 us/step.
+            pm.set_energy_enabled(false);
             if scenario.soil.enabled {
                 // The soil model is the ground while digging.
                 pm.set_contacts_enabled(false);
@@ -242,6 +244,8 @@ impl Twin {
                 viscous_n_s_per_m: cyl.friction.viscous_n_s_per_m,
                 spool_bandwidth_hz: params.actuators[j].valve.spool_frequency_hz,
                 load_force_n: 0.0,
+                air_fraction: scenario.machine.fluid.air_fraction,
+                polytropic_index: scenario.machine.fluid.polytropic_index,
             };
             // What the controller will see first (noise-free) and is asked.
             let x0 = data.ten_length()[ids[j].tendon] - maps[j].retracted_m;
@@ -254,13 +258,16 @@ impl Twin {
                 p_s_pa: circuit.supply_state().pressure_pa,
             };
             let r0 = piston_reference(&maps[j], q0[j]);
-            controllers.push(make_controller(kind, j, scenario, &nominal, &first, &r0).map_err(inconsistent)?);
+            controllers.push(
+                make_controller(kind, j, scenario, &nominal, &first, &r0).map_err(inconsistent)?,
+            );
             sensors.push(
                 JointSensors::new(&sensor_params, j as u64)
                     .map_err(|e| inconsistent(e.to_string()))?,
             );
         }
         let qvel_prev = data.qvel().to_vec();
+        let e_start = energy_of(&data);
         let base_damping = m.dof_damping().to_vec();
         Ok(Twin {
             data,
@@ -291,7 +298,10 @@ impl Twin {
             moment: [0.0; 3],
             base_damping,
             qvel_prev,
-            mech: MechLedger::default(),
+            mech: MechLedger {
+                e_start,
+                ..MechLedger::default()
+            },
             err_true: Default::default(),
             err_meas: Default::default(),
             err_mm: Default::default(),
@@ -349,10 +359,6 @@ impl Twin {
         self.data
             .step1()
             .map_err(|e| self.numerical(format!("MuJoCo: {e}")))?;
-        if self.mech.e_start.is_none() {
-            self.mech.e_start = Some(self.data.energy());
-        }
-        self.mech.e_last = self.data.energy();
         for j in 0..3 {
             let tendon = self.ids[j].tendon;
             self.x_p[j] = self.data.ten_length()[tendon] - self.maps[j].retracted_m;
@@ -530,15 +536,15 @@ impl Twin {
             }
         }
         // Tracking against the reference at t (true joint angles).
-        let sample = self
+        let q_ref = self
             .reference
-            .sample(t)
+            .angles(t)
             .map_err(|e| self.numerical(format!("reference: {e}")))?;
         for j in 0..3 {
             let q = self.data.qpos()[self.ids[j].qpos];
-            self.snapshots[j].q_ref = sample[j].0;
-            self.err_true[j].add(t, (q - sample[j].0).to_degrees(), dt);
-            let x_ref = self.maps[j].piston(sample[j].0).0;
+            self.snapshots[j].q_ref = q_ref[j];
+            self.err_true[j].add(t, (q - q_ref[j]).to_degrees(), dt);
+            let x_ref = self.maps[j].piston(q_ref[j]).0;
             let x = self.maps[j].piston(q).0;
             self.err_mm[j].add(t, (x - x_ref) * 1e3, dt);
             // Pressures: physical bounds, return side, peaks.
@@ -606,8 +612,8 @@ impl Twin {
                 },
             );
         }
-        let e0 = self.mech.e_start.unwrap_or(self.mech.e_last);
-        let e1 = self.end_energy();
+        let e0 = self.mech.e_start;
+        let e1 = energy_of(&self.data);
         let mech = MechanicalMetrics {
             cylinder_work_j: self.mech.pressure_work,
             friction_loss_j: self.mech.friction_loss,
@@ -674,21 +680,23 @@ impl Twin {
             imstwin_version: env!("CARGO_PKG_VERSION").to_string(),
         }
     }
+}
 
-    /// Potential and kinetic energy at the current (end) state: MuJoCo
-    /// computes them in step1, so evaluate them for the state now.
-    fn end_energy(&self) -> [f64; 2] {
-        let mut scratch = match Data::new(self.data.model()) {
-            Ok(d) => d,
-            Err(_) => return self.mech.e_last,
-        };
-        scratch.qpos_mut().copy_from_slice(self.data.qpos());
-        scratch.qvel_mut().copy_from_slice(self.data.qvel());
-        if scratch.forward().is_err() || scratch.compute_energy().is_err() {
-            return self.mech.e_last;
-        }
-        scratch.energy()
+/// Potential and kinetic energy [J] of the state in `data` (positions and
+/// velocities), evaluated on a scratch copy so the run's data is untouched.
+fn energy_of(data: &Data<'_>) -> [f64; 2] {
+    let Ok(mut scratch) = Data::with_private_model(data.model()) else {
+        return [f64::NAN; 2];
+    };
+    if let Ok(m) = scratch.private_model_mut() {
+        m.set_energy_enabled(true);
     }
+    scratch.qpos_mut().copy_from_slice(data.qpos());
+    scratch.qvel_mut().copy_from_slice(data.qvel());
+    if scratch.forward().is_err() || scratch.compute_energy().is_err() {
+        return [f64::NAN; 2];
+    }
+    scratch.energy()
 }
 
 /// The supply pressure a controller may assume [Pa].
