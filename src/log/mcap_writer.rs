@@ -80,6 +80,10 @@ impl McapLog {
         // this way costs ~0.1 s.
         let options = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
+            // Level 1: the profile of a logged run showed zstd's default
+            // level at ~15 % of the run; level 1 compresses this JSON almost
+            // as well at a fraction of the cost.
+            .compression_level(1)
             .chunk_size(Some(CHUNK_SIZE_BYTES))
             .compression_threads(0)
             .library(concat!("imstwin/", env!("CARGO_PKG_VERSION")));
