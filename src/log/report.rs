@@ -124,29 +124,34 @@ pub fn plots(
         let panels: Vec<Panel> = traces
             .iter()
             .zip(&names)
-            .map(|((_, tr), title)| Panel {
-                title,
-                y_label: "error [mm]",
-                series: vec![
-                    Series {
-                        name: "error",
-                        xs: &tr.t,
-                        ys: &tr.joints[j].error_mm,
-                        dashed: false,
-                    },
-                    Series {
+            .map(|((_, tr), title)| {
+                let jt = &tr.joints[j];
+                let mut series = vec![Series {
+                    name: "error",
+                    xs: &tr.t,
+                    ys: &jt.error_mm,
+                    dashed: false,
+                }];
+                // Controllers without a funnel (PID, open loop) report zeros.
+                if jt.funnel_upper_mm.iter().any(|v| *v != 0.0) {
+                    series.push(Series {
                         name: "funnel upper",
                         xs: &tr.t,
-                        ys: &tr.joints[j].funnel_upper_mm,
+                        ys: &jt.funnel_upper_mm,
                         dashed: true,
-                    },
-                    Series {
+                    });
+                    series.push(Series {
                         name: "funnel lower",
                         xs: &tr.t,
-                        ys: &tr.joints[j].funnel_lower_mm,
+                        ys: &jt.funnel_lower_mm,
                         dashed: true,
-                    },
-                ],
+                    });
+                }
+                Panel {
+                    title,
+                    y_label: "error [mm]",
+                    series,
+                }
             })
             .collect();
         stacked_line_plots(
