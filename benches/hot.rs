@@ -1,0 +1,57 @@
+//! Hot parts of the step loop, timed in isolation (`cargo bench`): one
+//! hydraulic `advance` of the three-cylinder circuit over a 1 ms physics
+//! step, and one C1 controller tick. Prints ns per call; the full-twin
+//! figures come from `imstwin bench`.
+
+use imstwin::control::{C1Controller, C1Params, JointController, Measurement, PlantNominal, Reference};
+use imstwin::hydraulics::{ActuatorParams, Circuit, CircuitParams, CylinderParams, ValveParams};
+use std::hint::black_box;
+use std::time::Instant;
+
+fn time(name: &str, iters: u64, mut f: impl FnMut(u64)) {
+    // Warm up, then the best of five batches.
+    for i in 0..iters / 10 {
+        f(i);
+    }
+    let mut best = f64::INFINITY;
+    for _ in 0..5 {
+        let t0 = Instant::now();
+        for i in 0..iters {
+            f(i);
+        }
+        best = best.min(t0.elapsed().as_secs_f64() / iters as f64);
+    }
+    println!("{name:<40} {:>10.1} ns/call", best * 1e9);
+}
+
+fn main() {
+    let mut params = CircuitParams::default();
+    for (name, bore, rod) in [("boom_cyl", 0.110, 0.060), ("arm_cyl", 0.095, 0.055), ("bucket_cyl", 0.085, 0.050)] {
+        params.actuators.push(ActuatorParams {
+            name: name.into(),
+            cylinder: CylinderParams { bore_m: bore, rod_m: rod, ..CylinderParams::default() },
+            valve: ValveParams::default(),
+        });
+    }
+    let mut circuit = Circuit::new(&params).expect("valid circuit");
+    let mut forces = [0.0; 3];
+    for j in 0..3 {
+        circuit.set_position(j, 0.4);
+        circuit.set_holding_pressures(j, 20e3, 0.5e6);
+        circuit.set_command(j, 0.3, -0.3);
+    }
+    time("hydraulics: advance 1 ms, 3 cylinders", 200_000, |i| {
+        let v = 0.05 * ((i % 1000) as f64 * 6e-3).sin();
+        circuit.advance(1e-3, &[0.4, 0.4, 0.4], &[v, -v, v], &mut forces);
+        black_box(&forces);
+    });
+
+    let nominal = PlantNominal::default();
+    let mut c1 = C1Controller::c1(&C1Params::default(), &nominal, 0.01).expect("valid gains");
+    time("control: C1 tick (observer + law + valves)", 100_000, |i| {
+        let t = i as f64 * 0.01;
+        let m = Measurement { t, position_m: 0.25 + 0.01 * (t * 0.5).sin(), p_a_pa: 8e6, p_b_pa: 0.3e6, p_s_pa: 16e6 };
+        let r = Reference { position_m: 0.25 + 0.01 * (t * 0.5).sin(), velocity_m_s: 0.005 * (t * 0.5).cos(), accel_m_s2: 0.0 };
+        black_box(c1.update(&m, &r));
+    });
+}
