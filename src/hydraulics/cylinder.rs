@@ -199,7 +199,11 @@ mod tests {
         let f = FrictionParams::default();
         assert_eq!(f.force(0.0, 1e6, 1e6), 0.0);
         assert!((f.force(0.05, 0.0, 0.0) + f.force(-0.05, 0.0, 0.0)).abs() < 1e-9);
-        let peak = f.force(0.004, 0.0, 0.0);
+        // The breakaway peak sits between the smoothing and the Stribeck
+        // velocities.
+        let peak = (1..=40)
+            .map(|k| f.force(k as f64 * 0.5e-3, 0.0, 0.0))
+            .fold(0.0, f64::max);
         let slid = f.force(0.05, 0.0, 0.0) - f.viscous_n_s_per_m * 0.05;
         assert!(peak > slid, "no Stribeck peak: {peak} vs {slid}");
         assert!((slid - f.coulomb_n).abs() < 0.01 * f.coulomb_n);
