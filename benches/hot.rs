@@ -3,7 +3,9 @@
 //! step, and one C1 controller tick. Prints ns per call; the full-twin
 //! figures come from `imstwin bench`.
 
-use imstwin::control::{C1Controller, C1Params, JointController, Measurement, PlantNominal, Reference};
+use imstwin::control::{
+    C1Controller, C1Params, JointController, Measurement, PlantNominal, Reference,
+};
 use imstwin::hydraulics::{ActuatorParams, Circuit, CircuitParams, CylinderParams, ValveParams};
 use std::hint::black_box;
 use std::time::Instant;
@@ -26,10 +28,18 @@ fn time(name: &str, iters: u64, mut f: impl FnMut(u64)) {
 
 fn main() {
     let mut params = CircuitParams::default();
-    for (name, bore, rod) in [("boom_cyl", 0.110, 0.060), ("arm_cyl", 0.095, 0.055), ("bucket_cyl", 0.085, 0.050)] {
+    for (name, bore, rod) in [
+        ("boom_cyl", 0.110, 0.060),
+        ("arm_cyl", 0.095, 0.055),
+        ("bucket_cyl", 0.085, 0.050),
+    ] {
         params.actuators.push(ActuatorParams {
             name: name.into(),
-            cylinder: CylinderParams { bore_m: bore, rod_m: rod, ..CylinderParams::default() },
+            cylinder: CylinderParams {
+                bore_m: bore,
+                rod_m: rod,
+                ..CylinderParams::default()
+            },
             valve: ValveParams::default(),
         });
     }
@@ -50,8 +60,18 @@ fn main() {
     let mut c1 = C1Controller::c1(&C1Params::default(), &nominal, 0.01).expect("valid gains");
     time("control: C1 tick (observer + law + valves)", 100_000, |i| {
         let t = i as f64 * 0.01;
-        let m = Measurement { t, position_m: 0.25 + 0.01 * (t * 0.5).sin(), p_a_pa: 8e6, p_b_pa: 0.3e6, p_s_pa: 16e6 };
-        let r = Reference { position_m: 0.25 + 0.01 * (t * 0.5).sin(), velocity_m_s: 0.005 * (t * 0.5).cos(), accel_m_s2: 0.0 };
+        let m = Measurement {
+            t,
+            position_m: 0.25 + 0.01 * (t * 0.5).sin(),
+            p_a_pa: 8e6,
+            p_b_pa: 0.3e6,
+            p_s_pa: 16e6,
+        };
+        let r = Reference {
+            position_m: 0.25 + 0.01 * (t * 0.5).sin(),
+            velocity_m_s: 0.005 * (t * 0.5).cos(),
+            accel_m_s2: 0.0,
+        };
         black_box(c1.update(&m, &r));
     });
 }

@@ -68,12 +68,12 @@ fn energy_ledgers_close_on_every_shipped_scenario() {
             "{n}: mechanical balance {}",
             m.mechanical.balance_error
         );
-        // Nothing non-finite anywhere.
-        let text = serde_json::to_string(&m).unwrap();
-        assert!(
-            !text.contains("null") && !text.contains("NaN"),
-            "{n}: {text}"
-        );
+        // Nothing non-finite anywhere (serde_json writes NaN and inf as null).
+        assert!(m.failure.is_none(), "{n}: {:?}", m.failure);
+        let mut v = serde_json::to_value(&m).unwrap();
+        v.as_object_mut().unwrap().remove("failure");
+        let text = v.to_string();
+        assert!(!text.contains("null"), "{n}: non-finite metric in {text}");
     }
 }
 
