@@ -5,28 +5,12 @@
 
 mod common;
 use common::*;
-use imstwin::app::{load_model, load_scenario, run_loaded, RunOptions};
+use imstwin::app::{load_model, load_scenario};
 use imstwin::scenario::JOINTS;
 use imstwin::sim::{Metrics, Twin};
 
 fn metrics(controller: &str) -> Metrics {
-    let loaded = load_scenario(&scenario("flat-ground.toml"), &[], Some(controller)).unwrap();
-    let model = load_model(&loaded.mjcf_path).unwrap();
-    let out = run_loaded(
-        &model,
-        &loaded,
-        &RunOptions {
-            mcap: None,
-            progress: false,
-            stop: None,
-            command_line: String::new(),
-            trace: false,
-            snapshots: false,
-        },
-    )
-    .unwrap();
-    assert!(out.stopped.is_none(), "{controller}: {:?}", out.stopped);
-    out.metrics
+    run_metrics("flat-ground.toml", &[], Some(controller))
 }
 
 /// The observer's velocity and driving-pressure estimates follow the true

@@ -4,28 +4,10 @@
 
 mod common;
 use common::*;
-use imstwin::app::{load_model, load_scenario, run_loaded, RunOptions};
 use imstwin::sim::Metrics;
 
 fn run(name: &str, set: &[&str]) -> Metrics {
-    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
-    let loaded = load_scenario(&scenario(name), &set, None).unwrap();
-    let model = load_model(&loaded.mjcf_path).unwrap();
-    let out = run_loaded(
-        &model,
-        &loaded,
-        &RunOptions {
-            mcap: None,
-            progress: false,
-            stop: None,
-            command_line: String::new(),
-            trace: false,
-            snapshots: false,
-        },
-    )
-    .unwrap();
-    assert!(out.stopped.is_none(), "{name}: {:?}", out.stopped);
-    out.metrics
+    run_metrics(name, set, None)
 }
 
 fn rel(a: f64, b: f64) -> f64 {

@@ -55,3 +55,27 @@ pub fn python_mcap() -> bool {
         .map(|o| o.status.success())
         .unwrap_or(false)
 }
+
+/// Run a shipped scenario in-process (no MCAP) and return its metrics;
+/// `controller` overrides the scenario's. Panics if the run stops early.
+pub fn run_metrics(name: &str, set: &[&str], controller: Option<&str>) -> imstwin::sim::Metrics {
+    use imstwin::app::{load_model, load_scenario, run_loaded, RunOptions};
+    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+    let loaded = load_scenario(&scenario(name), &set, controller).unwrap();
+    let model = load_model(&loaded.mjcf_path).unwrap();
+    let out = run_loaded(
+        &model,
+        &loaded,
+        &RunOptions {
+            mcap: None,
+            progress: false,
+            stop: None,
+            command_line: String::new(),
+            trace: false,
+            snapshots: false,
+        },
+    )
+    .unwrap();
+    assert!(out.stopped.is_none(), "{name}: {:?}", out.stopped);
+    out.metrics
+}
