@@ -410,3 +410,49 @@ port_b = [{{ kind = "step", t_s = 0.1, u = -1.0 }}]
         .unwrap()
         .contains("FAILED"));
 }
+
+#[test]
+fn sigterm_during_a_sweep_keeps_the_finished_runs() {
+    let dir = temp_dir("sigterm");
+    let out = dir.join("s.jsonl");
+    let child = imstwin()
+        .args([
+            "sweep",
+            &scenario("flat-ground.toml").display().to_string(),
+            "--runs",
+            "400",
+            "--jobs",
+            "1",
+            "--out",
+        ])
+        .arg(&out)
+        .args(["--set", "duration=2.0", "--set", "snapshots.times=[]"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // SAFETY: plain kill(2) on our own child.
+    assert_eq!(unsafe { libc_kill(child.id() as i32, 15) }, 0);
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let lines = std::fs::read_to_string(&out).unwrap();
+    let n = lines.lines().count();
+    assert!(n > 0 && n < 400, "{n} runs kept");
+    for l in lines.lines() {
+        let v: serde_json::Value = serde_json::from_str(l).unwrap();
+        assert_eq!(
+            v["metrics"]["interrupted"], false,
+            "only finished runs are kept"
+        );
+    }
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("s.summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["interrupted"], true);
+}
