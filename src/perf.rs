@@ -32,7 +32,14 @@ pub struct BenchReport {
     pub realtime_factor_logged: f64,
     pub step_us_logged: f64,
     pub mcap_bytes: u64,
-    /// Peak resident memory of this process [MB] (VmHWM).
+    /// Peak resident memory [MB] (VmHWM) after the runs, before any render.
+    pub peak_rss_mb_no_render: f64,
+    /// One snapshot PNG: the first (OSMesa/llvmpipe context included) and a
+    /// later one [ms].
+    pub snapshot_first_ms: f64,
+    pub snapshot_ms: f64,
+    /// Peak resident memory of this process [MB] (VmHWM), rendering included
+    /// (llvmpipe's context is ~90 MB, once).
     pub peak_rss_mb: f64,
     pub machine: String,
 }
@@ -123,14 +130,13 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
     }
     let bare_us = bare_best / steps as f64 * 1e6;
 
-    // With full MCAP logging (snapshots included, as a user would run).
+    // With full MCAP logging (every channel; the snapshots are timed apart,
+    // since a render costs the same whatever the run's length).
     let tmp = std::env::temp_dir().join(format!("imstwin-bench-{}.mcap", std::process::id()));
     let mut logged_best = f64::INFINITY;
     for _ in 0..reps {
         let t0 = Instant::now();
-        let mut opts = quiet(Some(&tmp));
-        opts.snapshots = true;
-        let out = run_loaded(&model, &loaded, &opts)?;
+        let out = run_loaded(&model, &loaded, &quiet(Some(&tmp)))?;
         if let Some(e) = out.stopped {
             return Err(e);
         }
@@ -138,6 +144,21 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
     }
     let mcap_bytes = std::fs::metadata(&tmp).map(|m| m.len()).unwrap_or(0);
     let _ = std::fs::remove_file(&tmp);
+    let peak_rss_mb_no_render = peak_rss_mb();
+
+    // One snapshot: the first (context creation included) and the next.
+    let (snapshot_first_ms, snapshot_ms) = {
+        let glyphs = crate::app::cylinder_glyphs(&model, sc)?;
+        let t0 = Instant::now();
+        let mut r = crate::mujoco::render::Renderer::new(&model, sc.snapshots.width, sc.snapshots.height)?;
+        let mut d = Data::new(&model)?;
+        d.forward()?;
+        r.render(&mut d, Some(&sc.snapshots.camera), &glyphs)?.encode_png()?;
+        let first = t0.elapsed().as_secs_f64() * 1e3;
+        let t1 = Instant::now();
+        r.render(&mut d, Some(&sc.snapshots.camera), &glyphs)?.encode_png()?;
+        (first, t1.elapsed().as_secs_f64() * 1e3)
+    };
 
     let report = BenchReport {
         scenario: path.display().to_string(),
@@ -151,6 +172,9 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
         realtime_factor_logged: sc.duration / logged_best,
         step_us_logged: logged_best / steps as f64 * 1e6,
         mcap_bytes,
+        peak_rss_mb_no_render,
+        snapshot_first_ms,
+        snapshot_ms,
         peak_rss_mb: peak_rss_mb(),
         machine: machine(),
     };
@@ -162,7 +186,7 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
     } else {
         println!(
             "{}: {:.0}x real time ({:.2} us/step), bare mj_step {:.2} us/step, overhead ratio {:.2}, \
-             logged {:.0}x real time, peak RSS {:.1} MB ({})",
+             logged {:.0}x real time, peak RSS {:.1} MB ({:.1} MB before rendering) ({})",
             report.scenario,
             report.realtime_factor,
             report.step_us,
@@ -170,6 +194,7 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
             report.overhead_ratio,
             report.realtime_factor_logged,
             report.peak_rss_mb,
+            report.peak_rss_mb_no_render,
             report.machine
         );
     }
