@@ -17,7 +17,7 @@ use super::auto::AutoOr;
 use super::dsc::DscFilter;
 use super::error::check;
 use super::fuzzy::Fuzzy;
-use super::ims_mode::{is_overrunning, Chamber, ImsModeParams, ModeManager};
+use super::ims_mode::{is_overrunning, Chamber, ImsModeParams, ModeManager, SwitchForce};
 use super::kfilter::{a0_matrix, gains_from_poles, lyapunov_certificate, KFilter, KInputs};
 use super::ppc::Funnel;
 use super::return_pressure::{
@@ -31,6 +31,8 @@ use super::{
 
 const MM: f64 = 1e3; // mm per m
 const MPA: f64 = 1e-6; // MPa per Pa
+/// Input gain of the observer's x2 row: x3 is the unknown acceleration d itself.
+const OBS_H: f64 = 1.0;
 
 /// C1/C2 gains (key `controller.c1`; C2 uses the same table).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -86,6 +88,12 @@ pub struct C1Params {
     /// Error fed to the PPC transform and counted for violations: "measured" (y - y_d)
     /// or "observer" (x1_hat - y_d, less noisy).
     pub ppc_error_source: ErrorSource,
+    /// Velocity in the ports' flow terms `a x2`: "desired" (alpha2_bar) or "estimate" (x2_hat).
+    pub flow_velocity: FlowVelocity,
+    /// Lead of the ports' velocity flow term [s]: `a (alpha2_bar + lead alpha2_bar')`,
+    /// for the spool's lag (`~2 zeta / w_n` = 9 ms at 25 Hz, 0.7) and the half
+    /// sample of the hold (typical 0.014; 0 = off).
+    pub flow_lead_s: f64,
     pub return_pressure: ReturnPressureParams,
     pub valve: ValveLayerParams,
     pub ims: ImsModeParams,
@@ -94,13 +102,13 @@ pub struct C1Params {
 impl Default for C1Params {
     fn default() -> Self {
         Self {
-            observer_poles: [-50.0, -50.0, -50.0],
+            observer_poles: [-20.0, -20.0, -20.0],
             observer_substeps: 10,
-            c1: 10.0,
-            c2: 50.0,
-            c3: 40.0,
-            tau2_s: 0.005,
-            tau3_s: 0.005,
+            c1: 5.0,
+            c2: 10.0,
+            c3: 20.0,
+            tau2_s: 0.02,
+            tau3_s: 0.02,
             l0_m: AutoOr::Auto,
             l0_auto_margin: 2.0,
             l_inf_m: 0.016,
@@ -120,6 +128,8 @@ impl Default for C1Params {
             ppc_gain_cap: 2.0,
             ppc_gain_filter_hz: 5.0,
             ppc_error_source: ErrorSource::Observer,
+            flow_velocity: FlowVelocity::Desired,
+            flow_lead_s: 0.01,
             return_pressure: ReturnPressureParams::default(),
             valve: ValveLayerParams::default(),
             ims: ImsModeParams::default(),
@@ -257,6 +267,13 @@ impl C1Params {
         )?;
         check(
             p,
+            "flow_lead_s",
+            self.flow_lead_s,
+            (0.0..0.1).contains(&self.flow_lead_s),
+            "in [0, 0.1)",
+        )?;
+        check(
+            p,
             "ppc_gain_cap",
             self.ppc_gain_cap,
             self.ppc_gain_cap >= 1.0,
@@ -315,9 +332,17 @@ pub enum Variant {
     C2,
 }
 
-/// h = a_in / m_eq in [mm/s^2 per MPa].
-fn h_of(load: Chamber, n: &PlantNominal) -> f64 {
-    load.signed_area(n) * 1e6 * MM / n.mass_eq_kg
+/// Which velocity the flow terms of the two ports use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum FlowVelocity {
+    /// The filtered virtual control alpha2_bar (desired velocity): the valves
+    /// act as a velocity source and the oil column's stiffness pulls the
+    /// piston onto it; observer noise reaches the flow only through c2.
+    #[default]
+    Desired,
+    /// The observer's x2_hat (exact backstepping cancellation of `-beta a x2 / V`).
+    Estimate,
 }
 
 /// The C1/C2 controller of one joint.
@@ -343,7 +368,10 @@ pub struct C1Controller {
     t0: Option<f64>,
     t_prev: f64,
     y_prev_mm: f64,
-    v_applied: f64,
+    /// Known acceleration (measured cylinder force / m) at the previous tick [mm/s^2].
+    acc_prev: f64,
+    /// Net force asked for at the previous tick [N] (mode logic).
+    force_desired_n: f64,
     last_cmd: Command,
     blend_from: Command,
     violations: u64,
@@ -352,8 +380,8 @@ pub struct C1Controller {
 }
 
 impl C1Controller {
-    /// Build C1 or C2; checks the parameters and that A0 is Hurwitz for both load chambers
-    /// (Lyapunov `A0'P + P A0 = -I` has `P > 0`).
+    /// Build C1 or C2; checks the parameters and that the observer matrix A0 is
+    /// Hurwitz (Lyapunov `A0'P + P A0 = -I` has `P > 0`).
     pub fn new(
         params: &C1Params,
         nominal: &PlantNominal,
@@ -385,15 +413,9 @@ impl C1Controller {
                 (pmax * dt_control / 1.5).ceil()
             ),
         )?;
-        for load in [Chamber::A, Chamber::B] {
-            let h = h_of(load, nominal);
-            let k = gains_from_poles(params.observer_poles, h);
-            lyapunov_certificate(&a0_matrix(&k, h)).map_err(|detail| {
-                ControlError::ObserverUnstable {
-                    detail: format!("load chamber {load:?}: {detail}"),
-                }
-            })?;
-        }
+        let k = gains_from_poles(params.observer_poles, OBS_H);
+        lyapunov_certificate(&a0_matrix(&k, OBS_H))
+            .map_err(|detail| ControlError::ObserverUnstable { detail })?;
         // The low set points must be reachable through a meter-out edge.
         let rp = &params.return_pressure;
         let p_min = nominal.tank_pressure_pa + 0.02e6;
@@ -411,11 +433,7 @@ impl C1Controller {
             rp.anticavitation_setpoint_pa >= p_min,
             &format!(">= plant.tank_pressure_pa + 0.02e6 = {p_min}"),
         )?;
-        let kf = KFilter::new(
-            params.observer_poles,
-            h_of(Chamber::A, nominal),
-            params.observer_substeps,
-        );
+        let kf = KFilter::new(params.observer_poles, OBS_H, params.observer_substeps);
         let vp = &params.valve;
         Ok(Self {
             params: params.clone(),
@@ -443,7 +461,8 @@ impl C1Controller {
             t0: None,
             t_prev: 0.0,
             y_prev_mm: 0.0,
-            v_applied: 0.0,
+            acc_prev: 0.0,
+            force_desired_n: 0.0,
             last_cmd: Command::default(),
             blend_from: Command::default(),
             violations: 0,
@@ -495,9 +514,15 @@ impl C1Controller {
         self.funnel
     }
 
-    /// The observer (for tests and logs).
+    /// The observer (for tests and logs): x1 [mm], x2 [mm/s], x3 = d [mm/s^2].
     pub fn observer(&self) -> &KFilter {
         &self.kf
+    }
+
+    /// The observer's unknown force on the piston [N] (positive pushes the pins
+    /// apart): `m_eq d_hat`, i.e. gravity, soil, Coulomb friction and mass error.
+    pub fn load_force_estimate_n(&self) -> f64 {
+        self.kf.estimate()[2] / MM * self.nominal.mass_eq_kg
     }
 
     /// Current low set point, by mode.
@@ -534,19 +559,12 @@ impl C1Controller {
         ((ac * rp.min_load_pressure_pa - fc) / al).clamp(0.0, rp.max_setpoint_pa)
     }
 
-    /// Known-force terms of the observer for the current roles: (f2_const [mm/s^2], f2_lin [1/s], f3_lin [MPa/mm]).
-    fn observer_terms(&self, x_p: f64, p_low_pa: f64) -> (f64, f64, f64) {
+    /// Known acceleration of the piston [mm/s^2]: the measured (filtered)
+    /// pressure force plus the nominal known load, over the nominal mass.
+    fn known_accel(&self) -> f64 {
         let n = &self.nominal;
-        let load = self.modes.load;
-        let a_l = load.other().signed_area(n);
-        let a_c = load.signed_area(n);
-        let v_c = load.volume(n, x_p);
-        let f2_const = MM * (a_l * p_low_pa + n.load_force_n) / n.mass_eq_kg;
-        let f2_lin = -n.viscous_n_s_per_m / n.mass_eq_kg;
-        // -(beta/V) a_c x2: x2 [mm/s] -> [m/s] /MM ; Pa -> MPa
-        let beta = n.bulk_modulus_at(load.pick(self.lp_a.get(), self.lp_b.get()));
-        let f3_lin = -(beta / v_c) * a_c / MM * MPA;
-        (f2_const, f2_lin, f3_lin)
+        let (pa, pb, _) = self.filtered();
+        MM * (n.area_a_m2 * pa - n.area_b_m2 * pb + n.load_force_n) / n.mass_eq_kg
     }
 
     fn filtered(&self) -> (f64, f64, f64) {
@@ -561,6 +579,16 @@ impl C1Controller {
         } else {
             self.nominal.supply_pressure_pa
         }
+    }
+
+    /// Load-chamber pressure [MPa] that gives the net force `f_n` [N] with the
+    /// low chamber at its measured pressure.
+    fn chamber_pressure_for(&self, f_n: f64) -> f64 {
+        let n = &self.nominal;
+        let load = self.modes.load;
+        let (pa, pb, _) = self.filtered();
+        let p_l = load.other().pick(pa, pb);
+        (f_n - load.other().signed_area(n) * p_l) / load.signed_area(n) * MPA
     }
 
     /// Initialise every state from the first measurement.
@@ -591,7 +619,6 @@ impl C1Controller {
         let _ = self
             .modes
             .update(m.t, self.dt, r.velocity_m_s, pa, pb, level, &self.nominal);
-        self.apply_roles();
         let p_low = self.modes.load.other().pick(pa, pb);
         self.ramp = SetpointRamp {
             from: p_low,
@@ -599,49 +626,22 @@ impl C1Controller {
             t_start: m.t,
             duration: self.params.return_pressure.setpoint_ramp_s,
         };
-        // Observer at rest and in static equilibrium of its own model: h x3 + f2 = 0.
-        let (f2c, _, _) = self.observer_terms(m.position_m, p_low);
-        self.kf.reset_to(Vector3::new(y_mm, 0.0, -f2c / self.kf.h));
-        self.v_applied = 0.0;
+        // Observer at rest and in static equilibrium: the unknown acceleration
+        // cancels the known one.
+        let acc = self.known_accel();
+        self.acc_prev = acc;
+        self.kf.reset_to(Vector3::new(y_mm, 0.0, -acc));
+        self.force_desired_n = self.nominal.area_a_m2 * pa - self.nominal.area_b_m2 * pb;
         self.rp.reset();
     }
 
-    /// Set h and k3 for the current load chamber.
-    fn apply_roles(&mut self) {
-        let h = h_of(self.modes.load, &self.nominal);
-        self.kf.h = h;
-        self.kf.k = gains_from_poles(self.params.observer_poles, h);
-    }
-
-    /// Load chamber swapped: keep x1_hat, x2_hat and the modelled acceleration
-    /// `h x3_hat + f2`, scale the pressure-level states of the backstepping
-    /// chain by h_old / h_new, restart the low chamber's estimates and ramp.
-    fn on_load_switch(&mut self, t: f64, x_p: f64) {
+    /// Load chamber swapped: the observer (position, velocity, load) does not
+    /// depend on the roles; restart the pressure target's DSC filter on the new
+    /// chamber, the low chamber's estimates and its set-point ramp.
+    fn on_load_switch(&mut self, t: f64) {
         let (pa, pb, _) = self.filtered();
-        let old_load = self.modes.load.other(); // modes already hold the new one
-        let x_hat = self.kf.estimate();
-        let h_old = self.kf.h;
-        // Old-role acceleration.
-        self.modes.load = old_load;
-        let (f2c_old, f2l, _) = self.observer_terms(x_p, old_load.other().pick(pa, pb));
-        self.modes.load = old_load.other();
-        let acc = h_old * x_hat[2] + f2c_old + f2l * x_hat[1];
-        self.apply_roles();
-        let h_new = self.kf.h;
-        let (f2c_new, _, _) = self.observer_terms(x_p, self.modes.load.other().pick(pa, pb));
-        let x3_new = (acc - f2c_new - f2l * x_hat[1]) / h_new;
-        let scale = h_old / h_new;
-        let mut lambda = self.kf.lambda;
-        lambda[2] *= scale;
-        self.dsc3.value *= scale;
-        let xi = Vector3::new(
-            x_hat[0] - lambda[0],
-            x_hat[1] - lambda[1],
-            x3_new - lambda[2],
-        );
-        self.kf.xi = xi;
-        self.kf.lambda = lambda;
-        self.kf.omega = Vector3::zeros();
+        let p_new = self.modes.load.pick(pa, pb) * MPA;
+        self.dsc3.reset(p_new);
         self.rp.reset();
         let p_low_now = self.modes.load.other().pick(pa, pb);
         self.raise_lpf.value = Some(p_low_now);
@@ -702,28 +702,33 @@ impl C1Controller {
         let (pa, pb, _) = self.filtered();
         let ps = self.supply();
 
-        // 1. Observer over the last period with the input actually applied.
+        // 1. Observer over the last period: position with a first-order hold,
+        //    the measured force's acceleration at the mean of the two ticks.
+        let acc = self.known_accel();
         if !first {
-            let p_low = self.modes.load.other().pick(pa, pb);
-            let (f2c, f2l, f3l) = self.observer_terms(self.y_prev_mm / MM, p_low);
             let inp = KInputs {
                 y0: self.y_prev_mm,
                 y1: y_mm,
-                v: self.v_applied,
-                f2_const: f2c,
-                f2_lin: f2l,
-                f3_lin: f3l,
+                v: 0.0,
+                f2_const: 0.5 * (self.acc_prev + acc),
+                f2_lin: -n.viscous_n_s_per_m / n.mass_eq_kg,
+                f3_lin: 0.0,
             };
             self.kf.step(dt, &inp);
         }
+        self.acc_prev = acc;
 
         // 2. Mode logic.
         if !first {
-            let ev = self
-                .modes
-                .update(m.t, dt, yd_dot, pa, pb, self.crossover_level(), &n);
+            let f_switch = match p.ims.switch_force {
+                SwitchForce::Desired => self.force_desired_n,
+                SwitchForce::Measured => n.area_a_m2 * pa - n.area_b_m2 * pb,
+            };
+            let ev =
+                self.modes
+                    .update_with_force(m.t, dt, yd_dot, f_switch, self.crossover_level(), &n);
             if ev.load_switched {
-                self.on_load_switch(m.t, x_p);
+                self.on_load_switch(m.t);
             } else if ev.direction_switched {
                 let (now, _) = self.ramp.eval(m.t);
                 let target = self.low_target();
@@ -739,12 +744,13 @@ impl C1Controller {
         }
         let load = self.modes.load;
         let low = load.other();
+        let x_hat = self.kf.estimate();
 
         // 3. First surface: PPC (C1) or the plain error (C2).
         let e_meas_m = x_p - yd;
         let e_m = match p.ppc_error_source {
             ErrorSource::Measured => e_meas_m,
-            ErrorSource::Observer => self.kf.estimate()[0] / MM - yd,
+            ErrorSource::Observer => x_hat[0] / MM - yd,
         };
         let ppc = self.funnel.transform(e_m, t_rel);
         if ppc.violated && self.variant == Variant::C1 {
@@ -778,64 +784,65 @@ impl C1Controller {
         let xsq = p.robust_gain * p.robust_gain;
         let robust = s1 * xsq / (s1 * s1 * xsq + p.smooth_eps * p.smooth_eps).sqrt();
 
-        // 4. Step 1: velocity virtual control alpha2 [mm/s] for lambda2.
-        let x_hat = self.kf.estimate();
-        let lam = self.kf.lambda;
-        let delta2 = x_hat[1] - lam[1]; // xi2 + omega2
+        // 4. Step 1: velocity virtual control alpha2 [mm/s] for x2.
         let vlim = p.velocity_limit_m_s * MM;
-        // s1' = r (x2 - y_d' - e F'/F): with x2 -> alpha2 below, s1' = -c1 (r/r0)^2 s1 - r/r0 (W^T phi + robust) + ...
-        // Barrier gain r/r0 >= ~1, capped so the sampled loop stays stable near the edges.
-        // It is low-passed: the stiffening is meant for the slow error, not for the noise on it.
+        // Barrier gain r/r0 >= ~1, capped and low-passed (the stiffening is meant
+        // for the slow error, not for the noise on it).
         let gain = self.gain_lpf.step((r_mm / r0_mm).min(p.ppc_gain_cap), dt);
         // The reference part y_d' is known analytically with its derivative y_d'':
         // it bypasses the DSC filter, which smooths only the feedback part.
-        // The clamp acts on the physical velocity asked of the piston, y_d' + feedback
-        // (= x2_hat once lambda2 = alpha2), never on the K-filter components, which
-        // are individually large during motion.
         let v_fb = (e_used_m * MM * fdot_f - (p.c1 * s1 * gain + wphi + robust) / r0_mm)
             .clamp(-vlim - yd_dot * MM, vlim - yd_dot * MM);
-        let alpha2_fb = v_fb - delta2;
         if first {
-            self.dsc2.reset(alpha2_fb);
+            self.dsc2.reset(v_fb);
         }
-        let (a2fb_bar, a2fb_bar_dot) = self.dsc2.step(alpha2_fb, dt);
+        let (a2fb_bar, a2fb_bar_dot) = self.dsc2.step(v_fb, dt);
         let a2bar = yd_dot * MM + a2fb_bar;
         let a2bar_dot = yd_ddot * MM + a2fb_bar_dot;
-        let s2 = lam[1] - a2bar;
+        let s2 = x_hat[1] - a2bar;
 
-        // 5. Step 2: pressure virtual control alpha3 [MPa] for lambda3.
-        let h = self.kf.h;
-        let k = self.kf.k;
-        let plim = 4.0 * n.supply_pressure_pa * MPA;
-        // Physical pressure asked of the load chamber is xi3 + omega3 + alpha3: clamp that.
-        let x3_known = x_hat[2] - lam[2];
-        let alpha3 =
-            ((a2bar_dot + k[1] * lam[0] - p.c2 * s2) / h).clamp(-plim - x3_known, plim - x3_known);
+        // 5. Step 2: force, then load-chamber pressure alpha3 [MPa] for x3 = p_c.
+        //    x2' = F/m + f2_lin x2 + d  =>  F_d = m (alpha2_bar' - c2 s2 - f2_lin x2 - d).
+        let f2_lin = -n.viscous_n_s_per_m / n.mass_eq_kg;
+        let acc_d = a2bar_dot - p.c2 * s2;
+        let f_d = n.mass_eq_kg * (acc_d - f2_lin * x_hat[1] - x_hat[2]) / MM - n.load_force_n;
+        let p_hi = ps * MPA;
+        let p_lo = (n.tank_pressure_pa - 0.05e6) * MPA;
+        self.force_desired_n = f_d;
+        let alpha3 = self.chamber_pressure_for(f_d).clamp(p_lo, p_hi);
         if first {
             self.dsc3.reset(alpha3);
         }
         let (a3bar, a3bar_dot) = self.dsc3.step(alpha3, dt);
-        let s3 = lam[2] - a3bar;
+        let p_c = load.pick(pa, pb) * MPA;
+        let s3 = p_c - a3bar;
 
-        // 6. Step 3: pressure-rate command v [MPa/s].
+        // 6. Step 3: pressure-rate command v [MPa/s] of the load chamber.
         let v_c = load.volume(&n, x_p);
         let kv_c = load.kv(&n);
-        let beta_c = n.bulk_modulus_at(load.pick(pa, pb));
+        // Modulus at the higher of the measured and the asked-for pressure (see step 9).
+        let beta_c = n.bulk_modulus_at(load.pick(pa, pb).max(a3bar / MPA));
         let vmax = beta_c / v_c * kv_c * ps.max(1e5).sqrt() * MPA;
-        let v = (k[2] * lam[0] - p.c3 * s3 + a3bar_dot).clamp(-vmax, vmax);
+        let v = (a3bar_dot - p.c3 * s3).clamp(-vmax, vmax);
 
         // 7. Fuzzy adaptation (after use).
         self.fuzzy.adapt(s1, z_fuzzy, dt);
 
-        // 8. Valve layer of the load chamber.
-        let q_c = v_c * (v / MPA) / beta_c;
+        // 8. Valve layer of the load chamber: p_c' = beta/V (Q - a_c x2).
+        let x2_flow = match p.flow_velocity {
+            FlowVelocity::Desired => a2bar + p.flow_lead_s * a2bar_dot,
+            FlowVelocity::Estimate => x_hat[1],
+        } / MM;
+        let q_c = load.signed_area(&n) * x2_flow + v_c * (v / MPA) / beta_c;
         let pr_c = PortPressures {
             chamber_pa: load.pick(pa, pb),
             supply_pa: ps,
             tank_pa: n.tank_pressure_pa,
         };
         let (u_c, q_c_ok) = flow_to_spool(q_c, kv_c, pr_c, &p.valve);
-        self.v_applied = q_c_ok * beta_c / v_c * MPA;
+        // Meter-out edge at full opening while the piston lags alpha2 in the
+        // direction of motion: the load chamber cannot slow down less (mode logic).
+        self.modes.saturated = u_c <= -0.999 && s2 * x2_flow < 0.0;
 
         // 9. Low chamber: return / anti-cavitation pressure.
         let (p_ramp, p_ramp_dot) = self.ramp.eval(m.t);
@@ -859,8 +866,12 @@ impl C1Controller {
             setpoint_pa: p_d,
             setpoint_rate_pa_s: p_d_dot,
             area_signed_m2: low.signed_area(&n),
-            velocity_m_s: x_hat[1] / MM,
+            velocity_m_s: x2_flow,
             volume_m3: v_l,
+            // The modulus at the higher of the measured pressure and the set point:
+            // near vacuum the measured one is tiny and noisy and would make the
+            // loop gain explode as soon as the air is compressed again.
+            bulk_modulus_pa: n.bulk_modulus_at(low.pick(pa, pb).max(p_d)),
         };
         let q_l = self.rp.update(dt, &ri);
         let pr_l = PortPressures {
@@ -885,7 +896,7 @@ impl C1Controller {
 
         self.tel = Telemetry {
             velocity_estimate_m_s: x_hat[1] / MM,
-            pressure_estimate_pa: x_hat[2] / MPA,
+            pressure_estimate_pa: a3bar / MPA,
             funnel_upper_m: self.funnel.upper(t_rel),
             funnel_lower_m: self.funnel.lower(t_rel),
             s1,
@@ -923,7 +934,6 @@ impl JointController for C1Controller {
         {
             // Never let a non-finite value out: restart from this measurement, valves closed.
             self.numeric_resets += 1;
-            let keep_t0 = self.t0;
             let violations = self.violations;
             let resets = self.numeric_resets;
             if let Ok(fresh) = C1Controller::new(&self.params, &self.nominal, self.dt, self.variant)
@@ -938,7 +948,6 @@ impl JointController for C1Controller {
                 funnel_violations: violations,
                 ..Telemetry::default()
             };
-            let _ = keep_t0;
         }
         let cmd = sanitize_command(cmd);
         self.last_cmd = cmd;

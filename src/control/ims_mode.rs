@@ -32,6 +32,19 @@ use super::error::check;
 use super::valve_layer::LowPass;
 use super::{ConfigError, PlantNominal};
 
+/// Which force decides the load chamber.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SwitchForce {
+    /// The net force the motion loop asks for (step 2 of C1), low-passed: the
+    /// chamber swaps when the *needed* force crosses over, also when the load
+    /// chamber cannot follow (e.g. a meter-out edge saturated at full opening).
+    #[default]
+    Desired,
+    /// The measured net force `A_A p_A - A_B p_B`, low-passed.
+    Measured,
+}
+
 /// Mode-logic settings (key `controller.c1.ims`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -46,6 +59,15 @@ pub struct ImsModeParams {
     pub dwell_s: f64,
     /// Blend time of the port commands after a load-chamber swap [s] (typical 0.05).
     pub blend_s: f64,
+    /// Force that decides the load chamber: "desired" (default) or "measured".
+    pub switch_force: SwitchForce,
+    /// Lower bound of the load-side hysteresis F_h [N] (typical 500; with the desired
+    /// force any band is reachable).
+    pub load_hysteresis_min_n: f64,
+    /// Swap the load chamber when its meter-out edge is saturated while the piston
+    /// lags the desired velocity (held `dwell_s`): the overrunning mode becomes a
+    /// driving one, the other chamber pushes (typical true).
+    pub swap_on_saturation: bool,
 }
 
 impl Default for ImsModeParams {
@@ -56,6 +78,9 @@ impl Default for ImsModeParams {
             load_filter_hz: 5.0,
             dwell_s: 0.05,
             blend_s: 0.05,
+            switch_force: SwitchForce::Desired,
+            load_hysteresis_min_n: 500.0,
+            swap_on_saturation: true,
         }
     }
 }
@@ -85,6 +110,13 @@ impl ImsModeParams {
         )?;
         check(p, "dwell_s", self.dwell_s, self.dwell_s >= 0.0, ">= 0")?;
         check(p, "blend_s", self.blend_s, self.blend_s >= 0.0, ">= 0")?;
+        check(
+            p,
+            "load_hysteresis_min_n",
+            self.load_hysteresis_min_n,
+            self.load_hysteresis_min_n >= 0.0,
+            ">= 0",
+        )?;
         Ok(())
     }
 }
@@ -162,6 +194,9 @@ pub struct ModeManager {
     pending_since: Option<f64>,
     last_switch_t: Option<f64>,
     initialised: bool,
+    /// Set by the controller before an update: the load chamber's meter-out edge is
+    /// saturated and the piston lags (see `ImsModeParams::swap_on_saturation`).
+    pub saturated: bool,
 }
 
 impl ModeManager {
@@ -174,6 +209,7 @@ impl ModeManager {
             pending_since: None,
             last_switch_t: None,
             initialised: false,
+            saturated: false,
         }
     }
 
@@ -185,9 +221,12 @@ impl ModeManager {
     /// Load-side thresholds `(F* - F_h, F* + F_h)` [N] for a low set point `p_low` [Pa].
     pub fn thresholds(&self, n: &PlantNominal, p_low: f64) -> (f64, f64) {
         let f_star = (n.area_a_m2 - n.area_b_m2) * p_low;
-        let f_h = self.params.load_hysteresis_fraction
+        let mut f_h = self.params.load_hysteresis_fraction
             * n.area_b_m2
             * (p_low - n.tank_pressure_pa).max(0.01e6);
+        if self.params.switch_force == SwitchForce::Desired {
+            f_h = f_h.max(self.params.load_hysteresis_min_n);
+        }
         (f_star - f_h, f_star + f_h)
     }
 
@@ -203,10 +242,22 @@ impl ModeManager {
         p_low: f64,
         n: &PlantNominal,
     ) -> ModeEvent {
+        self.update_with_force(t, dt, v_ref, n.area_a_m2 * p_a - n.area_b_m2 * p_b, p_low, n)
+    }
+
+    /// Update with the reference velocity, the deciding net force `force_n` [N]
+    /// (measured or desired, see [`SwitchForce`]) and the low set point.
+    pub fn update_with_force(
+        &mut self,
+        t: f64,
+        dt: f64,
+        v_ref: f64,
+        force_n: f64,
+        p_low: f64,
+        n: &PlantNominal,
+    ) -> ModeEvent {
         let mut ev = ModeEvent::default();
-        let f = self
-            .force_lpf
-            .step(n.area_a_m2 * p_a - n.area_b_m2 * p_b, dt);
+        let f = self.force_lpf.step(force_n, dt);
         let (lo, hi) = self.thresholds(n, p_low);
         if !self.initialised {
             self.initialised = true;
@@ -235,7 +286,7 @@ impl ModeManager {
         let want_switch = match self.load {
             Chamber::A => f < lo,
             Chamber::B => f > hi,
-        };
+        } || (self.params.swap_on_saturation && self.saturated);
         if want_switch {
             let since = *self.pending_since.get_or_insert(t);
             if t - since + 1e-12 >= self.params.dwell_s {

@@ -22,9 +22,9 @@ pub mod trajectory;
 pub mod valve_layer;
 
 pub use auto::AutoOr;
-pub use c1::{C1Controller, C1Params, ErrorSource, Variant};
+pub use c1::{C1Controller, C1Params, ErrorSource, FlowVelocity, Variant};
 pub use error::{ConfigError, ControlError};
-pub use ims_mode::{Chamber, ImsModeParams, ModeManager};
+pub use ims_mode::{Chamber, ImsModeParams, ModeManager, SwitchForce};
 pub use interface::{
     sanitize_command, Command, JointController, Measurement, PlantNominal, Reference, Telemetry,
     P_ATM,

@@ -3,6 +3,16 @@
 //! (`u_a = u`, `u_b = -u`: meter-in and meter-out tied, no return-pressure
 //! control). Back-calculation anti-windup; the derivative acts on
 //! `v_ref - d/dt(filtered position)`, so a reference step gives no kick.
+//!
+//! Feed-forward: the spool opening that gives the reference velocity in the
+//! steady state of the tied valve. Extending, `A_A v = kv u sqrt(p_s - p_A)` and
+//! `A_B v = kv u sqrt(p_B - p_t)` with `F = A_A p_A - A_B p_B` give
+//! `u = (v / kv) sqrt((A_A^3 + A_B^3) / (A_A p_s - A_B p_t - F))`; retracting,
+//! `u = (v / kv) sqrt((A_A^3 + A_B^3) / (F - A_A p_t + A_B p_s))`. With
+//! `load_compensated_ff` (default) `F` is the low-passed measured net force,
+//! as a pressure-compensated directional valve makes the flow independent of
+//! the load; otherwise a fixed edge drop `ff_dp_pa` with the area of the fed
+//! chamber (`A_A` extending, `A_B` retracting).
 
 use serde::{Deserialize, Serialize};
 
@@ -34,6 +44,12 @@ pub struct PidParams {
     pub antiwindup_tracking_s: f64,
     /// Bound on the integral's share of the command [-] (typical 0.3).
     pub integral_limit: f64,
+    /// Feed-forward from the tied valve's steady state at the measured load (true,
+    /// default), or a fixed edge drop `ff_dp_pa` (false). Ignored when
+    /// `velocity_ff_s_per_m` is a number.
+    pub load_compensated_ff: bool,
+    /// Cut-off of the low-pass on the measured net force of the feed-forward [Hz] (typical 5).
+    pub ff_force_filter_hz: f64,
 }
 
 impl Default for PidParams {
@@ -47,6 +63,8 @@ impl Default for PidParams {
             ff_dp_pa: 6.0e6,
             antiwindup_tracking_s: 0.1,
             integral_limit: 0.3,
+            load_compensated_ff: true,
+            ff_force_filter_hz: 5.0,
         }
     }
 }
@@ -97,6 +115,13 @@ impl PidParams {
             self.integral_limit >= 0.0 && self.integral_limit <= 1.0,
             "in [0, 1]",
         )?;
+        check(
+            p,
+            "ff_force_filter_hz",
+            self.ff_force_filter_hz,
+            self.ff_force_filter_hz > 0.0,
+            "> 0",
+        )?;
         Ok(())
     }
 }
@@ -113,6 +138,7 @@ pub struct PidController {
     y_f_prev: Option<f64>,
     t_prev: Option<f64>,
     vel: f64,
+    force_lpf: LowPass,
     tel: Telemetry,
 }
 
@@ -144,13 +170,39 @@ impl PidController {
             y_f_prev: None,
             t_prev: None,
             vel: 0.0,
+            force_lpf: LowPass::new(params.ff_force_filter_hz),
             tel: Telemetry::default(),
         })
     }
 
-    /// Velocity feed-forward in use [1/(m/s)].
+    /// Velocity feed-forward at zero load and the nominal supply (fixed-gain
+    /// reading: `A_A / (kv_a sqrt(ff_dp_pa))`, or the configured number) [1/(m/s)].
     pub fn feed_forward(&self) -> f64 {
         self.ff
+    }
+
+    /// Spool opening per unit velocity for a reference velocity of sign `vd`,
+    /// net force `f` [N] and supply `ps` [Pa] (see the module doc) [1/(m/s)].
+    pub fn ff_gain(&self, vd: f64, f: f64, ps: f64) -> f64 {
+        let n = &self.nominal;
+        let p = &self.params;
+        if let AutoOr::Value(v) = p.velocity_ff_s_per_m {
+            return v;
+        }
+        let (aa, ab) = (n.area_a_m2, n.area_b_m2);
+        if !p.load_compensated_ff {
+            let area = if vd >= 0.0 { aa } else { ab };
+            return area / (n.kv_a * p.ff_dp_pa.sqrt());
+        }
+        let pt = n.tank_pressure_pa;
+        let drive = if vd >= 0.0 {
+            aa * ps - ab * pt - f
+        } else {
+            f - aa * pt + ab * ps
+        };
+        // Floor: a load the supply cannot move is fed as if at 5 % of its force.
+        let drive = drive.max(0.05 * aa * (ps - pt).max(1.0e5));
+        ((aa.powi(3) + ab.powi(3)) / drive).sqrt() / n.kv_a
     }
 }
 
@@ -186,8 +238,17 @@ impl JointController for PidController {
         }
         self.y_f_prev = Some(yf);
         let e = yd - y;
-        let u_unsat =
-            p.kp_per_m * e + self.integral + p.kd_s_per_m * (vd - self.vel) + self.ff * vd;
+        let n = &self.nominal;
+        let f_meas = self
+            .force_lpf
+            .step(n.area_a_m2 * m.p_a_pa - n.area_b_m2 * m.p_b_pa, dt);
+        let ps = if m.p_s_pa.is_finite() && m.p_s_pa > n.tank_pressure_pa + 0.5e6 {
+            m.p_s_pa
+        } else {
+            n.supply_pressure_pa
+        };
+        let ff = self.ff_gain(vd, f_meas, ps);
+        let u_unsat = p.kp_per_m * e + self.integral + p.kd_s_per_m * (vd - self.vel) + ff * vd;
         let u = u_unsat.clamp(-1.0, 1.0);
         // Back-calculation anti-windup, then the integral bound.
         self.integral += dt * (p.ki_per_m_s * e + (u - u_unsat) / p.antiwindup_tracking_s);

@@ -4,19 +4,25 @@
 //! Chamber model with signed area `a` (`+A_A` for A, `-A_B` for B, so `V' = a x'`):
 //!
 //! ```text
-//! p' = (beta_n / V) ( rho (Q - a x') + theta_q )      rho = beta / beta_n, theta_q = rho q~
+//! p' = (beta_m(p) / V) ( rho (Q - a x') + theta_q )   rho = beta / beta_m(p), theta_q = rho q~
 //! z  = p - p_d
-//! Q  = a x_hat' - theta_q_hat / rho_hat + V p_d' / (beta_n rho_hat)          (adaptive model part)
-//!      - V / (beta_n rho_min) ( k_p z + h_r z / sqrt(z^2 + eps^2) )          (robust feedback)
-//! phi = [ (p_d' - beta_n theta_q_hat / V) / rho_hat ,  beta_n / V ]
+//! Q  = a x' - theta_q_hat / rho_hat + V p_d' / (beta_m rho_hat)              (adaptive model part)
+//!      - V / (beta_m rho_min) ( k_p z + h_r z / sqrt(z^2 + eps^2) )          (robust feedback)
+//! phi = [ (p_d' - beta_m theta_q_hat / V) / rho_hat ,  beta_m / V ]
 //! [rho_hat, theta_q_hat]' = Proj( Gamma phi z )
 //! ```
 //!
-//! `beta_n` is `plant.bulk_modulus_pa`; rho absorbs the softening by entrained
-//! air at the low pressures this loop works at. Internally pressures are in MPa
-//! and theta_q in L/min; the interface is SI.
-//! The projection stops an estimate at its bound when the update would push
-//! it outward (discontinuous projection), and the estimate is clamped there.
+//! `beta_m(p)` is the controller's model of the effective bulk modulus at the
+//! measured chamber pressure (`PlantNominal::bulk_modulus_at`, entrained air
+//! included): at the 0.1-0.3 MPa this loop works at it is a tenth of the oil's
+//! and it changes several-fold with the pressure, so the paper's constant
+//! `theta_beta` becomes a correction ratio `rho` around 1. The robust gain is
+//! then `k_p beta / (beta_m rho_min)`, bounded by `k_p / rho_min` whatever the
+//! pressure (with a constant nominal it grew tenfold when the chamber rose to
+//! 1.5 MPa, and the sampled loop went unstable). Internally pressures are in
+//! MPa and theta_q in L/min; the interface is SI. The projection stops an
+//! estimate at its bound when the update would push it outward (discontinuous
+//! projection), and the estimate is clamped there.
 
 use serde::{Deserialize, Serialize};
 
@@ -44,8 +50,8 @@ pub struct ReturnPressureParams {
     /// Adaptation gain of the flow error [(L/min) per (MPa/s per L/min) per MPa per s] (typical 30).
     pub gamma_flow: f64,
     /// Projection bounds and initial value of the bulk-modulus estimate as a ratio
-    /// `rho = theta_beta / plant.bulk_modulus_pa` [-] (typical 0.04, 1.7, 0.25: at
-    /// 0.1-0.3 MPa with entrained air the true value is a tenth of the oil's).
+    /// `rho = theta_beta / beta_m(p)` to the controller's pressure-dependent model [-]
+    /// (typical 0.5, 2.0, 1.0).
     pub bulk_ratio_min: f64,
     pub bulk_ratio_max: f64,
     pub bulk_ratio_init: f64,
@@ -73,9 +79,9 @@ impl Default for ReturnPressureParams {
             robust_eps_pa: 0.05e6,
             gamma_bulk: 1.0,
             gamma_flow: 30.0,
-            bulk_ratio_min: 0.04,
-            bulk_ratio_max: 1.7,
-            bulk_ratio_init: 0.25,
+            bulk_ratio_min: 0.5,
+            bulk_ratio_max: 2.0,
+            bulk_ratio_init: 1.0,
             flow_error_max_m3_s: 3.0e-4,
             setpoint_ramp_s: 0.2,
             min_load_pressure_pa: 0.0,
@@ -205,13 +211,15 @@ pub struct ReturnInputs {
     pub velocity_m_s: f64,
     /// Chamber volume [m^3].
     pub volume_m3: f64,
+    /// Model bulk modulus at the chamber's pressure [Pa] (`PlantNominal::bulk_modulus_at`).
+    pub bulk_modulus_pa: f64,
 }
 
 /// Controller state: the two projected estimates.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ReturnPressureController {
     pub params: ReturnPressureParams,
-    /// Nominal bulk modulus [MPa].
+    /// Model bulk modulus at the last update [MPa].
     beta_n_mpa: f64,
     /// rho_hat = beta_hat / beta_n [-].
     pub rho_hat: f64,
@@ -264,6 +272,9 @@ impl ReturnPressureController {
     /// One control step over `dt` [s]; returns the flow to send into the chamber [m^3/s].
     pub fn update(&mut self, dt: f64, i: &ReturnInputs) -> f64 {
         let v = i.volume_m3.max(1e-6);
+        if i.bulk_modulus_pa.is_finite() && i.bulk_modulus_pa > 1.0e5 {
+            self.beta_n_mpa = i.bulk_modulus_pa * 1e-6;
+        }
         let bn = self.beta_n_mpa;
         let (rho_lo, rho_hi) = self.rho_bounds();
         let z = (i.pressure_pa - i.setpoint_pa) * 1e-6; // [MPa]

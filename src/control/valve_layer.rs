@@ -6,6 +6,11 @@
 //! gains are blended by `w = (1 + tanh(Q / q_blend)) / 2`, so `u(Q)` is smooth,
 //! has no deadband and `u(0) = 0`. Each `dp` is floored at `dp_floor` so the
 //! inverse gain stays finite, and `u` saturates at +-1.
+//!
+//! The edge law inverted is the valve data sheet's orifice law with its
+//! laminar transition, `Q = kv u dp / (dp^2 + p_cr^2)^(1/4)` (`p_cr` =
+//! `transition_pressure_pa`, 0 = the plain `sqrt(dp)`): at the 0.1-0.15 MPa
+//! drops of a return edge the plain square root overestimates the flow by ~10 %.
 
 #![allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0.0)` also rejects NaN, on purpose
 
@@ -24,6 +29,9 @@ pub struct ValveLayerParams {
     pub flow_blend_m3_s: f64,
     /// Cut-off of the low-pass on measured pressures used by the inversion [Hz] (typical 30).
     pub pressure_filter_hz: f64,
+    /// Laminar-transition pressure p_cr of the valve's orifice law [Pa] (data sheet;
+    /// the twin's valves: 1e5). 0 = pure square-root law.
+    pub transition_pressure_pa: f64,
 }
 
 impl Default for ValveLayerParams {
@@ -31,7 +39,8 @@ impl Default for ValveLayerParams {
         Self {
             dp_floor_pa: 0.05e6,
             flow_blend_m3_s: 1.0e-6,
-            pressure_filter_hz: 30.0,
+            pressure_filter_hz: 200.0,
+            transition_pressure_pa: 1.0e5,
         }
     }
 }
@@ -59,7 +68,24 @@ impl ValveLayerParams {
             self.pressure_filter_hz > 0.0,
             "> 0",
         )?;
+        check(
+            p,
+            "transition_pressure_pa",
+            self.transition_pressure_pa,
+            self.transition_pressure_pa >= 0.0 && self.transition_pressure_pa < 5.0e6,
+            "in [0, 5e6)",
+        )?;
         Ok(())
+    }
+
+    /// Effective root of an edge drop: `dp / (dp^2 + p_cr^2)^(1/4)` [sqrt(Pa)].
+    pub fn edge_root(&self, dp: f64) -> f64 {
+        let pc = self.transition_pressure_pa;
+        if pc > 0.0 {
+            dp / (dp * dp + pc * pc).sqrt().sqrt()
+        } else {
+            dp.sqrt()
+        }
     }
 }
 
@@ -82,7 +108,7 @@ pub fn flow_to_spool(q: f64, kv: f64, pr: PortPressures, vp: &ValveLayerParams) 
     let dp_out = (pr.chamber_pa - pr.tank_pa).max(vp.dp_floor_pa);
     let w = 0.5 * (1.0 + (q / vp.flow_blend_m3_s).tanh());
     // Inverse gain [1/(m^3/s)], finite thanks to the floors.
-    let g = w / (kv * dp_in.sqrt()) + (1.0 - w) / (kv * dp_out.sqrt());
+    let g = w / (kv * vp.edge_root(dp_in)) + (1.0 - w) / (kv * vp.edge_root(dp_out));
     let u = q * g;
     if !u.is_finite() {
         return (0.0, 0.0);
