@@ -72,6 +72,11 @@ pub struct C1Params {
     pub fuzzy_input_scale: f64,
     /// Bound on |W_i| [1/s].
     pub fuzzy_max_weight: f64,
+    /// The adaptation is driven by the error only up to this size [m] (typical
+    /// 1e-3): larger errors (a load dumped, a valve at full opening) scale the
+    /// drive down to it, so the weights do not wind up in a transient that the
+    /// other terms handle.
+    pub fuzzy_adapt_error_m: f64,
     /// Robust term of step 1: -s1 X^2 / sqrt(s1^2 X^2 + eps^2); X [1/s] (typical 0.5).
     pub robust_gain: f64,
     /// Smooth-saturation width eps [1/s] (paper 0.1).
@@ -90,6 +95,13 @@ pub struct C1Params {
     pub ppc_error_source: ErrorSource,
     /// Velocity in the ports' flow terms `a x2`: "desired" (alpha2_bar) or "estimate" (x2_hat).
     pub flow_velocity: FlowVelocity,
+    /// Weight w of the measured pressure force in the observer's known acceleration
+    /// `x2' = w F_meas / m + f2 + d` [-] in [0, 1]: 1 = the measured force is known and
+    /// d is the load (gravity, soil, friction) over m; 0 = a kinematic observer, d the
+    /// whole acceleration. Step 2 asks `F_d = (1 - w) F_meas + m (x2_d' - f2 - d)`.
+    /// Small reflected masses (bucket) and abrupt loads (soil) want 0: there a kN of
+    /// force error is tens of m/s^2 of observer transient (typical 1 boom, 0 bucket).
+    pub force_input_weight: f64,
     /// Lead of the ports' velocity flow term [s]: `a (alpha2_bar + lead alpha2_bar')`,
     /// for the spool's lag (`~2 zeta / w_n` = 9 ms at 25 Hz, 0.7) and the half
     /// sample of the hold (typical 0.014; 0 = off).
@@ -102,12 +114,12 @@ pub struct C1Params {
 impl Default for C1Params {
     fn default() -> Self {
         Self {
-            observer_poles: [-20.0, -20.0, -20.0],
+            observer_poles: [-30.0, -30.0, -30.0],
             observer_substeps: 10,
             c1: 5.0,
             c2: 10.0,
             c3: 20.0,
-            tau2_s: 0.02,
+            tau2_s: 0.04,
             tau3_s: 0.02,
             l0_m: AutoOr::Auto,
             l0_auto_margin: 2.0,
@@ -116,11 +128,12 @@ impl Default for C1Params {
             delta_lo: 0.1,
             delta_hi: 0.095,
             edge_margin: 0.01,
-            fuzzy_gamma: 1.0,
-            fuzzy_sigma: 1.0,
+            fuzzy_gamma: 50.0,
+            fuzzy_sigma: 0.001,
             fuzzy_init_weights: [0.0; 5],
             fuzzy_input_scale: 2.0,
             fuzzy_max_weight: 100.0,
+            fuzzy_adapt_error_m: 1.0e-3,
             robust_gain: 0.5,
             smooth_eps: 0.1,
             velocity_limit_m_s: 0.5,
@@ -130,6 +143,7 @@ impl Default for C1Params {
             ppc_error_source: ErrorSource::Observer,
             flow_velocity: FlowVelocity::Desired,
             flow_lead_s: 0.01,
+            force_input_weight: 1.0,
             return_pressure: ReturnPressureParams::default(),
             valve: ValveLayerParams::default(),
             ims: ImsModeParams::default(),
@@ -239,6 +253,13 @@ impl C1Params {
         )?;
         check(
             p,
+            "fuzzy_adapt_error_m",
+            self.fuzzy_adapt_error_m,
+            self.fuzzy_adapt_error_m > 0.0,
+            "> 0",
+        )?;
+        check(
+            p,
             "robust_gain",
             self.robust_gain,
             self.robust_gain >= 0.0,
@@ -264,6 +285,13 @@ impl C1Params {
             self.c2_error_scale_m,
             self.c2_error_scale_m > 0.0,
             "> 0",
+        )?;
+        check(
+            p,
+            "force_input_weight",
+            self.force_input_weight,
+            (0.0..=1.0).contains(&self.force_input_weight),
+            "in [0, 1]",
         )?;
         check(
             p,
@@ -365,6 +393,7 @@ pub struct C1Controller {
     lp_s: LowPass,
     gain_lpf: LowPass,
     raise_lpf: LowPass,
+    flow_raise_lpf: LowPass,
     t0: Option<f64>,
     t_prev: f64,
     y_prev_mm: f64,
@@ -458,6 +487,7 @@ impl C1Controller {
             lp_s: LowPass::new(vp.pressure_filter_hz),
             gain_lpf: LowPass::new(params.ppc_gain_filter_hz),
             raise_lpf: LowPass::new(params.return_pressure.setpoint_filter_hz),
+            flow_raise_lpf: LowPass::new(params.return_pressure.flow_setpoint_filter_hz),
             t0: None,
             t_prev: 0.0,
             y_prev_mm: 0.0,
@@ -564,7 +594,9 @@ impl C1Controller {
     fn known_accel(&self) -> f64 {
         let n = &self.nominal;
         let (pa, pb, _) = self.filtered();
-        MM * (n.area_a_m2 * pa - n.area_b_m2 * pb + n.load_force_n) / n.mass_eq_kg
+        self.params.force_input_weight * MM * (n.area_a_m2 * pa - n.area_b_m2 * pb)
+            / n.mass_eq_kg
+            + MM * n.load_force_n / n.mass_eq_kg
     }
 
     fn filtered(&self) -> (f64, f64, f64) {
@@ -805,7 +837,10 @@ impl C1Controller {
         //    x2' = F/m + f2_lin x2 + d  =>  F_d = m (alpha2_bar' - c2 s2 - f2_lin x2 - d).
         let f2_lin = -n.viscous_n_s_per_m / n.mass_eq_kg;
         let acc_d = a2bar_dot - p.c2 * s2;
-        let f_d = n.mass_eq_kg * (acc_d - f2_lin * x_hat[1] - x_hat[2]) / MM - n.load_force_n;
+        let f_meas = n.area_a_m2 * pa - n.area_b_m2 * pb;
+        let f_d = (1.0 - p.force_input_weight) * f_meas
+            + n.mass_eq_kg * (acc_d - f2_lin * x_hat[1] - x_hat[2]) / MM
+            - n.load_force_n;
         let p_hi = ps * MPA;
         let p_lo = (n.tank_pressure_pa - 0.05e6) * MPA;
         self.force_desired_n = f_d;
@@ -826,7 +861,8 @@ impl C1Controller {
         let v = (a3bar_dot - p.c3 * s3).clamp(-vmax, vmax);
 
         // 7. Fuzzy adaptation (after use).
-        self.fuzzy.adapt(s1, z_fuzzy, dt);
+        let drive_scale = (p.fuzzy_adapt_error_m / e_used_m.abs().max(1e-12)).min(1.0);
+        self.fuzzy.adapt(s1 * drive_scale, z_fuzzy, dt);
 
         // 8. Valve layer of the load chamber: p_c' = beta/V (Q - a_c x2).
         let x2_flow = match p.flow_velocity {
@@ -848,15 +884,22 @@ impl C1Controller {
         let (p_ramp, p_ramp_dot) = self.ramp.eval(m.t);
         let raise_prev = self.raise_lpf.get();
         let raise = self.raise_lpf.step(self.raised_low_setpoint(), dt);
-        let (p_d, p_d_dot) = if raise > p_ramp {
-            (
-                raise,
-                if first {
-                    0.0
-                } else {
-                    (raise - raise_prev) / dt
-                },
-            )
+        // Drop the return edge needs for the reference's flow at the planned opening.
+        let q_ref = low.signed_area(&n) * (yd_dot + p.flow_lead_s * yd_ddot);
+        let p_flow_target = if q_ref < 0.0 && p.return_pressure.flow_opening < 1.0 {
+            n.tank_pressure_pa
+                + p.valve
+                    .edge_drop_for(q_ref, low.kv(&n), p.return_pressure.flow_opening)
+        } else {
+            0.0
+        };
+        let flow_prev = self.flow_raise_lpf.get();
+        let p_flow = self.flow_raise_lpf.step(p_flow_target, dt);
+        let rate = |now: f64, prev: f64| if first { 0.0 } else { (now - prev) / dt };
+        let (p_d, p_d_dot) = if raise >= p_ramp.max(p_flow) {
+            (raise, rate(raise, raise_prev))
+        } else if p_flow > p_ramp {
+            (p_flow, rate(p_flow, flow_prev))
         } else {
             (p_ramp, p_ramp_dot)
         };

@@ -55,9 +55,9 @@ pub struct PidParams {
 impl Default for PidParams {
     fn default() -> Self {
         Self {
-            kp_per_m: 20.0,
+            kp_per_m: 8.0,
             ki_per_m_s: 20.0,
-            kd_s_per_m: 0.2,
+            kd_s_per_m: 0.0,
             derivative_filter_hz: 10.0,
             velocity_ff_s_per_m: AutoOr::Auto,
             ff_dp_pa: 6.0e6,

@@ -55,8 +55,12 @@ pub struct ReturnPressureParams {
     pub bulk_ratio_min: f64,
     pub bulk_ratio_max: f64,
     pub bulk_ratio_init: f64,
-    /// Projection bound on |flow error| [m^3/s] (typical 3e-4 = 18 L/min).
+    /// Projection bound on |flow error| [m^3/s] (typical 5e-5 = 3 L/min).
     pub flow_error_max_m3_s: f64,
+    /// The pressure error drives the adaptation only up to this size [Pa] (typical
+    /// 0.1e6): a transient of several MPa (a load dumped, the chamber compressed)
+    /// is a disturbance, not evidence of a flow error, and must not wind it up.
+    pub adaptation_error_limit_pa: f64,
     /// Duration of the set-point ramp after a mode change [s] (typical 0.2).
     pub setpoint_ramp_s: f64,
     /// Lowest pressure the load chamber is allowed [Pa] (default 0 = off; experimental,
@@ -67,6 +71,14 @@ pub struct ReturnPressureParams {
     pub max_setpoint_pa: f64,
     /// Cut-off of the low-pass on the raised set point [Hz] (typical 2).
     pub setpoint_filter_hz: f64,
+    /// Opening of the return edge the set point is planned for [-] (typical 0.8;
+    /// >= 1 = off): when the reference velocity's return flow needs more drop
+    /// than `setpoint_pa - p_t` at this opening, the set point rises to
+    /// `p_t + dp(Q)` (low-passed at `flow_setpoint_filter_hz`), so the edge stays
+    /// in its linear range instead of saturating at full opening.
+    pub flow_opening: f64,
+    /// Cut-off of the low-pass on the flow-required set point [Hz] (typical 10).
+    pub flow_setpoint_filter_hz: f64,
 }
 
 impl Default for ReturnPressureParams {
@@ -82,11 +94,14 @@ impl Default for ReturnPressureParams {
             bulk_ratio_min: 0.5,
             bulk_ratio_max: 2.0,
             bulk_ratio_init: 1.0,
-            flow_error_max_m3_s: 3.0e-4,
+            flow_error_max_m3_s: 5.0e-5,
+            adaptation_error_limit_pa: 0.1e6,
             setpoint_ramp_s: 0.2,
             min_load_pressure_pa: 0.0,
             max_setpoint_pa: 6.0e6,
             setpoint_filter_hz: 2.0,
+            flow_opening: 0.8,
+            flow_setpoint_filter_hz: 10.0,
         }
     }
 }
@@ -167,6 +182,13 @@ impl ReturnPressureParams {
         )?;
         check(
             p,
+            "adaptation_error_limit_pa",
+            self.adaptation_error_limit_pa,
+            self.adaptation_error_limit_pa > 0.0,
+            "> 0",
+        )?;
+        check(
+            p,
             "setpoint_ramp_s",
             self.setpoint_ramp_s,
             self.setpoint_ramp_s >= 0.0,
@@ -185,6 +207,20 @@ impl ReturnPressureParams {
             self.max_setpoint_pa,
             self.max_setpoint_pa >= self.setpoint_pa.max(self.anticavitation_setpoint_pa),
             ">= setpoint_pa and anticavitation_setpoint_pa",
+        )?;
+        check(
+            p,
+            "flow_opening",
+            self.flow_opening,
+            self.flow_opening > 0.05,
+            "> 0.05",
+        )?;
+        check(
+            p,
+            "flow_setpoint_filter_hz",
+            self.flow_setpoint_filter_hz,
+            self.flow_setpoint_filter_hz > 0.0,
+            "> 0",
         )?;
         check(
             p,
@@ -293,8 +329,12 @@ impl ReturnPressureController {
         // Adaptation with discontinuous projection.
         let phi2 = bn / (LPM * v);
         let phi1 = (pd_dot - phi2 * self.theta_q_lpm) / rho;
-        let tau1 = self.params.gamma_bulk * phi1 * z;
-        let tau2 = self.params.gamma_flow * phi2 * z;
+        let z_a = z.clamp(
+            -self.params.adaptation_error_limit_pa * 1e-6,
+            self.params.adaptation_error_limit_pa * 1e-6,
+        );
+        let tau1 = self.params.gamma_bulk * phi1 * z_a;
+        let tau2 = self.params.gamma_flow * phi2 * z_a;
         let qmax = self.params.flow_error_max_m3_s * LPM * rho_hi;
         self.rho_hat = (rho + dt * proj(rho, tau1, rho_lo, rho_hi)).clamp(rho_lo, rho_hi);
         self.theta_q_lpm =

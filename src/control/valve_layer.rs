@@ -78,6 +78,19 @@ impl ValveLayerParams {
         Ok(())
     }
 
+    /// The edge drop [Pa] at which an opening `u` in (0, 1] passes the flow `q`
+    /// [m^3/s] (inverse of [`ValveLayerParams::edge_root`]).
+    pub fn edge_drop_for(&self, q: f64, kv: f64, u: f64) -> f64 {
+        let r = q.abs() / (kv * u.clamp(1e-3, 1.0));
+        if !r.is_finite() {
+            return 0.0;
+        }
+        let pc = self.transition_pressure_pa;
+        let r4 = r * r * r * r;
+        // r^4 (dp^2 + pc^2) = dp^4
+        (0.5 * (r4 + (r4 * r4 + 4.0 * r4 * pc * pc).sqrt())).sqrt()
+    }
+
     /// Effective root of an edge drop: `dp / (dp^2 + p_cr^2)^(1/4)` [sqrt(Pa)].
     pub fn edge_root(&self, dp: f64) -> f64 {
         let pc = self.transition_pressure_pa;
