@@ -129,7 +129,7 @@ impl Default for C1Params {
             delta_hi: 0.095,
             edge_margin: 0.01,
             fuzzy_gamma: 50.0,
-            fuzzy_sigma: 0.001,
+            fuzzy_sigma: 0.02,
             fuzzy_init_weights: [0.0; 5],
             fuzzy_input_scale: 2.0,
             fuzzy_max_weight: 100.0,
@@ -142,7 +142,7 @@ impl Default for C1Params {
             ppc_gain_filter_hz: 5.0,
             ppc_error_source: ErrorSource::Observer,
             flow_velocity: FlowVelocity::Desired,
-            flow_lead_s: 0.01,
+            flow_lead_s: 0.015,
             force_input_weight: 1.0,
             return_pressure: ReturnPressureParams::default(),
             valve: ValveLayerParams::default(),
@@ -939,7 +939,9 @@ impl C1Controller {
 
         self.tel = Telemetry {
             velocity_estimate_m_s: x_hat[1] / MM,
-            pressure_estimate_pa: a3bar / MPA,
+            pressure_estimate_pa: load.pick(pa, pb),
+            pressure_target_pa: a3bar / MPA,
+            load_force_estimate_n: x_hat[2] / MM * n.mass_eq_kg,
             funnel_upper_m: self.funnel.upper(t_rel),
             funnel_lower_m: self.funnel.lower(t_rel),
             s1,

@@ -247,8 +247,15 @@ pub struct Command {
 pub struct Telemetry {
     /// Observer's piston velocity [m/s].
     pub velocity_estimate_m_s: f64,
-    /// Observer's pressure of the load-holding ("driving") chamber [Pa].
+    /// The controller's value of the load-holding chamber's pressure, its x3 [Pa]
+    /// (C1/C2: the low-passed measurement; PID: the fed chamber's measurement).
     pub pressure_estimate_pa: f64,
+    /// Load-chamber pressure the motion loop asks for, alpha3_bar [Pa] (C1/C2; 0 otherwise).
+    pub pressure_target_pa: f64,
+    /// Observer's unknown force on the piston, m_eq d_hat [N] (C1/C2 with the
+    /// force input: gravity, soil, friction, mass error; kinematic observer: the
+    /// whole m_eq x2'). 0 for PID and open loop.
+    pub load_force_estimate_n: f64,
     /// Upper funnel edge `+delta_hi*F(t)` on e_y [m] (C2/PID: reported, not enforced).
     pub funnel_upper_m: f64,
     /// Lower funnel edge `-delta_lo*F(t)` on e_y [m] (negative).
@@ -295,6 +302,8 @@ impl Telemetry {
         [
             self.velocity_estimate_m_s,
             self.pressure_estimate_pa,
+            self.pressure_target_pa,
+            self.load_force_estimate_n,
             self.funnel_upper_m,
             self.funnel_lower_m,
             self.s1,
