@@ -196,8 +196,9 @@ fn sensors_quantise_and_hold() {
 fn lyapunov_p_is_positive_definite_for_the_rig_gains() {
     let nom = HydRig::nominal(&HydRigConfig::default());
     let params = C1Params::default();
-    for area in [nom.area_a_m2, -nom.area_b_m2] {
-        let h = area * 1e9 / nom.mass_eq_kg; // [mm/s^2 per MPa]
+    // h = 1: the controller's observer (x3 = unknown acceleration); the others are
+    // the input gains of a pressure state [mm/s^2 per MPa], for the general A0.
+    for h in [1.0, nom.area_a_m2 * 1e9 / nom.mass_eq_kg, -nom.area_b_m2 * 1e9 / nom.mass_eq_kg] {
         let k = gains_from_poles(params.observer_poles, h);
         let a0 = a0_matrix(&k, h);
         let (p, lmin) = lyapunov_certificate(&a0).expect("Hurwitz");
@@ -232,12 +233,14 @@ fn lyapunov_rejects_an_unstable_observer() {
 }
 
 /// Run C1 with the given nominal on the rig and return (rms velocity error [m/s],
-/// rms pressure error [Pa], mean pressure error [Pa]) after `t_settle`.
+/// rms error of the observer's unknown-force estimate against `f_expect` [N],
+/// mean of that error [N], largest speed [m/s]) after `t_settle`.
 fn observer_errors(
     nom: &PlantNominal,
     cfg: &HydRigConfig,
     sensors: &SensorParams,
     t_settle: f64,
+    f_expect: f64,
 ) -> (f64, f64, f64, f64) {
     let mut c = C1Controller::c1(&C1Params::default(), nom, DT).unwrap();
     let s = run_on_rig(&mut c, cfg, sensors, 16.0);
@@ -254,20 +257,21 @@ fn observer_errors(
         (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt()
     };
     let ev = avg(&|t: &Tick| t.tel.velocity_estimate_m_s - t.v);
-    let ep = avg(&|t: &Tick| t.tel.pressure_estimate_pa - t.pa);
-    let mean_ep = k
+    let ef = avg(&|t: &Tick| t.tel.load_force_estimate_n - f_expect);
+    let mean_ef = k
         .iter()
-        .map(|k| k.tel.pressure_estimate_pa - k.pa)
+        .map(|k| k.tel.load_force_estimate_n - f_expect)
         .sum::<f64>()
         / n;
     let vmax = k.iter().map(|k| k.v.abs()).fold(0.0, f64::max);
-    (ev, ep, mean_ep, vmax)
+    (ev, ef, mean_ef, vmax)
 }
 
 #[test]
-fn kfilter_estimates_converge_to_true_velocity_and_pressure() {
-    // Nominal = truth for the mass and the load: the estimates converge to the
-    // true velocity and chamber-A pressure (A holds the load throughout).
+fn kfilter_estimates_converge_to_true_velocity_and_load() {
+    // Nominal = truth for the mass and the load: the velocity estimate converges
+    // to the true velocity and the unknown force to what is left, the cylinder's
+    // Coulomb friction (300 N + 4e-5 N/Pa on the chamber pressures: ~0.6 kN here).
     let cfg = HydRigConfig::default();
     let mut nom = HydRig::nominal(&cfg);
     nom.mass_eq_kg = cfg.mass_kg;
@@ -277,48 +281,51 @@ fn kfilter_estimates_converge_to_true_velocity_and_pressure() {
         pressure_noise_pa: 0.0,
         ..SensorParams::default()
     };
-    let (ev, ep, _, vmax) = observer_errors(&nom, &cfg, &quiet, 1.0);
-    println!("observer, noise-free: rms (0.1 s mean) v error {ev:.2e} m/s (v up to {vmax:.3}), p_A error {:.3} MPa", ep * 1e-6);
+    let (ev, ef, mean_ef, vmax) = observer_errors(&nom, &cfg, &quiet, 1.0, 0.0);
+    println!("observer, noise-free: rms (0.1 s mean) v error {ev:.2e} m/s (v up to {vmax:.3}), unknown force rms {:.3} kN, mean {:.3} kN", ef * 1e-3, mean_ef * 1e-3);
     assert!(ev < 0.02 * vmax, "velocity estimate rms error {ev}");
-    assert!(ep < 0.3e6, "pressure estimate rms error {ep}");
+    assert!(ef < 1.0e3, "unknown force rms {ef}");
     // With the rig's sensor noise the same bounds hold up to the noise.
-    let (ev_n, ep_n, _, _) = observer_errors(&nom, &cfg, &SensorParams::default(), 1.0);
+    let (ev_n, ef_n, _, _) =
+        observer_errors(&nom, &cfg, &SensorParams::default(), 1.0, 0.0);
     println!(
-        "observer, rig noise: rms (0.1 s mean) v error {ev_n:.2e} m/s, p_A error {:.3} MPa",
-        ep_n * 1e-6
+        "observer, rig noise: rms (0.1 s mean) v error {ev_n:.2e} m/s, unknown force rms {:.3} kN",
+        ef_n * 1e-3
     );
     assert!(
         ev_n < 0.05 * vmax,
         "noisy velocity estimate rms error {ev_n}"
     );
-    assert!(ep_n < 0.5e6, "noisy pressure estimate rms error {ep_n}");
+    assert!(ef_n < 1.5e3, "noisy unknown force rms {ef_n}");
 }
 
 #[test]
-fn kfilter_pressure_bias_equals_unknown_load_over_area() {
-    // Load unknown to the controller: e = -A0^-1 d gives x3_hat - x3 = F_unknown / A_A
-    // in steady state (the velocity stays unbiased).
+fn kfilter_load_estimate_equals_the_unknown_load() {
+    // Load unknown to the controller and the mass at 5/8 of the truth (the rig's
+    // nominal): the observer's x3 is the unknown acceleration d, and m_n d_hat
+    // converges to the external force (-49 kN, gravity of 5 t) less the Coulomb
+    // friction, whatever the mass error (in steady motion m_n x'' = 0); the
+    // velocity stays unbiased.
     let cfg = HydRigConfig::default();
-    let mut nom = HydRig::nominal(&cfg);
-    nom.mass_eq_kg = cfg.mass_kg;
-    nom.load_force_n = 0.0;
+    let nom = HydRig::nominal(&cfg);
+    assert!(nom.load_force_n == 0.0 && nom.mass_eq_kg < cfg.mass_kg);
     let quiet = SensorParams {
         position_noise_m: 0.0,
         pressure_noise_pa: 0.0,
         ..SensorParams::default()
     };
-    let (ev, _, mean_ep, vmax) = observer_errors(&nom, &cfg, &quiet, 1.0);
-    let expect = cfg.external_force_n / nom.area_a_m2;
+    let expect = cfg.external_force_n;
+    let (ev, _, mean_ef, vmax) = observer_errors(&nom, &cfg, &quiet, 1.0, expect);
     println!(
-        "pressure bias {:.3} MPa, analytic {:.3} MPa",
-        mean_ep * 1e-6,
-        expect * 1e-6
+        "unknown force: mean estimate {:.3} kN, external force {:.3} kN",
+        (expect + mean_ef) * 1e-3,
+        expect * 1e-3
     );
     assert!(
-        (mean_ep - expect).abs() < 0.06 * expect.abs(),
-        "bias {mean_ep} vs {expect}"
+        mean_ef.abs() < 0.03 * expect.abs(),
+        "mean error {mean_ef} of {expect}"
     );
-    assert!(ev < 0.02 * vmax);
+    assert!(ev < 0.03 * vmax);
 }
 
 // ---------------------------------------------------------------- PPC
@@ -442,8 +449,8 @@ fn initial_error_outside_a_fixed_funnel_is_refused_or_widened() {
 
 #[test]
 fn c1_stays_in_the_funnel_beats_c2_and_holds_the_return_pressure() {
-    // Heavy gravity load (A holds 6.3 MPa), rig noise, and the tight funnel
-    // (bound ~0.76 mm) where the barrier's extra gain shows.
+    // Heavy gravity load (A holds 6.3 MPa), rig noise, and a tight funnel
+    // (bound ~0.76 mm).
     let cfg = HydRigConfig::default();
     let nom = HydRig::nominal(&cfg);
     let params = C1Params {
@@ -511,8 +518,11 @@ fn c1_stays_in_the_funnel_beats_c2_and_holds_the_return_pressure() {
             .fold(0.0, f64::max);
         assert!(p_low_max < 1.0e6, "low chamber peak {p_low_max}");
     }
-    assert!(mae1 < 0.97 * mae2, "mean MAE C1 {mae1} vs C2 {mae2}");
-    assert!(mae1 < 0.4e-3, "C1 MAE {mae1}");
+    // The barrier acts only where the error uses much of the funnel: with the
+    // measured-pressure backstepping the error (~0.04 mm) sits deep inside even
+    // this tight funnel, so C1 gains a few per cent, never loses.
+    assert!(mae1 < mae2, "mean MAE C1 {mae1} vs C2 {mae2}");
+    assert!(mae1 < 0.1e-3, "C1 MAE {mae1}");
 }
 
 #[test]
@@ -555,15 +565,20 @@ fn pid_baseline_tracks_but_with_a_high_return_pressure() {
 #[test]
 fn ims_switches_load_chamber_without_bumps_when_the_load_reverses() {
     // The load force ramps from -20 kN (pulls in: A holds) to +20 kN (pushes out:
-    // B holds) and back while the piston moves. Noise-free sensors: with the rig's
-    // noise the light-load phase (|F| < ~8 kN) is not stable yet (docs/controllers.md,
-    // open issues), which is a property of the motion loop, not of the switching.
+    // B holds) and back while the piston moves, from a 5 cm initial error.
+    // Noise-free sensors. Through zero net load both chambers would sit at the
+    // 0.15 MPa low level, soft with air, and the load chamber is pulled towards
+    // vacuum (1.9 mm bump); the light-load support (`min_load_pressure_pa` = 1 MPa,
+    // docs/controllers.md) raises the low set point there so that neither
+    // chamber falls below ~0.1 MPa.
     let cfg = HydRigConfig {
         external_force_n: -20e3,
         ..HydRigConfig::default()
     };
     let nom = HydRig::nominal(&cfg);
-    let mut c = C1Controller::c1(&C1Params::default(), &nom, DT).unwrap();
+    let mut params = C1Params::default();
+    params.return_pressure.min_load_pressure_pa = 1.0e6;
+    let mut c = C1Controller::c1(&params, &nom, DT).unwrap();
     let mut rig = HydRig::new(&cfg);
     let quiet = SensorParams {
         position_noise_m: 0.0,
@@ -651,7 +666,7 @@ fn ims_switches_load_chamber_without_bumps_when_the_load_reverses() {
     }
     assert!(bump < 1.0e-3, "bump {bump}");
     assert!(max_e < 10e-3, "max error {max_e}");
-    assert!(min_p > -0.09e6, "min pressure {min_p}");
+    assert!(min_p > 0.05e6, "min pressure {min_p}");
     assert_eq!(c.telemetry().numeric_resets, 0);
 }
 
@@ -659,9 +674,8 @@ fn ims_switches_load_chamber_without_bumps_when_the_load_reverses() {
 fn long_noisy_run_stays_finite_and_on_track() {
     // 120 s of repeated moves, uniform noise (sigma 0.29 mm, the worse reading of the
     // +-0.5 mm band), quantisation and a few garbage samples (NaN position, infinite
-    // pressure): every output finite, no numeric reset, tracking kept. (Constant
-    // supply: on the load-sensing pump the meter-in loop is not stable yet, see
-    // docs/controllers.md, open issues.)
+    // pressure): every output finite, no numeric reset, tracking kept, and no slow
+    // drift of the fuzzy weights (sigma-modification). Constant supply.
     let cfg = HydRigConfig::default();
     let nom = HydRig::nominal(&cfg);
     let sensors = SensorParams {
@@ -732,7 +746,7 @@ fn long_noisy_run_stays_finite_and_on_track() {
             "{variant:?}, uniform noise: MAE over the last 20 s {:.3} mm",
             mae_last * 1e3
         );
-        assert!(mae_last < 1.0e-3, "{variant:?}: MAE {mae_last}");
+        assert!(mae_last < 0.2e-3, "{variant:?}: MAE {mae_last}");
         assert_eq!(c.telemetry().numeric_resets, 0);
     }
 }

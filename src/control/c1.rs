@@ -83,6 +83,10 @@ pub struct C1Params {
     pub smooth_eps: f64,
     /// Limit on the velocity virtual control [m/s].
     pub velocity_limit_m_s: f64,
+    /// Limit on the feedback part of the velocity virtual control, alpha2 - y_d' [m/s]
+    /// (typical 0.1): a large initial error is closed at this speed instead of at
+    /// c1 * e (a 5 cm error asked 0.25 m/s and threw the piston against the load).
+    pub feedback_velocity_limit_m_s: f64,
     /// C2 only: s1 = e_y / scale [m] (paper: 1, s1 = e_y in metres).
     pub c2_error_scale_m: f64,
     /// Cap on the barrier gain r/r0 in step 1 [-] (>= 1; typical 3). Unbounded in the
@@ -137,6 +141,7 @@ impl Default for C1Params {
             robust_gain: 0.5,
             smooth_eps: 0.1,
             velocity_limit_m_s: 0.5,
+            feedback_velocity_limit_m_s: 0.1,
             c2_error_scale_m: 1.0,
             ppc_gain_cap: 2.0,
             ppc_gain_filter_hz: 5.0,
@@ -277,6 +282,13 @@ impl C1Params {
             "velocity_limit_m_s",
             self.velocity_limit_m_s,
             self.velocity_limit_m_s > 0.0,
+            "> 0",
+        )?;
+        check(
+            p,
+            "feedback_velocity_limit_m_s",
+            self.feedback_velocity_limit_m_s,
+            self.feedback_velocity_limit_m_s > 0.0,
             "> 0",
         )?;
         check(
@@ -824,6 +836,10 @@ impl C1Controller {
         // The reference part y_d' is known analytically with its derivative y_d'':
         // it bypasses the DSC filter, which smooths only the feedback part.
         let v_fb = (e_used_m * MM * fdot_f - (p.c1 * s1 * gain + wphi + robust) / r0_mm)
+            .clamp(
+                -p.feedback_velocity_limit_m_s * MM,
+                p.feedback_velocity_limit_m_s * MM,
+            )
             .clamp(-vlim - yd_dot * MM, vlim - yd_dot * MM);
         if first {
             self.dsc2.reset(v_fb);
