@@ -71,7 +71,7 @@ pub struct ReturnPressureParams {
     pub max_setpoint_pa: f64,
     /// Cut-off of the low-pass on the raised set point [Hz] (typical 2).
     pub setpoint_filter_hz: f64,
-    /// Opening of the return edge the set point is planned for [-] (typical 0.8;
+    /// Opening of the return edge the set point is planned for [-] (default 1.0 = off;
     /// >= 1 = off): when the reference velocity's return flow needs more drop
     /// than `setpoint_pa - p_t` at this opening, the set point rises to
     /// `p_t + dp(Q)` (low-passed at `flow_setpoint_filter_hz`), so the edge stays
@@ -100,7 +100,7 @@ impl Default for ReturnPressureParams {
             min_load_pressure_pa: 0.0,
             max_setpoint_pa: 6.0e6,
             setpoint_filter_hz: 2.0,
-            flow_opening: 0.8,
+            flow_opening: 1.0,
             flow_setpoint_filter_hz: 10.0,
         }
     }
