@@ -1,14 +1,17 @@
 //! C1 (the paper's adaptive fuzzy prescribed-performance output-feedback
 //! controller) and C2 (the same with `s1 = e_y`, no PPC): one type with a flag.
 //!
-//! Per tick: K-filter step (position only, plus the filtered low-chamber
-//! pressure as a known force) -> IMS mode logic -> PPC transform -> three
-//! backstepping steps with DSC filters and fuzzy compensation, giving a
-//! pressure-rate command `v` for the load chamber -> valve layer (orifice
+//! Per tick: K-filter step (position, with the measured pressure force as a
+//! known input; states x1, x2 and the unknown acceleration d) -> IMS mode
+//! logic -> PPC transform -> three backstepping steps with DSC filters and
+//! fuzzy compensation: a velocity alpha2, a load-chamber pressure alpha3 from
+//! the force it needs, and a pressure-rate command `v` closing on the measured
+//! load-chamber pressure -> valve layer (`Q = a alpha2 + V v / beta`, orifice
 //! inversion) -> return-pressure controller for the low chamber -> blend.
 //!
-//! Internal units: x1 [mm], x2 [mm/s], x3 [MPa], v [MPa/s]; e_y and the funnel
-//! in piston metres. See `docs/controllers.md` for every symbol.
+//! Internal units: x1 [mm], x2 [mm/s], d [mm/s^2], pressures [MPa], v [MPa/s];
+//! e_y and the funnel in piston metres. See `docs/controllers.md` for every
+//! symbol and every departure from the paper.
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -38,22 +41,26 @@ const OBS_H: f64 = 1.0;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct C1Params {
-    /// Eigenvalues of the observer matrix A0 [1/s], real and < 0 (rig: -50 each).
+    /// Eigenvalues of the observer matrix A0 [1/s], real and < 0 (default -30 each;
+    /// the boom -25 in the scenarios).
     pub observer_poles: [f64; 3],
     /// RK4 sub-steps of the observer per control period [-] (typical 10).
     pub observer_substeps: usize,
-    /// Backstepping gains c1, c2, c3 [1/s] (rig: 10, 50, 40).
+    /// Backstepping gains c1, c2, c3 [1/s] (default 5, 10, 20: the 10 ms loop with a
+    /// 25 Hz spool carries a pressure loop of ~c2 + c3 = 30 rad/s).
     pub c1: f64,
     pub c2: f64,
     pub c3: f64,
-    /// DSC filter time constants [s] (rig: 0.005 each; paper: tau2 = 0.05, its tau3 = 1500 is not a time constant).
+    /// DSC filter time constants [s] (default 0.04 and 0.02; paper: tau2 = 0.05, its
+    /// tau3 = 1500 is not a time constant).
     pub tau2_s: f64,
     pub tau3_s: f64,
     /// Funnel start F(0) [m] of piston travel, or "auto": `max(4 l_inf, l0_auto_margin |e0| / delta)`.
     pub l0_m: AutoOr<f64>,
     /// Margin of the automatic F(0): the initial error sits at 1/margin of the edge [-] (typical 2).
     pub l0_auto_margin: f64,
-    /// Funnel end F(inf) [m] (the steady bound is delta * l_inf; rig 0.016 -> about +-1.5 mm; 0.008 is tighter and better under a heavy load but unstable under +-20 kN).
+    /// Funnel end F(inf) [m] (the steady bound is delta * l_inf: 0.016 -> about +-1.5 mm;
+    /// it must hold the observer's position noise, ~0.1 mm rms and 0.5 mm peaks on the twin).
     pub l_inf_m: f64,
     /// Funnel decay rate kappa [1/s] (paper 0.5).
     pub kappa: f64,
@@ -62,9 +69,11 @@ pub struct C1Params {
     pub delta_hi: f64,
     /// Fraction of the half-width kept free when a measured error is clamped [-] (typical 0.01).
     pub edge_margin: f64,
-    /// Fuzzy adaptation gain gamma [1/s^2 per unit of s1] (paper 1).
+    /// Fuzzy adaptation gain gamma [1/s^2 per unit of s1] (paper 1; default 50: with the
+    /// 1/r0 of step 1 the fuzzy term is an integral of the error of gain ~0.3 gamma).
     pub fuzzy_gamma: f64,
-    /// Fuzzy sigma-modification [1/s... as in W' = gamma (s1 phi - sigma W)] (paper 1).
+    /// Fuzzy sigma-modification [-] as in W' = gamma (s1 phi - sigma W) (paper 1; default
+    /// 0.02: leak gamma sigma = 1/s, below it the weights drift apart on noise).
     pub fuzzy_sigma: f64,
     /// Initial fuzzy weights [1/s] (the paper prints four values, 0.1 0.5 0.7 0.9, for five rules).
     pub fuzzy_init_weights: [f64; 5],
@@ -89,7 +98,7 @@ pub struct C1Params {
     pub feedback_velocity_limit_m_s: f64,
     /// C2 only: s1 = e_y / scale [m] (paper: 1, s1 = e_y in metres).
     pub c2_error_scale_m: f64,
-    /// Cap on the barrier gain r/r0 in step 1 [-] (>= 1; typical 3). Unbounded in the
+    /// Cap on the barrier gain r/r0 in step 1 [-] (>= 1; default 2). Unbounded in the
     /// continuous-time proof; a sampled loop with noisy measurements needs a bound.
     pub ppc_gain_cap: f64,
     /// Cut-off of the low-pass on the barrier gain [Hz] (typical 5).

@@ -18,13 +18,20 @@
 //!
 //! Direction: from the reference velocity with hysteresis `+-velocity_hysteresis_m_s`
 //! (inside the band the last direction is kept).
-//! Load chamber: from the low-passed measured net force `F = A_A p_A - A_B p_B`.
-//! With both chambers at the low set point `p_l` the force is `F* = (A_A - A_B) p_l`;
-//! the load chamber becomes B when `F < F* - F_h` and A when `F > F* + F_h`,
-//! each for at least `dwell_s`. `F_h = load_hysteresis_fraction * A_B (p_l - p_t)`:
-//! below `A_B (p_l - p_t)` the switch is always reachable (the load chamber can
-//! fall to tank pressure while the low chamber is held at `p_l`), above zero it
-//! cannot chatter.
+//! Load chamber: from a low-passed net force `F`, by default the force the motion
+//! loop asks for (`SwitchForce::Desired`, step 2 of C1), else the measured
+//! `A_A p_A - A_B p_B`. With both chambers at the low set point `p_l` the force
+//! is `F* = (A_A - A_B) p_l`; the load chamber becomes B when `F < F* - F_h` and A
+//! when `F > F* + F_h`, each for at least `dwell_s`.
+//! `F_h = load_hysteresis_fraction * A_B (p_l - p_t)`, at least `load_hysteresis_min_n`
+//! with the desired force: above zero it cannot chatter; with the measured force
+//! it must stay below `A_B (p_l - p_t)` to be reachable (the load chamber can fall
+//! to tank pressure while the low chamber is held at `p_l`), the desired force
+//! reaches any band.
+//! Saturation: when the load chamber meters out at full opening while the piston
+//! lags (set by the controller in `ModeManager::saturated`), the chambers swap
+//! after `dwell_s` too: an overrunning mode whose outflow cannot keep up becomes
+//! a driving one, the other chamber pushes.
 
 use serde::{Deserialize, Serialize};
 

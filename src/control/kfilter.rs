@@ -1,6 +1,10 @@
-//! K-filter (Kreisselmeier) observer of velocity and driving-chamber
-//! pressure from position only, in scaled units (x1 [mm], x2 [mm/s],
-//! x3 [MPa], pressure-rate input v [MPa/s]).
+//! K-filter (Kreisselmeier) observer: the paper's general form, in scaled
+//! units. C1/C2 use it with `h = 1` on the states x1 [mm], x2 [mm/s] and
+//! x3 = d [mm/s^2], the unknown acceleration (load over mass), with the
+//! measured pressure force over the nominal mass as the known input `f2`
+//! and no `v` input (the pressure is measured, see `docs/controllers.md`).
+//! With `h = A_in/m` and x3 a chamber pressure it is the paper's
+//! position-only observer (the tests use that form too).
 //!
 //! ```text
 //! A0 = [-k1 1 0; -k2 0 h; -k3 0 0]
@@ -10,9 +14,9 @@
 //! x_hat   = xi + lambda + omega
 //! ```
 //!
-//! `f2 = f2_const + f2_lin x2_hat` (known forces over m_eq), `f3 = f3_lin x2_hat`
-//! (`-beta A_in / V_in x2`, the piston's own flow). With the nominal theta's
-//! known, the paper's matrix filter `Omega theta` is one vector filter.
+//! `f2 = f2_const + f2_lin x2_hat` (known accelerations), `f3 = f3_lin x2_hat`.
+//! With the nominal theta's known, the paper's matrix filter `Omega theta` is
+//! one vector filter.
 //! Characteristic polynomial of A0: `s^3 + k1 s^2 + k2 s + h k3`.
 
 #![allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0.0)` also rejects NaN, on purpose
