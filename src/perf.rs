@@ -150,13 +150,16 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
     let (snapshot_first_ms, snapshot_ms) = {
         let glyphs = crate::app::cylinder_glyphs(&model, sc)?;
         let t0 = Instant::now();
-        let mut r = crate::mujoco::render::Renderer::new(&model, sc.snapshots.width, sc.snapshots.height)?;
+        let mut r =
+            crate::mujoco::render::Renderer::new(&model, sc.snapshots.width, sc.snapshots.height)?;
         let mut d = Data::new(&model)?;
         d.forward()?;
-        r.render(&mut d, Some(&sc.snapshots.camera), &glyphs)?.encode_png()?;
+        r.render(&mut d, Some(&sc.snapshots.camera), &glyphs)?
+            .encode_png()?;
         let first = t0.elapsed().as_secs_f64() * 1e3;
         let t1 = Instant::now();
-        r.render(&mut d, Some(&sc.snapshots.camera), &glyphs)?.encode_png()?;
+        r.render(&mut d, Some(&sc.snapshots.camera), &glyphs)?
+            .encode_png()?;
         (first, t1.elapsed().as_secs_f64() * 1e3)
     };
 

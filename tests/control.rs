@@ -198,7 +198,11 @@ fn lyapunov_p_is_positive_definite_for_the_rig_gains() {
     let params = C1Params::default();
     // h = 1: the controller's observer (x3 = unknown acceleration); the others are
     // the input gains of a pressure state [mm/s^2 per MPa], for the general A0.
-    for h in [1.0, nom.area_a_m2 * 1e9 / nom.mass_eq_kg, -nom.area_b_m2 * 1e9 / nom.mass_eq_kg] {
+    for h in [
+        1.0,
+        nom.area_a_m2 * 1e9 / nom.mass_eq_kg,
+        -nom.area_b_m2 * 1e9 / nom.mass_eq_kg,
+    ] {
         let k = gains_from_poles(params.observer_poles, h);
         let a0 = a0_matrix(&k, h);
         let (p, lmin) = lyapunov_certificate(&a0).expect("Hurwitz");
@@ -286,8 +290,7 @@ fn kfilter_estimates_converge_to_true_velocity_and_load() {
     assert!(ev < 0.02 * vmax, "velocity estimate rms error {ev}");
     assert!(ef < 1.0e3, "unknown force rms {ef}");
     // With the rig's sensor noise the same bounds hold up to the noise.
-    let (ev_n, ef_n, _, _) =
-        observer_errors(&nom, &cfg, &SensorParams::default(), 1.0, 0.0);
+    let (ev_n, ef_n, _, _) = observer_errors(&nom, &cfg, &SensorParams::default(), 1.0, 0.0);
     println!(
         "observer, rig noise: rms (0.1 s mean) v error {ev_n:.2e} m/s, unknown force rms {:.3} kN",
         ef_n * 1e-3

@@ -91,15 +91,30 @@ fn c1_stays_in_its_funnels_and_beats_c2_and_pid_with_low_return_pressure() {
             c1.joints[j].funnel_violations, 0,
             "{j}: funnel violations under C1"
         );
+        // C1 and C2 share every gain and differ only near the funnel edge,
+        // which this path never nears (docs/controllers.md): C1 must be at
+        // least as good as C2 (1 % tolerance for noise), and clearly
+        // better than the industrial PID.
         assert!(
-            c1.joints[j].mae_deg < c2.joints[j].mae_deg,
-            "{j}: C1 must beat C2"
+            c1.joints[j].mae_deg <= 1.01 * c2.joints[j].mae_deg,
+            "{j}: C1 worse than C2"
         );
         assert!(
-            c1.joints[j].mae_deg < pid.joints[j].mae_deg,
+            c1.joints[j].mae_deg < 0.9 * pid.joints[j].mae_deg,
             "{j}: C1 must beat PID"
         );
     }
+    // The paper's absolute targets, under the rig's sensor noise.
+    assert!(
+        c1.joints["boom"].mae_deg <= 0.03,
+        "boom MAE {}",
+        c1.joints["boom"].mae_deg
+    );
+    assert!(
+        c1.joints["arm"].mae_deg <= 0.05,
+        "arm MAE {}",
+        c1.joints["arm"].mae_deg
+    );
     for a in ["boom_cyl", "arm_cyl"] {
         let p1 = c1.actuators[a].avg_return_pressure_mpa;
         let pp = pid.actuators[a].avg_return_pressure_mpa;

@@ -615,8 +615,7 @@ impl C1Controller {
     fn known_accel(&self) -> f64 {
         let n = &self.nominal;
         let (pa, pb, _) = self.filtered();
-        self.params.force_input_weight * MM * (n.area_a_m2 * pa - n.area_b_m2 * pb)
-            / n.mass_eq_kg
+        self.params.force_input_weight * MM * (n.area_a_m2 * pa - n.area_b_m2 * pb) / n.mass_eq_kg
             + MM * n.load_force_n / n.mass_eq_kg
     }
 

@@ -249,7 +249,14 @@ impl ModeManager {
         p_low: f64,
         n: &PlantNominal,
     ) -> ModeEvent {
-        self.update_with_force(t, dt, v_ref, n.area_a_m2 * p_a - n.area_b_m2 * p_b, p_low, n)
+        self.update_with_force(
+            t,
+            dt,
+            v_ref,
+            n.area_a_m2 * p_a - n.area_b_m2 * p_b,
+            p_low,
+            n,
+        )
     }
 
     /// Update with the reference velocity, the deciding net force `force_n` [N]

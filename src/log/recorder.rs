@@ -385,10 +385,12 @@ impl Recorder {
             let tel = &s.telemetry;
             let msg = ControlMsg {
                 t,
-                reference: s.reference.position_m * 1e3,
+                // The reference at this instant (the controller's is held from
+                // its last tick, up to a control period older).
+                reference: map.piston(s.q_ref).0 * 1e3,
                 measured: s.measurement.position_m * 1e3,
                 truth: truth * 1e3,
-                error: (truth - s.reference.position_m) * 1e3,
+                error: (truth - map.piston(s.q_ref).0) * 1e3,
                 funnel_upper: tel.funnel_upper_m * 1e3,
                 funnel_lower: tel.funnel_lower_m * 1e3,
                 velocity_estimate: tel.velocity_estimate_m_s * 1e3,

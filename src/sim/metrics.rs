@@ -102,9 +102,13 @@ pub struct JointMetrics {
 /// One cylinder's pressures and energy.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct ActuatorMetrics {
-    /// Mean gauge pressure of the chamber being emptied while the piston
-    /// moves (|v| > 2 mm/s) [MPa].
+    /// Mean gauge pressure of the chamber being emptied while the cylinder
+    /// drives its load (|v| > 2 mm/s and pressure force along v): the
+    /// paper's "average return pressure" [MPa].
     pub avg_return_pressure_mpa: f64,
+    /// Mean gauge pressure of the chamber being emptied whenever the piston
+    /// moves, overrunning phases included (there it holds the load) [MPa].
+    pub avg_outlet_pressure_mpa: f64,
     /// Highest gauge pressure of either chamber [MPa].
     pub peak_pressure_mpa: f64,
     /// Lowest absolute pressure of either chamber [MPa] (cavitation check).

@@ -100,6 +100,7 @@ pub struct Twin {
     err_meas: [ErrorStats; 3],
     err_mm: [ErrorStats; 3],
     ret_pressure: [Mean; 3],
+    outlet_pressure: [Mean; 3],
     peak_pa: [f64; 3],
     min_abs_pa: [f64; 3],
 }
@@ -306,6 +307,7 @@ impl Twin {
             err_meas: Default::default(),
             err_mm: Default::default(),
             ret_pressure: Default::default(),
+            outlet_pressure: Default::default(),
             peak_pa: [f64::NEG_INFINITY; 3],
             min_abs_pa: [f64::INFINITY; 3],
         })
@@ -561,11 +563,19 @@ impl Twin {
             }
             self.peak_pa[j] = self.peak_pa[j].max(st.p_a_pa.max(st.p_b_pa));
             self.min_abs_pa[j] = self.min_abs_pa[j].min((st.p_a_pa.min(st.p_b_pa)) + P_ATM);
+            // Return pressure: the chamber being emptied while the cylinder
+            // drives its load (pressure force and velocity agree). When the
+            // load overruns (boom lowering), the emptied chamber holds the
+            // load and meters the motion, so its pressure is the load's, not
+            // a return pressure; `outlet` keeps that case too.
             let v = self.v_p[j];
-            if v > MOVING_M_S {
-                self.ret_pressure[j].add(st.p_b_pa);
-            } else if v < -MOVING_M_S {
-                self.ret_pressure[j].add(st.p_a_pa);
+            if v.abs() > MOVING_M_S {
+                let (area_a, area_b) = self.circuit.areas_m2(j);
+                let outlet = if v > 0.0 { st.p_b_pa } else { st.p_a_pa };
+                self.outlet_pressure[j].add(outlet);
+                if (area_a * st.p_a_pa - area_b * st.p_b_pa) * v > 0.0 {
+                    self.ret_pressure[j].add(outlet);
+                }
             }
         }
         let s = self.circuit.supply_state();
@@ -602,6 +612,7 @@ impl Twin {
                 format!("{}_cyl", JOINTS[j]),
                 ActuatorMetrics {
                     avg_return_pressure_mpa: self.ret_pressure[j].get() / 1e6,
+                    avg_outlet_pressure_mpa: self.outlet_pressure[j].get() / 1e6,
                     peak_pressure_mpa: finite_or_zero(self.peak_pa[j]) / 1e6,
                     min_abs_pressure_mpa: finite_or_zero(self.min_abs_pa[j]) / 1e6,
                     throttle_loss_j: a.throttle_j(),
