@@ -439,14 +439,7 @@ impl C1Controller {
         variant: Variant,
     ) -> Result<Self, ControlError> {
         params.validate()?;
-        nominal.validate_at("plant")?;
-        check(
-            "controller",
-            "dt_control",
-            dt_control,
-            dt_control > 0.0 && dt_control < 1.0,
-            "in (0, 1)",
-        )?;
+        super::interface::check_plant_and_period(nominal, dt_control)?;
         // RK4 stability of the observer sub-steps.
         let pmax = params
             .observer_poles

@@ -334,6 +334,23 @@ pub trait JointController: Send {
     fn name(&self) -> &'static str;
 }
 
+/// The checks every model-based controller makes on construction: a
+/// physical plant and a control period in (0, 1) s.
+pub(crate) fn check_plant_and_period(
+    nominal: &PlantNominal,
+    dt_control: f64,
+) -> Result<(), super::ControlError> {
+    nominal.validate_at("plant")?;
+    super::error::check(
+        "controller",
+        "dt_control",
+        dt_control,
+        dt_control > 0.0 && dt_control < 1.0,
+        "in (0, 1)",
+    )?;
+    Ok(())
+}
+
 /// Clamp to [-1, 1]; a non-finite command becomes 0 (valve closed).
 pub fn sanitize_command(c: Command) -> Command {
     let f = |u: f64| {

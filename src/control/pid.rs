@@ -149,14 +149,7 @@ impl PidController {
         dt_control: f64,
     ) -> Result<Self, ControlError> {
         params.validate()?;
-        nominal.validate_at("plant")?;
-        check(
-            "controller",
-            "dt_control",
-            dt_control,
-            dt_control > 0.0 && dt_control < 1.0,
-            "in (0, 1)",
-        )?;
+        super::interface::check_plant_and_period(nominal, dt_control)?;
         let ff = params
             .velocity_ff_s_per_m
             .resolve(|| nominal.area_a_m2 / (nominal.kv_a * params.ff_dp_pa.sqrt()));
