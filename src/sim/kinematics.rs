@@ -132,11 +132,9 @@ impl CylinderMap {
     pub fn joint_angle(&self, l: f64) -> f64 {
         let inc = self.increasing();
         let n = self.len.len();
-        // Bracket.
-        let mut k = 0;
-        while k < n - 2 && ((inc && self.len[k + 1] < l) || (!inc && self.len[k + 1] > l)) {
-            k += 1;
-        }
+        // Bracket by bisection on the monotone samples.
+        let below = |x: f64| if inc { x < l } else { x > l };
+        let k = self.len[1..n - 1].partition_point(|&x| below(x)).min(n - 2);
         let mut q = self.q[k] + 0.5 * (self.q[1] - self.q[0]);
         for _ in 0..20 {
             let (v, d, _) = self.length(q);
@@ -166,4 +164,38 @@ pub fn site_xz_at_home(model: &Model, names: &[&str]) -> Result<Vec<[f64; 2]>, M
             Ok([p[0], p[2]])
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The inverse map finds the angle of any length on the stroke, and the
+    /// interpolant's slope matches its own finite difference.
+    #[test]
+    fn length_map_inverts_and_differentiates() {
+        let model =
+            Model::from_xml(concat!(env!("CARGO_MANIFEST_DIR"), "/mjcf/scene.xml")).unwrap();
+        for name in ["boom", "arm", "bucket"] {
+            let ids = JointIds::find(&model, name).unwrap();
+            let map = CylinderMap::build(&model, &ids, 721).unwrap();
+            let [lo, hi] = map.q_stroke;
+            for k in 0..=20 {
+                let q = lo + (hi - lo) * k as f64 / 20.0;
+                let (l, d1, d2) = map.length(q);
+                assert!(
+                    (map.joint_angle(l) - q).abs() < 1e-9,
+                    "{name}: inverse at {q}"
+                );
+                let h = 1e-5;
+                let fd1 = (map.length(q + h).0 - map.length(q - h).0) / (2.0 * h);
+                let fd2 = (map.length(q + h).1 - map.length(q - h).1) / (2.0 * h);
+                assert!((d1 - fd1).abs() < 1e-6, "{name}: slope at {q}");
+                assert!(
+                    (d2 - fd2).abs() < 1e-3 * (1.0 + d2.abs()),
+                    "{name}: curvature at {q}"
+                );
+            }
+        }
+    }
 }
