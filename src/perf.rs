@@ -81,7 +81,9 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
     let model = load_model(&loaded.mjcf_path)?;
     let sc = &loaded.scenario;
     let steps = (sc.duration / sc.sim.physics_dt).round() as u64;
-    let reps = reps.max(1);
+    if reps == 0 {
+        return Err(Error::Usage("--reps 0: allowed range is [1, ...)".into()));
+    }
     let quiet = |mcap| RunOptions {
         mcap,
         progress: false,
@@ -401,6 +403,11 @@ pub fn sweep_lines(
     };
     // Validate one draw up front so bad input fails before any work.
     let file = loaded.path.display().to_string();
+    if a.jobs == Some(0) {
+        return Err(Error::Usage(
+            "--jobs 0: allowed range is [1, ...) (default: all cores)".into(),
+        ));
+    }
     let jobs = a
         .jobs
         .unwrap_or_else(|| {

@@ -235,4 +235,22 @@ fn bad_cli_values_are_refused() {
     ]);
     assert_eq!(code, 2);
     assert!(err.contains("--shard 5/4"), "{err}");
+    let (code, _, err) = run_cli(&[
+        "sweep",
+        &s,
+        "--runs",
+        "4",
+        "--jobs",
+        "0",
+        "--out",
+        "/tmp/x.jsonl",
+    ]);
+    assert_eq!(code, 2);
+    assert!(
+        err.contains("--jobs 0") && err.contains("allowed range"),
+        "{err}"
+    );
+    let (code, _, err) = run_cli(&["bench", "--reps", "0"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--reps 0"), "{err}");
 }
