@@ -8,9 +8,18 @@
 //! The hydraulic cylinders are spatial tendons in the model; the renderer
 //! draws each as a barrel (from the barrel pin) and a rod (from the rod pin)
 //! with extra scene geoms, which is what a person expects to see.
+//!
+//! An OSMesa context is current per thread (`OSMesaMakeCurrent` binds it to
+//! the calling thread), so a [`Renderer`] is `!Send` and makes its context
+//! current before every GL call, in `render` and in `Drop`. The
+//! [`RenderWorker`] owns a renderer on its own thread: the step loop hands it
+//! a [`Pose`] and carries on while the picture is made.
 
-use super::{ffi, Data, MjError, Model, ObjKind};
-use std::path::Path;
+use super::error::guarded;
+use super::{ffi, Data, MjError, Model, ObjKind, Pose};
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+use std::time::Instant;
 
 /// How to draw one cylinder: two sites (the pins) and its sizes [m].
 #[derive(Debug, Clone)]
@@ -126,7 +135,7 @@ impl<'m> Renderer<'m> {
         let mut context: Box<ffi::mjrContext> = Box::default();
         let mut option: Box<ffi::mjvOption> = Box::default();
         let mut camera: Box<ffi::mjvCamera> = Box::default();
-        let made = super::guarded(|| {
+        let made = guarded(|| {
             // SAFETY: default-initialised MuJoCo structs, valid model, a
             // current GL context on this thread.
             unsafe {
@@ -168,6 +177,17 @@ impl<'m> Renderer<'m> {
         camera: Option<&str>,
         cylinders: &[CylinderGlyph],
     ) -> Result<Image, MjError> {
+        // The scene is built from this renderer's model and the data's
+        // arrays: refuse a data whose model has other sizes.
+        self.model
+            .check_same_layout(data.model())
+            .map_err(|e| MjError::Render(format!("the data belongs to another model ({e})")))?;
+        let nsite = self.model.nsite();
+        for c in cylinders {
+            for site in [c.barrel_site, c.rod_site] {
+                super::error::check_id("site", site, nsite)?;
+            }
+        }
         let m = self.model.as_ptr();
         match camera {
             Some(name) => {
@@ -195,7 +215,7 @@ impl<'m> Renderer<'m> {
             &mut *self.option,
             &mut *self.camera,
         );
-        super::guarded(|| {
+        guarded(|| {
             // SAFETY: the context is current on this thread; structs were
             // made for this model; rgb holds width*height*3 bytes.
             unsafe {
@@ -296,11 +316,167 @@ unsafe fn add_cylinder(scene: &mut ffi::mjvScene, a: &[f64; 3], b: &[f64; 3], c:
 
 impl Drop for Renderer<'_> {
     fn drop(&mut self) {
-        // SAFETY: made in new(), freed once, context first, then GL state.
+        // SAFETY: made in new(), freed once. mjr_freeContext deletes GL
+        // objects (textures, FBOs, lists), which needs this renderer's
+        // context current on this thread (another renderer may have been
+        // made current since); then the scene (plain memory), then the
+        // context itself.
         unsafe {
+            ffi::OSMesaMakeCurrent(
+                self.ctx,
+                self._buffer.as_mut_ptr().cast(),
+                ffi::GL_UNSIGNED_BYTE,
+                self.width as i32,
+                self.height as i32,
+            );
             ffi::mjr_freeContext(&mut *self.context);
             ffi::mjv_freeScene(&mut *self.scene);
             ffi::OSMesaDestroyContext(self.ctx);
         }
     }
+}
+
+// ---------------------------------------------------------------------------
+// Render worker
+
+/// What a [`RenderWorker`] draws: the full model's MJCF (the pictures show
+/// every visual geom, whichever model the physics steps), the picture size,
+/// the camera and the cylinder glyphs (site ids of that model).
+#[derive(Debug, Clone)]
+pub struct RenderSpec {
+    pub mjcf: PathBuf,
+    pub width: u32,
+    pub height: u32,
+    /// Fixed camera name, or None for a free camera framing the model.
+    pub camera: Option<String>,
+    pub cylinders: Vec<CylinderGlyph>,
+}
+
+/// One picture from the worker: the simulated time of its pose, the PNG or
+/// why it failed, and the wall time it took [s].
+#[derive(Debug)]
+pub struct Frame {
+    pub time: f64,
+    pub png: Result<Vec<u8>, MjError>,
+    pub render_s: f64,
+}
+
+/// What the worker did, collected by [`RenderWorker::finish`].
+#[derive(Debug, Default)]
+pub struct RenderTotals {
+    /// Model load and GL context creation on the worker [s] (once).
+    pub setup_s: f64,
+    /// Sum of the frames' render and PNG time [s].
+    pub render_s: f64,
+    pub frames: usize,
+}
+
+/// Renders snapshots on its own thread from copies of the state, so the
+/// step loop never waits for GL. The worker loads the full model and makes
+/// its OSMesa context at once (while the simulation starts), then renders
+/// each submitted [`Pose`] in order.
+pub struct RenderWorker {
+    poses: Option<mpsc::Sender<Pose>>,
+    frames: mpsc::Receiver<Frame>,
+    handle: Option<std::thread::JoinHandle<f64>>,
+    done: Vec<Frame>,
+}
+
+impl RenderWorker {
+    /// Start the worker thread. Errors of the model or the context arrive
+    /// as failed frames (so the caller's run goes on and can log them).
+    pub fn spawn(spec: RenderSpec) -> Result<RenderWorker, MjError> {
+        let (pose_tx, pose_rx) = mpsc::channel::<Pose>();
+        let (frame_tx, frame_rx) = mpsc::channel::<Frame>();
+        let handle = std::thread::Builder::new()
+            .name("imstwin-render".into())
+            .spawn(move || worker_main(spec, pose_rx, frame_tx))
+            .map_err(|e| MjError::Render(format!("cannot start the render thread: {e}")))?;
+        Ok(RenderWorker {
+            poses: Some(pose_tx),
+            frames: frame_rx,
+            handle: Some(handle),
+            done: Vec::new(),
+        })
+    }
+
+    /// Queue a picture of `pose` (returns at once).
+    pub fn submit(&self, pose: Pose) -> Result<(), MjError> {
+        self.poses
+            .as_ref()
+            .and_then(|tx| tx.send(pose).ok())
+            .ok_or_else(|| MjError::Render("the render thread has stopped".into()))
+    }
+
+    /// Frames finished so far (without waiting), in submission order.
+    pub fn ready(&mut self) -> Vec<Frame> {
+        self.done.extend(self.frames.try_iter());
+        std::mem::take(&mut self.done)
+    }
+
+    /// Wait for every queued picture; returns the frames not yet taken with
+    /// [`RenderWorker::ready`] and the totals.
+    pub fn finish(mut self) -> Result<(Vec<Frame>, RenderTotals), MjError> {
+        self.poses = None; // closes the queue: the worker ends after it
+        let setup_s = match self.handle.take().map(|h| h.join()) {
+            Some(Ok(s)) => s,
+            Some(Err(_)) => return Err(MjError::Render("the render thread panicked".into())),
+            None => 0.0,
+        };
+        let mut frames = std::mem::take(&mut self.done);
+        frames.extend(self.frames.try_iter());
+        let totals = RenderTotals {
+            setup_s,
+            render_s: frames.iter().map(|f| f.render_s).sum(),
+            frames: frames.len(),
+        };
+        Ok((frames, totals))
+    }
+}
+
+impl Drop for RenderWorker {
+    fn drop(&mut self) {
+        self.poses = None;
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+/// The worker thread: load, make the context (current on this thread
+/// only), render each pose; returns the setup time [s].
+fn worker_main(spec: RenderSpec, poses: mpsc::Receiver<Pose>, frames: mpsc::Sender<Frame>) -> f64 {
+    let t0 = Instant::now();
+    let model = Model::load(&spec.mjcf);
+    let setup = model.as_ref().map_err(clone_err).and_then(|m| {
+        let renderer = Renderer::new(m, spec.width, spec.height)?;
+        let data = Data::new(m)?;
+        Ok((renderer, data))
+    });
+    let setup_s = t0.elapsed().as_secs_f64();
+    let mut setup = setup;
+    for pose in poses {
+        let t1 = Instant::now();
+        let png = match &mut setup {
+            Err(e) => Err(MjError::Render(format!("render worker setup failed: {e}"))),
+            Ok((renderer, data)) => data
+                .set_pose(&pose)
+                .and_then(|_| data.forward())
+                .and_then(|_| renderer.render(data, spec.camera.as_deref(), &spec.cylinders))
+                .and_then(|img| img.encode_png()),
+        };
+        let frame = Frame {
+            time: pose.time,
+            png,
+            render_s: t1.elapsed().as_secs_f64(),
+        };
+        if frames.send(frame).is_err() {
+            break;
+        }
+    }
+    setup_s
+}
+
+fn clone_err(e: &MjError) -> MjError {
+    MjError::Render(e.to_string())
 }

@@ -391,10 +391,10 @@ impl Twin {
         self.data.qfrc_applied_mut().fill(0.0);
         if self.scenario.soil.enabled {
             let tip = self.data.site_xpos()[self.tip_site];
-            let vel = self.data.site_velocity(self.tip_site);
+            let vel = self.data.site_velocity(self.tip_site)?; // wrap: checked id
             let f = soil_force(&self.scenario.soil, tip, vel, self.gravity);
             let bucket = self.data.model().site_bodyid()[self.tip_site] as usize;
-            self.data.apply_force(f, tip, bucket);
+            self.data.apply_force(f, tip, bucket)?; // wrap: checked id
         }
         self.qvel_prev.copy_from_slice(self.data.qvel());
 
@@ -450,7 +450,7 @@ impl Twin {
         let dm = m - self.payload_now_kg;
         if self.step_index > 0 {
             let z = self.data.site_xpos()[self.payload_site][2];
-            let v = self.data.site_velocity(self.payload_site);
+            let v = self.data.site_velocity(self.payload_site)?; // wrap: checked id
             let v2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
             self.mech.payload_energy += dm * (self.gravity * z + 0.5 * v2);
         }

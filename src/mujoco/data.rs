@@ -1,0 +1,599 @@
+//! [`Data`]: simulation state bound to one model, stepping with MuJoCo's
+//! errors and warnings turned into `Err`; [`Pose`]: a copy of the state that
+//! moves between models of the same layout (lean physics -> full pictures)
+//! and threads (the render worker).
+
+use super::error::{
+    check_id, guarded, install_handlers, take_warning_messages, MjError, WARNING_NAMES,
+};
+use super::ffi;
+use super::model::Model;
+use std::ptr::NonNull;
+
+/// The model a [`Data`] runs: shared (read-only, e.g. across sweep
+/// workers) or a private copy the data may change (payload mass, damping).
+enum ModelRef<'m> {
+    Shared(&'m Model),
+    Private(Box<Model>),
+}
+
+/// Simulation state bound to one model.
+pub struct Data<'m> {
+    model: ModelRef<'m>,
+    ptr: NonNull<ffi::mjData>,
+    /// Scratch data for `mj_setConst` (it overwrites the state it runs on);
+    /// made on the first mass change.
+    scratch: Option<NonNull<ffi::mjData>>,
+    poisoned: bool,
+    warnings_seen: [i32; ffi::mjNWARNING as usize],
+}
+
+// SAFETY: mjData is plain memory owned by this value; it is only touched
+// through &self/&mut self, so moving it to another thread is fine. A shared
+// model is Sync.
+unsafe impl Send for Data<'_> {}
+
+impl Drop for Data<'_> {
+    fn drop(&mut self) {
+        // SAFETY: created by mj_makeData, deleted exactly once, before the
+        // (possibly private) model they belong to.
+        unsafe {
+            if let Some(s) = self.scratch.take() {
+                ffi::mj_deleteData(s.as_ptr());
+            }
+            ffi::mj_deleteData(self.ptr.as_ptr());
+        }
+    }
+}
+
+/// A copy of the state that fixes a picture or a restart: time, positions,
+/// velocities, actuator activations and mocap poses. Plain data: it can be
+/// sent to another thread and set on any [`Data`] of a model with the same
+/// state layout ([`Model::check_same_state_layout`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pose {
+    /// Simulated time [s].
+    pub time: f64,
+    pub qpos: Vec<f64>,
+    pub qvel: Vec<f64>,
+    pub act: Vec<f64>,
+    /// Mocap body positions [m], nmocap x 3.
+    pub mocap_pos: Vec<f64>,
+    /// Mocap body orientations (w, x, y, z), nmocap x 4.
+    pub mocap_quat: Vec<f64>,
+}
+
+/// Size-preserving option setters on a [`Data`]'s private model (what
+/// `private_model_mut` hands out instead of `&mut Model`, which would let a
+/// caller swap in a model of other sizes under the data).
+/// The handle holds the data's exclusive borrow, so nothing else reads
+/// the model while it changes; its methods take `&self` so that several
+/// options can be set through one handle.
+pub struct PrivateModel<'d> {
+    ptr: NonNull<ffi::mjModel>,
+    _borrow: std::marker::PhantomData<&'d mut Model>,
+}
+
+impl PrivateModel<'_> {
+    fn opt(&self) -> *mut ffi::mjOption {
+        // SAFETY: the pointer is the private model's, exclusively borrowed
+        // for the handle's lifetime; only `opt` is touched (no size).
+        unsafe { std::ptr::addr_of_mut!((*self.ptr.as_ptr()).opt) }
+    }
+    /// Physics step [s].
+    pub fn set_timestep(&self, dt: f64) {
+        // SAFETY: see opt().
+        unsafe { (*self.opt()).timestep = dt };
+    }
+    /// Turn MuJoCo's potential/kinetic energy computation on or off.
+    pub fn set_energy_enabled(&self, on: bool) {
+        let flag = ffi::mjENBL_ENERGY as i32;
+        // SAFETY: see opt().
+        unsafe {
+            let o = &mut *self.opt();
+            o.enableflags = if on {
+                o.enableflags | flag
+            } else {
+                o.enableflags & !flag
+            };
+        }
+    }
+    /// Turn contact constraints on or off.
+    pub fn set_contacts_enabled(&self, on: bool) {
+        let flag = ffi::mjDSBL_CONTACT as i32;
+        // SAFETY: see opt().
+        unsafe {
+            let o = &mut *self.opt();
+            o.disableflags = if on {
+                o.disableflags & !flag
+            } else {
+                o.disableflags | flag
+            };
+        }
+    }
+}
+
+fn make_data(model: &Model) -> Result<NonNull<ffi::mjData>, MjError> {
+    // SAFETY: valid model.
+    let raw = guarded(|| unsafe { ffi::mj_makeData(model.as_ptr()) })?;
+    NonNull::new(raw).ok_or_else(|| MjError::Fatal("mj_makeData failed".into()))
+}
+
+impl<'m> Data<'m> {
+    /// Data on a shared model (its options and masses stay as loaded).
+    pub fn new(model: &'m Model) -> Result<Data<'m>, MjError> {
+        install_handlers();
+        Ok(Data {
+            model: ModelRef::Shared(model),
+            ptr: make_data(model)?,
+            scratch: None,
+            poisoned: false,
+            warnings_seen: [0; ffi::mjNWARNING as usize],
+        })
+    }
+
+    /// Data on a private copy of `model` (`mj_copyModel`), so that the
+    /// setters below may change it without touching anyone else's model.
+    pub fn with_private_model(model: &Model) -> Result<Data<'static>, MjError> {
+        install_handlers();
+        let copy = Box::new(model.try_clone()?);
+        let ptr = make_data(&copy)?;
+        Ok(Data {
+            model: ModelRef::Private(copy),
+            ptr,
+            scratch: None,
+            poisoned: false,
+            warnings_seen: [0; ffi::mjNWARNING as usize],
+        })
+    }
+
+    pub fn model(&self) -> &Model {
+        match &self.model {
+            ModelRef::Shared(m) => m,
+            ModelRef::Private(m) => m,
+        }
+    }
+
+    fn private(&mut self, what: &'static str) -> Result<&mut Model, MjError> {
+        match &mut self.model {
+            ModelRef::Private(m) => Ok(m),
+            ModelRef::Shared(_) => Err(MjError::SharedModel(what)),
+        }
+    }
+
+    /// Size-preserving option setters on the private model copy (timestep,
+    /// energy and contact flags); `Err` on a shared model.
+    pub fn private_model_mut(&mut self) -> Result<PrivateModel<'_>, MjError> {
+        let model = self.private("private_model_mut")?;
+        Ok(PrivateModel {
+            ptr: model.ptr,
+            _borrow: std::marker::PhantomData,
+        })
+    }
+
+    /// Physics step [s] of this run (private model).
+    pub fn set_timestep(&mut self, dt: f64) -> Result<(), MjError> {
+        self.private("set_timestep")?.set_timestep(dt);
+        Ok(())
+    }
+    /// MuJoCo's energy computation on or off for this run (private model).
+    pub fn set_energy_enabled(&mut self, on: bool) -> Result<(), MjError> {
+        self.private("set_energy_enabled")?.set_energy_enabled(on);
+        Ok(())
+    }
+    /// Contacts on or off for this run (private model).
+    pub fn set_contacts_enabled(&mut self, on: bool) -> Result<(), MjError> {
+        self.private("set_contacts_enabled")?
+            .set_contacts_enabled(on);
+        Ok(())
+    }
+
+    /// Set the damping of `dof` [N m s/rad] on the private model. MuJoCo's
+    /// Euler integrator treats dof damping implicitly, which is how the twin
+    /// makes the stiff slope of cylinder friction stable.
+    pub fn set_dof_damping(&mut self, dof: usize, damping: f64) -> Result<(), MjError> {
+        let model = self.private("set_dof_damping")?;
+        check_id("dof", dof, model.nv())?;
+        // SAFETY: private model owned and mutably borrowed; dof < nv checked.
+        unsafe { *model.ptr.as_mut().dof_damping.add(dof) = damping };
+        Ok(())
+    }
+
+    /// Set the friction loss [N] of tendon `t` on the private model.
+    pub fn set_tendon_frictionloss(
+        &mut self,
+        t: usize,
+        frictionloss_n: f64,
+    ) -> Result<(), MjError> {
+        let model = self.private("set_tendon_frictionloss")?;
+        check_id("tendon", t, model.ntendon())?;
+        // SAFETY: as set_dof_damping; t < ntendon checked.
+        unsafe { *model.ptr.as_mut().tendon_frictionloss.add(t) = frictionloss_n };
+        Ok(())
+    }
+
+    /// Set the damping [N s/m] of tendon `t` on the private model.
+    pub fn set_tendon_damping(&mut self, t: usize, damping_n_s_per_m: f64) -> Result<(), MjError> {
+        let model = self.private("set_tendon_damping")?;
+        check_id("tendon", t, model.ntendon())?;
+        // SAFETY: as set_dof_damping; t < ntendon checked.
+        unsafe { *model.ptr.as_mut().tendon_damping.add(t) = damping_n_s_per_m };
+        Ok(())
+    }
+
+    /// Set the mass [kg] and principal moments of inertia [kg m^2] of
+    /// `body` (its inertial frame stays), then `mj_setConst` so that every
+    /// constant derived from the masses (subtree masses, `dof_M0`, the
+    /// inverse weights the constraint solver scales with, `stat`) follows.
+    /// Only on a private model. `mj_setConst` runs on a scratch data, so the
+    /// state of this one is untouched.
+    pub fn set_body_inertial(
+        &mut self,
+        body: usize,
+        mass: f64,
+        inertia: [f64; 3],
+    ) -> Result<(), MjError> {
+        if !(mass > 0.0 && mass.is_finite()) || inertia.iter().any(|i| !(*i > 0.0 && i.is_finite()))
+        {
+            return Err(MjError::Fatal(format!(
+                "set_body_inertial: mass {mass} kg and inertia {inertia:?} kg m^2 must be positive and finite"
+            )));
+        }
+        {
+            let model = self.private("set_body_inertial")?;
+            check_id("body", body, model.nbody())?;
+            // SAFETY: the private model is owned by this Data and borrowed
+            // mutably here; body < nbody was checked.
+            unsafe {
+                let m = model.ptr.as_mut();
+                *m.body_mass.add(body) = mass;
+                for (k, v) in inertia.iter().enumerate() {
+                    *m.body_inertia.add(3 * body + k) = *v;
+                }
+            }
+        }
+        if self.scratch.is_none() {
+            self.scratch = Some(make_data(self.model())?);
+        }
+        let scratch = self
+            .scratch
+            .map(|s| s.as_ptr())
+            .unwrap_or(std::ptr::null_mut());
+        let ModelRef::Private(model) = &mut self.model else {
+            return Err(MjError::SharedModel("set_body_inertial"));
+        };
+        let m = model.ptr.as_ptr();
+        // SAFETY: private model owned here, scratch data made for it; the
+        // model is not borrowed elsewhere (&mut self).
+        guarded(|| unsafe { ffi::mj_setConst(m, scratch) })?;
+        Ok(())
+    }
+
+    fn raw(&self) -> &ffi::mjData {
+        // SAFETY: valid while self lives.
+        unsafe { self.ptr.as_ref() }
+    }
+
+    /// Call into MuJoCo on this data, then fail on any new warning.
+    fn call(
+        &mut self,
+        f: unsafe extern "C-unwind" fn(*const ffi::mjModel, *mut ffi::mjData),
+    ) -> Result<(), MjError> {
+        if self.poisoned {
+            return Err(MjError::Poisoned);
+        }
+        let (m, d) = (self.model().as_ptr(), self.ptr.as_ptr());
+        // SAFETY: valid model and data, bound together at construction.
+        if let Err(e) = guarded(|| unsafe { f(m, d) }) {
+            self.poisoned = true;
+            return Err(e);
+        }
+        self.check_warnings()
+    }
+
+    fn check_warnings(&mut self) -> Result<(), MjError> {
+        let counts = self.warning_counts();
+        let lastinfo: Vec<i32> = self.raw().warning.iter().map(|w| w.lastinfo).collect();
+        for (i, &number) in counts.iter().enumerate() {
+            if number != self.warnings_seen[i] {
+                self.warnings_seen[i] = number;
+                let mut detail = take_warning_messages().join("; ");
+                if detail.is_empty() {
+                    detail = format!("warning info {}", lastinfo[i]);
+                }
+                return Err(MjError::Warning {
+                    time: self.time(),
+                    kind: WARNING_NAMES[i],
+                    detail,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// A full step (`mj_step`).
+    pub fn step(&mut self) -> Result<(), MjError> {
+        self.call(ffi::mj_step)
+    }
+    /// First half of a step: positions and velocities are computed, forces
+    /// may be set before [`Data::step2`].
+    pub fn step1(&mut self) -> Result<(), MjError> {
+        self.call(ffi::mj_step1)
+    }
+    /// Second half of a step: forces, accelerations and integration.
+    pub fn step2(&mut self) -> Result<(), MjError> {
+        self.call(ffi::mj_step2)
+    }
+    /// Forward dynamics without integration (`mj_forward`).
+    pub fn forward(&mut self) -> Result<(), MjError> {
+        self.call(ffi::mj_forward)
+    }
+    /// Kinematics and tendon lengths only: `mj_kinematics`, `mj_comPos`,
+    /// `mj_tendon` (cheap; enough for site positions and tendon lengths).
+    pub fn kinematics(&mut self) -> Result<(), MjError> {
+        self.call(ffi::mj_kinematics)?;
+        self.call(ffi::mj_comPos)?;
+        self.call(ffi::mj_tendon)
+    }
+    /// Reset to the model's initial state (qpos0, zero velocity, t = 0);
+    /// makes a data poisoned by a MuJoCo error usable again
+    /// (`mj_resetData` clears MuJoCo's stack too).
+    pub fn reset(&mut self) {
+        // SAFETY: valid model and data.
+        unsafe { ffi::mj_resetData(self.model().as_ptr(), self.ptr.as_ptr()) };
+        self.poisoned = false;
+        self.warnings_seen = [0; ffi::mjNWARNING as usize];
+        take_warning_messages();
+    }
+
+    pub fn time(&self) -> f64 {
+        self.raw().time
+    }
+    pub fn set_time(&mut self, t: f64) {
+        // SAFETY: exclusive access.
+        unsafe { self.ptr.as_mut() }.time = t;
+    }
+
+    pub fn qpos(&self) -> &[f64] {
+        slice!(self.raw().qpos, self.model().nq())
+    }
+    pub fn qpos_mut(&mut self) -> &mut [f64] {
+        slice_mut!(self.raw().qpos, self.model().nq())
+    }
+    pub fn qvel(&self) -> &[f64] {
+        slice!(self.raw().qvel, self.model().nv())
+    }
+    pub fn qvel_mut(&mut self) -> &mut [f64] {
+        slice_mut!(self.raw().qvel, self.model().nv())
+    }
+    pub fn qacc(&self) -> &[f64] {
+        slice!(self.raw().qacc, self.model().nv())
+    }
+    pub fn ctrl(&self) -> &[f64] {
+        slice!(self.raw().ctrl, self.model().nu())
+    }
+    pub fn ctrl_mut(&mut self) -> &mut [f64] {
+        slice_mut!(self.raw().ctrl, self.model().nu())
+    }
+    /// Generalised forces applied by the user (nv).
+    pub fn qfrc_applied_mut(&mut self) -> &mut [f64] {
+        slice_mut!(self.raw().qfrc_applied, self.model().nv())
+    }
+    /// Bias forces C(q, v) (gravity, Coriolis), nv.
+    pub fn qfrc_bias(&self) -> &[f64] {
+        slice!(self.raw().qfrc_bias, self.model().nv())
+    }
+    /// Actuator forces in joint space, nv.
+    pub fn qfrc_actuator(&self) -> &[f64] {
+        slice!(self.raw().qfrc_actuator, self.model().nv())
+    }
+    /// Generalised forces applied by the user (nv).
+    pub fn qfrc_applied(&self) -> &[f64] {
+        slice!(self.raw().qfrc_applied, self.model().nv())
+    }
+    /// Constraint forces (limits, contacts), nv.
+    pub fn qfrc_constraint(&self) -> &[f64] {
+        slice!(self.raw().qfrc_constraint, self.model().nv())
+    }
+    /// Passive forces (joint damping, springs), nv.
+    pub fn qfrc_passive(&self) -> &[f64] {
+        slice!(self.raw().qfrc_passive, self.model().nv())
+    }
+    pub fn ten_length(&self) -> &[f64] {
+        slice!(self.raw().ten_length, self.model().ntendon())
+    }
+    pub fn ten_velocity(&self) -> &[f64] {
+        slice!(self.raw().ten_velocity, self.model().ntendon())
+    }
+    /// d(tendon length)/d(qvel of `dof`) for tendon `t`, without allocating.
+    pub fn ten_moment_dof(&self, t: usize, dof: usize) -> f64 {
+        let nv = self.model().nv();
+        let m = self.model().as_ptr();
+        // SAFETY: valid model.
+        let sparse = unsafe { ffi::mj_isSparse(m) } != 0;
+        let d = self.raw();
+        let nt = self.model().ntendon();
+        if sparse {
+            let nnz = slice!(d.ten_J_rownnz, nt)[t] as usize;
+            let adr = slice!(d.ten_J_rowadr, nt)[t] as usize;
+            let col = slice!(d.ten_J_colind, nt * nv);
+            let val = slice!(d.ten_J, nt * nv);
+            (adr..adr + nnz)
+                .find(|&k| col[k] as usize == dof)
+                .map(|k| val[k])
+                .unwrap_or(0.0)
+        } else {
+            slice!(d.ten_J, nt * nv)[t * nv + dof]
+        }
+    }
+    /// d(tendon length)/d(qvel) for tendon `t` (its row of the Jacobian, nv).
+    pub fn ten_moment(&self, t: usize) -> Vec<f64> {
+        let nv = self.model().nv();
+        let m = self.model().as_ptr();
+        // SAFETY: valid model.
+        let sparse = unsafe { ffi::mj_isSparse(m) } != 0;
+        let d = self.raw();
+        let mut row = vec![0.0; nv];
+        if sparse {
+            let nnz = slice!(d.ten_J_rownnz, self.model().ntendon())[t] as usize;
+            let adr = slice!(d.ten_J_rowadr, self.model().ntendon())[t] as usize;
+            let col = slice!(d.ten_J_colind, self.model().ntendon() * nv);
+            let val = slice!(d.ten_J, self.model().ntendon() * nv);
+            for k in adr..adr + nnz {
+                row[col[k] as usize] = val[k];
+            }
+        } else {
+            let val = slice!(d.ten_J, self.model().ntendon() * nv);
+            row.copy_from_slice(&val[t * nv..(t + 1) * nv]);
+        }
+        row
+    }
+    pub fn actuator_force(&self) -> &[f64] {
+        slice!(self.raw().actuator_force, self.model().nu())
+    }
+    /// Body frame positions in world (nbody x 3).
+    pub fn xpos(&self) -> &[[f64; 3]] {
+        slice!(self.raw().xpos as *const [f64; 3], self.model().nbody())
+    }
+    /// Body frame orientations in world, (w, x, y, z).
+    pub fn xquat(&self) -> &[[f64; 4]] {
+        slice!(self.raw().xquat as *const [f64; 4], self.model().nbody())
+    }
+    /// Site positions in world (nsite x 3).
+    pub fn site_xpos(&self) -> &[[f64; 3]] {
+        slice!(
+            self.raw().site_xpos as *const [f64; 3],
+            self.model().nsite()
+        )
+    }
+    /// Potential and kinetic energy [J] (needs the energy flag).
+    pub fn energy(&self) -> [f64; 2] {
+        self.raw().energy
+    }
+    /// Compute `energy` for the current state (positions and velocities).
+    pub fn compute_energy(&mut self) -> Result<(), MjError> {
+        self.call(ffi::mj_energyPos)?;
+        self.call(ffi::mj_energyVel)
+    }
+    /// Joint-space inertia matrix, dense nv x nv, row-major (after forward).
+    pub fn full_inertia(&self) -> Vec<f64> {
+        let nv = self.model().nv();
+        let mut out = vec![0.0; nv * nv];
+        // SAFETY: dst has nv*nv elements; qM is valid after mj_forward/step1.
+        unsafe { ffi::mj_fullM(self.model().as_ptr(), out.as_mut_ptr(), self.raw().qM) };
+        out
+    }
+    /// Add the generalised force of a world-frame force [N] acting at a
+    /// world point [m] on `body` to `qfrc_applied` (`mj_applyFT`).
+    pub fn apply_force(
+        &mut self,
+        force: [f64; 3],
+        point: [f64; 3],
+        body: usize,
+    ) -> Result<(), MjError> {
+        check_id("body", body, self.model().nbody())?;
+        let torque = [0.0; 3];
+        let m = self.model().as_ptr();
+        let d = self.ptr.as_ptr();
+        // SAFETY: valid model/data; qfrc_applied has nv entries; body < nbody
+        // checked above.
+        unsafe {
+            ffi::mj_applyFT(
+                m,
+                d,
+                force.as_ptr(),
+                torque.as_ptr(),
+                point.as_ptr(),
+                body as i32,
+                (*d).qfrc_applied,
+            )
+        };
+        Ok(())
+    }
+    /// Linear velocity of a site in world coordinates [m/s] (after step1 or
+    /// forward).
+    pub fn site_velocity(&self, site: usize) -> Result<[f64; 3], MjError> {
+        check_id("site", site, self.model().nsite())?;
+        let mut res = [0.0; 6];
+        // SAFETY: valid model/data, res has 6 entries, site < nsite checked.
+        unsafe {
+            ffi::mj_objectVelocity(
+                self.model().as_ptr(),
+                self.ptr.as_ptr(),
+                ffi::mjOBJ_SITE as i32,
+                site as i32,
+                res.as_mut_ptr(),
+                0,
+            )
+        };
+        Ok([res[3], res[4], res[5]])
+    }
+
+    /// A copy of the state (time, qpos, qvel, act, mocap).
+    pub fn pose(&self) -> Pose {
+        let m = self.model();
+        let d = self.raw();
+        Pose {
+            time: d.time,
+            qpos: self.qpos().to_vec(),
+            qvel: self.qvel().to_vec(),
+            act: slice!(d.act, m.na()).to_vec(),
+            mocap_pos: slice!(d.mocap_pos, 3 * m.nmocap()).to_vec(),
+            mocap_quat: slice!(d.mocap_quat, 4 * m.nmocap()).to_vec(),
+        }
+    }
+
+    /// Set a state taken with [`Data::pose`] (from this model or one with
+    /// the same state layout); the error names the array whose length does
+    /// not fit. Positions-dependent quantities need a `forward` or
+    /// `kinematics` after it.
+    pub fn set_pose(&mut self, pose: &Pose) -> Result<(), MjError> {
+        let (nq, nv, na, nmocap) = {
+            let m = self.model();
+            (m.nq(), m.nv(), m.na(), m.nmocap())
+        };
+        for (name, have, want) in [
+            ("qpos", pose.qpos.len(), nq),
+            ("qvel", pose.qvel.len(), nv),
+            ("act", pose.act.len(), na),
+            ("mocap_pos", pose.mocap_pos.len(), 3 * nmocap),
+            ("mocap_quat", pose.mocap_quat.len(), 4 * nmocap),
+        ] {
+            if have != want {
+                return Err(MjError::ModelMismatch(format!(
+                    "pose {name} has {have} values, this model needs {want}"
+                )));
+            }
+        }
+        self.set_time(pose.time);
+        self.qpos_mut().copy_from_slice(&pose.qpos);
+        self.qvel_mut().copy_from_slice(&pose.qvel);
+        let d = self.raw();
+        let (act, mp, mq) = (d.act, d.mocap_pos, d.mocap_quat);
+        slice_mut!(act, na).copy_from_slice(&pose.act);
+        slice_mut!(mp, 3 * nmocap).copy_from_slice(&pose.mocap_pos);
+        slice_mut!(mq, 4 * nmocap).copy_from_slice(&pose.mocap_quat);
+        Ok(())
+    }
+
+    /// Copy the state of `src` (e.g. the lean physics data) into this data
+    /// (e.g. of the full model, for a picture) and compute its kinematics.
+    /// Refused unless the two models have the same state layout.
+    pub fn copy_pose_from(&mut self, src: &Data<'_>) -> Result<(), MjError> {
+        self.model().check_same_state_layout(src.model())?;
+        self.set_pose(&src.pose())?;
+        self.kinematics()
+    }
+
+    /// Number of MuJoCo warnings of each kind so far.
+    pub fn warning_counts(&self) -> [i32; ffi::mjNWARNING as usize] {
+        let mut out = [0; ffi::mjNWARNING as usize];
+        for (o, w) in out.iter_mut().zip(self.raw().warning.iter()) {
+            *o = w.number;
+        }
+        out
+    }
+    pub(crate) fn as_ptr(&self) -> *mut ffi::mjData {
+        self.ptr.as_ptr()
+    }
+}
