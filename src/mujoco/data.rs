@@ -346,6 +346,11 @@ impl<'m> Data<'m> {
         take_warning_messages();
     }
 
+    /// Number of contacts found in the last collision stage.
+    pub fn ncon(&self) -> usize {
+        self.raw().ncon.max(0) as usize
+    }
+
     pub fn time(&self) -> f64 {
         self.raw().time
     }
