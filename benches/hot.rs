@@ -1,12 +1,15 @@
 //! Hot parts of the step loop, timed in isolation (`cargo bench`): one
 //! hydraulic `advance` of the three-cylinder circuit over a 1 ms physics
-//! step, and one C1 controller tick. Prints ns per call; the full-twin
-//! figures come from `imstwin bench`.
+//! step, one C1 controller tick, and bare `mj_step` of the full model, the
+//! lean physics model (`Model::load_physics`) and the lean model with
+//! contacts off, each holding the front still at home. Prints ns per call;
+//! the full-twin figures come from `imstwin bench`.
 
 use imstwin::control::{
     C1Controller, C1Params, JointController, Measurement, PlantNominal, Reference,
 };
 use imstwin::hydraulics::{ActuatorParams, Circuit, CircuitParams, CylinderParams, ValveParams};
+use imstwin::mujoco::{Data, Model, ObjKind};
 use std::hint::black_box;
 use std::time::Instant;
 
@@ -74,4 +77,29 @@ fn main() {
         };
         black_box(c1.update(&m, &r));
     });
+
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/mjcf/scene.xml");
+    let full = Model::load(scene).expect("full model");
+    let lean = Model::load_physics(scene).expect("lean model");
+    for (name, model, contacts) in [
+        ("mujoco: bare mj_step, full model", &full, true),
+        ("mujoco: bare mj_step, lean model", &lean, true),
+        ("mujoco: bare mj_step, lean, contacts off", &lean, false),
+    ] {
+        let mut d = Data::with_private_model(model).expect("data");
+        d.set_contacts_enabled(contacts).expect("private model");
+        d.forward().expect("forward");
+        // Gravity-balancing cylinder forces: the same work as a twin holding.
+        for j in ["boom", "arm", "bucket"] {
+            let m = d.model();
+            let t = m.id(ObjKind::Tendon, &format!("{j}_cyl")).expect("tendon");
+            let a = m.id(ObjKind::Actuator, &format!("{j}_cyl")).expect("actuator");
+            let dof = m.jnt_dofadr()[m.id(ObjKind::Joint, j).expect("joint")] as usize;
+            let f = d.qfrc_bias()[dof] / d.ten_moment(t)[dof];
+            d.ctrl_mut()[a] = f;
+        }
+        time(name, 20_000, |_| {
+            d.step().expect("step");
+        });
+    }
 }

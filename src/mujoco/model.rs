@@ -426,6 +426,10 @@ impl Model {
     pub fn body_inertia(&self) -> &[[f64; 3]] {
         slice!(self.raw().body_inertia as *const [f64; 3], self.nbody())
     }
+    /// Mass of each body's subtree [kg] (`mj_setConst`).
+    pub fn body_subtreemass(&self) -> &[f64] {
+        slice!(self.raw().body_subtreemass, self.nbody())
+    }
     /// Diagonal of the inertia matrix at qpos0 (`mj_setConst`), nv.
     pub fn dof_m0(&self) -> &[f64] {
         slice!(self.raw().dof_M0, self.nv())
