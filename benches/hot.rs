@@ -93,7 +93,9 @@ fn main() {
         for j in ["boom", "arm", "bucket"] {
             let m = d.model();
             let t = m.id(ObjKind::Tendon, &format!("{j}_cyl")).expect("tendon");
-            let a = m.id(ObjKind::Actuator, &format!("{j}_cyl")).expect("actuator");
+            let a = m
+                .id(ObjKind::Actuator, &format!("{j}_cyl"))
+                .expect("actuator");
             let dof = m.jnt_dofadr()[m.id(ObjKind::Joint, j).expect("joint")] as usize;
             let f = d.qfrc_bias()[dof] / d.ten_moment(t)[dof];
             d.ctrl_mut()[a] = f;

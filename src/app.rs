@@ -2,7 +2,7 @@
 
 use crate::error::{Error, Result};
 use crate::log::{Recorder, Trace};
-use crate::mujoco::render::{CylinderGlyph, Renderer};
+use crate::mujoco::render::{CylinderGlyph, RenderSpec, RenderWorker, Renderer};
 use crate::mujoco::{Data, Model, ObjKind};
 use crate::scenario::{self, LoadedScenario, Scenario, JOINTS};
 use crate::sim::{Metrics, Twin};
@@ -32,6 +32,16 @@ pub fn default_scene() -> PathBuf {
 
 pub fn load_model(path: &Path) -> Result<Model> {
     Model::from_xml(path).map_err(|source| Error::Model {
+        file: path.display().to_string(),
+        source,
+    })
+}
+
+// lean model: the physics model without visual-only geoms (same bodies,
+// masses and ids; bitwise-identical steps without contact, tests/lean_model.rs).
+// Not for MCAP runs yet: the recorder's URDF reads the twin's model's geoms.
+pub fn load_physics_model(path: &Path) -> Result<Model> {
+    Model::load_physics(path).map_err(|source| Error::Model {
         file: path.display().to_string(),
         source,
     })
@@ -112,24 +122,34 @@ pub fn run_loaded(model: &Model, loaded: &LoadedScenario, opts: &RunOptions) -> 
         ),
         None => None,
     };
-    let mut renderer = None;
-    let mut glyphs = Vec::new();
     let mut shots: Vec<f64> = if opts.snapshots && recorder.is_some() {
         sc.snapshots.times.clone()
     } else {
         Vec::new()
     };
     shots.sort_by(f64::total_cmp);
+    // render worker: pictures of the full model on their own thread (GL
+    // context made there at once), from copies of the state.
+    let mut renderer = None;
     if !shots.is_empty() {
-        renderer = Some(
-            Renderer::new(model, sc.snapshots.width, sc.snapshots.height).map_err(|e| {
-                Error::Inconsistent {
-                    file: file.clone(),
-                    message: format!("snapshots: {e}"),
-                }
-            })?,
-        );
-        glyphs = cylinder_glyphs(model, sc)?;
+        let (ow, oh) = model.offscreen_size();
+        let (w, h) = (sc.snapshots.width, sc.snapshots.height);
+        if w == 0 || h == 0 || w > ow || h > oh {
+            return Err(Error::Inconsistent {
+                file: file.clone(),
+                message: format!(
+                    "snapshots.width/height = {w}x{h}: allowed 1x1 .. {ow}x{oh}, the model's offscreen \
+                     buffer (<visual><global offwidth offheight> in the MJCF)"
+                ),
+            });
+        }
+        renderer = Some(RenderWorker::spawn(RenderSpec {
+            mjcf: loaded.mjcf_path.clone(),
+            width: w,
+            height: h,
+            camera: Some(sc.snapshots.camera.clone()),
+            cylinders: cylinder_glyphs(model, sc)?,
+        })?);
     }
     let mut trace = opts.trace.then(Trace::default);
     let bar = progress_bar(opts.progress, sc.duration);
@@ -153,20 +173,8 @@ pub fn run_loaded(model: &Model, loaded: &LoadedScenario, opts: &RunOptions) -> 
         }
         while next_shot < shots.len() && t + 1e-9 >= shots[next_shot] {
             next_shot += 1;
-            if let (Some(rend), Some(rec)) = (renderer.as_mut(), recorder.as_mut()) {
-                let camera = sc.snapshots.camera.clone();
-                match rend
-                    .render(twin.data_mut(), Some(&camera), &glyphs)
-                    .and_then(|img| img.encode_png())
-                {
-                    Ok(png) => rec.snapshot(t, png),
-                    Err(e) => rec.log(
-                        t,
-                        crate::log::LogLevel::Warning,
-                        &format!("snapshot failed: {e}"),
-                    ),
-                }
-                .map_err(|e| Error::output(opts.mcap.unwrap_or(Path::new("")), e))?;
+            if let Some(rend) = renderer.as_ref() {
+                rend.submit(twin.data().pose())?; // render worker: returns at once
             }
         }
         if let Some(tr) = trace.as_mut() {
@@ -182,6 +190,34 @@ pub fn run_loaded(model: &Model, loaded: &LoadedScenario, opts: &RunOptions) -> 
         b.finish_and_clear();
     }
     let wall = started.elapsed().as_secs_f64();
+    // render worker: collect the pictures (the wait is not in `wall`).
+    let mut frames = Vec::new();
+    if let Some(rend) = renderer {
+        let (done, totals) = rend.finish()?;
+        frames = done;
+        if let Some(rec) = recorder.as_mut() {
+            let t = twin.time();
+            let note = format!(
+                "snapshots: {} rendered off the step loop in {:.3} s (+{:.3} s context setup)",
+                totals.frames, totals.render_s, totals.setup_s
+            );
+            rec.log(t, crate::log::LogLevel::Info, &note)
+                .map_err(|e| Error::output(opts.mcap.unwrap_or(Path::new("")), e))?;
+        }
+    }
+    if let Some(rec) = recorder.as_mut() {
+        for f in frames {
+            match f.png {
+                Ok(png) => rec.snapshot(f.time, png),
+                Err(e) => rec.log(
+                    f.time,
+                    crate::log::LogLevel::Warning,
+                    &format!("snapshot failed: {e}"),
+                ),
+            }
+            .map_err(|e| Error::output(opts.mcap.unwrap_or(Path::new("")), e))?;
+        }
+    }
     let mut metrics = twin.metrics(&loaded.stem(), wall);
     match &stopped {
         Some(Error::Interrupted { .. }) => metrics.interrupted = true,
@@ -247,7 +283,10 @@ pub struct RunArgs {
 
 pub fn run(a: &RunArgs) -> Result<()> {
     let loaded = load_scenario(&a.scenario, &a.set, a.controller.as_deref())?;
-    let model = load_model(&loaded.mjcf_path)?;
+    let model = match a.out {
+        None => load_physics_model(&loaded.mjcf_path)?, // lean model
+        Some(_) => load_model(&loaded.mjcf_path)?,
+    };
     if let Some(p) = &a.out {
         ensure_parent(p)?;
     }

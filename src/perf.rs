@@ -1,7 +1,7 @@
 //! Speed and scale: `bench` (the full twin against bare `mj_step` of the
 //! same model) and `sweep` (Monte-Carlo runs over all cores, shardable).
 
-use crate::app::{load_model, load_scenario, run_loaded, RunOptions, StopFlag};
+use crate::app::{load_model, load_physics_model, load_scenario, run_loaded, RunOptions, StopFlag};
 use crate::error::{Error, Result};
 use crate::mujoco::Data;
 use crate::scenario::{LoadedScenario, Scenario, JOINTS};
@@ -24,8 +24,20 @@ pub struct BenchReport {
     pub realtime_factor: f64,
     /// Wall time of one full twin step [us].
     pub step_us: f64,
-    /// Wall time of one bare `mj_step` of the same model at the same step [us].
+    /// Wall time of one bare `mj_step` of the same model at the same step [us]
+    /// (the lean physics model the twin steps).
     pub bare_mj_step_us: f64,
+    /// Bare `mj_step` of the full model (visual geoms included) [us].
+    pub bare_mj_step_us_full: f64,
+    /// step_us - bare_mj_step_us: the twin's own share (hydraulics, control,
+    /// bookkeeping) [us].
+    pub twin_share_us: f64,
+    /// The run with MCAP logging and the scenario's snapshots (the README's
+    /// main command), simulated s per wall s of the step loop; the render
+    /// worker's time is reported apart.
+    pub realtime_factor_rendered: f64,
+    /// Wall time of that whole run, waiting for the last picture included [s].
+    pub rendered_run_wall_s: f64,
     /// step_us / bare_mj_step_us.
     pub overhead_ratio: f64,
     /// The same run with full MCAP logging.
@@ -79,6 +91,7 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
     });
     let loaded = load_scenario(&path, &[], None)?;
     let model = load_model(&loaded.mjcf_path)?;
+    let lean = load_physics_model(&loaded.mjcf_path)?; // lean model
     let sc = &loaded.scenario;
     let steps = (sc.duration / sc.sim.physics_dt).round() as u64;
     if reps == 0 {
@@ -97,7 +110,7 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
     let mut best = f64::INFINITY;
     for _ in 0..reps {
         let t0 = Instant::now();
-        let out = run_loaded(&model, &loaded, &quiet(None))?;
+        let out = run_loaded(&lean, &loaded, &quiet(None))?; // lean model
         if let Some(e) = out.stopped {
             return Err(e);
         }
@@ -107,30 +120,35 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
 
     // Bare mj_step of the same model and step, holding the arm with
     // constant gravity-balancing forces so it does the same kind of work.
-    let mut bare_best = f64::INFINITY;
-    for _ in 0..reps {
-        let mut d = Data::with_private_model(&model)?;
-        {
-            let pm = d.private_model_mut()?;
-            pm.set_timestep(sc.sim.physics_dt);
+    // lean model: both models, bare.
+    let bare_us_of = |model: &crate::mujoco::Model| -> Result<f64> {
+        let mut bare_best = f64::INFINITY;
+        for _ in 0..reps {
+            let mut d = Data::with_private_model(model)?;
+            {
+                let pm = d.private_model_mut()?;
+                pm.set_timestep(sc.sim.physics_dt);
+            }
+            d.forward()?;
+            let ids: Vec<JointIds> = JOINTS
+                .iter()
+                .map(|j| JointIds::find(d.model(), j))
+                .collect::<std::result::Result<_, _>>()?;
+            let bias = d.qfrc_bias().to_vec();
+            for id in &ids {
+                let moment = d.ten_moment(id.tendon)[id.dof];
+                d.ctrl_mut()[id.actuator] = bias[id.dof] / moment;
+            }
+            let t0 = Instant::now();
+            for _ in 0..steps {
+                d.step()?;
+            }
+            bare_best = bare_best.min(t0.elapsed().as_secs_f64());
         }
-        d.forward()?;
-        let ids: Vec<JointIds> = JOINTS
-            .iter()
-            .map(|j| JointIds::find(d.model(), j))
-            .collect::<std::result::Result<_, _>>()?;
-        let bias = d.qfrc_bias().to_vec();
-        for id in &ids {
-            let moment = d.ten_moment(id.tendon)[id.dof];
-            d.ctrl_mut()[id.actuator] = bias[id.dof] / moment;
-        }
-        let t0 = Instant::now();
-        for _ in 0..steps {
-            d.step()?;
-        }
-        bare_best = bare_best.min(t0.elapsed().as_secs_f64());
-    }
-    let bare_us = bare_best / steps as f64 * 1e6;
+        Ok(bare_best / steps as f64 * 1e6)
+    };
+    let bare_us = bare_us_of(&lean)?;
+    let bare_us_full = bare_us_of(&model)?;
 
     // With full MCAP logging (every channel; the snapshots are timed apart,
     // since a render costs the same whatever the run's length).
@@ -147,6 +165,19 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
     let mcap_bytes = std::fs::metadata(&tmp).map(|m| m.len()).unwrap_or(0);
     let _ = std::fs::remove_file(&tmp);
     let peak_rss_mb_no_render = peak_rss_mb();
+
+    // render worker: the README's main command (MCAP and snapshots), once.
+    let (realtime_factor_rendered, rendered_run_wall_s) = {
+        let t0 = Instant::now();
+        let mut opts = quiet(Some(&tmp));
+        opts.snapshots = true;
+        let out = run_loaded(&model, &loaded, &opts)?;
+        let _ = std::fs::remove_file(&tmp);
+        if let Some(e) = out.stopped {
+            return Err(e);
+        }
+        (out.metrics.realtime_factor, t0.elapsed().as_secs_f64())
+    };
 
     // One snapshot: the first (context creation included) and the next.
     let (snapshot_first_ms, snapshot_ms) = {
@@ -173,6 +204,10 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
         realtime_factor: sc.duration / best,
         step_us,
         bare_mj_step_us: bare_us,
+        bare_mj_step_us_full: bare_us_full,
+        twin_share_us: step_us - bare_us,
+        realtime_factor_rendered,
+        rendered_run_wall_s,
         overhead_ratio: step_us / bare_us,
         realtime_factor_logged: sc.duration / logged_best,
         step_us_logged: logged_best / steps as f64 * 1e6,
@@ -190,14 +225,18 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
         );
     } else {
         println!(
-            "{}: {:.0}x real time ({:.2} us/step), bare mj_step {:.2} us/step, overhead ratio {:.2}, \
-             logged {:.0}x real time, peak RSS {:.1} MB ({:.1} MB before rendering) ({})",
+            "{}: {:.0}x real time ({:.2} us/step), bare mj_step {:.2} us/step (full model {:.2}), \
+             overhead ratio {:.2}, logged {:.0}x real time, with snapshots {:.0}x ({:.2} s wall), \
+             peak RSS {:.1} MB ({:.1} MB before rendering) ({})",
             report.scenario,
             report.realtime_factor,
             report.step_us,
             report.bare_mj_step_us,
+            report.bare_mj_step_us_full,
             report.overhead_ratio,
             report.realtime_factor_logged,
+            report.realtime_factor_rendered,
+            report.rendered_run_wall_s,
             report.peak_rss_mb,
             report.peak_rss_mb_no_render,
             report.machine
@@ -474,7 +513,7 @@ pub fn sweep_lines(
 
 pub fn sweep(a: &SweepArgs) -> Result<()> {
     let loaded = load_scenario(&a.scenario, &a.set, a.controller.as_deref())?;
-    let model = load_model(&loaded.mjcf_path)?;
+    let model = load_physics_model(&loaded.mjcf_path)?; // lean model: sweeps write no MCAP
     let t0 = Instant::now();
     let (lines, interrupted) = sweep_lines(&model, &loaded, a)?;
     let wall = t0.elapsed().as_secs_f64();

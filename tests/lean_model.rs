@@ -68,10 +68,18 @@ fn lean_model_drops_only_visual_geoms() {
     let (full, lean) = models();
     // Every geom left in the lean model can collide (the bucket's four
     // collision geoms and the floor); the full one has the visual ones too.
-    assert!(lean.ngeom() < full.ngeom(), "{} vs {}", lean.ngeom(), full.ngeom());
+    assert!(
+        lean.ngeom() < full.ngeom(),
+        "{} vs {}",
+        lean.ngeom(),
+        full.ngeom()
+    );
     for g in 0..lean.ngeom() {
         let (contype, conaffinity, _) = lean.geom_filter(g).unwrap();
-        assert!(contype != 0 || conaffinity != 0, "lean geom {g} cannot collide");
+        assert!(
+            contype != 0 || conaffinity != 0,
+            "lean geom {g} cannot collide"
+        );
     }
     let collidable = |m: &Model| {
         (0..m.ngeom())
@@ -132,7 +140,10 @@ fn contact_trajectory_agrees_to_1e_9() {
     // (5 cm below it at home) and stays on it.
     let (worst, contacts, _) = run_pair(&full, &lean, [-20000.0, 0.0, 0.0], 1500);
     assert!(contacts > 0, "this motion must touch the floor");
-    assert!(worst <= 1e-9, "lean and full differ by {worst:e} rad with contacts");
+    assert!(
+        worst <= 1e-9,
+        "lean and full differ by {worst:e} rad with contacts"
+    );
 }
 
 #[test]

@@ -85,11 +85,19 @@ fn mujoco_error_comes_back_as_err_and_reset_recovers() {
     }
 
     // MuJoCo's error path ran no panic hook ...
-    assert_eq!(HOOK_CALLS.with(|c| c.get()), 0, "the panic hook ran for a MuJoCo error");
+    assert_eq!(
+        HOOK_CALLS.with(|c| c.get()),
+        0,
+        "the panic hook ran for a MuJoCo error"
+    );
     // ... and ours is still installed: a real panic reaches it.
     let caught = std::panic::catch_unwind(|| panic!("a real panic"));
     assert!(caught.is_err());
-    assert_eq!(HOOK_CALLS.with(|c| c.get()), 1, "our panic hook was replaced");
+    assert_eq!(
+        HOOK_CALLS.with(|c| c.get()),
+        1,
+        "our panic hook was replaced"
+    );
     let _ = std::panic::take_hook();
 }
 
@@ -166,21 +174,30 @@ fn a_mass_change_runs_set_const_and_leaves_the_state() {
     let (qpos, qvel) = (d.qpos().to_vec(), d.qvel().to_vec());
     let m0_before = d.model().dof_m0()[bucket_dof];
     let sub_before = d.model().body_subtreemass()[bucket];
-    d.set_body_inertial(payload, 200.0, [5.0, 6.0, 4.0]).unwrap();
+    d.set_body_inertial(payload, 200.0, [5.0, 6.0, 4.0])
+        .unwrap();
     // Subtree mass: the bucket now carries the 200 kg (less the 1e-6 kg
     // placeholder); dof_M0 of the bucket grows by at least m r^2 of the
     // payload's offset from the bucket pivot (0.36 m, 0.36 m in x-z).
     let sub_after = d.model().body_subtreemass()[bucket];
-    assert!((sub_after - sub_before - (200.0 - 1e-6)).abs() < 1e-9, "{sub_before} -> {sub_after}");
+    assert!(
+        (sub_after - sub_before - (200.0 - 1e-6)).abs() < 1e-9,
+        "{sub_before} -> {sub_after}"
+    );
     let r2 = 0.36f64.powi(2) + 0.36f64.powi(2);
     let m0_after = d.model().dof_m0()[bucket_dof];
-    assert!(m0_after - m0_before >= 200.0 * r2 - 1e-9, "{m0_before} -> {m0_after}");
+    assert!(
+        m0_after - m0_before >= 200.0 * r2 - 1e-9,
+        "{m0_before} -> {m0_after}"
+    );
     // mj_setConst ran on scratch data: this state is as it was.
     assert_eq!(d.qpos(), &qpos[..]);
     assert_eq!(d.qvel(), &qvel[..]);
     // Refused values leave the model alone.
     assert!(d.set_body_inertial(payload, -1.0, [1.0; 3]).is_err());
-    assert!(d.set_body_inertial(payload, 1.0, [f64::NAN, 1.0, 1.0]).is_err());
+    assert!(d
+        .set_body_inertial(payload, 1.0, [f64::NAN, 1.0, 1.0])
+        .is_err());
     assert_eq!(d.model().body_mass()[payload], 200.0);
 }
 
@@ -207,7 +224,9 @@ fn renderer_refuses_a_data_of_another_model_and_bad_glyphs() {
     let mut dl = Data::new(&lean).unwrap();
     dl.forward().unwrap();
     match r.render(&mut dl, Some("overview"), &[]) {
-        Err(MjError::Render(m)) => assert!(m.contains("another model") && m.contains("ngeom"), "{m}"),
+        Err(MjError::Render(m)) => {
+            assert!(m.contains("another model") && m.contains("ngeom"), "{m}")
+        }
         other => panic!("expected a refusal, got {:?}", other.map(|_| ())),
     }
     // A glyph on a site the model does not have.
@@ -243,7 +262,13 @@ fn dropping_a_renderer_frees_its_own_gl_state() {
     drop(a);
     let after = b.render(&mut d, Some("overview"), &g).unwrap();
     assert!(before.pixel_spread() > 5.0);
-    assert_eq!(before.rgb, after.rgb, "b draws the same picture after a is dropped");
+    let blank = after.rgb.iter().filter(|&&v| v == 0).count();
+    assert!(
+        before.rgb == after.rgb,
+        "b draws another picture after a is dropped ({blank} of {} bytes zero, spread {:.1})",
+        after.rgb.len(),
+        after.pixel_spread()
+    );
 }
 
 #[test]

@@ -105,9 +105,11 @@ impl Vfs {
             match rc {
                 0 => {}
                 1 => return Err(load_err("MuJoCo's virtual file system is full".into())),
-                _ => return Err(load_err(format!(
+                _ => {
+                    return Err(load_err(format!(
                     "two files named {name} (MuJoCo's virtual file system keys files by base name)"
-                ))),
+                )))
+                }
             }
             // SAFETY: valid VFS and C string.
             let id = unsafe { ffi::mj_findFileVFS(&*vfs.raw, c.as_ptr()) };
