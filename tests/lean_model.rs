@@ -204,3 +204,34 @@ fn guards_refuse_models_that_differ() {
     assert_eq!(pendulum.ngeom(), 1);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The twin itself on the lean model: every metric of a run that makes no
+/// contact is bit for bit the full model's (wall clock aside). Flat ground
+/// (bucket above the floor throughout) and the open-loop step, each under
+/// its own controller, shortened to 3 s to keep the test quick.
+#[test]
+fn twin_metrics_are_identical_on_the_lean_model() {
+    use imstwin::app::{load_model, load_physics_model, load_scenario, run_loaded, RunOptions};
+    for file in ["flat-ground.toml", "open-loop-step.toml"] {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("scenarios")
+            .join(file);
+        let set = ["duration=3.0".to_string(), "snapshots.times=[]".to_string()];
+        let loaded = load_scenario(&path, &set, None).unwrap();
+        let full = load_model(&loaded.mjcf_path).unwrap();
+        let lean = load_physics_model(&loaded.mjcf_path).unwrap();
+        let opts = RunOptions {
+            mcap: None,
+            progress: false,
+            stop: None,
+            command_line: String::new(),
+            trace: false,
+            snapshots: false,
+        };
+        let a = run_loaded(&full, &loaded, &opts).unwrap();
+        let b = run_loaded(&lean, &loaded, &opts).unwrap();
+        assert!(a.stopped.is_none() && b.stopped.is_none(), "{file}");
+        let json = |m: &imstwin::sim::Metrics| serde_json::to_string(&m.without_wall_clock()).unwrap();
+        assert_eq!(json(&a.metrics), json(&b.metrics), "{file}: metrics differ");
+    }
+}
