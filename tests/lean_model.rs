@@ -138,7 +138,10 @@ fn contact_trajectory_agrees_to_1e_9() {
     let (full, lean) = models();
     // Boom pulled down 20 kN under holding: the bucket hits the floor
     // (5 cm below it at home) and stays on it.
-    let (worst, contacts, _) = run_pair(&full, &lean, [-20000.0, 0.0, 0.0], 1500);
+    let (worst, contacts, bitwise) = run_pair(&full, &lean, [-20000.0, 0.0, 0.0], 1500);
+    eprintln!(
+        "with contacts: up to {contacts} contacts, worst |dq| {worst:e} rad, bitwise {bitwise}"
+    );
     assert!(contacts > 0, "this motion must touch the floor");
     assert!(
         worst <= 1e-9,
@@ -231,7 +234,8 @@ fn twin_metrics_are_identical_on_the_lean_model() {
         let a = run_loaded(&full, &loaded, &opts).unwrap();
         let b = run_loaded(&lean, &loaded, &opts).unwrap();
         assert!(a.stopped.is_none() && b.stopped.is_none(), "{file}");
-        let json = |m: &imstwin::sim::Metrics| serde_json::to_string(&m.without_wall_clock()).unwrap();
+        let json =
+            |m: &imstwin::sim::Metrics| serde_json::to_string(&m.without_wall_clock()).unwrap();
         assert_eq!(json(&a.metrics), json(&b.metrics), "{file}: metrics differ");
     }
 }
