@@ -107,8 +107,14 @@ pub fn run_loaded(model: &Model, loaded: &LoadedScenario, opts: &RunOptions) -> 
     let mut twin = Twin::new(model, sc, &controller, &file)?;
     let mut recorder = match opts.mcap {
         Some(p) => Some(
-            Recorder::create(p, &twin, loaded, &controller, &opts.command_line)
-                .map_err(|e| Error::output(p, e))?,
+            Recorder::create(
+                p,
+                twin.machine_info(),
+                loaded,
+                &controller,
+                &opts.command_line,
+            )
+            .map_err(|e| Error::output(p, e))?,
         ),
         None => None,
     };
@@ -148,7 +154,7 @@ pub fn run_loaded(model: &Model, loaded: &LoadedScenario, opts: &RunOptions) -> 
         }
         let t = twin.time();
         if let Some(r) = recorder.as_mut() {
-            r.record(&twin)
+            r.record(twin.sample())
                 .map_err(|e| Error::output(opts.mcap.unwrap_or(Path::new("")), e))?;
         }
         while next_shot < shots.len() && t + 1e-9 >= shots[next_shot] {
@@ -170,7 +176,7 @@ pub fn run_loaded(model: &Model, loaded: &LoadedScenario, opts: &RunOptions) -> 
             }
         }
         if let Some(tr) = trace.as_mut() {
-            tr.record(&twin);
+            tr.record(twin.sample());
         }
         if let Some(b) = &bar {
             if k % 500 == 0 {

@@ -22,20 +22,21 @@ fn k_filter_estimates_converge_on_the_simulated_plant() {
     let mut twin = Twin::new(&model, &loaded.scenario, "c1", "flat-ground.toml").unwrap();
     let mut sq_err = [0.0; 3];
     let mut sq_v = [0.0; 3];
-    let mut n = 0.0;
+    let mut n: f64 = 0.0;
     let mut p_err = [0.0; 3];
     let mut p_scale = [0.0; 3];
     while twin.time() < loaded.scenario.duration - 1e-9 {
         twin.step().unwrap();
         // After a 1 s settling time, at the control ticks.
-        if twin.time() > 1.0 && (twin.time() * 100.0).fract() < 0.05 {
+        let sample = twin.sample();
+        if sample.t_s > 1.0 && sample.control_tick {
             n += 1.0;
             for j in 0..3 {
-                let s = twin.joint(j);
-                let v = twin.data().ten_velocity()[twin.joint_ids(j).tendon];
+                let s = &sample.joints[j];
+                let v = s.v_m_s;
                 sq_err[j] += (s.telemetry.velocity_estimate_m_s - v).powi(2);
                 sq_v[j] += v * v;
-                let a = twin.actuator_state(j);
+                let a = s;
                 // The load-holding chamber the observer estimates.
                 let p_true = if s.telemetry.load_chamber == 0 {
                     a.p_a_pa

@@ -1,7 +1,8 @@
 //! A decimated in-memory trace of a run, for `compare`'s plots only (the
-//! MCAP is the full record and is streamed to disk).
+//! MCAP is the full record and is streamed to disk). Built from the twin's
+//! per-step [`Sample`]s.
 
-use crate::sim::Twin;
+use crate::sim::Sample;
 
 /// Samples per second kept.
 const TRACE_HZ: f64 = 50.0;
@@ -17,50 +18,39 @@ pub struct JointTrace {
     pub funnel_lower_mm: Vec<f64>,
     pub p_a_mpa: Vec<f64>,
     pub p_b_mpa: Vec<f64>,
-    /// Pressure of the chamber being emptied (the return side) [MPa].
+    /// Return pressure [MPa] as the metrics count it (NaN where none).
     pub p_return_mpa: Vec<f64>,
 }
 
 #[derive(Debug, Clone, Default)]
 pub struct Trace {
     pub t: Vec<f64>,
-    pub joints: [JointTrace; 3],
+    /// One per actuated joint, in the machine's order.
+    pub joints: Vec<JointTrace>,
     pub p_s_mpa: Vec<f64>,
     next_t: f64,
 }
 
 impl Trace {
-    pub fn record(&mut self, twin: &Twin) {
-        let t = twin.time();
+    pub fn record(&mut self, s: &Sample) {
+        let t = s.t_s;
         if t + 1e-9 < self.next_t {
             return;
         }
         self.next_t += 1.0 / TRACE_HZ;
         self.t.push(t);
-        for (j, jt) in self.joints.iter_mut().enumerate() {
-            let s = twin.joint(j);
-            let ids = twin.joint_ids(j);
-            let map = twin.cylinder_map(j);
-            let q = twin.data().qpos()[ids.qpos];
-            jt.q_ref_deg.push(s.q_ref.to_degrees());
-            jt.q_deg.push(q.to_degrees());
-            let x = twin.data().ten_length()[ids.tendon] - map.retracted_m;
-            let x_ref = map.piston(s.q_ref).0;
-            jt.error_mm.push((x - x_ref) * 1e3);
-            jt.funnel_upper_mm.push(s.telemetry.funnel_upper_m * 1e3);
-            jt.funnel_lower_mm.push(s.telemetry.funnel_lower_m * 1e3);
-            let a = twin.actuator_state(j);
-            jt.p_a_mpa.push(a.p_a_pa / 1e6);
-            jt.p_b_mpa.push(a.p_b_pa / 1e6);
-            let v = twin.data().ten_velocity()[ids.tendon];
-            jt.p_return_mpa.push(if v > 2e-3 {
-                a.p_b_pa / 1e6
-            } else if v < -2e-3 {
-                a.p_a_pa / 1e6
-            } else {
-                f64::NAN
-            });
+        self.joints.resize_with(s.joints.len(), JointTrace::default);
+        for (jt, j) in self.joints.iter_mut().zip(&s.joints) {
+            jt.q_ref_deg.push(j.q_ref_rad.to_degrees());
+            jt.q_deg.push(j.q_rad.to_degrees());
+            jt.error_mm.push((j.x_m - j.x_ref.position_m) * 1e3);
+            jt.funnel_upper_mm.push(j.telemetry.funnel_upper_m * 1e3);
+            jt.funnel_lower_mm.push(j.telemetry.funnel_lower_m * 1e3);
+            jt.p_a_mpa.push(j.p_a_pa / 1e6);
+            jt.p_b_mpa.push(j.p_b_pa / 1e6);
+            jt.p_return_mpa
+                .push(j.return_pressure_pa.map_or(f64::NAN, |p| p / 1e6));
         }
-        self.p_s_mpa.push(twin.supply_state().pressure_pa / 1e6);
+        self.p_s_mpa.push(s.supply.pressure_pa / 1e6);
     }
 }

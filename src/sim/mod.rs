@@ -1,14 +1,37 @@
-//! The step loop and what it measures: the twin itself, the machine's
-//! kinematics from the model, the reference motion, the environment's
-//! forces, and the metrics of a run.
+//! The step loop and what it measures. Scenario -> machine (the actuated
+//! joints from the MJCF name contract, `machine`) -> builder -> the step
+//! loop (`twin`: physics, hydraulics, control) -> one [`Sample`] per step
+//! -> metrics (`accumulator`, `ledger`) and logs (`crate::log`).
+//!
+//! - `machine`: joint discovery, the bodies for the URDF;
+//! - `kinematics`: cylinder length maps from MuJoCo;
+//! - `reference`: the run's reference on `control::trajectory`;
+//! - `builder`: `Twin::new`, the initial equilibrium, `nominal_for_joint`;
+//! - `twin`: `Twin::step`;
+//! - `friction`: the friction linearisation into MuJoCo's damping;
+//! - `ledger`: the mechanical energy ledger;
+//! - `accumulator`: tracking and pressure statistics from samples;
+//! - `bounds`: physical bounds of the hydraulic state;
+//! - `sample`: the per-step record;
+//! - `disturbance`: soil and payload; `metrics`: the metrics JSON.
 
+mod accumulator;
+mod bounds;
+mod builder;
 pub mod disturbance;
+mod friction;
 pub mod kinematics;
+mod ledger;
+pub mod machine;
 pub mod metrics;
 pub mod reference;
+pub mod sample;
 mod twin;
 
+pub use builder::nominal_for_joint;
 pub use kinematics::{CylinderMap, JointIds};
+pub use machine::{actuated_joints, discover_joints, ActuatedJoint, MachineInfo};
 pub use metrics::*;
-pub use reference::{PlanarArm, Reference};
-pub use twin::{JointSnapshot, Twin};
+pub use reference::Reference;
+pub use sample::{BodyPose, EnergySample, JointSample, Sample, SupplySample};
+pub use twin::Twin;

@@ -1,0 +1,391 @@
+//! Building the twin from a scenario and a model: the actuated joints from
+//! the MJCF's name contract, the reference, the initial state (payload
+//! included, holding pressures that balance it), the circuit, and one
+//! controller per joint from the registry.
+//!
+//! The scenario's per-joint tables are read here only, by joint NAME, in
+//! the small functions at the end of this file.
+
+use super::accumulator::MetricsAccumulator;
+use super::disturbance::payload_mass;
+use super::friction::FrictionLinearisation;
+use super::ledger::MechLedger;
+use super::machine::{actuated_joints, ActuatedJoint, MachineInfo};
+use super::reference::Reference;
+use super::sample::{BodyPose, JointSample, Sample};
+use super::twin::{energy_of, piston_reference, set_payload, Twin};
+use crate::control::registry::{self, Setup};
+use crate::control::{JointSensors, JointState, Measurement, PlantNominal};
+use crate::error::{Error, Result};
+use crate::hydraulics::{ActuatorParams, Circuit, CircuitParams, SupplyParams};
+use crate::mujoco::{Data, Model, ObjKind};
+use crate::scenario::{ActuatorConfig, JointWaypoint, Scenario, TrajectoryConfig, JOINTS};
+use std::path::Path;
+
+/// Reference samples per second checked against the cylinders' strokes.
+const REFERENCE_CHECK_HZ: f64 = 100.0;
+/// Distance the reference keeps from the cylinders' end stops [deg].
+const STROKE_MARGIN_DEG: f64 = 0.5;
+/// Low-side chamber pressure of the initial holding state above tank [Pa].
+const HOLDING_LOW_ABOVE_TANK_PA: f64 = 0.3e6;
+
+impl Twin {
+    /// Build the twin for `scenario` on `model` with controller `kind`.
+    /// `file` names the scenario in error messages.
+    pub fn new(model: &Model, scenario: &Scenario, kind: &str, file: &str) -> Result<Twin> {
+        let inconsistent = |message: String| Error::Inconsistent {
+            file: file.to_string(),
+            message,
+        };
+        let mjcf_file = Path::new(file)
+            .parent()
+            .unwrap_or(Path::new(""))
+            .join(&scenario.machine.mjcf)
+            .display()
+            .to_string();
+        let joints = actuated_joints(model, &mjcf_file)?;
+        let n = joints.len();
+        let model_err = |source| Error::Model {
+            file: mjcf_file.clone(),
+            source,
+        };
+        let mut data = Data::with_private_model(model)?;
+        let dt = scenario.sim.physics_dt;
+        let ratio = scenario.sim.control_dt / dt;
+        if (ratio - ratio.round()).abs() > 1e-6 {
+            return Err(inconsistent(format!(
+                "sim.control_dt = {} must be a whole multiple of sim.physics_dt = {dt}",
+                scenario.sim.control_dt
+            )));
+        }
+        let control_every = (ratio.round() as u64).max(1);
+        let energy_every = ((1.0 / scenario.sim.log_hz / dt).round() as u64).max(1);
+        let tip_site = model.id(ObjKind::Site, "bucket_tip").map_err(model_err)?;
+        let payload_body = model.id(ObjKind::Body, "payload").map_err(model_err)?;
+        let payload_site = model.id(ObjKind::Site, "payload").map_err(model_err)?;
+        let gravity = -model.gravity()[2];
+
+        // The reference, and where the machine starts.
+        let initial = initial_pose_rad(scenario, &joints).map_err(inconsistent)?;
+        let reference =
+            build_reference(model, scenario, &joints, initial.as_deref()).map_err(inconsistent)?;
+        check_reference(&reference, &joints, scenario.duration).map_err(inconsistent)?;
+        let mut ref_now = vec![JointState::default(); n];
+        reference
+            .sample_into(0.0, &mut ref_now)
+            .map_err(inconsistent)?;
+        let start: Vec<f64> = initial.unwrap_or_else(|| ref_now.iter().map(|r| r.q).collect());
+        for (j, joint) in joints.iter().enumerate() {
+            let [lo, hi] = joint.map.q_stroke;
+            if start[j] < lo || start[j] > hi {
+                return Err(inconsistent(format!(
+                    "initial pose of {} = {:.2} deg: its cylinder's stroke allows {:.2} .. {:.2} deg",
+                    joint.name,
+                    start[j].to_degrees(),
+                    lo.to_degrees(),
+                    hi.to_degrees()
+                )));
+            }
+        }
+
+        // Physics options for this run (on the private copy).
+        {
+            let pm = data.private_model_mut()?;
+            pm.set_timestep(dt);
+            // Energies are computed at the start and the end only (a
+            // scratch evaluation), not every step: the flag costs ~1 us/step.
+            pm.set_energy_enabled(false);
+            if scenario.soil.enabled {
+                // The soil model is the ground while digging.
+                pm.set_contacts_enabled(false);
+            }
+        }
+
+        // The initial state: payload present at t = 0 in the bucket first
+        // (so the holding pressures carry it), then the pose, at rest.
+        let payload_now_kg = payload_mass(&scenario.payload, 0.0);
+        if payload_now_kg > 0.0 {
+            set_payload(&mut data, payload_body, payload_now_kg)?;
+        }
+        for (joint, &q) in joints.iter().zip(&start) {
+            data.qpos_mut()[joint.ids.qpos] = q;
+        }
+        data.forward()?;
+
+        // The circuit, with each stroke from the MJCF tendon range.
+        let mut params = CircuitParams {
+            tank_pressure_pa: scenario.machine.tank_pressure_pa,
+            max_substep_s: scenario.sim.hydraulic_substep,
+            edge_linearisation: scenario.machine.edge_linearisation,
+            force_output: scenario.machine.force_output,
+            fluid: scenario.machine.fluid.clone(),
+            supply: scenario.supply.clone(),
+            actuators: Vec::with_capacity(n),
+        };
+        for joint in &joints {
+            let a = actuator_config(scenario, &joint.name).map_err(inconsistent)?;
+            let mut cylinder = a.cylinder.clone();
+            cylinder.stroke_m = joint.map.stroke_m;
+            params.actuators.push(ActuatorParams {
+                name: joint.cylinder_name(),
+                cylinder,
+                valve: a.valve.clone(),
+            });
+        }
+        params
+            .validate()
+            .map_err(|e| inconsistent(format!("hydraulics: {e}")))?;
+        let mut circuit =
+            Circuit::new(&params).map_err(|e| inconsistent(format!("hydraulics: {e}")))?;
+        // Chamber pressures that hold the machine (and payload) still
+        // against gravity: bias force of the dof over the moment arm.
+        for (j, joint) in joints.iter().enumerate() {
+            let moment = data.ten_moment_dof(joint.ids.tendon, joint.ids.dof);
+            let holding_n = data.qfrc_bias()[joint.ids.dof] / moment;
+            circuit.set_position(
+                j,
+                data.ten_length()[joint.ids.tendon] - joint.map.retracted_m,
+            );
+            circuit.set_holding_pressures(
+                j,
+                holding_n,
+                scenario.machine.tank_pressure_pa + HOLDING_LOW_ABOVE_TANK_PA,
+            );
+        }
+
+        // Controllers and sensors, one per joint. The controllers' nominal
+        // inertia is the machine's as the MJCF describes it (empty bucket).
+        let mut sensor_params = scenario.sensors.clone();
+        sensor_params.seed = scenario.seed;
+        let mut empty = Data::new(model)?;
+        empty.qpos_mut().copy_from_slice(data.qpos());
+        empty.forward()?;
+        let mut controllers = Vec::with_capacity(n);
+        let mut sensors = Vec::with_capacity(n);
+        for (j, joint) in joints.iter().enumerate() {
+            let nominal = nominal_for_joint(&empty, scenario, &circuit, &params, joint, j);
+            // What the controller will see first (noise-free) and is asked.
+            let st = circuit.actuator_state(j);
+            let first = Measurement {
+                t: 0.0,
+                position_m: data.ten_length()[joint.ids.tendon] - joint.map.retracted_m,
+                p_a_pa: st.p_a_pa,
+                p_b_pa: st.p_b_pa,
+                p_s_pa: circuit.supply_state().pressure_pa,
+            };
+            let r0 = piston_reference(&joint.map, &ref_now[j]);
+            let setup = Setup {
+                joint: &joint.name,
+                config: &scenario.controller,
+                nominal: &nominal,
+                dt_s: scenario.sim.control_dt,
+                first: &first,
+                reference: &r0,
+            };
+            controllers.push(registry::build(kind, &setup).map_err(inconsistent)?);
+            sensors.push(
+                JointSensors::new(&sensor_params, j as u64)
+                    .map_err(|e| inconsistent(e.to_string()))?,
+            );
+        }
+
+        let info = MachineInfo::new(model, &joints);
+        let sample = Sample {
+            joints: vec![JointSample::default(); n],
+            bodies: vec![BodyPose::default(); model.nbody()],
+            ..Sample::default()
+        };
+        Ok(Twin {
+            qvel_prev: data.qvel().to_vec(),
+            ledger: MechLedger::new(energy_of(&data)),
+            friction: FrictionLinearisation::new(model.dof_damping().to_vec(), n),
+            data,
+            info,
+            reference,
+            circuit,
+            controllers,
+            sensors,
+            scenario: scenario.clone(),
+            controller_name: kind.to_string(),
+            dt,
+            control_every,
+            energy_every,
+            step_index: 0,
+            tip_site,
+            payload_body,
+            payload_site,
+            payload_now_kg,
+            gravity,
+            ref_now,
+            x_p: vec![0.0; n],
+            v_p: vec![0.0; n],
+            force: vec![0.0; n],
+            acc: MetricsAccumulator::new(n, scenario.sim.control_dt),
+            sample,
+            joints,
+        })
+    }
+}
+
+/// The controller's nominal model of joint `j` (index `j` in the circuit):
+/// the one place it is made. Geometry from the MJCF, hydraulics from the
+/// scenario's actuator, inertia from `data` (the empty machine at the start
+/// pose) seen at the piston, `M_jj / (dL/dq)^2`.
+pub fn nominal_for_joint(
+    data: &Data<'_>,
+    scenario: &Scenario,
+    circuit: &Circuit,
+    params: &CircuitParams,
+    joint: &ActuatedJoint,
+    j: usize,
+) -> PlantNominal {
+    let dof = joint.ids.dof;
+    let nv = data.model().nv();
+    let moment = data.ten_moment_dof(joint.ids.tendon, dof);
+    let inertia = data.full_inertia()[dof * nv + dof];
+    let (area_a, area_b) = circuit.areas_m2(j);
+    let actuator = &params.actuators[j];
+    let cyl = &actuator.cylinder;
+    let kv = actuator.valve.flow_gain();
+    PlantNominal {
+        area_a_m2: area_a,
+        area_b_m2: area_b,
+        stroke_m: joint.map.stroke_m,
+        dead_volume_a_m3: cyl.dead_volume_a_m3,
+        dead_volume_b_m3: cyl.dead_volume_b_m3,
+        bulk_modulus_pa: circuit.fluid().bulk_modulus(10.0e6),
+        kv_a: kv,
+        kv_b: kv,
+        supply_pressure_pa: nominal_supply_pa(&scenario.supply),
+        tank_pressure_pa: scenario.machine.tank_pressure_pa,
+        mass_eq_kg: inertia / (moment * moment),
+        viscous_n_s_per_m: cyl.friction.viscous_n_s_per_m,
+        spool_bandwidth_hz: actuator.valve.spool_frequency_hz,
+        load_force_n: 0.0,
+        air_fraction: scenario.machine.fluid.air_fraction,
+        polytropic_index: scenario.machine.fluid.polytropic_index,
+    }
+}
+
+/// The supply pressure a controller may assume [Pa].
+fn nominal_supply_pa(s: &SupplyParams) -> f64 {
+    match s {
+        SupplyParams::ConstantPressure(c) => c.pressure_pa,
+        SupplyParams::Pump(p) => p.setpoint_pa.unwrap_or(p.max_pressure_pa),
+    }
+}
+
+/// The reference of the scenario for `joints`; `Hold` holds the initial
+/// pose (q = 0, the home pose, unless `initial` gives one).
+fn build_reference(
+    model: &Model,
+    scenario: &Scenario,
+    joints: &[ActuatedJoint],
+    initial: Option<&[f64]>,
+) -> Result<Reference, String> {
+    match &scenario.trajectory {
+        TrajectoryConfig::Hold => Ok(Reference::hold(
+            initial.map_or_else(|| vec![0.0; joints.len()], <[f64]>::to_vec),
+        )),
+        TrajectoryConfig::Joint { waypoints } => {
+            let per_joint = joints
+                .iter()
+                .map(|j| {
+                    waypoints
+                        .iter()
+                        .map(|w| Ok((w.t, waypoint_deg(w, &j.name)?.to_radians())))
+                        .collect::<Result<Vec<_>, String>>()
+                })
+                .collect::<Result<Vec<_>, String>>()?;
+            Reference::joints(per_joint).map_err(|e| format!("trajectory: {e}"))
+        }
+        TrajectoryConfig::Tip { waypoints } => {
+            let [a, b, c] = joints else {
+                return Err(format!(
+                    "a tip trajectory needs a planar front of three actuated joints; the model has {}",
+                    joints.len()
+                ));
+            };
+            let mut d = Data::new(model).map_err(|e| e.to_string())?;
+            d.kinematics().map_err(|e| e.to_string())?;
+            let mut xz = [[0.0; 2]; 4];
+            let sites = [
+                format!("{}_pivot", a.name),
+                format!("{}_pivot", b.name),
+                format!("{}_pivot", c.name),
+                "bucket_tip".to_string(),
+            ];
+            for (p, s) in xz.iter_mut().zip(&sites) {
+                let id = model
+                    .id(ObjKind::Site, s)
+                    .map_err(|e| format!("tip trajectory: {e}"))?;
+                let w = d.site_xpos()[id];
+                *p = [w[0], w[2]];
+            }
+            Reference::tip(waypoints, [a, b, c], xz).map_err(|e| format!("trajectory: {e}"))
+        }
+    }
+}
+
+/// Every reference angle over the run must lie inside its cylinder's stroke.
+fn check_reference(r: &Reference, joints: &[ActuatedJoint], duration: f64) -> Result<(), String> {
+    let n = (duration * REFERENCE_CHECK_HZ).ceil() as usize;
+    let mut q = vec![JointState::default(); joints.len()];
+    let margin = STROKE_MARGIN_DEG.to_radians();
+    for k in 0..=n {
+        let t = (k as f64 / REFERENCE_CHECK_HZ).min(duration);
+        r.sample_into(t, &mut q)?;
+        for (joint, s) in joints.iter().zip(&q) {
+            let [lo, hi] = joint.map.q_stroke;
+            if s.q < lo + margin || s.q > hi - margin {
+                return Err(format!(
+                    "trajectory at t = {t:.2} s needs {} at {:.2} deg; its cylinder's stroke allows {:.2} .. {:.2} deg \
+                     (keep {STROKE_MARGIN_DEG} deg off the end stops)",
+                    joint.name,
+                    s.q.to_degrees(),
+                    lo.to_degrees(),
+                    hi.to_degrees()
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+// The scenario's per-joint tables, by joint name (the only place that knows
+// their layout; see the scenario issue for the maps keyed by name).
+
+/// Index of joint `name` in the scenario's per-joint tables.
+fn table_index(name: &str) -> Result<usize, String> {
+    JOINTS.iter().position(|&n| n == name).ok_or_else(|| {
+        format!(
+            "the model's joint '{name}' has no entry in the scenario's per-joint tables (they have {})",
+            JOINTS.join(", ")
+        )
+    })
+}
+
+/// The scenario's cylinder and valves of joint `name`.
+fn actuator_config<'a>(scenario: &'a Scenario, name: &str) -> Result<&'a ActuatorConfig, String> {
+    Ok(scenario.machine.actuator(table_index(name)?))
+}
+
+/// A joint waypoint's angle of joint `name` [deg].
+fn waypoint_deg(w: &JointWaypoint, name: &str) -> Result<f64, String> {
+    Ok([w.boom_deg, w.arm_deg, w.bucket_deg][table_index(name)?])
+}
+
+/// The scenario's initial pose [rad], in the joints' order, if it gives one.
+fn initial_pose_rad(
+    scenario: &Scenario,
+    joints: &[ActuatedJoint],
+) -> Result<Option<Vec<f64>>, String> {
+    let Some(p) = scenario.initial.pose_deg else {
+        return Ok(None);
+    };
+    joints
+        .iter()
+        .map(|j| Ok(p[table_index(&j.name)?].to_radians()))
+        .collect::<Result<Vec<_>, String>>()
+        .map(Some)
+}

@@ -1,0 +1,216 @@
+//! The machine as data, from the MJCF name contract (`mjcf/README.md`):
+//! every hinge joint `NAME` with a tendon and an actuator `NAME_cyl` and the
+//! pin sites `NAME_cyl_barrel` / `NAME_cyl_rod` is an actuated joint, in
+//! model order. A joint that carries none of these names is passive (the
+//! links of a four-bar). A joint that carries some but not all of them, or
+//! that is not a hinge, is an error naming the MJCF file and the name.
+//!
+//! Also here: the model's kinematic tree as plain data for the URDF, so that
+//! `log/` never reads MuJoCo.
+
+use super::kinematics::{CylinderMap, JointIds};
+use crate::error::{Error, Result};
+use crate::log::urdf::{BodyInfo, GeomInfo, GeomShape, JointInfo};
+use crate::mujoco::{GeomType, MjError, Model, ObjKind};
+
+/// Samples of each cylinder's length map over its joint's range.
+const MAP_SAMPLES: usize = 721;
+
+/// One actuated joint: its name, its MuJoCo ids and its cylinder's length map.
+#[derive(Debug, Clone)]
+pub struct ActuatedJoint {
+    pub name: String,
+    pub ids: JointIds,
+    pub map: CylinderMap,
+    /// The joint axis' component along world +y at home (+1 or -1 for the
+    /// planar front): the IK's convention is a +y axis for every joint.
+    pub axis_y: f64,
+}
+
+impl ActuatedJoint {
+    /// The actuator's name (`NAME_cyl`), as the hydraulics and logs use it.
+    pub fn cylinder_name(&self) -> String {
+        format!("{}_cyl", self.name)
+    }
+}
+
+/// The contract names of joint `name`.
+fn contract_names(name: &str) -> [(ObjKind, String); 4] {
+    let cyl = format!("{name}_cyl");
+    [
+        (ObjKind::Tendon, cyl.clone()),
+        (ObjKind::Actuator, cyl.clone()),
+        (ObjKind::Site, format!("{cyl}_barrel")),
+        (ObjKind::Site, format!("{cyl}_rod")),
+    ]
+}
+
+/// The actuated joints of `model` (loaded from `file`, for the messages),
+/// in model order, with their ids. Passive joints are skipped.
+pub fn discover_joints(model: &Model, file: &str) -> Result<Vec<JointIds>> {
+    let mut found = Vec::new();
+    for j in 0..model.njnt() {
+        let name = model.name(ObjKind::Joint, j);
+        if name.is_empty() {
+            continue;
+        }
+        let names = contract_names(&name);
+        let present: Vec<bool> = names.iter().map(|(k, n)| model.id(*k, n).is_ok()).collect();
+        if !present.iter().any(|&p| p) {
+            continue; // passive joint
+        }
+        if let Some(k) = present.iter().position(|&p| !p) {
+            let (kind, missing) = &names[k];
+            return Err(Error::Model {
+                file: file.to_string(),
+                source: MjError::NotFound {
+                    kind: kind_label(*kind),
+                    name: format!(
+                        "{missing}' (joint '{name}' has other cylinder names of the contract in mjcf/README.md, so it needs all of them"
+                    ),
+                },
+            });
+        }
+        if !model.jnt_is_hinge(j) {
+            return Err(Error::Inconsistent {
+                file: file.to_string(),
+                message: format!(
+                    "joint '{name}' carries the cylinder names '{name}_cyl' but is not a hinge; \
+                     actuated joints must be hinges (a new actuator type is needed for others)"
+                ),
+            });
+        }
+        found.push(JointIds::find(model, &name).map_err(|source| Error::Model {
+            file: file.to_string(),
+            source,
+        })?);
+    }
+    if found.is_empty() {
+        return Err(Error::Model {
+            file: file.to_string(),
+            source: MjError::NotFound {
+                kind: "actuated joint",
+                name: "NAME' (no hinge joint NAME with tendon, actuator NAME_cyl and sites NAME_cyl_barrel/_rod"
+                    .into(),
+            },
+        });
+    }
+    Ok(found)
+}
+
+fn kind_label(kind: ObjKind) -> &'static str {
+    match kind {
+        ObjKind::Tendon => "tendon",
+        ObjKind::Actuator => "actuator",
+        ObjKind::Site => "site",
+        ObjKind::Joint => "joint",
+        ObjKind::Body => "body",
+        ObjKind::Geom => "geom",
+        ObjKind::Camera => "camera",
+    }
+}
+
+/// The actuated joints with their length maps and axis signs.
+pub fn actuated_joints(model: &Model, file: &str) -> Result<Vec<ActuatedJoint>> {
+    let model_err = |source| Error::Model {
+        file: file.to_string(),
+        source,
+    };
+    discover_joints(model, file)?
+        .into_iter()
+        .map(|ids| {
+            let name = model.name(ObjKind::Joint, ids.joint);
+            let map = CylinderMap::build(model, &ids, MAP_SAMPLES).map_err(model_err)?;
+            let axis = model.jnt_axis()[ids.joint];
+            Ok(ActuatedJoint {
+                name,
+                ids,
+                map,
+                axis_y: if axis[1] >= 0.0 { 1.0 } else { -1.0 },
+            })
+        })
+        .collect()
+}
+
+/// The model's kinematic tree and simple geometry, for the URDF.
+pub fn body_infos(model: &Model) -> Vec<BodyInfo> {
+    let mut bodies = Vec::with_capacity(model.nbody());
+    for b in 0..model.nbody() {
+        let mut name = model.name(ObjKind::Body, b);
+        if b == 0 {
+            name = "world".into();
+        } else if name.is_empty() {
+            name = format!("body{b}");
+        }
+        let joint = if model.body_jntnum()[b] > 0 {
+            let j = model.body_jntadr()[b] as usize;
+            model.jnt_is_hinge(j).then(|| JointInfo {
+                name: model.name(ObjKind::Joint, j),
+                axis: model.jnt_axis()[j],
+                range: (model.jnt_limited()[j] != 0).then(|| model.jnt_range()[j]),
+                pos: model.jnt_pos()[j],
+            })
+        } else {
+            None
+        };
+        let geoms = (0..model.ngeom())
+            .filter(|&g| model.geom_bodyid()[g] as usize == b)
+            .filter_map(|g| {
+                let s = model.geom_size()[g];
+                let shape = match model.geom_shape(g) {
+                    GeomType::Box => GeomShape::Box { half: s },
+                    GeomType::Sphere => GeomShape::Sphere { radius: s[0] },
+                    GeomType::Cylinder => GeomShape::Cylinder {
+                        radius: s[0],
+                        half_length: s[1],
+                    },
+                    GeomType::Capsule => GeomShape::Capsule {
+                        radius: s[0],
+                        half_length: s[1],
+                    },
+                    _ => return None,
+                };
+                Some(GeomInfo {
+                    shape,
+                    pos: model.geom_pos()[g],
+                    quat: model.geom_quat()[g],
+                    rgba: model.geom_rgba()[g],
+                })
+            })
+            .collect();
+        bodies.push(BodyInfo {
+            name,
+            parent: (b > 0).then(|| model.body_parent()[b] as usize),
+            pos: model.body_pos()[b],
+            quat: model.body_quat()[b],
+            joint,
+            geoms,
+        });
+    }
+    bodies
+}
+
+/// What the logs need to know of the machine, once, at the start: the
+/// actuated joints' names, the bodies for the URDF and /tf, and which
+/// bodies are welded to their parent (their transform never changes).
+#[derive(Debug, Clone)]
+pub struct MachineInfo {
+    pub joint_names: Vec<String>,
+    pub cylinder_names: Vec<String>,
+    pub bodies: Vec<BodyInfo>,
+    /// Per body: true if it has no joint of its own (a static transform).
+    pub body_fixed: Vec<bool>,
+}
+
+impl MachineInfo {
+    pub fn new(model: &Model, joints: &[ActuatedJoint]) -> MachineInfo {
+        MachineInfo {
+            joint_names: joints.iter().map(|j| j.name.clone()).collect(),
+            cylinder_names: joints.iter().map(|j| j.cylinder_name()).collect(),
+            bodies: body_infos(model),
+            body_fixed: (0..model.nbody())
+                .map(|b| model.body_jntnum()[b] == 0)
+                .collect(),
+        }
+    }
+}
