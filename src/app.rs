@@ -187,6 +187,18 @@ pub fn run_loaded(model: &Model, loaded: &LoadedScenario, opts: &RunOptions) -> 
     if let Some(b) = bar {
         b.finish_and_clear();
     }
+    // The state at the last instant, for the logs (not after a failure).
+    if matches!(stopped, None | Some(Error::Interrupted { .. })) {
+        if let Ok(last) = twin.final_sample() {
+            if let Some(r) = recorder.as_mut() {
+                r.record(last)
+                    .map_err(|e| Error::output(opts.mcap.unwrap_or(Path::new("")), e))?;
+            }
+            if let Some(tr) = trace.as_mut() {
+                tr.record(last);
+            }
+        }
+    }
     let wall = started.elapsed().as_secs_f64();
     let mut metrics = twin.metrics(&loaded.stem(), wall);
     match &stopped {

@@ -60,9 +60,11 @@ fn num(v: &serde_json::Value, k: &str) -> f64 {
     v[k].as_f64().unwrap_or_else(|| panic!("field {k} in {v}"))
 }
 
-const TOPICS: [&str; 12] = [
+const TOPICS: [&str; 14] = [
     "/robot_description",
     "/tf",
+    "/tf_static",
+    "/joint_states",
     "/control/boom",
     "/control/arm",
     "/control/bucket",
@@ -74,6 +76,106 @@ const TOPICS: [&str; 12] = [
     "/snapshot",
     "/log",
 ];
+
+/// /joint_states, /tf and /control at one log time describe one state: the
+/// joint angles of /joint_states, put into MuJoCo, give the /tf transforms
+/// and the /control piston positions to rounding (1e-9). A record one
+/// physics step behind its timestamp is off by v dt (~1e-5 m, ~1e-5 rad
+/// at the flat-ground speeds).
+fn every_value_belongs_to_its_timestamp(r: &Read) {
+    use imstwin::mujoco::{Data, Model, ObjKind};
+    let model = Model::from_xml(root().join("mjcf/scene.xml")).unwrap();
+    let mut data = Data::new(&model).unwrap();
+    let states: BTreeMap<u64, &serde_json::Value> = r.topics["/joint_states"]
+        .iter()
+        .map(|(t, v)| (*t, v))
+        .collect();
+    let tf: BTreeMap<u64, &serde_json::Value> =
+        r.topics["/tf"].iter().map(|(t, v)| (*t, v)).collect();
+    let mut compared = 0;
+    let mut moving = 0.0f64;
+    for (t, js) in &states {
+        let names = js["name"].as_array().unwrap();
+        for (k, n) in names.iter().enumerate() {
+            let j = model.id(ObjKind::Joint, n.as_str().unwrap()).unwrap();
+            let adr = model.jnt_qposadr()[j] as usize;
+            data.qpos_mut()[adr] = js["position"][k].as_f64().unwrap();
+            moving = moving.max(js["velocity"][k].as_f64().unwrap().abs());
+        }
+        data.kinematics().unwrap();
+        for n in names {
+            let n = n.as_str().unwrap();
+            let tendon = model.id(ObjKind::Tendon, &format!("{n}_cyl")).unwrap();
+            let x_mm = (data.ten_length()[tendon] - model.tendon_range()[tendon][0]) * 1e3;
+            let c = r.topics[&format!("/control/{n}")]
+                .iter()
+                .find(|(tc, _)| tc == t)
+                .map(|(_, v)| v)
+                .unwrap_or_else(|| panic!("/control/{n} at {t} ns"));
+            assert!(
+                (num(c, "truth_mm") - x_mm).abs() < 1e-6,
+                "/control/{n} truth at {t} ns: {} mm, the joint state gives {x_mm} mm",
+                num(c, "truth_mm")
+            );
+        }
+        if let Some(msg) = tf.get(t) {
+            for tr in msg["transforms"].as_array().unwrap() {
+                let b = model
+                    .id(ObjKind::Body, tr["child_frame_id"].as_str().unwrap())
+                    .unwrap();
+                let p = model.body_parent()[b] as usize;
+                // Child position in the parent frame, from MuJoCo.
+                let (xp, qp) = (data.xpos()[p], data.xquat()[p]);
+                let d = [
+                    data.xpos()[b][0] - xp[0],
+                    data.xpos()[b][1] - xp[1],
+                    data.xpos()[b][2] - xp[2],
+                ];
+                let local = rotate_inverse(qp, d);
+                let tr_pos = [
+                    tr["translation"]["x"].as_f64().unwrap(),
+                    tr["translation"]["y"].as_f64().unwrap(),
+                    tr["translation"]["z"].as_f64().unwrap(),
+                ];
+                for k in 0..3 {
+                    assert!(
+                        (local[k] - tr_pos[k]).abs() < 1e-9,
+                        "/tf {} at {t} ns: {tr_pos:?} vs {local:?}",
+                        tr["child_frame_id"]
+                    );
+                }
+                compared += 1;
+            }
+        }
+    }
+    assert!(compared > 100, "{compared} transforms compared");
+    assert!(
+        moving > 0.05,
+        "the run moves ({moving} rad/s), so a lag would show"
+    );
+}
+
+/// v rotated by the inverse of unit quaternion q (w, x, y, z).
+fn rotate_inverse(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
+    let [w, x, y, z] = q;
+    let (x, y, z) = (-x, -y, -z);
+    // v' = v + 2 w (u x v) + 2 u x (u x v), u = (x, y, z)
+    let u = [x, y, z];
+    let cross = |a: [f64; 3], b: [f64; 3]| {
+        [
+            a[1] * b[2] - a[2] * b[1],
+            a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0],
+        ]
+    };
+    let uv = cross(u, v);
+    let uuv = cross(u, uv);
+    [
+        v[0] + 2.0 * (w * uv[0] + uuv[0]),
+        v[1] + 2.0 * (w * uv[1] + uuv[1]),
+        v[2] + 2.0 * (w * uv[2] + uuv[2]),
+    ]
+}
 
 #[test]
 fn flat_ground_mcap_round_trip_matches_the_metrics() {
@@ -123,9 +225,27 @@ fn flat_ground_mcap_round_trip_matches_the_metrics() {
         .iter()
         .map(|t| t["child_frame_id"].as_str().unwrap())
         .collect();
-    for b in ["base", "boom", "arm", "bucket"] {
+    for b in ["boom", "arm", "bucket"] {
         assert!(frames.contains(&b), "/tf lacks {b}: {frames:?}");
     }
+    // Welded bodies are on /tf_static, once, at t = 0.
+    let statics = &r.topics["/tf_static"];
+    assert_eq!(statics.len(), 1);
+    assert_eq!(statics[0].0, 0);
+    let static_frames: Vec<&str> = statics[0].1["transforms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["child_frame_id"].as_str().unwrap())
+        .collect();
+    for b in ["base", "payload"] {
+        assert!(
+            static_frames.contains(&b),
+            "/tf_static lacks {b}: {static_frames:?}"
+        );
+        assert!(!frames.contains(&b), "/tf repeats the static {b}");
+    }
+    every_value_belongs_to_its_timestamp(&r);
     // The URDF has the same links and the hinge joints.
     let urdf = r.topics["/robot_description"][0].1["data"]
         .as_str()
@@ -159,10 +279,10 @@ fn flat_ground_mcap_round_trip_matches_the_metrics() {
     // The control channel's true position agrees with the hydraulic channel's.
     let c = &r.topics["/control/boom"].last().unwrap().1;
     let h = &r.topics["/hydraulics/boom_cyl"].last().unwrap().1;
-    assert!((num(c, "truth") / 1e3 - num(h, "position_m")).abs() < 1e-3);
+    assert!((num(c, "truth_mm") - num(h, "position_mm")).abs() < 1e-9);
     // Log time is simulated time.
     let (t_ns, msg) = r.topics["/control/arm"].last().unwrap();
-    assert!((*t_ns as f64 * 1e-9 - num(msg, "t")).abs() < 1e-6);
+    assert!((*t_ns as f64 * 1e-9 - num(msg, "t_s")).abs() < 1e-6);
 
     // Attachments: the scenario and the MJCF; metadata: version, seed, command line.
     assert!(

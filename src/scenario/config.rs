@@ -189,7 +189,7 @@ impl Default for ControllerConfig {
 }
 
 /// The controller kinds `kind` may name.
-pub const CONTROLLERS: [&str; 4] = ["c1", "c2", "pid", "open-loop"];
+pub use crate::control::registry::CONTROLLERS;
 
 /// One value per joint.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]

@@ -110,11 +110,7 @@ impl Twin {
         self.data
             .step1()
             .map_err(|e| self.numerical(format!("MuJoCo: {e}")))?;
-        for (j, joint) in self.joints.iter().enumerate() {
-            let tendon = joint.ids.tendon;
-            self.x_p[j] = self.data.ten_length()[tendon] - joint.map.retracted_m;
-            self.v_p[j] = self.data.ten_velocity()[tendon];
-        }
+        self.read_pistons();
 
         // 3. The reference at t.
         self.reference
@@ -129,7 +125,8 @@ impl Twin {
         }
 
         // 5. The sample at t, before the hydraulics move on.
-        self.fill_sample(t, tick);
+        let energy = self.step_index % self.energy_every == 0;
+        self.fill_sample(t, tick, energy);
         self.acc.add(&self.sample, dt, tick);
 
         // 6. Hydraulics over [t, t + dt], then their physical bounds.
@@ -195,6 +192,32 @@ impl Twin {
         Ok(())
     }
 
+    /// The state at the end of the run (time `time()`) as a sample: the
+    /// kinematics are recomputed at t (`mj_forward`), the controllers' held
+    /// values stay. For the logs' last record; the metrics have counted
+    /// every step already.
+    pub fn final_sample(&mut self) -> Result<&Sample> {
+        let t = self.data.time();
+        self.data
+            .forward()
+            .map_err(|e| self.numerical(format!("MuJoCo: {e}")))?;
+        self.read_pistons();
+        self.reference
+            .sample_into(t, &mut self.ref_now)
+            .map_err(|e| self.numerical(format!("reference: {e}")))?;
+        self.fill_sample(t, false, true);
+        Ok(&self.sample)
+    }
+
+    /// Piston positions and speeds from MuJoCo's tendons (after step1).
+    fn read_pistons(&mut self) {
+        for (j, joint) in self.joints.iter().enumerate() {
+            let tendon = joint.ids.tendon;
+            self.x_p[j] = self.data.ten_length()[tendon] - joint.map.retracted_m;
+            self.v_p[j] = self.data.ten_velocity()[tendon];
+        }
+    }
+
     fn numerical(&self, message: String) -> Error {
         Error::Numerical {
             time: self.data.time(),
@@ -250,7 +273,7 @@ impl Twin {
     /// The sample at t: MuJoCo's state after `mj_step1`, the reference at
     /// t, the hydraulic state before the advance, the controller's held
     /// values.
-    fn fill_sample(&mut self, t: f64, tick: bool) {
+    fn fill_sample(&mut self, t: f64, tick: bool, energy: bool) {
         let s = &mut self.sample;
         s.t_s = t;
         s.control_tick = tick;
@@ -303,7 +326,7 @@ impl Twin {
                 quat_wxyz: *q,
             };
         }
-        s.energy = (self.step_index % self.energy_every == 0).then(|| {
+        s.energy = energy.then(|| {
             let e = self.circuit.energy_ledger();
             EnergySample {
                 pump_j: e.pump_j,
