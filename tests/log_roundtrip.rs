@@ -12,6 +12,7 @@ use imstwin::log::foxglove::{
     LogLevel, Quaternion, RobotDescription, Timestamp, Vector3,
 };
 use imstwin::log::plot::{bar_chart, line_plot, stacked_line_plots, Panel, Series};
+use imstwin::log::recorder::{fields, ControlMsg};
 use imstwin::log::urdf::{
     body_pose_in_parent, quat_to_rpy, rpy_to_quat, urdf_from_bodies, BodyInfo, GeomInfo, GeomShape,
     JointInfo,
@@ -20,58 +21,37 @@ use imstwin::log::{LogError, McapLog, CHUNK_SIZE_BYTES, METADATA_NAME};
 use serde::Serialize;
 use serde_json::Value;
 
-/// Fields of `/control/<joint>`.
-const CONTROL_FIELDS: [&str; 12] = [
-    "t",
-    "reference",
-    "measured",
-    "truth",
-    "error",
-    "funnel_upper",
-    "funnel_lower",
-    "velocity_estimate",
-    "velocity_true",
-    "pressure_estimate_mpa",
-    "u_a",
-    "u_b",
-];
-
-/// One `/control/<joint>` message, as the sim will write it.
-#[derive(Serialize)]
-struct ControlSample {
-    t: f64,
-    reference: f64,
-    measured: f64,
-    truth: f64,
-    error: f64,
-    funnel_upper: f64,
-    funnel_lower: f64,
-    velocity_estimate: f64,
-    velocity_true: f64,
-    pressure_estimate_mpa: f64,
-    u_a: f64,
-    u_b: f64,
+/// Fields of `/control/<joint>`: the recorder's own message type.
+fn control_fields() -> Vec<String> {
+    fields::<ControlMsg>()
 }
 
-impl ControlSample {
-    fn at(t: f64) -> Self {
-        let reference = 0.4 * (0.5 * t).sin();
-        let truth = reference - 0.02 * (-t).exp();
-        let funnel = 0.1 * (-2.0 * t).exp() + 0.005;
-        Self {
-            t,
-            reference,
-            measured: truth + 1e-4 * (37.0 * t).sin(),
-            truth,
-            error: truth - reference,
-            funnel_upper: funnel,
-            funnel_lower: -funnel,
-            velocity_estimate: 0.2 * (0.5 * t).cos(),
-            velocity_true: 0.2 * (0.5 * t).cos() + 1e-3,
-            pressure_estimate_mpa: 12.5 + (t * 3.0).sin(),
-            u_a: 0.3,
-            u_b: -0.3,
-        }
+fn control_schema() -> String {
+    let f = control_fields();
+    let f: Vec<&str> = f.iter().map(|s| s.as_str()).collect();
+    number_object_schema("imstwin.Control", &f)
+}
+
+/// One `/control/<joint>` message as the recorder writes it, with made-up
+/// smooth signals.
+fn control_at(t: f64) -> ControlMsg {
+    let reference = 0.4 * (0.5 * t).sin();
+    let truth = reference - 0.02 * (-t).exp();
+    let funnel = 0.1 * (-2.0 * t).exp() + 0.005;
+    ControlMsg {
+        t_s: t,
+        reference_mm: reference * 1e3,
+        measured_mm: (truth + 1e-4 * (37.0 * t).sin()) * 1e3,
+        truth_mm: truth * 1e3,
+        error_mm: (truth - reference) * 1e3,
+        funnel_upper_mm: funnel * 1e3,
+        funnel_lower_mm: -funnel * 1e3,
+        velocity_estimate_mm_s: 200.0 * (0.5 * t).cos(),
+        velocity_true_mm_s: 200.0 * (0.5 * t).cos() + 1.0,
+        pressure_estimate_mpa: 12.5 + (t * 3.0).sin(),
+        u_a: 0.3,
+        u_b: -0.3,
+        ..ControlMsg::default()
     }
 }
 
@@ -297,7 +277,7 @@ fn mcap_round_trip_messages_attachments_metadata() {
     let ch_tf = log
         .channel("/tf", FrameTransforms::NAME, FrameTransforms::JSON_SCHEMA)
         .unwrap();
-    let control_schema = number_object_schema("imstwin.Control", &CONTROL_FIELDS);
+    let control_schema = control_schema();
     let ch_boom = log
         .channel("/control/boom", "imstwin.Control", &control_schema)
         .unwrap();
@@ -348,20 +328,8 @@ fn mcap_round_trip_messages_attachments_metadata() {
     for step in 0..=100_u64 {
         let t_ns = step * 10_000_000;
         let t = t_ns as f64 * 1e-9;
-        write(
-            &mut log,
-            ch_boom,
-            "/control/boom",
-            t_ns,
-            &ControlSample::at(t),
-        );
-        write(
-            &mut log,
-            ch_arm,
-            "/control/arm",
-            t_ns,
-            &ControlSample::at(2.0 * t),
-        );
+        write(&mut log, ch_boom, "/control/boom", t_ns, &control_at(t));
+        write(&mut log, ch_arm, "/control/arm", t_ns, &control_at(2.0 * t));
         if step % 2 == 0 {
             for (i, transform) in tf.transforms.iter_mut().enumerate() {
                 transform.timestamp = Timestamp::from_ns(t_ns);
@@ -443,8 +411,25 @@ fn mcap_round_trip_messages_attachments_metadata() {
     // The control fields are all there; the image decodes back to the same
     // PNG bytes; the log level is an integer.
     let boom = parsed("/control/boom");
-    for field in CONTROL_FIELDS {
-        assert!(boom[field].is_number(), "/control/boom lacks {field}");
+    for field in control_fields() {
+        assert!(boom[&field].is_number(), "/control/boom lacks {field}");
+    }
+    // And it reads back as the recorder's type, field for field.
+    // (serde_json parses floats to within an ulp or so, hence the tolerance.)
+    let back: ControlMsg = serde_json::from_value(boom.clone()).unwrap();
+    let (back, sent) = (
+        serde_json::to_value(back).unwrap(),
+        serde_json::to_value(control_at(0.0)).unwrap(),
+    );
+    for field in control_fields() {
+        let (a, b) = (
+            back[&field].as_f64().unwrap(),
+            sent[&field].as_f64().unwrap(),
+        );
+        assert!(
+            (a - b).abs() <= 1e-12 * b.abs().max(1.0),
+            "{field}: {a} vs {b}"
+        );
     }
     let image: CompressedImage = serde_json::from_value(parsed("/snapshot")).unwrap();
     assert_eq!(image, snapshot);
@@ -552,7 +537,7 @@ fn run_python_checker(path: &Path, topics: &[&str]) {
 fn mcap_chunks_stream_to_disk_during_the_run() {
     let path = out_dir("mcap").join("streaming.mcap");
     let mut log = McapLog::create(&path, &BTreeMap::new()).unwrap();
-    let schema = number_object_schema("imstwin.Control", &CONTROL_FIELDS);
+    let schema = control_schema();
     let channels: Vec<_> = ["boom", "arm", "bucket"]
         .iter()
         .map(|joint| {
@@ -566,7 +551,7 @@ fn mcap_chunks_stream_to_disk_during_the_run() {
     for step in 0..4000_u64 {
         let t_ns = step * 10_000_000;
         for &ch in &channels {
-            let sample = ControlSample::at(t_ns as f64 * 1e-9);
+            let sample = control_at(t_ns as f64 * 1e-9);
             written_json_bytes += serde_json::to_vec(&sample).unwrap().len() as u64;
             log.write(ch, t_ns, &sample).unwrap();
         }
@@ -615,18 +600,14 @@ fn mcap_chunks_stream_to_disk_during_the_run() {
 fn mcap_killed_run_keeps_its_finished_chunks() {
     let path = out_dir("mcap").join("killed.mcap");
     let mut log = McapLog::create(&path, &BTreeMap::new()).unwrap();
-    let schema = number_object_schema("imstwin.Control", &CONTROL_FIELDS);
+    let schema = control_schema();
     let ch = log
         .channel("/control/boom", "imstwin.Control", &schema)
         .unwrap();
     let steps = 8000_u64;
     for step in 0..steps {
-        log.write(
-            ch,
-            step * 10_000_000,
-            &ControlSample::at(step as f64 * 0.01),
-        )
-        .unwrap();
+        log.write(ch, step * 10_000_000, &control_at(step as f64 * 0.01))
+            .unwrap();
     }
     // As if the process died here: nothing more reaches the file.
     std::mem::forget(log);
