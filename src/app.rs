@@ -59,11 +59,11 @@ pub fn load_scenario(
 /// Barrel/rod glyphs for the three cylinders of a machine.
 pub fn cylinder_glyphs(model: &Model, scenario: &Scenario) -> Result<Vec<CylinderGlyph>> {
     let mut out = Vec::new();
-    for (j, name) in JOINTS.iter().enumerate() {
+    for name in JOINTS {
         let cyl = format!("{name}_cyl");
         let t = model.id(ObjKind::Tendon, &cyl)?;
         let [retracted, extended] = model.tendon_range()[t];
-        let c = &scenario.machine.actuator(j).cylinder;
+        let c = &scenario.machine.actuator(name)?.cylinder;
         out.push(CylinderGlyph {
             barrel_site: model.id(ObjKind::Site, &format!("{cyl}_barrel"))?,
             rod_site: model.id(ObjKind::Site, &format!("{cyl}_rod"))?,

@@ -274,12 +274,9 @@ pub fn draw(base: &Scenario, index: usize) -> (Scenario, u64, Draw) {
         s.payload.mass_kg = d.payload_kg;
     }
     s.machine.fluid.oil_bulk_modulus_pa *= d.bulk_modulus_scale;
-    for j in 0..3 {
-        let a = match j {
-            0 => &mut s.machine.boom,
-            1 => &mut s.machine.arm,
-            _ => &mut s.machine.bucket,
-        };
+    // The plant only: the controllers' model ([controller.nominal]) was
+    // frozen from the unperturbed scenario when it was loaded.
+    for a in s.machine.joints.values_mut() {
         a.cylinder.friction.viscous_n_s_per_m *= d.friction_scale;
         a.cylinder.friction.coulomb_n *= d.friction_scale;
         a.cylinder.friction.coulomb_per_pa *= d.friction_scale;

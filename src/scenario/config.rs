@@ -2,16 +2,23 @@
 //! defaults, so a short file works; units are in the key names or the doc
 //! comments.
 
+use super::joints::{JointParams, Joints, DEFAULT_JOINTS, MACHINE_KEYS};
+use super::nominal::NominalConfig;
 use super::Check;
+use super::ScenarioError;
 use crate::control::{C1Params, ConfigError, OpenLoopParams, PidParams, SensorParams};
 use crate::hydraulics::{
     CylinderParams, EdgeLinearisation, FluidParams, ForceOutput, ParamError, SupplyParams,
     ValveParams,
 };
-use serde::{Deserialize, Serialize};
+use serde::de::{MapAccess, Visitor};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-/// The three joints, in the order used everywhere (arrays of three).
+/// The three joints of the shipped machine, in its order. Kept for the
+/// code that still holds arrays of three; the scenario's tables are maps
+/// keyed by joint name ([`DEFAULT_JOINTS`] are the ones with defaults).
 pub const JOINTS: [&str; 3] = ["boom", "arm", "bucket"];
 
 /// One experiment.
@@ -30,7 +37,9 @@ pub struct Scenario {
     pub machine: MachineConfig,
     #[serde(default)]
     pub supply: SupplyParams,
-    #[serde(default)]
+    /// The sensors' streams are seeded from the top-level `seed`; the key
+    /// `sensors.seed` is refused and not written out.
+    #[serde(default, serialize_with = "sensors_without_seed")]
     pub sensors: SensorParams,
     #[serde(default)]
     pub sim: SimConfig,
@@ -53,8 +62,11 @@ pub struct Scenario {
 }
 
 /// The machine: its MJCF and the hydraulic hardware on each joint.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+///
+/// In the file the joints are tables beside the shared keys:
+/// `[machine.boom.cylinder]`, `[machine.arm.valve]`; a joint may not be
+/// named like a shared key ([`MACHINE_KEYS`]).
+#[derive(Debug, Clone, PartialEq)]
 pub struct MachineConfig {
     /// MJCF scene, relative to the scenario file's folder.
     pub mjcf: PathBuf,
@@ -65,9 +77,8 @@ pub struct MachineConfig {
     /// Which pin force goes to MuJoCo: end of step (symplectic) or mean.
     pub force_output: ForceOutput,
     pub fluid: FluidParams,
-    pub boom: ActuatorConfig,
-    pub arm: ActuatorConfig,
-    pub bucket: ActuatorConfig,
+    /// One actuator per joint, keyed by the joint's MJCF name.
+    pub joints: BTreeMap<String, ActuatorConfig>,
 }
 
 impl Default for MachineConfig {
@@ -78,38 +89,116 @@ impl Default for MachineConfig {
             edge_linearisation: EdgeLinearisation::default(),
             force_output: ForceOutput::default(),
             fluid: FluidParams::default(),
-            boom: ActuatorConfig::boom(),
-            arm: ActuatorConfig::arm(),
-            bucket: ActuatorConfig::bucket(),
+            joints: DEFAULT_JOINTS
+                .iter()
+                .filter_map(|j| ActuatorConfig::defaults_of(j).map(|a| (j.to_string(), a)))
+                .collect(),
         }
     }
 }
 
 impl MachineConfig {
-    pub fn actuator(&self, joint: usize) -> &ActuatorConfig {
-        match joint {
-            0 => &self.boom,
-            1 => &self.arm,
-            _ => &self.bucket,
+    /// The actuator of joint `name`: the file's table merged onto that
+    /// joint's defaults. An error when the joint has neither.
+    pub fn actuator(&self, name: &str) -> Result<ActuatorConfig, ScenarioError> {
+        self.joints
+            .get(name)
+            .cloned()
+            .ok_or_else(|| ScenarioError::Joint {
+                key: format!("machine.{name}"),
+                message: format!(
+                    "joint `{name}` has no [machine.{name}] table and no built-in defaults \
+                 (joints with defaults: {})",
+                    DEFAULT_JOINTS.join(", ")
+                ),
+            })
+    }
+}
+
+impl Serialize for MachineConfig {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut m = s.serialize_map(None)?;
+        m.serialize_entry("mjcf", &self.mjcf)?;
+        m.serialize_entry("tank_pressure_pa", &self.tank_pressure_pa)?;
+        m.serialize_entry("edge_linearisation", &self.edge_linearisation)?;
+        m.serialize_entry("force_output", &self.force_output)?;
+        m.serialize_entry("fluid", &self.fluid)?;
+        for (k, v) in &self.joints {
+            m.serialize_entry(k, v)?;
         }
+        m.end()
+    }
+}
+
+impl<'de> Deserialize<'de> for MachineConfig {
+    /// Shared keys not given take `MachineConfig::default()`'s values (the
+    /// parser has merged the file onto the defaults before this runs);
+    /// only the joints given are kept.
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = MachineConfig;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                write!(
+                    f,
+                    "the [machine] table: {} and one table per joint",
+                    MACHINE_KEYS.join(", ")
+                )
+            }
+            fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<MachineConfig, A::Error> {
+                let mut m = MachineConfig {
+                    joints: BTreeMap::new(),
+                    ..MachineConfig::default()
+                };
+                while let Some(k) = map.next_key::<String>()? {
+                    match k.as_str() {
+                        "mjcf" => m.mjcf = map.next_value()?,
+                        "tank_pressure_pa" => m.tank_pressure_pa = map.next_value()?,
+                        "edge_linearisation" => m.edge_linearisation = map.next_value()?,
+                        "force_output" => m.force_output = map.next_value()?,
+                        "fluid" => m.fluid = map.next_value()?,
+                        _ => {
+                            let a: ActuatorConfig = map.next_value()?;
+                            m.joints.insert(k, a);
+                        }
+                    }
+                }
+                Ok(m)
+            }
+        }
+        d.deserialize_map(V)
     }
 }
 
 /// One cylinder with its two IMS port valves. The stroke and retracted
-/// length come from the MJCF tendon range (one source of truth).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+/// length come from the MJCF tendon range (one source of truth): the key
+/// `cylinder.stroke_m` is refused in a scenario and not written out.
+///
+/// No `Default`: each joint has its own ([`ActuatorConfig::defaults_of`]);
+/// the field defaults below only fill a table the parser has not merged
+/// (its first, syntax-level pass).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ActuatorConfig {
-    /// The stroke is taken from the MJCF tendon range; `stroke_m` here is
-    /// ignored (one source of truth for the geometry).
+    #[serde(default)]
     pub cylinder: CylinderParams,
     /// The valve type on both ports (one 3-way valve per chamber).
+    #[serde(default)]
     pub valve: ValveParams,
 }
 
-impl Default for ActuatorConfig {
-    fn default() -> Self {
-        ActuatorConfig::boom()
+impl Serialize for ActuatorConfig {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::{Error, SerializeStruct};
+        let mut cylinder = toml::Value::try_from(&self.cylinder).map_err(S::Error::custom)?;
+        if let Some(t) = cylinder.as_table_mut() {
+            t.remove("stroke_m");
+        }
+        let mut st = s.serialize_struct("ActuatorConfig", 2)?;
+        st.serialize_field("cylinder", &cylinder)?;
+        st.serialize_field("valve", &self.valve)?;
+        st.end()
     }
 }
 
@@ -135,6 +224,18 @@ impl ActuatorConfig {
     }
     pub fn bucket() -> Self {
         Self::sized(0.085, 0.050, 50.0)
+    }
+}
+
+impl JointParams for ActuatorConfig {
+    const KEY: &'static str = "machine";
+    fn defaults_of(joint: &str) -> Option<Self> {
+        match joint {
+            "boom" => Some(Self::boom()),
+            "arm" => Some(Self::arm()),
+            "bucket" => Some(Self::bucket()),
+            _ => None,
+        }
     }
 }
 
@@ -166,49 +267,37 @@ impl Default for SimConfig {
     }
 }
 
-/// Which controller runs, and the gains of each kind per joint.
+/// Which controller runs, the gains of each kind per joint, and the
+/// controllers' model of the plant.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerConfig {
     /// `c1`, `c2`, `pid` or `open-loop` (the command line may override).
     pub kind: String,
-    pub c1: PerJoint<C1Params>,
-    pub pid: PerJoint<PidParams>,
-    pub open_loop: PerJoint<OpenLoopParams>,
+    /// `[controller.c1.<joint>]` (C2 uses the same tables).
+    pub c1: Joints<C1Params>,
+    /// `[controller.pid.<joint>]`.
+    pub pid: Joints<PidParams>,
+    /// `[controller.open_loop.<joint>]`.
+    pub open_loop: Joints<OpenLoopParams>,
+    /// `[controller.nominal]`: what the controllers believe about the plant.
+    pub nominal: NominalConfig,
 }
 
 impl Default for ControllerConfig {
     fn default() -> Self {
         ControllerConfig {
             kind: "c1".into(),
-            c1: PerJoint::default(),
-            pid: PerJoint::default(),
-            open_loop: PerJoint::default(),
+            c1: Joints::defaults(),
+            pid: Joints::defaults(),
+            open_loop: Joints::defaults(),
+            nominal: NominalConfig::default(),
         }
     }
 }
 
 /// The controller kinds `kind` may name.
 pub const CONTROLLERS: [&str; 4] = ["c1", "c2", "pid", "open-loop"];
-
-/// One value per joint.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct PerJoint<T> {
-    pub boom: T,
-    pub arm: T,
-    pub bucket: T,
-}
-
-impl<T> PerJoint<T> {
-    pub fn get(&self, joint: usize) -> &T {
-        match joint {
-            0 => &self.boom,
-            1 => &self.arm,
-            _ => &self.bucket,
-        }
-    }
-}
 
 /// The reference motion.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -398,7 +487,7 @@ impl Scenario {
     /// The smallest valid scenario: hold the home pose for a second with
     /// every default (what `snapshot` without a scenario stands on).
     pub fn minimal() -> Scenario {
-        Scenario {
+        let mut s = Scenario {
             duration: 1.0,
             seed: 0,
             description: String::new(),
@@ -413,7 +502,98 @@ impl Scenario {
             soil: SoilConfig::default(),
             snapshots: SnapshotConfig::default(),
             sweep: SweepConfig::default(),
+        };
+        s.freeze_nominal();
+        s
+    }
+
+    /// Resolve `[controller.nominal]`: every shared key and every joint the
+    /// file left out takes the plant's value as it is now (call it after
+    /// the overrides, before any sweep perturbation; `parse` and `load` do).
+    /// Idempotent: what is already there stays, so a perturbed plant does
+    /// not move a frozen nominal.
+    pub fn freeze_nominal(&mut self) {
+        let m = &self.machine;
+        self.controller.nominal.fill_from_plant(
+            &m.fluid,
+            m.tank_pressure_pa,
+            &self.supply,
+            &m.joints,
+        );
+    }
+
+    /// Check the scenario's joint tables against the joints of the loaded
+    /// model (`model_joints`, the MJCF's actuated joints by name): a table
+    /// for a joint the model does not have is an error naming `file` and
+    /// the key (`machine.<name>`, `controller.c1.<name>`, ...), unless it
+    /// is only a known joint's built-in defaults; a model joint without a
+    /// table (and without defaults) is an error too.
+    pub fn check_joints(&self, file: &str, model_joints: &[&str]) -> Result<(), ScenarioError> {
+        let listed = model_joints.join(", ");
+        let unknown = |key: String, name: &str| ScenarioError::Key {
+            file: file.to_string(),
+            key,
+            message: format!("the machine's MJCF has no joint `{name}` (its joints: {listed})"),
+        };
+        fn extra<T: JointParams>(map: &BTreeMap<String, T>, model: &[&str]) -> Option<String> {
+            map.iter()
+                .find(|(name, v)| {
+                    !model.contains(&name.as_str()) && T::defaults_of(name).as_ref() != Some(*v)
+                })
+                .map(|(name, _)| name.clone())
         }
+        let ctl = &self.controller;
+        if let Some(n) = extra(&self.machine.joints, model_joints) {
+            return Err(unknown(format!("machine.{n}"), &n));
+        }
+        if let Some(n) = extra(&ctl.c1.0, model_joints) {
+            return Err(unknown(format!("controller.c1.{n}"), &n));
+        }
+        if let Some(n) = extra(&ctl.pid.0, model_joints) {
+            return Err(unknown(format!("controller.pid.{n}"), &n));
+        }
+        if let Some(n) = extra(&ctl.open_loop.0, model_joints) {
+            return Err(unknown(format!("controller.open_loop.{n}"), &n));
+        }
+        for (n, j) in &ctl.nominal.joints {
+            if model_joints.contains(&n.as_str()) {
+                continue;
+            }
+            let from_default = ActuatorConfig::defaults_of(n)
+                .map(|a| super::NominalJoint::from_plant(&a))
+                .as_ref()
+                == Some(j);
+            if !from_default {
+                return Err(unknown(format!("controller.nominal.{n}"), n));
+            }
+        }
+        let missing = |key: String| ScenarioError::Key {
+            file: file.to_string(),
+            key: key.clone(),
+            message: format!(
+                "the MJCF's joint needs this table: it has no built-in defaults (joints with \
+                 defaults: {}); give a complete [{key}] table",
+                DEFAULT_JOINTS.join(", ")
+            ),
+        };
+        for n in model_joints {
+            if !self.machine.joints.contains_key(*n) {
+                return Err(missing(format!("machine.{n}")));
+            }
+            if !ctl.c1.0.contains_key(*n) {
+                return Err(missing(format!("controller.c1.{n}")));
+            }
+            if !ctl.pid.0.contains_key(*n) {
+                return Err(missing(format!("controller.pid.{n}")));
+            }
+            if !ctl.open_loop.0.contains_key(*n) {
+                return Err(missing(format!("controller.open_loop.{n}")));
+            }
+            if !ctl.nominal.joints.contains_key(*n) {
+                return Err(missing(format!("controller.nominal.{n}")));
+            }
+        }
+        Ok(())
     }
 
     /// Check every value against its allowed range and relations between
@@ -421,6 +601,17 @@ impl Scenario {
     pub fn validate(&self, c: &mut Check) {
         c.positive("duration", self.duration, 3600.0);
         let s = &self.sim;
+        if self.duration.is_finite() && s.physics_dt.is_finite() && self.duration > 0.0 {
+            c.require(
+                self.duration >= s.physics_dt,
+                "duration",
+                self.duration,
+                format!(
+                    "allowed range is [sim.physics_dt = {}, 3600] s: at least one physics step",
+                    s.physics_dt
+                ),
+            );
+        }
         c.range("sim.physics_dt", s.physics_dt, 1e-5, 0.01);
         c.range("sim.control_dt", s.control_dt, 1e-4, 0.1);
         if s.physics_dt.is_finite() && s.control_dt.is_finite() {
@@ -446,33 +637,21 @@ impl Scenario {
             format!("\"{}\"", self.controller.kind),
             format!("allowed: {}", CONTROLLERS.join(", ")),
         );
-        for (j, name) in JOINTS.iter().enumerate() {
-            let a = self.machine.actuator(j);
+        for (name, a) in &self.machine.joints {
             // The cylinder's and valve's own checks prefix their table names.
             hyd(c, &format!("machine.{name}"), a.cylinder.validate());
             hyd(c, &format!("machine.{name}"), a.valve.validate());
-            ctl(
-                c,
-                self.controller
-                    .c1
-                    .get(j)
-                    .validate_at(&format!("controller.c1.{name}")),
-            );
-            ctl(
-                c,
-                self.controller
-                    .pid
-                    .get(j)
-                    .validate_at(&format!("controller.pid.{name}")),
-            );
-            ctl(
-                c,
-                self.controller
-                    .open_loop
-                    .get(j)
-                    .validate_at(&format!("controller.open_loop.{name}")),
-            );
         }
+        for (name, p) in &self.controller.c1.0 {
+            ctl(c, p.validate_at(&format!("controller.c1.{name}")));
+        }
+        for (name, p) in &self.controller.pid.0 {
+            ctl(c, p.validate_at(&format!("controller.pid.{name}")));
+        }
+        for (name, p) in &self.controller.open_loop.0 {
+            ctl(c, p.validate_at(&format!("controller.open_loop.{name}")));
+        }
+        self.controller.nominal.validate(c);
         hyd(c, "machine.fluid", self.machine.fluid.validate());
         hyd(c, "supply", self.supply.validate());
         ctl(c, self.sensors.validate_at("sensors"));
@@ -500,8 +679,9 @@ impl Scenario {
         for (i, v) in p.point.iter().enumerate() {
             c.range(&format!("payload.point[{i}]"), *v, -2.0, 2.0);
         }
+        // Checked enabled or not: a value is never silently ignored.
         let s = &self.soil;
-        if s.enabled {
+        {
             c.range("soil.ground_z_m", s.ground_z_m, -5.0, 5.0);
             c.positive("soil.width_m", s.width_m, 5.0);
             c.positive("soil.density_kg_m3", s.density_kg_m3, 3000.0);
@@ -602,6 +782,15 @@ impl Scenario {
             }
         }
     }
+}
+
+fn sensors_without_seed<S: Serializer>(p: &SensorParams, s: S) -> Result<S::Ok, S::Error> {
+    use serde::ser::Error;
+    let mut v = toml::Value::try_from(p).map_err(S::Error::custom)?;
+    if let Some(t) = v.as_table_mut() {
+        t.remove("seed");
+    }
+    v.serialize(s)
 }
 
 /// Fold a hydraulic parameter error into the check, under `prefix`.

@@ -6,9 +6,16 @@
 
 mod check;
 mod config;
+mod joints;
+mod nominal;
+mod tree;
 
 pub use check::Check;
 pub use config::*;
+pub use joints::{JointParams, Joints, DEFAULT_JOINTS, MACHINE_KEYS, NOMINAL_KEYS};
+pub use nominal::{
+    nominal_supply_pa, NominalConfig, NominalJoint, NominalShared, NOMINAL_BULK_MODULUS_AT_PA,
+};
 
 use std::path::{Path, PathBuf};
 
@@ -38,6 +45,10 @@ pub enum ScenarioError {
         arg: String,
         message: String,
     },
+    /// A joint looked up by name that has no table (after
+    /// [`Scenario::check_joints`] has passed this cannot happen).
+    #[error("key `{key}`: {message}")]
+    Joint { key: String, message: String },
 }
 
 /// A parsed, validated scenario and where it came from.
@@ -87,7 +98,21 @@ pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedScenario, Scenari
     })
 }
 
-/// Parse scenario text (named `file` in messages), apply overrides, validate.
+/// Parse scenario text (named `file` in messages), apply overrides, merge
+/// onto the defaults, resolve the nominal model, validate.
+///
+/// Every table of the file (and every `--set`) merges onto the defaults of
+/// what it overrides: `[machine.arm.valve]` onto the arm's valve, not onto
+/// some type-wide default. Steps: (1) syntax, then the overrides; (2)
+/// keys that are refused outright (`machine.<joint>.cylinder.stroke_m`,
+/// `sensors.seed`, scalars where a joint table belongs, incomplete tables
+/// of joints without defaults); (3) the deep merge onto the serialized
+/// defaults and the typed pass that builds the scenario (an error there is
+/// located in the text, line and column, when the file as written fails
+/// at the same key); (4)
+/// `[controller.nominal]` merged onto the frozen plant values; (5) every
+/// key of the file must be in the result (nothing silently ignored); (6)
+/// range checks.
 pub fn parse(text: &str, file: &str, overrides: &[String]) -> Result<Scenario, ScenarioError> {
     let syntax = |e: toml::de::Error| ScenarioError::Syntax {
         file: file.to_string(),
@@ -105,45 +130,249 @@ pub fn parse(text: &str, file: &str, overrides: &[String]) -> Result<Scenario, S
             message: msg.trim_end().to_string(),
         }
     };
-    let scenario: Scenario = if overrides.is_empty() {
-        // Straight from the text: messages carry line and column.
-        let de = toml::de::Deserializer::parse(text).map_err(syntax)?;
-        serde_path_to_error::deserialize(de).map_err(|e| {
+    let mut user: toml::Table = toml::from_str(text).map_err(syntax)?;
+    for arg in overrides {
+        apply_override(&mut user, arg).map_err(|e| match e {
+            ScenarioError::Override { arg, message, .. } => ScenarioError::Override {
+                file: file.to_string(),
+                arg,
+                message,
+            },
+            other => other,
+        })?;
+    }
+    // A typed pass over a tree; the error keeps its key path.
+    let typed = |tree: toml::Table| -> Result<Scenario, (String, ScenarioError)> {
+        serde_path_to_error::deserialize(toml::Value::Table(tree)).map_err(|e| {
             let path = e.path().to_string();
-            let inner = e.into_inner();
-            match inner.span() {
-                Some(span) => {
-                    let (line, col) = line_col(text, span.start);
-                    let mut err = key_error(path, inner);
-                    if let ScenarioError::Key { message, .. } = &mut err {
-                        *message = format!("{message} (line {line}, column {col})");
-                    }
-                    err
-                }
-                None => key_error(path, inner),
-            }
-        })?
-    } else {
-        let mut table: toml::Table = toml::from_str(text).map_err(syntax)?;
-        for arg in overrides {
-            apply_override(&mut table, arg).map_err(|e| match e {
-                ScenarioError::Override { arg, message, .. } => ScenarioError::Override {
-                    file: file.to_string(),
-                    arg,
-                    message,
-                },
-                other => other,
-            })?;
-        }
-        serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
-            let path = e.path().to_string();
-            key_error(path, e.into_inner())
-        })?
+            (path.clone(), key_error(path, e.into_inner()))
+        })
     };
+    // The same error, located in the text (line and column), when the
+    // file as written fails at the same key (no overrides only: they are
+    // not in the text).
+    let located = |path: &str, merged: ScenarioError| -> ScenarioError {
+        if !overrides.is_empty() {
+            return merged;
+        }
+        let Ok(de) = toml::de::Deserializer::parse(text) else {
+            return merged;
+        };
+        match serde_path_to_error::deserialize::<_, Scenario>(de) {
+            Err(e) if e.path().to_string() == path => {
+                let inner = e.into_inner();
+                match inner.span() {
+                    Some(span) => {
+                        let (line, col) = line_col(text, span.start);
+                        let mut err = key_error(path.to_string(), inner);
+                        if let ScenarioError::Key { message, .. } = &mut err {
+                            *message = format!("{message} (line {line}, column {col})");
+                        }
+                        err
+                    }
+                    None => merged,
+                }
+            }
+            _ => merged,
+        }
+    };
+    // (2)
+    refuse(&user, file)?;
+    // (3) Merge onto the defaults (without the nominal, which depends on
+    // the merged plant).
+    let mut nominal_user = tree::table_mut(&mut user, &["controller"])
+        .and_then(|c| c.remove("nominal"))
+        .map(|v| match v {
+            toml::Value::Table(t) => Ok(t),
+            other => Err(ScenarioError::Key {
+                file: file.to_string(),
+                key: "controller.nominal".into(),
+                message: format!("expected a table, found a {}", other.type_str()),
+            }),
+        })
+        .transpose()?;
+    let mut merged = defaults_tree();
+    tree::merge(&mut merged, &user);
+    let mut scenario = typed(merged).map_err(|(path, e)| located(&path, e))?;
+    // (4) The nominal: the plant as it is now, then the file's table on it.
+    scenario.freeze_nominal();
+    if let Some(nu) = nominal_user.take() {
+        for (name, v) in &nu {
+            if v.is_table() && !scenario.controller.nominal.joints.contains_key(name) {
+                return Err(ScenarioError::Key {
+                    file: file.to_string(),
+                    key: format!("controller.nominal.{name}"),
+                    message: format!("there is no [machine.{name}] to take the nominal model from"),
+                });
+            }
+        }
+        let mut base = to_table(&scenario.controller.nominal, file)?;
+        tree::merge(&mut base, &nu);
+        scenario.controller.nominal = serde_path_to_error::deserialize(toml::Value::Table(base))
+            .map_err(|e| {
+                let path = e.path().to_string();
+                key_error(format!("controller.nominal.{path}"), e.into_inner())
+            })?;
+        // Restore it for the check below.
+        if let Some(c) = tree::table_mut(&mut user, &["controller"]) {
+            c.insert("nominal".into(), toml::Value::Table(nu));
+        }
+    }
+    // (5) Nothing the file says may be dropped on the way.
+    let out = to_table(&scenario, file)?;
+    for (path, _) in tree::leaves(&user) {
+        if tree::get(&out, &path).is_none() {
+            let key = tree::dotted(&path);
+            let message = if path[0] == "trajectory" {
+                let kind = tree::get(&out, &["trajectory".into(), "kind".into()])
+                    .map(|v| v.to_string())
+                    .unwrap_or_default();
+                format!("not a key of trajectory kind = {kind}; it would be ignored")
+            } else {
+                "nothing reads this key; it would be ignored".into()
+            };
+            return Err(ScenarioError::Key {
+                file: file.to_string(),
+                key,
+                message,
+            });
+        }
+    }
+    // (6)
     let mut check = Check::new(file);
     scenario.validate(&mut check);
     check.finish()?;
     Ok(scenario)
+}
+
+/// The scenario as a TOML table, in the layout of the file (what `parse`
+/// reads back to the same scenario).
+pub fn to_table<T: serde::Serialize>(value: &T, file: &str) -> Result<toml::Table, ScenarioError> {
+    match toml::Value::try_from(value) {
+        Ok(toml::Value::Table(t)) => Ok(t),
+        Ok(other) => Err(ScenarioError::Syntax {
+            file: file.to_string(),
+            message: format!("serializes to a {}, not a table", other.type_str()),
+        }),
+        Err(e) => Err(ScenarioError::Syntax {
+            file: file.to_string(),
+            message: format!("cannot serialize: {e}"),
+        }),
+    }
+}
+
+/// The defaults every file merges onto: [`Scenario::minimal`] serialized,
+/// without `duration` (which a file must give) and without the nominal
+/// model (which follows the merged plant).
+fn defaults_tree() -> toml::Table {
+    let mut s = Scenario::minimal();
+    s.controller.nominal = NominalConfig::default();
+    let mut t = to_table(&s, "(defaults)").expect("the default scenario serializes to TOML");
+    t.remove("duration");
+    if let Some(c) = tree::table_mut(&mut t, &["controller"]) {
+        c.remove("nominal");
+    }
+    t
+}
+
+/// Keys refused before the merge.
+fn refuse(user: &toml::Table, file: &str) -> Result<(), ScenarioError> {
+    let err = |key: String, message: String| ScenarioError::Key {
+        file: file.to_string(),
+        key,
+        message,
+    };
+    if tree::table(user, &["sensors"]).is_some_and(|t| t.contains_key("seed")) {
+        return Err(err(
+            "sensors.seed".into(),
+            "the sensors' noise streams are seeded from the top-level `seed`; remove this key"
+                .into(),
+        ));
+    }
+    // Joint tables: shared keys aside, every entry is a joint and must be
+    // a table; a joint without defaults must be complete.
+    let maps: [(&[&str], &[&str], Option<toml::Table>); 5] = [
+        (
+            &["machine"],
+            &MACHINE_KEYS,
+            type_leaves(&ActuatorConfig::boom()),
+        ),
+        (
+            &["controller", "c1"],
+            &[],
+            type_leaves(&crate::control::C1Params::default()),
+        ),
+        (
+            &["controller", "pid"],
+            &[],
+            type_leaves(&crate::control::PidParams::default()),
+        ),
+        (
+            &["controller", "open_loop"],
+            &[],
+            type_leaves(&crate::control::OpenLoopParams::default()),
+        ),
+        (&["controller", "nominal"], &NOMINAL_KEYS, None),
+    ];
+    for (at, shared, complete) in maps {
+        let Some(t) = tree::table(user, at) else {
+            continue;
+        };
+        let prefix = at.join(".");
+        for (name, v) in t {
+            if shared.contains(&name.as_str()) {
+                continue;
+            }
+            let key = format!("{prefix}.{name}");
+            let Some(jt) = v.as_table() else {
+                let also = if shared.is_empty() {
+                    String::new()
+                } else {
+                    format!("not one of {} and ", shared.join(", "))
+                };
+                return Err(err(
+                    key,
+                    format!(
+                        "{also}not a joint table (found a {}; joint tables look like [{prefix}.{name}])",
+                        v.type_str()
+                    ),
+                ));
+            };
+            if at == ["machine"] {
+                if let Some(s) = tree::table(jt, &["cylinder"]).and_then(|c| c.get("stroke_m")) {
+                    return Err(err(
+                        format!("{key}.cylinder.stroke_m"),
+                        format!(
+                            "= {s}: the stroke comes from the MJCF tendon range ({name}_cyl); remove this key"
+                        ),
+                    ));
+                }
+            }
+            if DEFAULT_JOINTS.contains(&name.as_str()) {
+                continue;
+            }
+            if let Some(full) = &complete {
+                for (path, _) in tree::leaves(full) {
+                    if tree::get(jt, &path).is_none() {
+                        return Err(err(
+                            format!("{key}.{}", tree::dotted(&path)),
+                            format!(
+                                "missing: joint `{name}` has no built-in defaults (joints with defaults: {}), \
+                                 so [{key}] must give every key",
+                                DEFAULT_JOINTS.join(", ")
+                            ),
+                        ));
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Every key of a type's table (from a value of it).
+fn type_leaves<T: serde::Serialize>(v: &T) -> Option<toml::Table> {
+    to_table(v, "(defaults)").ok()
 }
 
 fn line_col(text: &str, offset: usize) -> (usize, usize) {

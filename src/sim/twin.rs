@@ -23,7 +23,7 @@ use crate::control::{
 };
 use crate::error::{Error, Result};
 use crate::hydraulics::{
-    ActuatorParams, ActuatorState, Circuit, CircuitParams, SupplyParams, SupplyState, P_ATM,
+    ActuatorParams, ActuatorState, Circuit, CircuitParams, SupplyState, P_ATM,
 };
 use crate::mujoco::{Data, Model, ObjKind};
 use crate::scenario::{Scenario, JOINTS};
@@ -190,8 +190,9 @@ impl Twin {
             supply: scenario.supply.clone(),
             actuators: Vec::new(),
         };
+        scenario.check_joints(file, &JOINTS)?;
         for j in 0..3 {
-            let a = scenario.machine.actuator(j);
+            let a = scenario.machine.actuator(JOINTS[j])?;
             let mut cylinder = a.cylinder.clone();
             cylinder.stroke_m = maps[j].stroke_m;
             params.actuators.push(ActuatorParams {
@@ -226,27 +227,27 @@ impl Twin {
         for j in 0..3 {
             let dof = ids[j].dof;
             let moment = data.ten_moment(ids[j].tendon)[dof];
-            let (area_a, area_b) = circuit.areas_m2(j);
-            let cyl = &params.actuators[j].cylinder;
-            let kv = params.actuators[j].valve.flow_gain();
+            // What the controller believes ([controller.nominal]), not the plant.
+            let nj = scenario.controller.nominal.joint(JOINTS[j])?;
+            let ns = scenario.controller.nominal.shared()?;
             let nominal = PlantNominal {
-                area_a_m2: area_a,
-                area_b_m2: area_b,
+                area_a_m2: nj.area_a_m2(),
+                area_b_m2: nj.area_b_m2(),
                 stroke_m: maps[j].stroke_m,
-                dead_volume_a_m3: cyl.dead_volume_a_m3,
-                dead_volume_b_m3: cyl.dead_volume_b_m3,
-                bulk_modulus_pa: circuit.fluid().bulk_modulus(10.0e6),
-                kv_a: kv,
-                kv_b: kv,
-                supply_pressure_pa: nominal_supply_pa(&scenario.supply),
-                tank_pressure_pa: scenario.machine.tank_pressure_pa,
+                dead_volume_a_m3: nj.dead_volume_a_m3,
+                dead_volume_b_m3: nj.dead_volume_b_m3,
+                bulk_modulus_pa: ns.bulk_modulus_pa * nj.bulk_modulus_factor,
+                kv_a: nj.kv_a(),
+                kv_b: nj.kv_b(),
+                supply_pressure_pa: ns.supply_pressure_pa,
+                tank_pressure_pa: ns.tank_pressure_pa,
                 // Joint inertia seen at the piston: M_jj / (dL/dq)^2.
-                mass_eq_kg: inertia[dof * nv + dof] / (moment * moment),
-                viscous_n_s_per_m: cyl.friction.viscous_n_s_per_m,
-                spool_bandwidth_hz: params.actuators[j].valve.spool_frequency_hz,
+                mass_eq_kg: nj.mass_factor * inertia[dof * nv + dof] / (moment * moment),
+                viscous_n_s_per_m: nj.viscous_believed_n_s_per_m(),
+                spool_bandwidth_hz: nj.spool_frequency_hz,
                 load_force_n: 0.0,
-                air_fraction: scenario.machine.fluid.air_fraction,
-                polytropic_index: scenario.machine.fluid.polytropic_index,
+                air_fraction: ns.air_fraction,
+                polytropic_index: ns.polytropic_index,
             };
             // What the controller will see first (noise-free) and is asked.
             let x0 = data.ten_length()[ids[j].tendon] - maps[j].retracted_m;
@@ -710,14 +711,6 @@ fn energy_of(data: &Data<'_>) -> [f64; 2] {
     scratch.energy()
 }
 
-/// The supply pressure a controller may assume [Pa].
-fn nominal_supply_pa(s: &SupplyParams) -> f64 {
-    match s {
-        SupplyParams::ConstantPressure(c) => c.pressure_pa,
-        SupplyParams::Pump(p) => p.setpoint_pa.unwrap_or(p.max_pressure_pa),
-    }
-}
-
 /// Joint reference -> piston reference by the chain rule through the
 /// cylinder's length map: x = L(q) - L0, x' = L' q', x'' = L'' q'^2 + L' q''.
 fn piston_reference(map: &CylinderMap, (q, qd, qdd): (f64, f64, f64)) -> PistonRef {
@@ -773,14 +766,18 @@ fn make_controller(
     let dt = scenario.sim.control_dt;
     let name = JOINTS[j];
     let ctl = &scenario.controller;
+    let lookup = |e: crate::scenario::ScenarioError| e.to_string();
     let r: std::result::Result<Box<dyn JointController>, control::ControlError> = match kind {
-        "c1" => control::C1Controller::c1(ctl.c1.get(j), nominal, dt)
+        "c1" => control::C1Controller::c1(&ctl.c1.joint(name).map_err(lookup)?, nominal, dt)
             .and_then(|c| c.check_initial(first, r0).map(|_| c))
             .map(|c| Box::new(c) as _),
-        "c2" => control::C1Controller::c2(ctl.c1.get(j), nominal, dt).map(|c| Box::new(c) as _),
-        "pid" => control::PidController::new(ctl.pid.get(j), nominal, dt).map(|c| Box::new(c) as _),
+        "c2" => control::C1Controller::c2(&ctl.c1.joint(name).map_err(lookup)?, nominal, dt)
+            .map(|c| Box::new(c) as _),
+        "pid" => control::PidController::new(&ctl.pid.joint(name).map_err(lookup)?, nominal, dt)
+            .map(|c| Box::new(c) as _),
         "open-loop" => {
-            control::OpenLoopController::new(ctl.open_loop.get(j)).map(|c| Box::new(c) as _)
+            control::OpenLoopController::new(&ctl.open_loop.joint(name).map_err(lookup)?)
+                .map(|c| Box::new(c) as _)
         }
         other => {
             return Err(format!(
