@@ -100,7 +100,10 @@ fn every_shipped_leaf_set_to_its_value_changes_nothing() {
 fn arm_spool_damping_at_its_default_keeps_the_arm() {
     let base = parse("duration = 1.0\n", &[]).unwrap();
     let set = parse("duration = 1.0\n", &["machine.arm.valve.spool_damping=0.7"]).unwrap();
-    assert_eq!(ser(&base), ser(&set));
+    assert!(
+        ser(&base) == ser(&set),
+        "--set to the default changed the scenario"
+    );
     let arm = set.machine.actuator("arm").unwrap();
     // The arm's own cylinder (mjcf/README.md), not the boom's 110/60.
     assert_eq!(arm.cylinder.bore_m, 0.095);

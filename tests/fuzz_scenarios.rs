@@ -115,16 +115,35 @@ proptest! {
     /// Overrides of known keys with random numbers: validation decides,
     /// and never lets a non-finite or inconsistent step through.
     #[test]
-    fn known_keys_with_random_numbers(pick in 0usize..4, which in 0usize..12, x in any::<f64>()) {
+    fn known_keys_with_random_numbers(pick in 0usize..4, which in 0usize..18, x in any::<f64>()) {
         let keys = [
             "duration", "sim.physics_dt", "sim.control_dt", "sim.hydraulic_substep", "sim.log_hz",
             "machine.boom.cylinder.bore_m", "machine.arm.valve.rated_flow_lpm", "machine.fluid.air_fraction",
             "supply.relief_cracking_pa", "sensors.position_noise_m", "controller.c1.boom.funnel_kappa",
-            "payload.mass_kg",
+            "payload.mass_kg", "controller.nominal.boom.bore_m", "controller.nominal.arm.valve_gain_factor",
+            "controller.nominal.bulk_modulus_pa", "controller.nominal.supply_pressure_pa",
+            "controller.nominal.swing.mass_factor", "machine.swing.valve.spool_damping",
         ];
         let files = shipped();
         let text = &files[pick % files.len()];
         check(text, &[format!("{}={x:?}", keys[which])])?;
+    }
+
+    /// Whatever parses serialises and parses back to the same scenario.
+    #[test]
+    fn what_parses_round_trips(pick in 0usize..4, which in 0usize..6, x in 0.5f64..1.5) {
+        let keys = [
+            "machine.arm.cylinder.bore_m", "machine.bucket.valve.rated_flow_lpm",
+            "controller.nominal.bucket.friction_factor", "controller.pid.arm.kp_per_m",
+            "machine.fluid.oil_bulk_modulus_pa", "controller.c1.boom.kappa",
+        ];
+        let files = shipped();
+        let text = &files[pick % files.len()];
+        if let Ok(s) = scenario::parse(text, "fuzz.toml", &[format!("{}={x:?}", keys[which])]) {
+            let t = scenario::to_table(&s, "fuzz.toml").unwrap();
+            let again = scenario::parse(&toml::to_string(&t).unwrap(), "fuzz.toml", &[]).unwrap();
+            prop_assert!(scenario::to_table(&again, "fuzz.toml").unwrap() == t);
+        }
     }
 }
 
