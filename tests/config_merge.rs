@@ -139,8 +139,10 @@ fn partial_cylinder_table_in_a_file_keeps_the_joints_other_values() {
     assert_eq!(bucket, expect);
     // Controller tables too: one key of the boom's C1 gains.
     let s = parse("duration = 1.0\n[controller.c1.boom]\nc2 = 11.0\n", &[]).unwrap();
-    let mut expect = imstwin::control::C1Params::default();
-    expect.c2 = 11.0;
+    let expect = imstwin::control::C1Params {
+        c2: 11.0,
+        ..Default::default()
+    };
     assert_eq!(s.controller.c1.joint("boom").unwrap(), expect);
 }
 

@@ -300,10 +300,11 @@ impl Default for ControllerConfig {
 pub const CONTROLLERS: [&str; 4] = ["c1", "c2", "pid", "open-loop"];
 
 /// The reference motion.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, tag = "kind", rename_all = "kebab-case")]
 pub enum TrajectoryConfig {
     /// Hold the initial pose.
+    #[default]
     Hold,
     /// Joint-space waypoints, minimum-jerk between them.
     Joint { waypoints: Vec<JointWaypoint> },
@@ -312,11 +313,6 @@ pub enum TrajectoryConfig {
     Tip { waypoints: Vec<TipWaypoint> },
 }
 
-impl Default for TrajectoryConfig {
-    fn default() -> Self {
-        TrajectoryConfig::Hold
-    }
-}
 
 /// A joint-space waypoint [s, deg].
 #[derive(Debug, Clone, Serialize, Deserialize)]
