@@ -313,7 +313,6 @@ pub enum TrajectoryConfig {
     Tip { waypoints: Vec<TipWaypoint> },
 }
 
-
 /// A joint-space waypoint [s, deg].
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -152,8 +152,8 @@ impl NominalJoint {
     }
 
     fn validate_at(&self, c: &mut Check, p: &str) {
-        c.positive(&format!("{p}.bore_m"), self.bore_m, 2.0);
-        c.positive(&format!("{p}.rod_m"), self.rod_m, 2.0);
+        c.positive(&format!("{p}.bore_m"), self.bore_m, 100.0);
+        c.positive(&format!("{p}.rod_m"), self.rod_m, 100.0);
         if self.bore_m.is_finite() && self.rod_m.is_finite() {
             c.require(
                 self.rod_m < self.bore_m,
@@ -162,8 +162,16 @@ impl NominalJoint {
                 format!("must be below {p}.bore_m = {}", self.bore_m),
             );
         }
-        c.positive(&format!("{p}.dead_volume_a_m3"), self.dead_volume_a_m3, 1.0);
-        c.positive(&format!("{p}.dead_volume_b_m3"), self.dead_volume_b_m3, 1.0);
+        c.positive(
+            &format!("{p}.dead_volume_a_m3"),
+            self.dead_volume_a_m3,
+            100.0,
+        );
+        c.positive(
+            &format!("{p}.dead_volume_b_m3"),
+            self.dead_volume_b_m3,
+            100.0,
+        );
         c.positive(
             &format!("{p}.rated_flow_a_lpm"),
             self.rated_flow_a_lpm,
@@ -177,7 +185,7 @@ impl NominalJoint {
         c.positive(
             &format!("{p}.rated_pressure_drop_pa"),
             self.rated_pressure_drop_pa,
-            1.0e8,
+            1.0e9,
         );
         c.positive(
             &format!("{p}.spool_frequency_hz"),
@@ -325,9 +333,15 @@ impl NominalConfig {
                 "not resolved (Scenario::freeze_nominal)",
             ),
         };
-        opt(c, "bulk_modulus_pa", self.bulk_modulus_pa, 1.0e6, 1.0e11);
-        opt(c, "air_fraction", self.air_fraction, 0.0, 0.5);
-        opt(c, "polytropic_index", self.polytropic_index, 1.0, 1.4);
+        opt(
+            c,
+            "bulk_modulus_pa",
+            self.bulk_modulus_pa,
+            1.0e6,
+            f64::INFINITY,
+        );
+        opt(c, "air_fraction", self.air_fraction, 0.0, 0.999);
+        opt(c, "polytropic_index", self.polytropic_index, 1.0, 2.0);
         opt(c, "tank_pressure_pa", self.tank_pressure_pa, 0.0, 2.0e6);
         opt(
             c,
