@@ -7,7 +7,7 @@ use super::{
     C1Controller, ControlError, JointController, Measurement, OpenLoopController, PidController,
     PlantNominal, Reference,
 };
-use crate::scenario::{ControllerConfig, PerJoint, JOINTS};
+use crate::scenario::{ControllerConfig, JointParams, Joints};
 
 /// What a constructor gets for one joint.
 pub struct Setup<'a> {
@@ -38,7 +38,7 @@ pub const REGISTRY: &[Entry] = &[
     Entry {
         name: "c1",
         build: |s| {
-            let p = gains(&s.config.c1, s.joint)?;
+            let p = &gains(&s.config.c1, s.joint)?;
             let c = C1Controller::c1(p, s.nominal, s.dt_s).map_err(|e| e.to_string())?;
             c.check_initial(s.first, s.reference)
                 .map_err(|e| e.to_string())?;
@@ -49,7 +49,7 @@ pub const REGISTRY: &[Entry] = &[
         name: "c2",
         build: |s| {
             boxed(C1Controller::c2(
-                gains(&s.config.c1, s.joint)?,
+                &gains(&s.config.c1, s.joint)?,
                 s.nominal,
                 s.dt_s,
             ))
@@ -59,7 +59,7 @@ pub const REGISTRY: &[Entry] = &[
         name: "pid",
         build: |s| {
             boxed(PidController::new(
-                gains(&s.config.pid, s.joint)?,
+                &gains(&s.config.pid, s.joint)?,
                 s.nominal,
                 s.dt_s,
             ))
@@ -68,7 +68,7 @@ pub const REGISTRY: &[Entry] = &[
     Entry {
         name: "open-loop",
         build: |s| {
-            boxed(OpenLoopController::new(gains(
+            boxed(OpenLoopController::new(&gains(
                 &s.config.open_loop,
                 s.joint,
             )?))
@@ -94,19 +94,11 @@ fn boxed<C: JointController + 'static>(
         .map_err(|e| e.to_string())
 }
 
-/// The gains of `joint` in a per-joint table of the scenario; the one place
-/// that maps a joint name onto the scenario's tables of controller gains.
-fn gains<'a, T>(table: &'a PerJoint<T>, joint: &str) -> Result<&'a T, String> {
-    JOINTS
-        .iter()
-        .position(|&n| n == joint)
-        .map(|k| table.get(k))
-        .ok_or_else(|| {
-            format!(
-                "the scenario's gain tables have no joint '{joint}' (they have {})",
-                JOINTS.join(", ")
-            )
-        })
+/// The gains of `joint` in a per-joint table of the scenario (merged onto
+/// that joint's defaults); the one place that maps a joint name onto the
+/// scenario's tables of controller gains.
+fn gains<T: JointParams>(table: &Joints<T>, joint: &str) -> Result<T, String> {
+    table.joint(joint).map_err(|e| e.to_string())
 }
 
 /// The controller of `kind` for `setup.joint`. The error names the kind, the

@@ -17,7 +17,7 @@ use super::twin::{energy_of, piston_reference, set_payload, Twin};
 use crate::control::registry::{self, Setup};
 use crate::control::{JointSensors, JointState, Measurement, PlantNominal};
 use crate::error::{Error, Result};
-use crate::hydraulics::{ActuatorParams, Circuit, CircuitParams, SupplyParams};
+use crate::hydraulics::{ActuatorParams, Circuit, CircuitParams};
 use crate::mujoco::{Data, Model, ObjKind};
 use crate::scenario::{ActuatorConfig, JointWaypoint, Scenario, TrajectoryConfig, JOINTS};
 use std::path::Path;
@@ -45,6 +45,8 @@ impl Twin {
             .to_string();
         let joints = actuated_joints(model, &mjcf_file)?;
         let n = joints.len();
+        let names: Vec<&str> = joints.iter().map(|j| j.name.as_str()).collect();
+        scenario.check_joints(file, &names)?;
         let model_err = |source| Error::Model {
             file: mjcf_file.clone(),
             source,
@@ -163,7 +165,7 @@ impl Twin {
         let mut controllers = Vec::with_capacity(n);
         let mut sensors = Vec::with_capacity(n);
         for (j, joint) in joints.iter().enumerate() {
-            let nominal = nominal_for_joint(&empty, scenario, &circuit, &params, joint, j);
+            let nominal = nominal_for_joint(&empty, scenario, joint).map_err(inconsistent)?;
             // What the controller will see first (noise-free) and is asked.
             let st = circuit.actuator_state(j);
             let first = Measurement {
@@ -227,52 +229,50 @@ impl Twin {
     }
 }
 
-/// The controller's nominal model of joint `j` (index `j` in the circuit):
-/// the one place it is made. Geometry from the MJCF, hydraulics from the
-/// scenario's actuator, inertia from `data` (the empty machine at the start
-/// pose) seen at the piston, `M_jj / (dL/dq)^2`.
+/// The controller's nominal model of joint `joint`: the one place it is
+/// made. What the controller believes comes from the scenario's
+/// `[controller.nominal]` table (frozen from the unperturbed plant when the
+/// scenario was loaded, so a sweep's perturbation of the plant never reaches
+/// it); the stroke from the MJCF; the inertia from `data` (the empty machine
+/// at the start pose) seen at the piston, `M_jj / (dL/dq)^2`, times the
+/// table's mass factor.
 pub fn nominal_for_joint(
     data: &Data<'_>,
     scenario: &Scenario,
-    circuit: &Circuit,
-    params: &CircuitParams,
     joint: &ActuatedJoint,
-    j: usize,
-) -> PlantNominal {
+) -> Result<PlantNominal, String> {
+    let nj = scenario
+        .controller
+        .nominal
+        .joint(&joint.name)
+        .map_err(|e| e.to_string())?;
+    let ns = scenario
+        .controller
+        .nominal
+        .shared()
+        .map_err(|e| e.to_string())?;
     let dof = joint.ids.dof;
     let nv = data.model().nv();
-    let moment = data.ten_moment_dof(joint.ids.tendon, dof);
+    let moment = joint.map.piston(data.qpos()[joint.ids.qpos]).1;
     let inertia = data.full_inertia()[dof * nv + dof];
-    let (area_a, area_b) = circuit.areas_m2(j);
-    let actuator = &params.actuators[j];
-    let cyl = &actuator.cylinder;
-    let kv = actuator.valve.flow_gain();
-    PlantNominal {
-        area_a_m2: area_a,
-        area_b_m2: area_b,
+    Ok(PlantNominal {
+        area_a_m2: nj.area_a_m2(),
+        area_b_m2: nj.area_b_m2(),
         stroke_m: joint.map.stroke_m,
-        dead_volume_a_m3: cyl.dead_volume_a_m3,
-        dead_volume_b_m3: cyl.dead_volume_b_m3,
-        bulk_modulus_pa: circuit.fluid().bulk_modulus(10.0e6),
-        kv_a: kv,
-        kv_b: kv,
-        supply_pressure_pa: nominal_supply_pa(&scenario.supply),
-        tank_pressure_pa: scenario.machine.tank_pressure_pa,
-        mass_eq_kg: inertia / (moment * moment),
-        viscous_n_s_per_m: cyl.friction.viscous_n_s_per_m,
-        spool_bandwidth_hz: actuator.valve.spool_frequency_hz,
+        dead_volume_a_m3: nj.dead_volume_a_m3,
+        dead_volume_b_m3: nj.dead_volume_b_m3,
+        bulk_modulus_pa: ns.bulk_modulus_pa * nj.bulk_modulus_factor,
+        kv_a: nj.kv_a(),
+        kv_b: nj.kv_b(),
+        supply_pressure_pa: ns.supply_pressure_pa,
+        tank_pressure_pa: ns.tank_pressure_pa,
+        mass_eq_kg: nj.mass_factor * inertia / (moment * moment),
+        viscous_n_s_per_m: nj.viscous_believed_n_s_per_m(),
+        spool_bandwidth_hz: nj.spool_frequency_hz,
         load_force_n: 0.0,
-        air_fraction: scenario.machine.fluid.air_fraction,
-        polytropic_index: scenario.machine.fluid.polytropic_index,
-    }
-}
-
-/// The supply pressure a controller may assume [Pa].
-fn nominal_supply_pa(s: &SupplyParams) -> f64 {
-    match s {
-        SupplyParams::ConstantPressure(c) => c.pressure_pa,
-        SupplyParams::Pump(p) => p.setpoint_pa.unwrap_or(p.max_pressure_pa),
-    }
+        air_fraction: ns.air_fraction,
+        polytropic_index: ns.polytropic_index,
+    })
 }
 
 /// The reference of the scenario for `joints`; `Hold` holds the initial
@@ -366,8 +366,8 @@ fn table_index(name: &str) -> Result<usize, String> {
 }
 
 /// The scenario's cylinder and valves of joint `name`.
-fn actuator_config<'a>(scenario: &'a Scenario, name: &str) -> Result<&'a ActuatorConfig, String> {
-    Ok(scenario.machine.actuator(table_index(name)?))
+fn actuator_config(scenario: &Scenario, name: &str) -> Result<ActuatorConfig, String> {
+    scenario.machine.actuator(name).map_err(|e| e.to_string())
 }
 
 /// A joint waypoint's angle of joint `name` [deg].
