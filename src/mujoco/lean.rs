@@ -274,6 +274,9 @@ fn lookup<'a>(classes: &'a Classes, class: &str, key: &str) -> Option<&'a str> {
     None
 }
 
+/// Rewritten XML files: (base name, text) for MuJoCo's virtual file system.
+pub type LeanFiles = Vec<(String, Vec<u8>)>;
+
 /// What the rewrite did.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct LeanReport {
@@ -286,7 +289,7 @@ pub struct LeanReport {
 
 /// Rewrite the MJCF at `path` and its includes; returns (base name, text)
 /// per XML file for MuJoCo's virtual file system, and what was removed.
-pub fn lean_files_report(path: &Path) -> Result<(Vec<(String, Vec<u8>)>, LeanReport), MjError> {
+pub fn lean_files_report(path: &Path) -> Result<(LeanFiles, LeanReport), MjError> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| bad(path, format!("cannot read the file: {e}")))?;
     let dir = path.parent().unwrap_or(Path::new("")).to_path_buf();
@@ -308,10 +311,8 @@ pub fn lean_files_report(path: &Path) -> Result<(Vec<(String, Vec<u8>)>, LeanRep
     for &c in &top {
         match doc.elems[c].name.as_str() {
             "default" => collect_classes(&doc, c, None, &mut classes),
-            "compiler" => {
-                if doc.elems[c].attr("inertiafromgeom") == Some("true") {
-                    inertia_from_geom = true;
-                }
+            "compiler" if doc.elems[c].attr("inertiafromgeom") == Some("true") => {
+                inertia_from_geom = true;
             }
             _ => {}
         }
@@ -386,7 +387,7 @@ pub fn lean_files_report(path: &Path) -> Result<(Vec<(String, Vec<u8>)>, LeanRep
 }
 
 /// [`lean_files_report`] without the report.
-pub fn lean_files(path: &Path) -> Result<Vec<(String, Vec<u8>)>, MjError> {
+pub fn lean_files(path: &Path) -> Result<LeanFiles, MjError> {
     lean_files_report(path).map(|(f, _)| f)
 }
 

@@ -278,7 +278,9 @@ unsafe fn add_cylinder(scene: &mut ffi::mjvScene, a: &[f64; 3], b: &[f64; 3], c:
         b[1] - u[1] * c.rod_length.min(len),
         b[2] - u[2] * c.rod_length.min(len),
     ];
-    let parts: [([f64; 3], [f64; 3], f64, [f32; 4]); 2] = [
+    // (from, to, radius [m], colour)
+    type Part = ([f64; 3], [f64; 3], f64, [f32; 4]);
+    let parts: [Part; 2] = [
         (*a, barrel_end, c.barrel_radius, [0.85, 0.62, 0.05, 1.0]),
         (rod_end, *b, c.rod_radius, [0.82, 0.84, 0.86, 1.0]),
     ];
