@@ -405,7 +405,7 @@ mod tests {
     fn removes_only_massless_non_colliding_geoms() {
         let dir = std::env::temp_dir().join(format!("imstwin-lean-unit-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        write(
+        let part_xml = write(
             &dir,
             "part.xml",
             r#"<mujoco><worldbody>
@@ -434,7 +434,11 @@ mod tests {
         assert_eq!(report.kept_geoms, 2, "{report:?}");
         let part = String::from_utf8(files[1].1.clone()).unwrap();
         assert_eq!(part.matches("<geom").count(), 3, "{part}");
-        assert_eq!(part.lines().count(), 7);
+        // Blanked, not cut: every line is where it was (MuJoCo's error
+        // line numbers stay true).
+        let original = std::fs::read_to_string(&part_xml).unwrap();
+        assert_eq!(part.len(), original.len());
+        assert_eq!(part.lines().count(), original.lines().count());
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
