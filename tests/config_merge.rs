@@ -3,7 +3,10 @@
 //! in a file is silently ignored; the controllers' nominal model is frozen
 //! from the unperturbed plant and a sweep leaves it alone.
 //!
-//! Pure parser tests: no MuJoCo, no run.
+//! Parser tests (no MuJoCo), and one short C1 run that shows the twin
+//! hands the controllers the nominal model, not the plant.
+
+mod common;
 
 use imstwin::scenario::{self, Scenario, ScenarioError};
 use proptest::prelude::*;
@@ -431,6 +434,87 @@ fn sweep_draw_perturbs_the_plant_not_the_nominal() {
         s.controller.nominal.joint("arm").unwrap().rated_flow_a_lpm,
         75.0
     );
+}
+
+/// C1 on 3 s of flat ground. A -20 % valve gain in the plant with the
+/// nominal frozen (what a sweep draw does) must run differently from the
+/// same plant with a nominal that followed it (what the twin did before
+/// `[controller.nominal]`: it copied the plant): if the twin read the
+/// plant's valves, both runs would be bit-identical. And a nominal
+/// mismatch alone (`valve_gain_factor = 0.8`, plant unchanged) moves C1's
+/// metrics.
+#[test]
+fn c1_sees_the_nominal_not_the_plant() {
+    use imstwin::app::{load_model, load_scenario, run_loaded, RunOptions};
+    let path = common::scenario("flat-ground.toml");
+    let opts = RunOptions {
+        mcap: None,
+        progress: false,
+        stop: None,
+        command_line: String::new(),
+        trace: false,
+        snapshots: false,
+    };
+    let run = |l: &scenario::LoadedScenario| {
+        let model = load_model(&l.mjcf_path).unwrap();
+        let out = run_loaded(&model, l, &opts).unwrap();
+        assert!(out.stopped.is_none(), "{:?}", out.stopped);
+        out.metrics
+    };
+    let mae = |m: &imstwin::sim::Metrics| -> Vec<f64> {
+        ["boom", "arm", "bucket"]
+            .iter()
+            .map(|j| m.joints[*j].mae_mm)
+            .collect()
+    };
+    let base = load_scenario(
+        &path,
+        &["duration=3.0".into(), "snapshots.times=[]".into()],
+        Some("c1"),
+    )
+    .unwrap();
+    // (a) Plant -20 %, nominal frozen at the unperturbed values.
+    let mut frozen = base.clone();
+    for a in frozen.scenario.machine.joints.values_mut() {
+        a.valve.rated_flow_lpm *= 0.8;
+    }
+    // (b) The same plant through --set: the nominal follows it.
+    let mut sets = vec!["duration=3.0".to_string(), "snapshots.times=[]".to_string()];
+    for j in ["boom", "arm", "bucket"] {
+        let q = base
+            .scenario
+            .machine
+            .actuator(j)
+            .unwrap()
+            .valve
+            .rated_flow_lpm;
+        sets.push(format!("machine.{j}.valve.rated_flow_lpm={:?}", q * 0.8));
+    }
+    let following = load_scenario(&path, &sets, Some("c1")).unwrap();
+    assert_eq!(
+        following.scenario.machine.actuator("arm").unwrap(),
+        frozen.scenario.machine.actuator("arm").unwrap()
+    );
+    let (ma, mb) = (mae(&run(&frozen)), mae(&run(&following)));
+    assert!(
+        ma != mb,
+        "frozen {ma:?} vs following {mb:?}: the twin reads the plant"
+    );
+    // (c) The mismatch factor alone.
+    let m0 = mae(&run(&base));
+    let mismatch = load_scenario(
+        &path,
+        &[
+            "duration=3.0".into(),
+            "snapshots.times=[]".into(),
+            "controller.nominal.boom.valve_gain_factor=0.8".into(),
+        ],
+        Some("c1"),
+    )
+    .unwrap();
+    let mc = mae(&run(&mismatch));
+    assert!(m0[0] != mc[0], "boom {} vs {}", m0[0], mc[0]);
+    println!("C1 mae_mm base {m0:?}, nominal boom valve x0.8 {mc:?}, plant x0.8 frozen {ma:?}, following {mb:?}");
 }
 
 // ---------------------------------------------------------------------
