@@ -95,50 +95,61 @@ fn quartering_the_physics_step_changes_results_by_under_one_percent() {
         println!("{what}: {a:.6} vs {b:.6} ({:.3} %)", 100.0 * rel(a, b));
     }
     for (what, a, b) in pairs {
-        // Tracking errors of a few thousandths of a degree sit at the
-        // sensor-noise floor (0.5 mm of piston ~ 0.08 deg of boom); there a
-        // change below 0.5e-3 deg (~3 um of piston travel) counts as
-        // converged even when it is more than 1 % of the figure.
-        let floor = if what.ends_with("mae") { 0.5e-3 } else { 0.0 };
-        assert!(
-            rel(a, b) < 0.01 || (a - b).abs() < floor,
-            "{what}: {a} at 1 ms vs {b} at 0.25 ms"
-        );
+        // First-order coupling: quartering the step moves each figure by
+        // 3/4 of its step error. 1 % is the convergence the twin claims
+        // (docs/hydraulics.md); no absolute floor (the tracking figures,
+        // near the sensor-noise floor, changed by 0.1-0.9 % when measured).
+        assert!(rel(a, b) < 0.01, "{what}: {a} at 1 ms vs {b} at 0.25 ms");
     }
 }
 
-/// Closed valves hold the arm: with every port closed the cylinders creep
-/// only at the rate the closed-edge and seal leakage allow.
+/// Closed valves hold the arm: with every port closed each cylinder creeps
+/// only as fast as leakage allows. Bound: every closed edge passes at most
+/// `K_v leak sqrt(p_s)` (two edges per port, supply at most 16 MPa here or
+/// the chamber's own pressure) and the piston seal `c p`, so the piston
+/// moves at most `(2 K_v leak sqrt(p) + c p) T / A_B` in T (A_B the smaller
+/// area).
 #[test]
 fn closed_valves_hold_the_arm() {
-    let m = run(
-        "open-loop-step.toml",
-        &[
-            "controller.open_loop.boom.port_a=[]",
-            "controller.open_loop.boom.port_b=[]",
-            "controller.open_loop.arm.port_a=[]",
-            "controller.open_loop.arm.port_b=[]",
-            "controller.open_loop.bucket.port_a=[]",
-            "controller.open_loop.bucket.port_b=[]",
-            "duration=5.0",
-            "snapshots.times=[]",
-        ],
-    );
-    for j in ["boom", "arm", "bucket"] {
-        let jm = &m.joints[j];
-        // The reference is the start pose held: the error is the drift.
+    const T_S: f64 = 5.0;
+    let mut set = CLOSED_VALVES.to_vec();
+    let duration = format!("duration={T_S}");
+    set.push(&duration);
+    let (mut twin, _) = twin_of("open-loop-step.toml", &set, "open-loop");
+    twin.step().unwrap();
+    let x0: Vec<f64> = twin.sample().joints.iter().map(|j| j.x_m).collect();
+    let mut drift = vec![0.0f64; x0.len()];
+    let mut p_max = 16.0e6f64;
+    while twin.time() < T_S - 1e-9 {
+        twin.step().unwrap();
+        for (k, j) in twin.sample().joints.iter().enumerate() {
+            drift[k] = drift[k].max((j.x_m - x0[k]).abs());
+            p_max = p_max.max(j.p_a_pa.max(j.p_b_pa));
+        }
+    }
+    // open-loop-step.toml keeps the default valves.
+    let machine = imstwin::scenario::MachineConfig::default();
+    for (k, joint) in twin.joints().iter().enumerate() {
+        let valve = &machine.actuator(k).valve;
+        let cyl = twin.circuit().cylinder(k);
+        let (_, area_b) = twin.circuit().areas_m2(k);
+        let bound_m = (2.0 * valve.flow_gain() * valve.leak_fraction * p_max.sqrt()
+            + cyl.leakage_m3_per_s_pa * p_max)
+            * T_S
+            / area_b;
         println!(
-            "{j}: max drift {:.4} deg ({:.3} mm)",
-            jm.max_abs_deg, jm.mae_mm
+            "{}: max drift {:.4} mm in {T_S} s, leakage bound {:.4} mm",
+            joint.name,
+            drift[k] * 1e3,
+            bound_m * 1e3
         );
         assert!(
-            jm.max_abs_deg < 0.2,
-            "{j} drifted {} deg in 5 s",
-            jm.max_abs_deg
+            drift[k] <= bound_m,
+            "{} drifted {} m in {T_S} s; leakage allows {bound_m} m",
+            joint.name,
+            drift[k]
         );
     }
-    // Leakage is small but real: energy went through it.
-    assert!(m.energy.leakage_loss_j > 0.0);
 }
 
 #[test]
@@ -257,4 +268,242 @@ fn bench_reports_every_field() {
         let x = v[k].as_f64().unwrap_or_else(|| panic!("{k} in {out}"));
         assert!(x.is_finite() && x > 0.0, "{k} = {x}");
     }
+}
+
+/// The twin of a shipped scenario with overrides, built in-process.
+fn twin_of(name: &str, set: &[&str], controller: &str) -> (imstwin::sim::Twin, f64) {
+    use imstwin::app::{load_model, load_scenario};
+    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+    let loaded = load_scenario(&scenario(name), &set, Some(controller)).unwrap();
+    let model = load_model(&loaded.mjcf_path).unwrap();
+    let twin = imstwin::sim::Twin::new(
+        &model,
+        &loaded.scenario,
+        controller,
+        &loaded.path.display().to_string(),
+    )
+    .unwrap();
+    (twin, loaded.scenario.duration)
+}
+
+const CLOSED_VALVES: [&str; 7] = [
+    "controller.open_loop.boom.port_a=[]",
+    "controller.open_loop.boom.port_b=[]",
+    "controller.open_loop.arm.port_a=[]",
+    "controller.open_loop.arm.port_b=[]",
+    "controller.open_loop.bucket.port_a=[]",
+    "controller.open_loop.bucket.port_b=[]",
+    "snapshots.times=[]",
+];
+
+/// The extra holding force [N] of joint `j` for `mass_kg` at the payload
+/// site, by statics (see the test below).
+fn payload_force_n(twin: &imstwin::sim::Twin, j: usize, mass_kg: f64) -> f64 {
+    let model = twin.data().model();
+    let site = |n: &str| {
+        let id = model.id(imstwin::mujoco::ObjKind::Site, n).unwrap();
+        twin.data().site_xpos()[id]
+    };
+    let joint = &twin.joints()[j];
+    let g = -model.gravity()[2];
+    let dz_dq = -joint.axis_y * (site("payload")[0] - site(&format!("{}_pivot", joint.name))[0]);
+    let q = twin.data().qpos()[joint.ids.qpos];
+    mass_kg * g * dz_dq / joint.map.piston(q).1
+}
+
+/// A payload in the bucket from t = 0 raises each cylinder's holding force
+/// by what statics says: the payload's weight m g times the rate its height
+/// changes with the joint, `dz/dq = -axis_y (x_payload - x_pivot)` (a
+/// rotation about the joint's axis, in the x-z plane), over the cylinder's
+/// moment arm dL/dq: `dF = m g dz/dq / (dL/dq)`. Pressures from the twin's
+/// first sample (t = 0), geometry from the site positions.
+#[test]
+fn a_payload_raises_the_holding_pressure_by_the_analytic_amount() {
+    const PAYLOAD_KG: f64 = 760.0;
+    let mut set = CLOSED_VALVES.to_vec();
+    set.push("duration=0.01");
+    let (mut empty, _) = twin_of("open-loop-step.toml", &set, "open-loop");
+    let mass = format!("payload.mass_kg={PAYLOAD_KG}");
+    set.push(&mass);
+    let (mut loaded, _) = twin_of("open-loop-step.toml", &set, "open-loop");
+    let expected: Vec<f64> = (0..loaded.joints().len())
+        .map(|j| payload_force_n(&loaded, j, PAYLOAD_KG))
+        .collect();
+    empty.step().unwrap();
+    loaded.step().unwrap();
+    for (j, joint) in loaded.joints().iter().enumerate() {
+        let expected_n = expected[j];
+        let got_n =
+            loaded.sample().joints[j].pressure_force_n - empty.sample().joints[j].pressure_force_n;
+        let (area_a, _) = loaded.circuit().areas_m2(j);
+        println!(
+            "{}: holding force +{:.3} kN (analytic {:.3} kN), cap side +{:.3} MPa",
+            joint.name,
+            got_n / 1e3,
+            expected_n / 1e3,
+            (loaded.sample().joints[j].p_a_pa - empty.sample().joints[j].p_a_pa) / 1e6
+        );
+        assert!(
+            (got_n - expected_n).abs() <= 1e-6 * expected_n.abs().max(1.0),
+            "{}: the payload raised the holding force by {got_n} N, statics says {expected_n} N (pressure change {} MPa on A_A = {area_a} m^2)",
+            joint.name,
+            (got_n - expected_n) / area_a / 1e6
+        );
+    }
+}
+
+/// A 760 kg payload present at t = 0 is part of the initial equilibrium:
+/// with every valve closed, the boom moves no more than leakage allows.
+/// Had the holding pressures been computed without it, the oil columns
+/// would have to compress under the extra force dF: the static sag of a
+/// cylinder with trapped oil is `dx = dF / k`, `k = beta (A_A^2 / V_A +
+/// A_B^2 / V_B)` (dV = A dx per chamber changes its pressure by beta dV / V),
+/// and a load applied at once overshoots it. The leakage bound: every closed
+/// edge passes at most `K_v leak sqrt(p_s)`, two edges per port, so the
+/// piston creeps at most `2 K_v leak sqrt(p_s) T / A_B` in T (the smaller
+/// area), plus the piston seal `c p_s T / A_B`.
+#[test]
+fn a_payload_at_the_start_is_in_the_initial_equilibrium() {
+    const PAYLOAD_KG: f64 = 760.0;
+    const T_S: f64 = 0.5;
+    let mut set = CLOSED_VALVES.to_vec();
+    let mass = format!("payload.mass_kg={PAYLOAD_KG}");
+    let duration = format!("duration={T_S}");
+    set.push(&mass);
+    set.push(&duration);
+    let (mut loaded, _) = twin_of("open-loop-step.toml", &set, "open-loop");
+    let df_n = payload_force_n(&loaded, 0, PAYLOAD_KG);
+    loaded.step().unwrap();
+    let x0 = loaded.sample().joints[0].x_m;
+    let j0 = loaded.sample().joints[0];
+    let mut sag_m = 0.0f64;
+    while loaded.time() < T_S - 1e-9 {
+        loaded.step().unwrap();
+        sag_m = sag_m.max((loaded.sample().joints[0].x_m - x0).abs());
+    }
+    let c = loaded.circuit();
+    let cyl = c.cylinder(0);
+    let (area_a, area_b) = c.areas_m2(0);
+    let v_a = cyl.dead_volume_a_m3 + area_a * x0;
+    let v_b = cyl.dead_volume_b_m3 + area_b * (loaded.cylinder_map(0).stroke_m - x0);
+    let beta = c.fluid().bulk_modulus(j0.p_a_pa.max(j0.p_b_pa));
+    let k = beta * (area_a * area_a / v_a + area_b * area_b / v_b);
+    let compliance_sag_m = df_n / k;
+    // open-loop-step.toml keeps the default valves.
+    let machine = imstwin::scenario::MachineConfig::default();
+    let valve = &machine.boom.valve;
+    let p_s = j0.p_a_pa.max(16.0e6);
+    let creep_m = (2.0 * valve.flow_gain() * valve.leak_fraction * p_s.sqrt()
+        + cyl.leakage_m3_per_s_pa * p_s)
+        * T_S
+        / area_b;
+    println!(
+        "boom: payload force {:.1} kN, sag {:.4} mm in {T_S} s; oil compliance alone {:.4} mm; leakage bound {:.4} mm",
+        df_n / 1e3,
+        sag_m * 1e3,
+        compliance_sag_m * 1e3,
+        creep_m * 1e3
+    );
+    assert!(
+        creep_m < 0.5 * compliance_sag_m,
+        "the test can tell the two apart"
+    );
+    assert!(
+        sag_m <= creep_m,
+        "the boom sagged {sag_m} m in {T_S} s, more than leakage allows ({creep_m} m; an unbalanced payload gives ~{compliance_sag_m} m)"
+    );
+}
+
+/// With 760 kg in the bucket from t = 0 on the flat-ground path, the
+/// mechanical ledger closes to 1e-3 (the payload's energy is in the
+/// initial state, not booked as brought in).
+#[test]
+fn a_payload_from_the_start_keeps_the_mechanical_ledger_closed() {
+    let m = run(
+        "flat-ground.toml",
+        &["payload.mass_kg=760", "snapshots.times=[]"],
+    );
+    println!(
+        "mechanical balance {:.2e}, hydraulic {:.2e}, payload energy {:.1} J",
+        m.mechanical.balance_error, m.energy.balance_error, m.mechanical.payload_energy_j
+    );
+    assert!(
+        m.mechanical.balance_error.abs() <= 1e-3,
+        "mechanical balance {}",
+        m.mechanical.balance_error
+    );
+    assert_eq!(m.mechanical.payload_energy_j, 0.0);
+}
+
+/// The MJCF name contract: a small model written here, with one actuated
+/// hinge and one passive hinge, then with a name missing and with a slide.
+#[test]
+fn actuated_joints_come_from_the_mjcf_name_contract() {
+    use imstwin::mujoco::Model;
+    let dir = temp_dir("contract");
+    let mjcf = |joint_type: &str, barrel: bool| {
+        format!(
+            r#"<mujoco model="contract">
+  <worldbody>
+    {barrel_site}
+    <body name="link1">
+      <joint name="lift" type="{joint_type}" axis="0 1 0" range="-0.5 0.5" limited="true"/>
+      <geom type="box" size="0.5 0.05 0.05" pos="0.5 0 0" mass="10"/>
+      <site name="lift_cyl_rod" pos="0.6 0 0"/>
+      <body name="link2" pos="1 0 0">
+        <joint name="passive" type="hinge" axis="0 1 0"/>
+        <geom type="box" size="0.2 0.05 0.05" pos="0.2 0 0" mass="1"/>
+      </body>
+    </body>
+  </worldbody>
+  <tendon>
+    <spatial name="lift_cyl" limited="true" range="0.3 1.2">
+      <site site="{barrel_name}"/>
+      <site site="lift_cyl_rod"/>
+    </spatial>
+  </tendon>
+  <actuator><general name="lift_cyl" tendon="lift_cyl"/></actuator>
+</mujoco>"#,
+            barrel_site = if barrel {
+                r#"<site name="lift_cyl_barrel" pos="0 0 -0.6"/>"#
+            } else {
+                r#"<site name="other_pin" pos="0 0 -0.6"/>"#
+            },
+            barrel_name = if barrel {
+                "lift_cyl_barrel"
+            } else {
+                "other_pin"
+            },
+        )
+    };
+    let load = |name: &str, text: String| {
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        let file = path.display().to_string();
+        (Model::from_xml(&path).unwrap(), file)
+    };
+    let (model, file) = load("good.xml", mjcf("hinge", true));
+    let joints = imstwin::sim::actuated_joints(&model, &file).unwrap();
+    let names: Vec<&str> = joints.iter().map(|j| j.name.as_str()).collect();
+    assert_eq!(names, ["lift"], "the passive joint is not actuated");
+
+    let (model, file) = load("missing.xml", mjcf("hinge", false));
+    let e = imstwin::sim::discover_joints(&model, &file).unwrap_err();
+    let text = e.to_string();
+    println!("{text}");
+    assert!(
+        text.contains("missing.xml") && text.contains("lift_cyl_barrel"),
+        "{text}"
+    );
+    assert_eq!(e.exit_code(), 2);
+
+    let (model, file) = load("slide.xml", mjcf("slide", true));
+    let e = imstwin::sim::discover_joints(&model, &file).unwrap_err();
+    let text = e.to_string();
+    println!("{text}");
+    assert!(
+        text.contains("slide.xml") && text.contains("'lift'") && text.contains("not a hinge"),
+        "{text}"
+    );
+    assert_eq!(e.exit_code(), 2);
 }

@@ -61,14 +61,14 @@ pub fn discover_joints(model: &Model, file: &str) -> Result<Vec<JointIds>> {
         }
         if let Some(k) = present.iter().position(|&p| !p) {
             let (kind, missing) = &names[k];
-            return Err(Error::Model {
+            return Err(Error::Inconsistent {
                 file: file.to_string(),
-                source: MjError::NotFound {
-                    kind: kind_label(*kind),
-                    name: format!(
-                        "{missing}' (joint '{name}' has other cylinder names of the contract in mjcf/README.md, so it needs all of them"
-                    ),
-                },
+                message: format!(
+                    "the model has no {} named '{missing}', which joint '{name}' needs: it has other \
+                     cylinder names of the contract in mjcf/README.md (tendon and actuator NAME_cyl, \
+                     sites NAME_cyl_barrel and NAME_cyl_rod)",
+                    kind_label(*kind)
+                ),
             });
         }
         if !model.jnt_is_hinge(j) {
