@@ -50,7 +50,12 @@
         <joint axis="0 1 0" range="-1.1345 0.9599" damping="100"/>
       </default>
       <default class="bucket_joint">
-        <joint axis="0 1 0" range="-0.5236 1.309" damping="50"/>
+        <joint axis="0 1 0" range="-1.1519 1.9548" damping="50"/>
+      </default>
+      <!-- passive joints of the four-bar bucket linkage: no limit (the loop and the cylinder
+           stops bound them), light pin friction -->
+      <default class="linkage_joint">
+        <joint axis="0 1 0" limited="false" damping="5"/>
       </default>
       <default class="pin">
         <site type="sphere" size="0.03" rgba="1 0.2 0.2 1"/>
@@ -129,18 +134,30 @@
           <geom class="visual" type="cylinder" pos="0 0 0" zaxis="0 1 0" size="0.085 0.13" material="pin"/>
           <geom class="visual" type="cylinder" pos="0.33 0 -1.565" zaxis="0 1 0" size="0.07 0.13" material="pin"/>
           <geom class="visual" type="cylinder" pos="0.011 0 0.525" zaxis="0 1 0" size="0.05 0.13" material="pin"/>
-          <geom class="visual" type="box" pos="0.156 0 -0.22" euler="0 0 0" size="0.056 0.06 0.05" material="steel_dark"/>
-          <geom class="visual" type="cylinder" pos="0.212 0 -0.22" zaxis="0 1 0" size="0.045 0.09" material="pin"/>
+          <!-- bucket-cylinder barrel bracket on the front of the arm, beside the pivot boss -->
+          <geom class="visual" type="box" pos="0.09 0 0.028" euler="0 -0.3016 0" size="0.07 0.06 0.05" material="steel_dark"/>
+          <geom class="visual" type="cylinder" pos="0.135 0 0.042" zaxis="0 1 0" size="0.045 0.09" material="pin"/>
+          <!-- side-link pivot boss near the arm tip -->
+          <geom class="visual" type="cylinder" pos="0.254 0 -1.348" zaxis="0 1 0" size="0.05 0.13" material="pin"/>
           <site name="arm_cyl_rod" class="pin" pos="0.011 0 0.525"/>
-          <site name="bucket_cyl_barrel" class="pin" pos="0.212 0 -0.22"/>
+          <site name="bucket_cyl_barrel" class="pin" pos="0.135 0 0.042"/>
+
+          <!-- four-bar bucket linkage, side link: hinged on the arm at K, carries the rod pin P.
+               Two 20 mm plates at y = +-0.10 straddling the rod eye; 0.356 m pin to pin. -->
+          <body name="bucket_link" pos="0.254 0 -1.348">
+            <inertial pos="0.15273 0 0.09142" mass="18" fullinertia="0.24860 0.19730 0.33119 0 -0.07703 0"/>
+            <joint name="bucket_link" class="linkage_joint"/>
+            <geom class="visual" type="box" pos="0.15273 0.10 0.09142" euler="0 -0.5393 0" size="0.178 0.01 0.045" material="steel_dark"/>
+            <geom class="visual" type="box" pos="0.15273 -0.10 0.09142" euler="0 -0.5393 0" size="0.178 0.01 0.045" material="steel_dark"/>
+            <geom class="visual" type="cylinder" pos="0.30546 0 0.18283" zaxis="0 1 0" size="0.045 0.15" material="pin"/>
+            <site name="bucket_cyl_rod" class="pin" pos="0.30546 0 0.18283"/>
+          </body>
 
           <body name="bucket" pos="0.33 0 -1.565">
             <inertial pos="0.3214 0 -0.2202" mass="160" fullinertia="20.4613 17.314 15.8273 0 1.9388 0"/>
             <joint name="bucket" class="bucket_joint"/>
             <site name="bucket_pivot" class="pivot" pos="0 0 0"/>
             <site name="bucket_tip" class="pin" pos="0.34 0 -0.745" rgba="0.1 1 0.1 1"/>
-            <!-- direct mount: the bucket-cylinder rod pin sits on the bucket ears (no four-bar linkage) -->
-            <site name="bucket_cyl_rod" class="pin" pos="0.398 0 0.211"/>
             <!-- 0.70 m wide open shell: top plate, two back plates, bottom plate, side plates, ears, cutting edge -->
             <geom class="visual" type="box" pos="0.1325 0 -0.0495" euler="0 -0.4923 0" size="0.3206 0.35 0.007" material="bucket_steel"/>
             <geom class="visual" type="box" pos="0.5085 0 -0.0425" euler="0 0.9965 0" size="0.1721 0.35 0.007" material="bucket_steel"/>
@@ -148,11 +165,12 @@
             <geom class="visual" type="box" pos="0.452 0 -0.6285" euler="0 2.3365 0" size="0.1616 0.35 0.007" material="bucket_steel"/>
             <geom class="visual" type="mesh" mesh="bucket_side_left" material="bucket_steel"/>
             <geom class="visual" type="mesh" mesh="bucket_side_right" material="bucket_steel"/>
-            <geom class="visual" type="box" pos="0.2224 0.15 0.0613" euler="0 -0.4875 0" size="0.3052 0.01 0.1" material="bucket_steel"/>
-            <geom class="visual" type="box" pos="0.2224 -0.15 0.0613" euler="0 -0.4875 0" size="0.3052 0.01 0.1" material="bucket_steel"/>
+            <!-- ears: carry the bucket pivot and the H-link pin Q (0.240, 0, 0.067) -->
+            <geom class="visual" type="box" pos="0.12 0.17 0.0335" euler="0 -0.2725 0" size="0.20 0.01 0.08" material="bucket_steel"/>
+            <geom class="visual" type="box" pos="0.12 -0.17 0.0335" euler="0 -0.2725 0" size="0.20 0.01 0.08" material="bucket_steel"/>
             <geom class="visual" type="box" pos="0.34 0 -0.745" euler="0 2.3365 0" size="0.03 0.36 0.015" material="steel_dark"/>
             <geom class="visual" type="cylinder" pos="0 0 0" zaxis="0 1 0" size="0.06 0.17" material="pin"/>
-            <geom class="visual" type="cylinder" pos="0.398 0 0.211" zaxis="0 1 0" size="0.045 0.14" material="pin"/>
+            <geom class="visual" type="cylinder" pos="0.24 0 0.067" zaxis="0 1 0" size="0.045 0.18" material="pin"/>
             <!-- collision: the outer shell and the cutting edge, the only geoms that can touch the floor -->
             <geom name="bucket_back_upper" class="collision" type="box" pos="0.5085 0 -0.0425" euler="0 0.9965 0" size="0.1721 0.35 0.007"/>
             <geom name="bucket_back_lower" class="collision" type="box" pos="0.583 0 -0.3495" euler="0 1.6872 0" size="0.1636 0.35 0.007"/>
@@ -160,6 +178,16 @@
             <geom name="bucket_edge" class="collision" type="capsule" pos="0.34 0 -0.745" zaxis="0 1 0" size="0.02 0.35"/>
             <!-- payload: a welded child with no mass of its own; the twin sets its mass and inertia at
                  run time (soil in the bucket, scenario [payload]). Centre of the heaped load. -->
+            <!-- four-bar bucket linkage, H-link (dog bone): hinged on the bucket at Q, its top end
+                 meets the side link at the rod pin P (equality `bucket_loop`). Two 20 mm plates at
+                 y = +-0.14 outside the side link; 0.333 m pin to pin. -->
+            <body name="bucket_hlink" pos="0.24 0 0.067">
+              <inertial pos="-0.00527 0 0.16641" mass="22" fullinertia="0.43191 0.21209 0.24768 0 0.00584 0"/>
+              <joint name="bucket_hlink" class="linkage_joint"/>
+              <geom class="visual" type="box" pos="-0.00527 0.14 0.16641" euler="0 -1.6024 0" size="0.166 0.01 0.05" material="yellow"/>
+              <geom class="visual" type="box" pos="-0.00527 -0.14 0.16641" euler="0 -1.6024 0" size="0.166 0.01 0.05" material="yellow"/>
+              <site name="bucket_hlink_rod" class="pin" pos="-0.01054 0 0.33283"/>
+            </body>
             <body name="payload" pos="0.36 0 -0.36">
               <inertial pos="0 0 0" mass="1e-6" diaginertia="1e-9 1e-9 1e-9"/>
               <site name="payload" class="pin" pos="0 0 0"/>
@@ -185,16 +213,26 @@
       <site site="arm_cyl_barrel"/>
       <site site="arm_cyl_rod"/>
     </spatial>
-    <!-- bucket cylinder 85/50 mm bore/rod, stroke 650 mm, pin-to-pin 1060 mm retracted, 1710 mm extended.
-         DIRECT mount, no four-bar linkage: barrel pin on arm (0.212, 0, -0.220), rod pin on the bucket
-         ears (0.398, 0, 0.211); sides 1.350 / 0.450 m; q_bucket = -25.0 .. +70.5 deg (1.246 m at qpos 0).
-         Consequence: the stroke turns the bucket about 95 deg, much less than the roughly 150-180 deg
-         of a production four-bar bucket linkage (less curl and dump). -->
-    <spatial name="bucket_cyl" class="cylinder" range="1.06 1.71" width="0.025">
+    <!-- bucket cylinder 85/50 mm bore/rod, stroke 600 mm, pin-to-pin 1055 mm retracted, 1655 mm extended.
+         Four-bar linkage: barrel pin on the arm (0.135, 0, 0.042), rod pin P on the side link
+         `bucket_link` (hinged on the arm at K), which the H-link `bucket_hlink` (hinged on the bucket
+         at Q) joins at P (equality `bucket_loop`). The tendon spans only the side-link hinge; the
+         bucket follows through the closed chain: q_bucket about -61.8 .. +107.7 deg over the stroke
+         (1.2796 m at qpos 0). Geometry and its basis: README.md. -->
+    <spatial name="bucket_cyl" class="cylinder" range="1.055 1.655" width="0.025">
       <site site="bucket_cyl_barrel"/>
       <site site="bucket_cyl_rod"/>
     </spatial>
   </tendon>
+
+  <equality>
+    <!-- closes the bucket four-bar at the rod pin P: the H-link's top end (anchor, in `bucket_hlink`)
+         stays on the side link's rod pin (its position in `bucket_link` at qpos 0 = site
+         bucket_cyl_rod). Stiff: refsafe clamps the time constant to 2 timesteps (0.002 s at 1 ms),
+         impedance 0.99-0.999 over 1 mm. -->
+    <connect name="bucket_loop" body1="bucket_hlink" body2="bucket_link" anchor="-0.01054 0 0.33283"
+             solref="0.002 1" solimp="0.99 0.999 0.001 0.5 2"/>
+  </equality>
 
   <actuator>
     <!-- ctrl = cylinder force along the pin line in N, > 0 pushes the pins apart; the Rust hydraulics set it -->

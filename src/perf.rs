@@ -5,7 +5,7 @@ use crate::app::{load_model, load_scenario, run_loaded, RunOptions, StopFlag};
 use crate::error::{Error, Result};
 use crate::mujoco::Data;
 use crate::scenario::{LoadedScenario, Scenario, JOINTS};
-use crate::sim::{JointIds, Metrics};
+use crate::sim::{CylinderMap, JointIds, Metrics};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
@@ -119,10 +119,11 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
             .iter()
             .map(|j| JointIds::find(d.model(), j))
             .collect::<std::result::Result<_, _>>()?;
-        let bias = d.qfrc_bias().to_vec();
         for id in &ids {
-            let moment = d.ten_moment(id.tendon)[id.dof];
-            d.ctrl_mut()[id.actuator] = bias[id.dof] / moment;
+            // four-bar: the holding force through the chain (the bucket
+            // tendon spans the side link, not the bucket hinge).
+            let f = CylinderMap::build(d.model(), id, 181)?.holding_force_n(&d, id);
+            d.ctrl_mut()[id.actuator] = f;
         }
         let t0 = Instant::now();
         for _ in 0..steps {

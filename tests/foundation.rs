@@ -2,6 +2,8 @@
 //! MJCF, its cylinder kinematics, and MuJoCo's error paths.
 
 use imstwin::mujoco::{Data, MjError, Model, ObjKind};
+use imstwin::sim::kinematics::{set_pose, Linkage};
+use imstwin::sim::{CylinderMap, JointIds};
 
 const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/mjcf/scene.xml");
 const JOINTS: [&str; 3] = ["boom", "arm", "bucket"];
@@ -17,7 +19,11 @@ fn scene_loads_and_every_name_is_found() {
         imstwin::mujoco::library_version(),
         imstwin::mujoco::HEADER_VERSION
     );
-    assert_eq!(m.nq(), 3, "boom, arm, bucket hinges; swing locked");
+    assert_eq!(
+        m.nq(),
+        5,
+        "boom, arm, bucket hinges and the two passive linkage hinges; swing locked"
+    );
     for j in JOINTS {
         let joint = m.id(ObjKind::Joint, j).unwrap();
         assert!(m.jnt_is_hinge(joint));
@@ -89,7 +95,8 @@ fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
 fn tendon_length_is_the_pin_triangle_law_of_cosines() {
     let m = scene();
     let mut d = Data::new(&m).unwrap();
-    for name in JOINTS {
+    // The bucket cylinder drives a four-bar: see `bucket_four_bar_matches_closed_form`.
+    for name in ["boom", "arm"] {
         let joint = m.id(ObjKind::Joint, name).unwrap();
         let body = m.jnt_bodyid()[joint] as usize;
         let cyl = format!("{name}_cyl");
@@ -179,7 +186,7 @@ fn arm_falls_onto_its_end_stops_without_warnings() {
     assert!(l0 - l > 0.1, "boom fell from {l0} m to {l} m");
     assert!(d.qvel()[0].abs() < 1e-3, "boom at rest on its stop");
     // No cylinder ever went meaningfully through its end stop.
-    for k in 0..3 {
+    for k in 0..m.ntendon() {
         let [lo, _] = m.tendon_range()[k];
         assert!(
             min_len[k] > lo - 5e-3,
@@ -231,4 +238,174 @@ fn a_mujoco_warning_stops_the_step() {
         Err(MjError::Warning { kind, .. }) => assert!(kind.contains("ctrl"), "{kind}"),
         other => panic!("expected a warning error, got {other:?}"),
     }
+}
+
+/// Rotate (x, z) about +y by `t` [rad] (x' = x cos t + z sin t).
+fn rot_y(v: [f64; 2], t: f64) -> [f64; 2] {
+    [v[0] * t.cos() + v[1] * t.sin(), -v[0] * t.sin() + v[1] * t.cos()]
+}
+
+fn xz(p: [f64; 3]) -> [f64; 2] {
+    [p[0], p[2]]
+}
+
+/// The bucket cylinder's length over the bucket's whole stroke from an
+/// independent closed-form four-bar (circle intersection in the arm's
+/// frame, built only from the MJCF's pin coordinates `body_pos` /
+/// `site_pos`) against the twin's map, which closes the loop with MuJoCo's
+/// kinematics: within 1e-6 m. The range is at least 160 deg and the moment
+/// arm varies 2-3x over it.
+#[test]
+fn bucket_four_bar_matches_closed_form() {
+    let m = scene();
+    let jb = m.id(ObjKind::Joint, "bucket").unwrap();
+    let jl = m.id(ObjKind::Joint, "bucket_link").unwrap();
+    let jh = m.id(ObjKind::Joint, "bucket_hlink").unwrap();
+    for j in [jb, jl, jh] {
+        assert_eq!(m.jnt_axis()[j], [0.0, 1.0, 0.0], "planar linkage about +y");
+        assert_eq!(m.jnt_pos()[j], [0.0; 3], "hinge at its body's origin");
+    }
+    let body = |j: usize| m.jnt_bodyid()[j] as usize;
+    let arm = m.id(ObjKind::Body, "arm").unwrap();
+    assert_eq!(m.body_parent()[body(jb)] as usize, arm);
+    assert_eq!(m.body_parent()[body(jl)] as usize, arm);
+    assert_eq!(m.body_parent()[body(jh)] as usize, body(jb));
+    // No body carries a rotation: every frame is parallel to the arm's at qpos 0.
+    for b in [body(jb), body(jl), body(jh)] {
+        assert_eq!(m.body_quat()[b], [1.0, 0.0, 0.0, 0.0]);
+    }
+    let site = |n: &str| m.id(ObjKind::Site, n).unwrap();
+    // Pins in the arm frame: bucket pivot B, side-link pivot K, barrel C;
+    // H-link pin on the bucket Q0 (bucket frame); link lengths.
+    let b = xz(m.body_pos()[body(jb)]);
+    let k = xz(m.body_pos()[body(jl)]);
+    let c = xz(m.site_pos()[site("bucket_cyl_barrel")]);
+    let q0 = xz(m.body_pos()[body(jh)]);
+    let kp = xz(m.site_pos()[site("bucket_cyl_rod")]);
+    let qp = xz(m.site_pos()[site("bucket_hlink_rod")]);
+    let l1 = kp[0].hypot(kp[1]);
+    let l2 = qp[0].hypot(qp[1]);
+    // Assembled at qpos 0: both ends of P agree; that fixes the branch.
+    let p_home = [k[0] + kp[0], k[1] + kp[1]];
+    let p_home2 = [b[0] + q0[0] + qp[0], b[1] + q0[1] + qp[1]];
+    assert!((p_home[0] - p_home2[0]).hypot(p_home[1] - p_home2[1]) < 1e-12);
+    let cross = |u: [f64; 2], v: [f64; 2]| u[0] * v[1] - u[1] * v[0];
+    let q_home = [b[0] + q0[0], b[1] + q0[1]];
+    let branch = cross(
+        [q_home[0] - k[0], q_home[1] - k[1]],
+        [p_home[0] - k[0], p_home[1] - k[1]],
+    )
+    .signum();
+    let closed_form = |theta: f64| {
+        let r = rot_y(q0, theta);
+        let q = [b[0] + r[0], b[1] + r[1]];
+        let (dx, dz) = (q[0] - k[0], q[1] - k[1]);
+        let d = dx.hypot(dz);
+        assert!(d < l1 + l2 && d > (l1 - l2).abs(), "loop opens at {theta}");
+        let a = (l1 * l1 - l2 * l2 + d * d) / (2.0 * d);
+        let h = (l1 * l1 - a * a).sqrt();
+        let (ex, ez) = (dx / d, dz / d);
+        // Perpendicular on the assembled side: cross(e, n) has the branch's sign.
+        let p = [
+            k[0] + a * ex - branch * h * ez,
+            k[1] + a * ez + branch * h * ex,
+        ];
+        (p[0] - c[0]).hypot(p[1] - c[1])
+    };
+    let ids = JointIds::find(&m, "bucket").unwrap();
+    let map = CylinderMap::build(&m, &ids, 721).unwrap();
+    assert!(
+        map.linkage().is_some(),
+        "the bucket is driven through its four-bar"
+    );
+    let [lo, hi] = map.q_stroke;
+    let range_deg = (hi - lo).to_degrees();
+    assert!(range_deg >= 160.0, "bucket range {range_deg:.1} deg < 160 deg");
+    let [l_ret, l_ext] = m.tendon_range()[ids.tendon];
+    assert!((closed_form(lo) - l_ret).abs() < 1e-6);
+    assert!((closed_form(hi) - l_ext).abs() < 1e-6);
+    let mut worst: f64 = 0.0;
+    let (mut smin, mut smax) = (f64::INFINITY, 0.0f64);
+    let n = 400;
+    for i in 0..=n {
+        let theta = lo + (hi - lo) * (i as f64 + 0.5 * (i % 2) as f64) / (n as f64 + 0.5);
+        let (l, slope, _) = map.length(theta);
+        worst = worst.max((l - closed_form(theta)).abs());
+        // Slope of the closed form by central differences.
+        let h = 1e-6;
+        let fd = (closed_form(theta + h) - closed_form(theta - h)) / (2.0 * h);
+        assert!((slope - fd).abs() < 1e-6, "slope at {theta}: {slope} vs {fd}");
+        assert!(slope > 0.0, "monotone over the stroke (no singular point)");
+        smin = smin.min(slope);
+        smax = smax.max(slope);
+    }
+    assert!(worst < 1e-6, "map vs closed form: {worst:e} m");
+    let ratio = smax / smin;
+    assert!(
+        (2.0..=3.0).contains(&ratio),
+        "moment arm {smin:.3}..{smax:.3} m/rad, ratio {ratio:.2}"
+    );
+    println!(
+        "bucket range {:.2} .. {:.2} deg ({range_deg:.1} deg), dL/dq {smin:.4} .. {smax:.4} m/rad (x{ratio:.2}), worst {worst:e} m",
+        lo.to_degrees(),
+        hi.to_degrees()
+    );
+}
+
+/// The map's slope dL/dq through the chain against central finite
+/// differences of MuJoCo's own tendon length, the loop closed by
+/// `set_pose` at each angle (no interpolant involved on the MuJoCo side).
+#[test]
+fn bucket_slope_matches_mujoco_finite_differences() {
+    let m = scene();
+    let ids = JointIds::find(&m, "bucket").unwrap();
+    let map = CylinderMap::build(&m, &ids, 721).unwrap();
+    let mut d = Data::new(&m).unwrap();
+    let mut length = |q: f64| {
+        d.reset();
+        let r = set_pose(&m, &mut d, &[("boom", 0.2), ("arm", -0.3), ("bucket", q)]).unwrap();
+        assert!(r < 1e-12, "loop closed to {r:e} m");
+        d.ten_length()[ids.tendon]
+    };
+    let [lo, hi] = map.q_stroke;
+    for i in 0..=30 {
+        let q = lo + (hi - lo) * (i as f64 + 0.3) / 31.0;
+        let h = 1e-5;
+        let fd = (length(q + h) - length(q - h)) / (2.0 * h);
+        let (l, slope, _) = map.length(q);
+        assert!((l - length(q)).abs() < 1e-9, "length at {q}");
+        // Central-difference error (third derivative x h^2 / 6) < 1e-9 here.
+        assert!((slope - fd).abs() < 1e-7, "slope at {q}: {slope} vs {fd}");
+    }
+}
+
+/// Free fall of the whole front with zero cylinder forces and no floor
+/// (the boom comes down onto its stop, the bucket swings through its
+/// chain): the connect constraint keeps the rod-pin ends together. The
+/// soft constraint (solref 0.002 s, impedance d >= 0.99) leaves a residual
+/// of (1 - d) / d * a0 / k with k = 1 / (d^2 tau^2) = 2.55e5 1/s^2: at rest
+/// (a0 ~ g) 0.4 um, so 5 um bounds it; while the boom hits its stop the
+/// link accelerations reach ~ 100 g: 40 um, bounded here by 0.1 mm (an
+/// excavator pin's radial clearance is of that order or more).
+#[test]
+fn the_closed_linkage_holds_under_gravity() {
+    let mut m = scene();
+    m.set_contacts_enabled(false);
+    let mut d = Data::new(&m).unwrap();
+    let loops = Linkage::all(&m).unwrap();
+    assert_eq!(loops.len(), 1, "one four-bar (the bucket's)");
+    let l = &loops[0];
+    set_pose(&m, &mut d, &[("boom", 0.3), ("arm", 0.2), ("bucket", 0.5)]).unwrap();
+    assert!(l.residual_norm(&d) < 1e-12);
+    let mut worst: f64 = 0.0;
+    for _ in 0..8000 {
+        d.ctrl_mut().fill(0.0);
+        d.step().expect("no MuJoCo warning");
+        worst = worst.max(l.residual_norm(&d));
+    }
+    d.forward().unwrap();
+    let rest = l.residual_norm(&d);
+    println!("loop residual: worst {worst:e} m, at rest {rest:e} m");
+    assert!(worst < 1e-4, "loop opened by {worst:e} m");
+    assert!(rest < 5e-6, "loop residual at rest {rest:e} m");
 }

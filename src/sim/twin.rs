@@ -14,7 +14,7 @@
 //! 7. bookkeeping: energy ledgers, tracking statistics, physical checks.
 
 use super::disturbance::{payload_inertia, payload_mass, soil_force};
-use super::kinematics::{site_xz_at_home, CylinderMap, JointIds};
+use super::kinematics::{set_pose, site_xz_at_home, CylinderMap, JointIds};
 use super::metrics::*;
 use super::reference::{JointSample, PlanarArm, Reference};
 use crate::control::{
@@ -176,9 +176,10 @@ impl Twin {
                     hi.to_degrees()
                 )));
             }
-            data.qpos_mut()[ids[j].qpos] = start[j];
         }
-        data.forward()?;
+        // four-bar: the start pose with every linkage loop closed (set_pose runs mj_forward).
+        let pose: Vec<(&str, f64)> = (0..3).map(|j| (JOINTS[j], start[j])).collect();
+        set_pose(m, &mut data, &pose)?;
 
         // The circuit, with each stroke from the MJCF tendon range.
         let mut params = CircuitParams {
@@ -206,11 +207,10 @@ impl Twin {
         let mut circuit =
             Circuit::new(&params).map_err(|e| inconsistent(format!("hydraulics: {e}")))?;
         // Chamber pressures that hold the arm still against gravity.
-        let bias = data.qfrc_bias().to_vec();
         let mut holding = [0.0; 3];
         for j in 0..3 {
-            let moment = data.ten_moment(ids[j].tendon)[ids[j].dof];
-            holding[j] = bias[ids[j].dof] / moment;
+            // four-bar: gravity reduced through the closed chain over dL/dq.
+            holding[j] = maps[j].holding_force_n(&data, &ids[j]);
             let x = data.ten_length()[ids[j].tendon] - maps[j].retracted_m;
             circuit.set_position(j, x);
             circuit.set_holding_pressures(j, holding[j], scenario.machine.tank_pressure_pa + 0.3e6);
@@ -222,10 +222,10 @@ impl Twin {
         let mut controllers: Vec<Box<dyn JointController>> = Vec::new();
         let mut sensors = Vec::new();
         let inertia = data.full_inertia();
-        let nv = m.nv();
         for j in 0..3 {
             let dof = ids[j].dof;
-            let moment = data.ten_moment(ids[j].tendon)[dof];
+            // four-bar: the chain's dL/dq and inertia, not the tendon's own row.
+            let moment = maps[j].piston(data.qpos()[ids[j].qpos]).1;
             let (area_a, area_b) = circuit.areas_m2(j);
             let cyl = &params.actuators[j].cylinder;
             let kv = params.actuators[j].valve.flow_gain();
@@ -241,7 +241,7 @@ impl Twin {
                 supply_pressure_pa: nominal_supply_pa(&scenario.supply),
                 tank_pressure_pa: scenario.machine.tank_pressure_pa,
                 // Joint inertia seen at the piston: M_jj / (dL/dq)^2.
-                mass_eq_kg: inertia[dof * nv + dof] / (moment * moment),
+                mass_eq_kg: maps[j].reduced_inertia(&data, dof, &inertia) / (moment * moment),
                 viscous_n_s_per_m: cyl.friction.viscous_n_s_per_m,
                 spool_bandwidth_hz: params.actuators[j].valve.spool_frequency_hz,
                 load_force_n: 0.0,
@@ -421,8 +421,9 @@ impl Twin {
         } else {
             0.0
         };
-        let (dof, tendon) = (self.ids[j].dof, self.ids[j].tendon);
-        let moment = self.data.ten_moment_dof(tendon, dof);
+        let dof = self.ids[j].dof;
+        // four-bar: dL/dq through the chain (the bucket tendon spans the side link only).
+        let moment = self.maps[j].piston(self.data.qpos()[self.ids[j].qpos]).1;
         self.moment[j] = moment;
         self.fric_slope[j] = slope;
         self.fric_force[j] = st.friction_n;
