@@ -409,3 +409,94 @@ fn the_closed_linkage_holds_under_gravity() {
     assert!(worst < 1e-4, "loop opened by {worst:e} m");
     assert!(rest < 5e-6, "loop residual at rest {rest:e} m");
 }
+
+/// Every shipped scenario's reference stays inside the new strokes (0.5 deg
+/// off the stops, as the twin checks) and asks the pump for at most 100
+/// L/min at any instant (the rig's pump gives 106.5 L/min): demand = sum
+/// over cylinders of the meter-in area (cap side extending, annulus
+/// retracting) times the reference piston speed dL/dq * qd through each
+/// joint's chain, sampled every millisecond.
+#[test]
+fn shipped_scenarios_fit_the_stroke_and_the_pump() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios");
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 4);
+    let mut over = Vec::new();
+    for path in files {
+        let loaded = imstwin::scenario::load(&path, &[]).unwrap();
+        let sc = &loaded.scenario;
+        let m = Model::from_xml(&loaded.mjcf_path).unwrap();
+        let maps: Vec<CylinderMap> = JOINTS
+            .iter()
+            .map(|j| CylinderMap::build(&m, &JointIds::find(&m, j).unwrap(), 721).unwrap())
+            .collect();
+        let home = imstwin::sim::kinematics::site_xz_at_home(
+            &m,
+            &["boom_pivot", "arm_pivot", "bucket_pivot", "bucket_tip"],
+        )
+        .unwrap();
+        let arm = imstwin::sim::PlanarArm::from_home_points(&[home[0], home[1], home[2], home[3]]);
+        let r = imstwin::sim::Reference::new(&sc.trajectory, &arm);
+        let n = (sc.duration * 1000.0).round() as usize;
+        let (mut peak_lpm, mut t_peak) = (0.0f64, 0.0);
+        // Waypoint times, to report the peak of each segment.
+        let times: Vec<f64> = match &sc.trajectory {
+            imstwin::scenario::TrajectoryConfig::Tip { waypoints } => {
+                waypoints.iter().map(|w| w.t).collect()
+            }
+            imstwin::scenario::TrajectoryConfig::Joint { waypoints } => {
+                waypoints.iter().map(|w| w.t).collect()
+            }
+            imstwin::scenario::TrajectoryConfig::Hold => vec![0.0, sc.duration],
+        };
+        let mut seg_peak = vec![0.0f64; times.len()];
+        for k in 0..=n {
+            let t = k as f64 * 1e-3;
+            let s = r.sample(t).unwrap();
+            let mut q_lpm = 0.0;
+            for j in 0..3 {
+                let (q, qd, _) = s[j];
+                let [lo, hi] = maps[j].q_stroke;
+                let margin = 0.5f64.to_radians();
+                assert!(
+                    q > lo + margin && q < hi - margin,
+                    "{}: {} at {:.2} deg at t = {t}",
+                    path.display(),
+                    JOINTS[j],
+                    q.to_degrees()
+                );
+                let v = maps[j].length(q).1 * qd;
+                let cyl = &sc.machine.actuator(j).cylinder;
+                let area = if v > 0.0 {
+                    cyl.area_a_m2()
+                } else {
+                    cyl.area_b_m2()
+                };
+                q_lpm += area * v.abs() * 60_000.0;
+            }
+            let seg = times.iter().rposition(|&w| w <= t).unwrap_or(0);
+            seg_peak[seg] = seg_peak[seg].max(q_lpm);
+            if q_lpm > peak_lpm {
+                peak_lpm = q_lpm;
+                t_peak = t;
+            }
+        }
+        println!(
+            "{}: peak pump demand {peak_lpm:.1} L/min at t = {t_peak:.3} s; per segment {:?}",
+            path.display(),
+            seg_peak.iter().map(|p| (p * 10.0).round() / 10.0).collect::<Vec<_>>()
+        );
+        if peak_lpm > 100.0 {
+            over.push(format!(
+                "{}: the reference asks {peak_lpm:.1} L/min at t = {t_peak:.3} s (> 100)",
+                path.display()
+            ));
+        }
+    }
+    assert!(over.is_empty(), "{over:#?}");
+}
