@@ -242,7 +242,10 @@ fn a_mujoco_warning_stops_the_step() {
 
 /// Rotate (x, z) about +y by `t` [rad] (x' = x cos t + z sin t).
 fn rot_y(v: [f64; 2], t: f64) -> [f64; 2] {
-    [v[0] * t.cos() + v[1] * t.sin(), -v[0] * t.sin() + v[1] * t.cos()]
+    [
+        v[0] * t.cos() + v[1] * t.sin(),
+        -v[0] * t.sin() + v[1] * t.cos(),
+    ]
 }
 
 fn xz(p: [f64; 3]) -> [f64; 2] {
@@ -320,7 +323,10 @@ fn bucket_four_bar_matches_closed_form() {
     );
     let [lo, hi] = map.q_stroke;
     let range_deg = (hi - lo).to_degrees();
-    assert!(range_deg >= 160.0, "bucket range {range_deg:.1} deg < 160 deg");
+    assert!(
+        range_deg >= 160.0,
+        "bucket range {range_deg:.1} deg < 160 deg"
+    );
     let [l_ret, l_ext] = m.tendon_range()[ids.tendon];
     assert!((closed_form(lo) - l_ret).abs() < 1e-6);
     assert!((closed_form(hi) - l_ext).abs() < 1e-6);
@@ -334,7 +340,10 @@ fn bucket_four_bar_matches_closed_form() {
         // Slope of the closed form by central differences.
         let h = 1e-6;
         let fd = (closed_form(theta + h) - closed_form(theta - h)) / (2.0 * h);
-        assert!((slope - fd).abs() < 1e-6, "slope at {theta}: {slope} vs {fd}");
+        assert!(
+            (slope - fd).abs() < 1e-6,
+            "slope at {theta}: {slope} vs {fd}"
+        );
         assert!(slope > 0.0, "monotone over the stroke (no singular point)");
         smin = smin.min(slope);
         smax = smax.max(slope);
@@ -489,7 +498,10 @@ fn shipped_scenarios_fit_the_stroke_and_the_pump() {
         println!(
             "{}: peak pump demand {peak_lpm:.1} L/min at t = {t_peak:.3} s; per segment {:?}",
             path.display(),
-            seg_peak.iter().map(|p| (p * 10.0).round() / 10.0).collect::<Vec<_>>()
+            seg_peak
+                .iter()
+                .map(|p| (p * 10.0).round() / 10.0)
+                .collect::<Vec<_>>()
         );
         if peak_lpm > 100.0 {
             over.push(format!(

@@ -257,7 +257,11 @@ fn hinge_point_jacobian(model: &Model, data: &Data<'_>, h: &Hinge, site: usize) 
 /// that closes its loop, reached by continuation from the current pose in
 /// steps of at most 5 deg (so Newton stays on the assembled branch), then
 /// `mj_forward`. Returns the largest loop residual left [m].
-pub fn set_pose(model: &Model, data: &mut Data<'_>, angles: &[(&str, f64)]) -> Result<f64, MjError> {
+pub fn set_pose(
+    model: &Model,
+    data: &mut Data<'_>,
+    angles: &[(&str, f64)],
+) -> Result<f64, MjError> {
     let linkages = Linkage::all(model)?;
     data.qvel_mut().fill(0.0);
     let mut worst: f64 = 0.0;
@@ -543,7 +547,10 @@ mod tests {
                 let q = lo + (hi - lo) * (k as f64 + 0.37) / 21.0;
                 let (l, d1, _) = map.length(q);
                 let truth = length_at(name, q, ids.tendon);
-                assert!((l - truth).abs() < 1e-9, "{name}: length at {q}: {l} vs {truth}");
+                assert!(
+                    (l - truth).abs() < 1e-9,
+                    "{name}: length at {q}: {l} vs {truth}"
+                );
                 let h = 1e-5;
                 let fd = (length_at(name, q + h, ids.tendon) - length_at(name, q - h, ids.tendon))
                     / (2.0 * h);
