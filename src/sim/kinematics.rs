@@ -154,7 +154,7 @@ impl Linkage {
             let (a, b, c) = (dot3(j0, j0), dot3(j0, j1), dot3(j1, j1));
             let (g0, g1) = (dot3(j0, r), dot3(j1, r));
             let det = a * c - b * b;
-            if !(det.abs() > 1e-12 * (a * c).max(1e-30)) {
+            if det.is_nan() || det.abs() <= 1e-12 * (a * c).max(1e-30) {
                 break;
             }
             let d0 = -(c * g0 - b * g1) / det;
@@ -171,7 +171,7 @@ impl Linkage {
             }
             norm = next;
         }
-        if !(norm < CLOSURE_TOL_M) {
+        if norm.is_nan() || norm >= CLOSURE_TOL_M {
             return Err(MjError::Fatal(format!(
                 "the linkage of joint '{}' does not close at {:.3} deg (pins {:.3e} m apart): \
                  the angle is outside the range the four-bar can reach",
