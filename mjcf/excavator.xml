@@ -19,8 +19,11 @@
     Cylinders are spatial tendons between their two pins; the tendon range is the stroke, so the
     tendon limit is the cylinder end stop. Cylinder length L = ten_length, piston x_p = L - L_retracted.
     A general actuator on each tendon takes ctrl = force along the pins in N (> 0 pushes them apart).
-    All pins of one cylinder lie in the plane y = 0, so L follows the law of cosines on the
-    (pivot, barrel pin, rod pin) triangle.
+    All pins lie in the plane y = 0. Boom and arm: L follows the law of cosines on the
+    (pivot, barrel pin, rod pin) triangle. Bucket: a four-bar linkage (side link `bucket_link`
+    hinged on the arm, H-link `bucket_hlink` hinged on the bucket, closed at the rod pin by the
+    connect equality `bucket_loop`); the cylinder drives the side link and the bucket follows
+    through the closed chain (passive hinges: no `_cyl` tendon).
     Dimensions, masses and their basis: README.md in this folder.
   -->
   <compiler angle="radian" autolimits="true"/>
