@@ -130,7 +130,7 @@ fn closed_valves_hold_the_arm() {
     // open-loop-step.toml keeps the default valves.
     let machine = imstwin::scenario::MachineConfig::default();
     for (k, joint) in twin.joints().iter().enumerate() {
-        let valve = &machine.actuator(k).valve;
+        let valve = &machine.actuator(&joint.name).unwrap().valve;
         let cyl = twin.circuit().cylinder(k);
         let (_, area_b) = twin.circuit().areas_m2(k);
         let bound_m = (2.0 * valve.flow_gain() * valve.leak_fraction * p_max.sqrt()
@@ -391,7 +391,7 @@ fn a_payload_at_the_start_is_in_the_initial_equilibrium() {
     let compliance_sag_m = df_n / k;
     // open-loop-step.toml keeps the default valves.
     let machine = imstwin::scenario::MachineConfig::default();
-    let valve = &machine.boom.valve;
+    let valve = &machine.actuator("boom").unwrap().valve;
     let p_s = j0.p_a_pa.max(16.0e6);
     let creep_m = (2.0 * valve.flow_gain() * valve.leak_fraction * p_s.sqrt()
         + cyl.leakage_m3_per_s_pa * p_s)

@@ -9,6 +9,7 @@
 use super::accumulator::MetricsAccumulator;
 use super::disturbance::payload_mass;
 use super::friction::FrictionLinearisation;
+use super::kinematics::set_pose;
 use super::ledger::MechLedger;
 use super::machine::{actuated_joints, ActuatedJoint, MachineInfo};
 use super::reference::Reference;
@@ -109,10 +110,14 @@ impl Twin {
         if payload_now_kg > 0.0 {
             set_payload(&mut data, payload_body, payload_now_kg)?;
         }
-        for (joint, &q) in joints.iter().zip(&start) {
-            data.qpos_mut()[joint.ids.qpos] = q;
-        }
-        data.forward()?;
+        // four-bar: the start pose with every linkage loop closed (set_pose
+        // runs mj_forward).
+        let pose: Vec<(&str, f64)> = joints
+            .iter()
+            .zip(&start)
+            .map(|(joint, &q)| (joint.name.as_str(), q))
+            .collect();
+        set_pose(model, &mut data, &pose)?;
 
         // The circuit, with each stroke from the MJCF tendon range.
         let mut params = CircuitParams {
@@ -142,8 +147,8 @@ impl Twin {
         // Chamber pressures that hold the machine (and payload) still
         // against gravity: bias force of the dof over the moment arm.
         for (j, joint) in joints.iter().enumerate() {
-            let moment = data.ten_moment_dof(joint.ids.tendon, joint.ids.dof);
-            let holding_n = data.qfrc_bias()[joint.ids.dof] / moment;
+            // four-bar: gravity reduced through the closed chain over dL/dq.
+            let holding_n = joint.map.holding_force_n(&data, &joint.ids);
             circuit.set_position(
                 j,
                 data.ten_length()[joint.ids.tendon] - joint.map.retracted_m,
@@ -252,9 +257,9 @@ pub fn nominal_for_joint(
         .shared()
         .map_err(|e| e.to_string())?;
     let dof = joint.ids.dof;
-    let nv = data.model().nv();
     let moment = joint.map.piston(data.qpos()[joint.ids.qpos]).1;
-    let inertia = data.full_inertia()[dof * nv + dof];
+    // four-bar: the chain's reduced inertia, not the hinge's own entry.
+    let inertia = joint.map.reduced_inertia(data, dof, &data.full_inertia());
     Ok(PlantNominal {
         area_a_m2: nj.area_a_m2(),
         area_b_m2: nj.area_b_m2(),
@@ -277,7 +282,7 @@ pub fn nominal_for_joint(
 
 /// The reference of the scenario for `joints`; `Hold` holds the initial
 /// pose (q = 0, the home pose, unless `initial` gives one).
-fn build_reference(
+pub fn build_reference(
     model: &Model,
     scenario: &Scenario,
     joints: &[ActuatedJoint],

@@ -63,7 +63,7 @@ impl FrictionLinearisation {
 
     /// Linearise cylinder `j` (state `st` after the hydraulic step, pin
     /// force `force_n` from the circuit, piston speed `v` at t) on `dof`
-    /// with tendon `tendon`, set the dof's damping and return the actuator
+    /// with moment arm `moment` = dL/dq through the chain [m/rad], set the dof's damping and return the actuator
     /// force to apply [N]. `qd` is the dof's velocity at t [rad/s].
     #[allow(clippy::too_many_arguments)]
     pub fn apply(
@@ -75,7 +75,7 @@ impl FrictionLinearisation {
         force_n: f64,
         v: f64,
         dof: usize,
-        tendon: usize,
+        moment: f64,
     ) -> Result<f64, MjError> {
         let slope = (friction.force(v + DV_M_S, st.p_a_pa, st.p_b_pa)
             - friction.force(v - DV_M_S, st.p_a_pa, st.p_b_pa))
@@ -85,7 +85,6 @@ impl FrictionLinearisation {
         } else {
             0.0
         };
-        let moment = data.ten_moment_dof(tendon, dof);
         let qd = data.qvel()[dof];
         // What mj_step1 applied explicitly beyond the pin damping, -(c_n-1 - c_pin) qd_n,
         // is given back along the pin (moment m): +(c_n-1 - c_pin) qd_n / m.

@@ -142,7 +142,10 @@ impl Twin {
         //    friction linearised (friction.rs), the soil on the bucket tip.
         for j in 0..self.joints.len() {
             let ids = &self.joints[j].ids;
-            let (dof, tendon, actuator) = (ids.dof, ids.tendon, ids.actuator);
+            let (dof, actuator) = (ids.dof, ids.actuator);
+            // four-bar: dL/dq through the chain (the bucket tendon spans the
+            // side link only, not the bucket hinge).
+            let moment = self.joints[j].map.piston(self.data.qpos()[ids.qpos]).1;
             let ctrl = self.friction.apply(
                 &mut self.data,
                 j,
@@ -151,7 +154,7 @@ impl Twin {
                 self.force[j],
                 self.v_p[j],
                 dof,
-                tendon,
+                moment,
             )?;
             self.data.ctrl_mut()[actuator] = ctrl;
         }
@@ -304,7 +307,8 @@ impl Twin {
                 .friction
                 .force(v, st.p_a_pa, st.p_b_pa);
             js.force_n = js.pressure_force_n - js.friction_n;
-            js.effort_n_m = js.force_n * self.data.ten_moment_dof(joint.ids.tendon, joint.ids.dof);
+            // four-bar: the joint torque through the chain, F dL/dq.
+            js.effort_n_m = js.force_n * joint.map.piston(js.q_rad).1;
             (js.return_pressure_pa, js.outlet_pressure_pa) =
                 return_pressure(v, st.p_a_pa, st.p_b_pa, area_a, area_b);
         }
