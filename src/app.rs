@@ -3,7 +3,8 @@
 use crate::error::{Error, Result};
 use crate::log::{Recorder, Trace};
 use crate::mujoco::render::{CylinderGlyph, Renderer};
-use crate::mujoco::{Data, Model, ObjKind};
+use crate::mujoco::{Data, MjError, Model, ObjKind};
+use crate::output::{self, check_distinct, partial_path, OutputLock};
 use crate::scenario::{self, LoadedScenario, Scenario, JOINTS};
 use crate::sim::{Metrics, Twin};
 use std::io::IsTerminal;
@@ -25,9 +26,104 @@ pub fn install_signal_handlers() -> StopFlag {
     flag
 }
 
-/// The shipped scene, relative to the crate (for the no-scenario snapshot).
-pub fn default_scene() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("mjcf/scene.xml")
+/// A shipped file (`mjcf/scene.xml`, `scenarios/flat-ground.toml`) for a
+/// command's default: looked up in `$IMSTWIN_HOME`, the current folder,
+/// `<exe>/../share/imstwin` and the folders above the executable (a
+/// checkout's `target/release/imstwin`), never at a path fixed at build
+/// time. Exit 2 listing the places tried when none has it.
+pub fn find_shipped(rel: &str) -> Result<PathBuf> {
+    let mut places: Vec<PathBuf> = Vec::new();
+    if let Some(home) = std::env::var_os("IMSTWIN_HOME") {
+        places.push(PathBuf::from(home));
+    }
+    if let Ok(cwd) = std::env::current_dir() {
+        places.push(cwd);
+    }
+    if let Some(exe_dir) = std::env::current_exe()
+        .ok()
+        .and_then(|e| e.parent().map(Path::to_path_buf))
+    {
+        places.push(exe_dir.join("../share/imstwin"));
+        places.extend(exe_dir.ancestors().take(4).map(Path::to_path_buf));
+    }
+    for p in &places {
+        let c = p.join(rel);
+        if c.is_file() {
+            return Ok(c);
+        }
+    }
+    Err(Error::Usage(format!(
+        "no {rel} found in {}; give the file explicitly or set IMSTWIN_HOME to the folder holding mjcf/ and scenarios/",
+        places
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    )))
+}
+
+/// The shipped scene (for the no-scenario snapshot).
+pub fn default_scene() -> Result<PathBuf> {
+    find_shipped("mjcf/scene.xml")
+}
+
+/// A name the twin looks up in the MJCF and does not find is the model
+/// file's fault: exit 2 naming the file.
+pub fn model_error(mjcf: &Path, e: Error) -> Error {
+    match e {
+        Error::Mujoco(source @ MjError::NotFound { .. }) => Error::Model {
+            file: mjcf.display().to_string(),
+            source,
+        },
+        other => other,
+    }
+}
+
+/// Checks of the model against the scenario that the twin itself does not
+/// make: every cylinder tendon has a range (the stroke), and the snapshot
+/// camera exists when snapshots are asked for.
+pub fn check_model(model: &Model, loaded: &LoadedScenario) -> Result<()> {
+    let file = loaded.mjcf_path.display().to_string();
+    for j in JOINTS {
+        let name = format!("{j}_cyl");
+        let t = model
+            .id(ObjKind::Tendon, &name)
+            .map_err(|e| model_error(&loaded.mjcf_path, e.into()))?;
+        if model.tendon_limited()[t] == 0 {
+            return Err(Error::Inconsistent {
+                file,
+                message: format!(
+                    "tendon '{name}' is unlimited: the twin takes the cylinder's stroke from the tendon's range; give it limited=\"true\" range=\"RETRACTED EXTENDED\" (m)"
+                ),
+            });
+        }
+    }
+    let sc = &loaded.scenario;
+    if !sc.snapshots.times.is_empty() && model.id(ObjKind::Camera, &sc.snapshots.camera).is_err() {
+        return Err(Error::Inconsistent {
+            file: loaded.path.display().to_string(),
+            message: format!(
+                "key `snapshots.camera` = \"{}\": the model {} has no camera of that name (it has: {})",
+                sc.snapshots.camera,
+                file,
+                camera_names(model)
+            ),
+        });
+    }
+    Ok(())
+}
+
+fn camera_names(model: &Model) -> String {
+    // mj_id2name gives NULL (here "") past the last camera.
+    let names: Vec<String> = (0..256)
+        .map(|i| model.name(ObjKind::Camera, i))
+        .filter(|n| !n.is_empty())
+        .collect();
+    if names.is_empty() {
+        "none".into()
+    } else {
+        names.join(", ")
+    }
 }
 
 pub fn load_model(path: &Path) -> Result<Model> {
@@ -94,7 +190,14 @@ pub struct RunOutcome {
     pub trace: Option<Trace>,
     /// Why it stopped early (numerical failure, interrupt), if it did.
     pub stopped: Option<Error>,
+    /// Messages in the finished MCAP, read back from the file's summary.
     pub mcap_messages: u64,
+    /// Writing the MCAP failed (disk full, `ulimit -f`, ...): the run went on
+    /// without it and its metrics are marked failed; the data written so far
+    /// is in `mcap_partial`.
+    pub write_error: Option<Error>,
+    /// Where an MCAP that could not be finished was left.
+    pub mcap_partial: Option<PathBuf>,
 }
 
 /// Run one scenario to its end (or to a failure or a signal). Bad input is
@@ -104,12 +207,19 @@ pub fn run_loaded(model: &Model, loaded: &LoadedScenario, opts: &RunOptions) -> 
     let sc = &loaded.scenario;
     let controller = sc.controller.kind.clone();
     let file = loaded.path.display().to_string();
-    let mut twin = Twin::new(model, sc, &controller, &file)?;
-    let mut recorder = match opts.mcap {
-        Some(p) => Some(
-            Recorder::create(p, &twin, loaded, &controller, &opts.command_line)
-                .map_err(|e| Error::output(p, e))?,
-        ),
+    let mut twin =
+        Twin::new(model, sc, &controller, &file).map_err(|e| model_error(&loaded.mjcf_path, e))?;
+    // The MCAP is written to NAME.partial and renamed onto NAME once finished.
+    let partial = opts.mcap.map(partial_path);
+    let mut write_error: Option<Error> = None;
+    let mut recorder = match &partial {
+        Some(p) => match Recorder::create(p, &twin, loaded, &controller, &opts.command_line) {
+            Ok(r) => Some(r),
+            Err(e) => {
+                write_error = Some(Error::output(p, e));
+                None
+            }
+        },
         None => None,
     };
     let mut renderer = None;
@@ -129,7 +239,7 @@ pub fn run_loaded(model: &Model, loaded: &LoadedScenario, opts: &RunOptions) -> 
                 }
             })?,
         );
-        glyphs = cylinder_glyphs(model, sc)?;
+        glyphs = cylinder_glyphs(model, sc).map_err(|e| model_error(&loaded.mjcf_path, e))?;
     }
     let mut trace = opts.trace.then(Trace::default);
     let bar = progress_bar(opts.progress, sc.duration);
@@ -148,14 +258,17 @@ pub fn run_loaded(model: &Model, loaded: &LoadedScenario, opts: &RunOptions) -> 
         }
         let t = twin.time();
         if let Some(r) = recorder.as_mut() {
-            r.record(&twin)
-                .map_err(|e| Error::output(opts.mcap.unwrap_or(Path::new("")), e))?;
+            if let Err(e) = r.record(&twin) {
+                // Finish the run without the log; the metrics say why.
+                write_error = Some(Error::output(partial.as_deref().unwrap_or(Path::new("")), e));
+                recorder = None;
+            }
         }
         while next_shot < shots.len() && t + 1e-9 >= shots[next_shot] {
             next_shot += 1;
             if let (Some(rend), Some(rec)) = (renderer.as_mut(), recorder.as_mut()) {
                 let camera = sc.snapshots.camera.clone();
-                match rend
+                if let Err(e) = match rend
                     .render(twin.data_mut(), Some(&camera), &glyphs)
                     .and_then(|img| img.encode_png())
                 {
@@ -165,8 +278,11 @@ pub fn run_loaded(model: &Model, loaded: &LoadedScenario, opts: &RunOptions) -> 
                         crate::log::LogLevel::Warning,
                         &format!("snapshot failed: {e}"),
                     ),
+                } {
+                    write_error =
+                        Some(Error::output(partial.as_deref().unwrap_or(Path::new("")), e));
+                    recorder = None;
                 }
-                .map_err(|e| Error::output(opts.mcap.unwrap_or(Path::new("")), e))?;
             }
         }
         if let Some(tr) = trace.as_mut() {
@@ -188,18 +304,45 @@ pub fn run_loaded(model: &Model, loaded: &LoadedScenario, opts: &RunOptions) -> 
         Some(e) => metrics.failure = Some(e.to_string()),
         None => {}
     }
+    let mark_write_failure = |metrics: &mut Metrics, e: &Error| {
+        let text = format!("writing the MCAP failed: {e}");
+        metrics.failure = Some(match metrics.failure.take() {
+            Some(f) => format!("{f}; {text}"),
+            None => text,
+        });
+    };
+    if let Some(e) = &write_error {
+        mark_write_failure(&mut metrics, e);
+    }
     let mut mcap_messages = 0;
-    if let Some(r) = recorder {
-        mcap_messages = r.messages();
-        let path = opts.mcap.unwrap_or(Path::new(""));
-        r.finish(twin.time(), &metrics)
-            .map_err(|e| Error::output(path, e))?;
+    let mut mcap_partial = None;
+    if let (Some(r), Some(p), Some(dest)) = (recorder, &partial, opts.mcap) {
+        let finished = r
+            .finish(twin.time(), &metrics)
+            .map_err(|e| Error::output(p, e))
+            .and_then(|_| {
+                std::fs::rename(p, dest).map_err(|e| {
+                    Error::output(dest, format!("renaming {} onto it: {e}", p.display()))
+                })
+            });
+        match finished {
+            Ok(()) => mcap_messages = mcap_message_count(dest)?,
+            Err(e) => {
+                mark_write_failure(&mut metrics, &e);
+                write_error = Some(e);
+                mcap_partial = Some(p.clone());
+            }
+        }
+    } else if write_error.is_some() {
+        mcap_partial = partial.clone().filter(|p| p.exists());
     }
     Ok(RunOutcome {
         metrics,
         trace,
         stopped,
         mcap_messages,
+        write_error,
+        mcap_partial,
     })
 }
 
@@ -216,23 +359,26 @@ fn progress_bar(enabled: bool, duration: f64) -> Option<indicatif::ProgressBar> 
     Some(bar)
 }
 
-fn command_line() -> String {
-    std::env::args().collect::<Vec<_>>().join(" ")
+/// The number of messages in a finished MCAP, from its statistics record.
+pub fn mcap_message_count(path: &Path) -> Result<u64> {
+    let bytes = std::fs::read(path).map_err(|e| Error::output(path, e))?;
+    let summary = mcap::Summary::read(&bytes)
+        .map_err(|e| Error::output(path, e))?
+        .and_then(|s| s.stats)
+        .ok_or_else(|| Error::output(path, "the finished MCAP has no statistics record"))?;
+    Ok(summary.message_count)
+}
+
+/// The process's command line (arguments that are not UTF-8 shown lossily).
+pub fn command_line() -> String {
+    std::env::args_os()
+        .map(|a| a.to_string_lossy().into_owned())
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| Error::output(dir, e))?;
-    }
-    let text = serde_json::to_string_pretty(value).map_err(|e| Error::output(path, e))?;
-    std::fs::write(path, text + "\n").map_err(|e| Error::output(path, e))
-}
-
-fn ensure_parent(path: &Path) -> Result<()> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| Error::output(dir, e))?;
-    }
-    Ok(())
+    output::write_json(path, value)
 }
 
 pub struct RunArgs {
@@ -247,10 +393,24 @@ pub struct RunArgs {
 
 pub fn run(a: &RunArgs) -> Result<()> {
     let loaded = load_scenario(&a.scenario, &a.set, a.controller.as_deref())?;
-    let model = load_model(&loaded.mjcf_path)?;
+    let mut outputs: Vec<(&str, &Path)> = Vec::new();
     if let Some(p) = &a.out {
-        ensure_parent(p)?;
+        outputs.push(("--out", p));
     }
+    if let Some(p) = &a.metrics {
+        outputs.push(("--metrics", p));
+    }
+    check_distinct(
+        &[("scenario", &loaded.path), ("MJCF", &loaded.mjcf_path)],
+        &outputs,
+    )?;
+    let model = load_model(&loaded.mjcf_path)?;
+    check_model(&model, &loaded)?;
+    let cmd = command_line();
+    let _locks = outputs
+        .iter()
+        .map(|(_, p)| OutputLock::acquire(p, &cmd))
+        .collect::<Result<Vec<_>>>()?;
     let outcome = run_loaded(
         &model,
         &loaded,
@@ -258,22 +418,60 @@ pub fn run(a: &RunArgs) -> Result<()> {
             mcap: a.out.as_deref(),
             progress: a.progress,
             stop: Some(&a.stop),
-            command_line: command_line(),
+            command_line: cmd.clone(),
             trace: false,
             snapshots: true,
         },
     )?;
-    if let Some(p) = &a.metrics {
-        write_json(p, &outcome.metrics)?;
+    let metrics_written = match &a.metrics {
+        Some(p) => write_json(p, &outcome.metrics),
+        None => Ok(()),
+    };
+    report_write_failure(&outcome, a.metrics.as_deref(), metrics_written.is_ok());
+    output::print(&summary_table(&outcome.metrics))?;
+    if let (Some(p), None) = (&a.out, &outcome.write_error) {
+        output::print(&format!(
+            "MCAP: {} ({} messages)\n",
+            p.display(),
+            outcome.mcap_messages
+        ))?;
     }
-    print!("{}", summary_table(&outcome.metrics));
-    if let Some(p) = &a.out {
-        println!("MCAP: {} ({} messages)", p.display(), outcome.mcap_messages);
+    metrics_written?;
+    if let Some(e) = outcome.write_error {
+        return Err(e);
     }
     match outcome.stopped {
         Some(e) => Err(e),
         None => Ok(()),
     }
+}
+
+/// Say on stderr where the data of a run whose MCAP failed went.
+fn report_write_failure(outcome: &RunOutcome, metrics: Option<&Path>, metrics_ok: bool) {
+    let Some(e) = &outcome.write_error else {
+        return;
+    };
+    let mut text = format!("imstwin: writing the MCAP failed: {e}\n");
+    match &outcome.mcap_partial {
+        Some(p) => {
+            text += &format!(
+                "  the log up to the failure is in {} (its finished chunks read linearly; `mcap recover` rebuilds an index)\n",
+                p.display()
+            )
+        }
+        None => text += "  no MCAP data could be kept\n",
+    }
+    match (metrics, metrics_ok) {
+        (Some(m), true) => {
+            text += &format!(
+                "  the run went on without its log; the metrics are in {} marked \"failure\"\n",
+                m.display()
+            )
+        }
+        (Some(m), false) => text += &format!("  the metrics could not be written to {} either\n", m.display()),
+        (None, _) => text += "  the run went on without its log; its summary follows on stdout\n",
+    }
+    output::eprint(&text);
 }
 
 /// A plain-text summary of one run.
@@ -340,16 +538,61 @@ pub fn compare(
             "--controllers: give at least one controller".into(),
         ));
     }
+    for (i, c) in controllers.iter().enumerate() {
+        if controllers[..i].contains(c) {
+            return Err(Error::Usage(format!(
+                "--controllers {}: {c} is named twice (each controller runs once and writes {c}.mcap)",
+                controllers.join(",")
+            )));
+        }
+    }
     // Check every name before running anything.
     let mut runs = Vec::new();
     for c in controllers {
         runs.push((c.clone(), load_scenario(scenario, set, Some(c))?));
     }
-    let model = load_model(&runs[0].1.mjcf_path)?;
+    let loaded0 = &runs[0].1;
+    // Every file compare writes, against the inputs.
+    let mut outs: Vec<(String, PathBuf)> = controllers
+        .iter()
+        .map(|c| (format!("--out-dir's {c}.mcap"), out_dir.join(format!("{c}.mcap"))))
+        .collect();
+    for name in ["metrics.json", "table.md"] {
+        outs.push((format!("--out-dir's {name}"), out_dir.join(name)));
+    }
+    for j in JOINTS {
+        let name = format!("tracking_{j}.png");
+        outs.push((format!("--out-dir's {name}"), out_dir.join(name)));
+    }
+    let outputs: Vec<(&str, &Path)> = outs.iter().map(|(w, p)| (w.as_str(), p.as_path())).collect();
+    let inputs: [(&str, &Path); 2] = [("scenario", &loaded0.path), ("MJCF", &loaded0.mjcf_path)];
+    check_distinct(&inputs, &outputs)?;
+    // Plots are every PNG compare writes: no input may be a PNG in out_dir.
+    let dir = output::canonical(out_dir);
+    for (what, p) in inputs {
+        let c = output::canonical(p);
+        if c.parent() == Some(dir.as_path()) && c.extension().is_some_and(|e| e == "png") {
+            return Err(Error::Usage(format!(
+                "{what} {} is in --out-dir {}, where compare writes its plots; choose another folder",
+                p.display(),
+                out_dir.display()
+            )));
+        }
+    }
+    let model = load_model(&loaded0.mjcf_path)?;
+    check_model(&model, loaded0)?;
     std::fs::create_dir_all(out_dir).map_err(|e| Error::output(out_dir, e))?;
+    let cmd = command_line();
+    let _locks = outs
+        .iter()
+        .filter(|(_, p)| p.extension().is_some_and(|e| e != "png"))
+        .map(|(_, p)| OutputLock::acquire(p, &cmd))
+        .collect::<Result<Vec<_>>>()?;
     let mut all = std::collections::BTreeMap::new();
     let mut traces = Vec::new();
     let mut first_stop = None;
+    let mut write_error = None;
+    let metrics_path = out_dir.join("metrics.json");
     for (c, loaded) in &runs {
         let mcap = out_dir.join(format!("{c}.mcap"));
         let outcome = run_loaded(
@@ -359,29 +602,36 @@ pub fn compare(
                 mcap: Some(&mcap),
                 progress,
                 stop: Some(&stop),
-                command_line: command_line(),
+                command_line: cmd.clone(),
                 trace: true,
                 snapshots: true,
             },
         )?;
-        print!("{}", summary_table(&outcome.metrics));
+        output::print(&summary_table(&outcome.metrics))?;
         all.insert(c.clone(), outcome.metrics.clone());
-        traces.push((c.clone(), outcome.trace.unwrap_or_default()));
+        traces.push((c.clone(), outcome.trace.clone().unwrap_or_default()));
         // Write what we have after every run, so a later failure loses nothing.
-        write_json(&out_dir.join("metrics.json"), &all)?;
+        let written = write_json(&metrics_path, &all);
+        report_write_failure(&outcome, Some(&metrics_path), written.is_ok());
+        written?;
+        if let Some(e) = outcome.write_error {
+            write_error.get_or_insert(e);
+        }
         if let Some(e) = outcome.stopped {
             first_stop = Some(e);
             break;
         }
     }
     let table = crate::log::report::table_markdown(&all);
-    std::fs::write(out_dir.join("table.md"), &table)
-        .map_err(|e| Error::output(&out_dir.join("table.md"), e))?;
+    output::write_atomic(&out_dir.join("table.md"), table.as_bytes())?;
     crate::log::report::plots(out_dir, &traces, &all).map_err(|e| Error::output(out_dir, e))?;
-    println!(
-        "wrote {}/{{metrics.json, table.md, *.mcap, *.png}}",
+    output::print(&format!(
+        "wrote {}/{{metrics.json, table.md, *.mcap, *.png}}\n",
         out_dir.display()
-    );
+    ))?;
+    if let Some(e) = write_error {
+        return Err(e);
+    }
     match first_stop {
         Some(e) => Err(e),
         None => Ok(()),
@@ -397,14 +647,15 @@ pub struct SnapshotArgs {
     pub camera: String,
     pub controller: Option<String>,
     pub set: Vec<String>,
+    pub stop: StopFlag,
 }
 
 pub fn snapshot(a: &SnapshotArgs) -> Result<()> {
-    let (loaded, model) = match &a.scenario {
+    let (loaded, mjcf) = match &a.scenario {
         Some(p) => {
             let loaded = load_scenario(p, &a.set, a.controller.as_deref())?;
-            let model = load_model(&loaded.mjcf_path)?;
-            (Some(loaded), model)
+            let mjcf = loaded.mjcf_path.clone();
+            (Some(loaded), mjcf)
         }
         None => {
             if a.time.is_some() || !a.set.is_empty() || a.controller.is_some() {
@@ -412,9 +663,15 @@ pub fn snapshot(a: &SnapshotArgs) -> Result<()> {
                     "--time, --set and --controller need a scenario".into(),
                 ));
             }
-            (None, load_model(&default_scene())?)
+            (None, default_scene()?)
         }
     };
+    let mut inputs: Vec<(&str, &Path)> = vec![("MJCF", &mjcf)];
+    if let Some(l) = &loaded {
+        inputs.push(("scenario", &l.path));
+    }
+    check_distinct(&inputs, &[("--out", &a.out)])?;
+    let model = load_model(&mjcf)?;
     let default_sc;
     let sc = match &loaded {
         Some(l) => &l.scenario,
@@ -423,26 +680,59 @@ pub fn snapshot(a: &SnapshotArgs) -> Result<()> {
             &default_sc
         }
     };
-    let glyphs = cylinder_glyphs(&model, sc)?;
+    if model.id(ObjKind::Camera, &a.camera).is_err() {
+        return Err(Error::Usage(format!(
+            "--camera {}: the model {} has no camera of that name (it has: {})",
+            a.camera,
+            mjcf.display(),
+            camera_names(&model)
+        )));
+    }
+    let (max_w, max_h) = model.offscreen_size();
+    if a.width == 0 || a.height == 0 || a.width > max_w || a.height > max_h {
+        return Err(Error::Usage(format!(
+            "--width {} --height {}: allowed is 1x1 to the model's offscreen buffer {max_w}x{max_h} (offwidth/offheight in {})",
+            a.width,
+            a.height,
+            mjcf.display()
+        )));
+    }
+    if let (Some(l), Some(t)) = (&loaded, a.time) {
+        if !(0.0..=l.scenario.duration).contains(&t) {
+            return Err(Error::Usage(format!(
+                "--time {t}: allowed range is [0, {}] (the scenario's duration)",
+                l.scenario.duration
+            )));
+        }
+    }
+    let glyphs = cylinder_glyphs(&model, sc).map_err(|e| model_error(&mjcf, e))?;
+    let _lock = OutputLock::acquire(&a.out, &command_line())?;
+    let interrupted = |t: f64| -> Result<()> {
+        if a.stop.load(Ordering::Relaxed) {
+            Err(Error::Stopped(format!(
+                "snapshot stopped at t = {t:.3} s of {} s; {} was not written",
+                a.time.unwrap_or(0.0),
+                a.out.display()
+            )))
+        } else {
+            Ok(())
+        }
+    };
     let mut renderer = Renderer::new(&model, a.width, a.height)?;
-    ensure_parent(&a.out)?;
+    interrupted(0.0)?;
     let img = match (&loaded, a.time) {
         (Some(l), t) => {
             let t = t.unwrap_or(0.0);
-            if !(0.0..=l.scenario.duration).contains(&t) {
-                return Err(Error::Usage(format!(
-                    "--time {t}: allowed range is [0, {}] (the scenario's duration)",
-                    l.scenario.duration
-                )));
-            }
             let mut twin = Twin::new(
                 &model,
                 &l.scenario,
                 &l.scenario.controller.kind,
                 &l.path.display().to_string(),
-            )?;
+            )
+            .map_err(|e| model_error(&mjcf, e))?;
             twin.data_mut().forward()?;
             while twin.time() + 0.5 * twin.physics_dt() < t {
+                interrupted(twin.time())?;
                 twin.step()?;
             }
             renderer.render(twin.data_mut(), Some(&a.camera), &glyphs)?
@@ -453,26 +743,29 @@ pub fn snapshot(a: &SnapshotArgs) -> Result<()> {
             renderer.render(&mut data, Some(&a.camera), &glyphs)?
         }
     };
-    img.write_png(&a.out)
-        .map_err(|e| Error::output(&a.out, e))?;
-    println!("wrote {} ({}x{})", a.out.display(), a.width, a.height);
-    Ok(())
+    interrupted(a.time.unwrap_or(0.0))?;
+    let png = img.encode_png()?;
+    output::write_atomic(&a.out, &png)?;
+    output::print(&format!(
+        "wrote {} ({}x{})\n",
+        a.out.display(),
+        a.width,
+        a.height
+    ))
 }
 
 pub fn check(scenario: &Path, set: &[String]) -> Result<()> {
     let loaded = load_scenario(scenario, set, None)?;
     let model = load_model(&loaded.mjcf_path)?;
+    check_model(&model, &loaded)?;
     let file = loaded.path.display().to_string();
     for c in scenario::CONTROLLERS {
         let mut sc = loaded.scenario.clone();
         sc.controller.kind = c.to_string();
-        Twin::new(&model, &sc, c, &file)?;
+        Twin::new(&model, &sc, c, &file).map_err(|e| model_error(&loaded.mjcf_path, e))?;
     }
-    println!(
-        "{}: ok ({} s, controller {})",
+    output::print(&format!(
+        "{}: ok ({} s, controller {})\n",
         file, loaded.scenario.duration, loaded.scenario.controller.kind
-    );
-    Ok(())
+    ))
 }
-
-pub use crate::perf::{bench, sweep, SweepArgs};

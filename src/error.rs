@@ -37,6 +37,20 @@ pub enum Error {
     /// The run was stopped by SIGINT/SIGTERM (outputs were finished).
     #[error("interrupted by signal at t = {time:.3} s; outputs so far were written and marked interrupted")]
     Interrupted { time: f64 },
+    /// A sweep stopped by SIGINT/SIGTERM: the finished runs were written.
+    #[error("sweep interrupted by signal: {finished} of {total} runs finished and written to {out} (summary marked interrupted)")]
+    SweepInterrupted {
+        finished: usize,
+        total: usize,
+        out: String,
+    },
+    /// A command without a simulated time (bench, snapshot) stopped by
+    /// SIGINT/SIGTERM; it wrote nothing.
+    #[error("interrupted by signal: {0}")]
+    Stopped(String),
+    /// A sweep in which every run failed.
+    #[error("{0}")]
+    Sweep(String),
 }
 
 impl Error {
@@ -47,7 +61,7 @@ impl Error {
             | Error::Usage(_)
             | Error::Model { .. }
             | Error::Inconsistent { .. } => 2,
-            Error::Interrupted { .. } => 130,
+            Error::Interrupted { .. } | Error::SweepInterrupted { .. } | Error::Stopped(_) => 130,
             _ => 1,
         }
     }

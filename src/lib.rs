@@ -18,8 +18,10 @@ pub mod error;
 pub mod hydraulics;
 pub mod log;
 pub mod mujoco;
+pub mod output;
 pub mod perf;
 pub mod scenario;
 pub mod sim;
+pub mod sweep;
 
 pub use error::{Error, Result};

@@ -2,7 +2,7 @@
 //! input (scenario, override, MJCF, arguments), 130 interrupted.
 
 use clap::{Parser, Subcommand};
-use imstwin::app;
+use imstwin::{app, output, perf, sweep};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -16,6 +16,19 @@ use std::process::ExitCode;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+}
+
+#[derive(Subcommand)]
+enum SweepAction {
+    /// Merge shard files (`sweep --shard K/N`) into the unsharded sweep's
+    /// lines and summary; refuses overlapping or missing shards.
+    Merge {
+        /// The shards' .jsonl files (their .summary.json beside them).
+        #[arg(required = true)]
+        parts: Vec<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 #[derive(Subcommand)]
@@ -88,11 +101,17 @@ enum Command {
         #[arg(long, default_value_t = 3)]
         reps: usize,
     },
-    /// Monte-Carlo robustness sweep over the scenario's [sweep] distributions.
+    /// Monte-Carlo robustness sweep over the scenario's [sweep] distributions
+    /// (`sweep merge PARTS... --out S.jsonl` joins shards).
+    #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
     Sweep {
-        scenario: PathBuf,
-        #[arg(long)]
-        runs: usize,
+        #[command(subcommand)]
+        action: Option<SweepAction>,
+        #[arg(required = true)]
+        scenario: Option<PathBuf>,
+        /// Runs in the whole sweep (all shards).
+        #[arg(long, required = true)]
+        runs: Option<usize>,
         /// Worker threads (default: all cores).
         #[arg(long)]
         jobs: Option<usize>,
@@ -102,9 +121,10 @@ enum Command {
         /// Replay only run I (0-based), identically to its line in the full sweep.
         #[arg(long = "run")]
         only: Option<usize>,
-        /// JSON lines output (one line per run, then a summary line).
-        #[arg(long)]
-        out: PathBuf,
+        /// JSON lines output (one line per run, in run order; the summary
+        /// goes to OUT's .summary.json).
+        #[arg(long, required = true)]
+        out: Option<PathBuf>,
         #[arg(long)]
         controller: Option<String>,
         #[arg(long = "set", value_name = "KEY=VALUE")]
@@ -155,6 +175,7 @@ fn main() -> ExitCode {
             controller,
             set,
         } => app::snapshot(&app::SnapshotArgs {
+            stop,
             scenario,
             out,
             width,
@@ -168,8 +189,13 @@ fn main() -> ExitCode {
             json,
             scenario,
             reps,
-        } => app::bench(scenario, reps, json),
+        } => perf::bench(scenario, reps, json, stop),
         Command::Sweep {
+            action: Some(SweepAction::Merge { parts, out }),
+            ..
+        } => sweep::merge(&parts, &out),
+        Command::Sweep {
+            action: None,
             scenario,
             runs,
             jobs,
@@ -178,13 +204,13 @@ fn main() -> ExitCode {
             out,
             controller,
             set,
-        } => app::sweep(&app::SweepArgs {
-            scenario,
-            runs,
+        } => sweep::sweep(&sweep::SweepArgs {
+            scenario: scenario.unwrap_or_default(),
+            runs: runs.unwrap_or_default(),
             jobs,
             shard,
             only,
-            out,
+            out: out.unwrap_or_default(),
             controller,
             set,
             stop,
@@ -194,15 +220,17 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("imstwin: error: {e}");
+            // eprint ignores a closed or full stderr: the exit code still tells.
+            let mut text = format!("imstwin: error: {e}\n");
             let mut source = std::error::Error::source(&e);
             while let Some(s) = source {
-                let text = s.to_string();
-                if !e.to_string().contains(&text) {
-                    eprintln!("  caused by: {text}");
+                let cause = s.to_string();
+                if !e.to_string().contains(&cause) {
+                    text += &format!("  caused by: {cause}\n");
                 }
                 source = s.source();
             }
+            output::eprint(&text);
             ExitCode::from(e.exit_code() as u8)
         }
     }

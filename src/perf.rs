@@ -1,16 +1,16 @@
-//! Speed and scale: `bench` (the full twin against bare `mj_step` of the
-//! same model) and `sweep` (Monte-Carlo runs over all cores, shardable).
+//! Speed: `bench`, the full twin against bare `mj_step` of the same model.
+//! (The sweep is in `sweep.rs`; both build on the run helpers in `app.rs`,
+//! which import neither.)
 
-use crate::app::{load_model, load_scenario, run_loaded, RunOptions, StopFlag};
+use crate::app::{find_shipped, load_model, load_scenario, run_loaded, RunOptions, StopFlag};
 use crate::error::{Error, Result};
 use crate::mujoco::Data;
-use crate::scenario::{LoadedScenario, Scenario, JOINTS};
-use crate::sim::{JointIds, Metrics};
-use rand::{RngExt, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use crate::output;
+use crate::scenario::JOINTS;
+use crate::sim::JointIds;
 use serde::Serialize;
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
+use std::sync::atomic::Ordering;
 use std::time::Instant;
 
 /// What `bench --json` prints.
@@ -73,10 +73,20 @@ fn machine() -> String {
     format!("{cpu}, {cores} cores")
 }
 
-pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
-    let path = scenario.unwrap_or_else(|| {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/flat-ground.toml")
-    });
+pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag) -> Result<()> {
+    let path = match scenario {
+        Some(p) => p,
+        None => find_shipped("scenarios/flat-ground.toml")?,
+    };
+    // SIGINT/SIGTERM end the bench between (and inside) its measurements;
+    // nothing is printed for an unfinished bench.
+    let check_stop = || -> Result<()> {
+        if stop.load(Ordering::Relaxed) {
+            Err(Error::Stopped("bench stopped before its figures were complete; nothing printed".into()))
+        } else {
+            Ok(())
+        }
+    };
     let loaded = load_scenario(&path, &[], None)?;
     let model = load_model(&loaded.mjcf_path)?;
     let sc = &loaded.scenario;
@@ -87,7 +97,7 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
     let quiet = |mcap| RunOptions {
         mcap,
         progress: false,
-        stop: None,
+        stop: Some(&stop),
         command_line: "imstwin bench".into(),
         trace: false,
         snapshots: false,
@@ -97,6 +107,7 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
     let mut best = f64::INFINITY;
     for _ in 0..reps {
         let t0 = Instant::now();
+        check_stop()?;
         let out = run_loaded(&model, &loaded, &quiet(None))?;
         if let Some(e) = out.stopped {
             return Err(e);
@@ -124,8 +135,12 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
             let moment = d.ten_moment(id.tendon)[id.dof];
             d.ctrl_mut()[id.actuator] = bias[id.dof] / moment;
         }
+        check_stop()?;
         let t0 = Instant::now();
-        for _ in 0..steps {
+        for k in 0..steps {
+            if k % 4096 == 0 {
+                check_stop()?;
+            }
             d.step()?;
         }
         bare_best = bare_best.min(t0.elapsed().as_secs_f64());
@@ -138,8 +153,18 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
     let mut logged_best = f64::INFINITY;
     for _ in 0..reps {
         let t0 = Instant::now();
-        let out = run_loaded(&model, &loaded, &quiet(Some(&tmp)))?;
-        if let Some(e) = out.stopped {
+        check_stop()?;
+        let out = run_loaded(&model, &loaded, &quiet(Some(&tmp)));
+        let out = match out {
+            Ok(o) => o,
+            Err(e) => {
+                let _ = std::fs::remove_file(&tmp);
+                return Err(e);
+            }
+        };
+        if let Some(e) = out.stopped.or(out.write_error) {
+            let _ = std::fs::remove_file(&tmp);
+            let _ = std::fs::remove_file(output::partial_path(&tmp));
             return Err(e);
         }
         logged_best = logged_best.min(t0.elapsed().as_secs_f64());
@@ -148,6 +173,7 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
     let _ = std::fs::remove_file(&tmp);
     let peak_rss_mb_no_render = peak_rss_mb();
 
+    check_stop()?;
     // One snapshot: the first (context creation included) and the next.
     let (snapshot_first_ms, snapshot_ms) = {
         let glyphs = crate::app::cylinder_glyphs(&model, sc)?;
@@ -183,15 +209,16 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
         peak_rss_mb: peak_rss_mb(),
         machine: machine(),
     };
+    check_stop()?;
     if json {
-        println!(
-            "{}",
+        output::print(&format!(
+            "{}\n",
             serde_json::to_string_pretty(&report).map_err(|e| Error::Usage(e.to_string()))?
-        );
+        ))?;
     } else {
-        println!(
+        output::print(&format!(
             "{}: {:.0}x real time ({:.2} us/step), bare mj_step {:.2} us/step, overhead ratio {:.2}, \
-             logged {:.0}x real time, peak RSS {:.1} MB ({:.1} MB before rendering) ({})",
+             logged {:.0}x real time, peak RSS {:.1} MB ({:.1} MB before rendering) ({})\n",
             report.scenario,
             report.realtime_factor,
             report.step_us,
@@ -201,313 +228,8 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool) -> Result<()> {
             report.peak_rss_mb,
             report.peak_rss_mb_no_render,
             report.machine
-        );
+        ))?;
     }
     Ok(())
 }
 
-pub struct SweepArgs {
-    pub scenario: PathBuf,
-    pub runs: usize,
-    pub jobs: Option<usize>,
-    pub shard: Option<String>,
-    /// Replay only this run index.
-    pub only: Option<usize>,
-    pub out: PathBuf,
-    pub controller: Option<String>,
-    pub set: Vec<String>,
-    pub stop: StopFlag,
-}
-
-/// The parameters drawn for one sweep run.
-#[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct Draw {
-    pub payload_kg: f64,
-    pub bulk_modulus_scale: f64,
-    pub friction_scale: f64,
-    pub valve_gain_scale: f64,
-    pub noise_scale: f64,
-}
-
-/// One JSON line of a sweep.
-#[derive(Debug, Clone, Serialize)]
-pub struct SweepLine {
-    pub run: usize,
-    pub seed: u64,
-    pub params: Draw,
-    pub metrics: Metrics,
-}
-
-/// SplitMix64 of (seed, index): independent, reproducible per-run seeds.
-pub fn run_seed(seed: u64, index: usize) -> u64 {
-    let mut z = seed
-        ^ (index as u64)
-            .wrapping_add(1)
-            .wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
-/// Draw run `index`'s parameters and apply them to a copy of the scenario.
-pub fn draw(base: &Scenario, index: usize) -> (Scenario, u64, Draw) {
-    let seed = run_seed(base.seed, index);
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let w = &base.sweep;
-    let mut uniform = |lo: f64, hi: f64| {
-        if hi > lo {
-            rng.random_range(lo..hi)
-        } else {
-            lo
-        }
-    };
-    let d = Draw {
-        payload_kg: uniform(w.payload_kg[0], w.payload_kg[1]),
-        bulk_modulus_scale: uniform(1.0 - w.bulk_modulus_rel, 1.0 + w.bulk_modulus_rel),
-        friction_scale: uniform(1.0 - w.friction_rel, 1.0 + w.friction_rel),
-        valve_gain_scale: uniform(1.0 - w.valve_gain_rel, 1.0 + w.valve_gain_rel),
-        noise_scale: uniform(w.noise_scale[0], w.noise_scale[1]),
-    };
-    let mut s = base.clone();
-    s.seed = seed;
-    if w.payload_kg[1] > 0.0 {
-        s.payload.mass_kg = d.payload_kg;
-    }
-    s.machine.fluid.oil_bulk_modulus_pa *= d.bulk_modulus_scale;
-    for j in 0..3 {
-        let a = match j {
-            0 => &mut s.machine.boom,
-            1 => &mut s.machine.arm,
-            _ => &mut s.machine.bucket,
-        };
-        a.cylinder.friction.viscous_n_s_per_m *= d.friction_scale;
-        a.cylinder.friction.coulomb_n *= d.friction_scale;
-        a.cylinder.friction.coulomb_per_pa *= d.friction_scale;
-        a.valve.rated_flow_lpm *= d.valve_gain_scale;
-    }
-    s.sensors.position_noise_m *= d.noise_scale;
-    s.sensors.pressure_noise_pa *= d.noise_scale;
-    (s, seed, d)
-}
-
-/// Parse `K/N` (1-based K).
-pub fn parse_shard(s: &str) -> Result<(usize, usize)> {
-    let bad = || {
-        Error::Usage(format!(
-            "--shard {s}: expected K/N with 1 <= K <= N, e.g. 2/8"
-        ))
-    };
-    let (k, n) = s.split_once('/').ok_or_else(bad)?;
-    let k: usize = k.trim().parse().map_err(|_| bad())?;
-    let n: usize = n.trim().parse().map_err(|_| bad())?;
-    if n == 0 || k == 0 || k > n {
-        return Err(bad());
-    }
-    Ok((k, n))
-}
-
-/// Summary statistics of the lines of a sweep.
-#[derive(Debug, Clone, Serialize)]
-pub struct SweepSummary {
-    pub runs: usize,
-    pub failed_runs: usize,
-    pub interrupted: bool,
-    /// Fraction of runs with at least one funnel violation on any joint.
-    pub funnel_violation_rate: f64,
-    pub joints: std::collections::BTreeMap<String, Stats>,
-    pub pump_kj: Stats,
-    pub wall_s: f64,
-}
-
-#[derive(Debug, Clone, Serialize, Default)]
-pub struct Stats {
-    pub mean: f64,
-    pub p50: f64,
-    pub p95: f64,
-    pub worst: f64,
-    pub worst_run: usize,
-}
-
-fn stats(values: &[(usize, f64)]) -> Stats {
-    if values.is_empty() {
-        return Stats::default();
-    }
-    let mut v: Vec<(usize, f64)> = values.to_vec();
-    v.sort_by(|a, b| a.1.total_cmp(&b.1));
-    let pct = |p: f64| v[((p * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)].1;
-    let last = v[v.len() - 1];
-    Stats {
-        mean: v.iter().map(|x| x.1).sum::<f64>() / v.len() as f64,
-        p50: pct(0.5),
-        p95: pct(0.95),
-        worst: last.1,
-        worst_run: last.0,
-    }
-}
-
-pub fn summarize(lines: &[SweepLine], wall_s: f64, interrupted: bool) -> SweepSummary {
-    let mut joints = std::collections::BTreeMap::new();
-    for j in JOINTS {
-        let v: Vec<(usize, f64)> = lines
-            .iter()
-            .map(|l| (l.run, l.metrics.joints[j].mae_deg))
-            .collect();
-        joints.insert(format!("{j}_mae_deg"), stats(&v));
-    }
-    let violated = lines
-        .iter()
-        .filter(|l| l.metrics.joints.values().any(|j| j.funnel_violations > 0))
-        .count();
-    SweepSummary {
-        runs: lines.len(),
-        failed_runs: lines.iter().filter(|l| l.metrics.failure.is_some()).count(),
-        interrupted,
-        funnel_violation_rate: if lines.is_empty() {
-            0.0
-        } else {
-            violated as f64 / lines.len() as f64
-        },
-        joints,
-        pump_kj: stats(
-            &lines
-                .iter()
-                .map(|l| (l.run, l.metrics.energy.pump_j / 1e3))
-                .collect::<Vec<_>>(),
-        ),
-        wall_s,
-    }
-}
-
-/// Run the sweep's runs for this shard (or the one `only` run).
-pub fn sweep_lines(
-    model: &crate::mujoco::Model,
-    loaded: &LoadedScenario,
-    a: &SweepArgs,
-) -> Result<(Vec<SweepLine>, bool)> {
-    let (k, n) = match &a.shard {
-        Some(s) => parse_shard(s)?,
-        None => (1, 1),
-    };
-    if a.runs == 0 {
-        return Err(Error::Usage("--runs must be at least 1".into()));
-    }
-    let indices: Vec<usize> = match a.only {
-        Some(i) if i >= a.runs => {
-            return Err(Error::Usage(format!(
-                "--run {i}: allowed range is [0, {}]",
-                a.runs - 1
-            )))
-        }
-        Some(i) => vec![i],
-        None => (0..a.runs).filter(|i| i % n == k - 1).collect(),
-    };
-    // Validate one draw up front so bad input fails before any work.
-    let file = loaded.path.display().to_string();
-    if a.jobs == Some(0) {
-        return Err(Error::Usage(
-            "--jobs 0: allowed range is [1, ...) (default: all cores)".into(),
-        ));
-    }
-    let jobs = a
-        .jobs
-        .unwrap_or_else(|| {
-            std::thread::available_parallelism()
-                .map(|n| n.get())
-                .unwrap_or(1)
-        })
-        .max(1);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs)
-        .build()
-        .map_err(|e| Error::Usage(format!("--jobs {jobs}: {e}")))?;
-    use rayon::prelude::*;
-    let results: Vec<Result<Option<SweepLine>>> = pool.install(|| {
-        indices
-            .par_iter()
-            .map(|&i| {
-                if a.stop.load(std::sync::atomic::Ordering::Relaxed) {
-                    return Ok(None);
-                }
-                let (scenario, seed, params) = draw(&loaded.scenario, i);
-                let mut check = crate::scenario::Check::new(&file);
-                scenario.validate(&mut check);
-                check.finish()?;
-                let run = LoadedScenario {
-                    scenario,
-                    ..loaded.clone()
-                };
-                let out = run_loaded(
-                    model,
-                    &run,
-                    &RunOptions {
-                        mcap: None,
-                        progress: false,
-                        stop: Some(&a.stop),
-                        command_line: String::new(),
-                        trace: false,
-                        snapshots: false,
-                    },
-                )?;
-                if out.metrics.interrupted {
-                    return Ok(None);
-                }
-                Ok(Some(SweepLine {
-                    run: i,
-                    seed,
-                    params,
-                    metrics: out.metrics,
-                }))
-            })
-            .collect()
-    });
-    let mut lines = Vec::new();
-    let mut interrupted = false;
-    for r in results {
-        match r? {
-            Some(l) => lines.push(l),
-            None => interrupted = true,
-        }
-    }
-    lines.sort_by_key(|l| l.run);
-    Ok((lines, interrupted))
-}
-
-pub fn sweep(a: &SweepArgs) -> Result<()> {
-    let loaded = load_scenario(&a.scenario, &a.set, a.controller.as_deref())?;
-    let model = load_model(&loaded.mjcf_path)?;
-    let t0 = Instant::now();
-    let (lines, interrupted) = sweep_lines(&model, &loaded, a)?;
-    let wall = t0.elapsed().as_secs_f64();
-    if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| Error::output(dir, e))?;
-    }
-    let mut f = std::io::BufWriter::new(
-        std::fs::File::create(&a.out).map_err(|e| Error::output(&a.out, e))?,
-    );
-    for l in &lines {
-        let text = serde_json::to_string(l).map_err(|e| Error::output(&a.out, e))?;
-        writeln!(f, "{text}").map_err(|e| Error::output(&a.out, e))?;
-    }
-    f.flush().map_err(|e| Error::output(&a.out, e))?;
-    let summary = summarize(&lines, wall, interrupted);
-    let summary_path = a.out.with_extension("summary.json");
-    std::fs::write(
-        &summary_path,
-        serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n",
-    )
-    .map_err(|e| Error::output(&summary_path, e))?;
-    println!(
-        "{}",
-        serde_json::to_string_pretty(&summary).unwrap_or_default()
-    );
-    println!(
-        "wrote {} ({} runs) and {}",
-        a.out.display(),
-        lines.len(),
-        summary_path.display()
-    );
-    if interrupted {
-        return Err(Error::Interrupted { time: 0.0 });
-    }
-    Ok(())
-}

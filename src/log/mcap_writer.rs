@@ -13,7 +13,7 @@
 use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Seek, Write};
 use std::path::{Path, PathBuf};
 
 use mcap::records::{MessageHeader, Metadata};
@@ -37,6 +37,19 @@ const MESSAGE_ENCODING: &str = "json";
 /// Schema encoding of every schema.
 const SCHEMA_ENCODING: &str = "jsonschema";
 
+/// Where an [`McapLog`] writes: a file, or (for fault-injection tests) any
+/// seekable sink.
+pub trait McapSink: Write + Seek + Send {
+    /// Push everything written to stable storage (`fsync` for a file).
+    fn sync(&mut self) -> std::io::Result<()>;
+}
+
+impl McapSink for File {
+    fn sync(&mut self) -> std::io::Result<()> {
+        self.sync_all()
+    }
+}
+
 /// What the log remembers about one of its channels.
 struct ChannelState {
     topic: String,
@@ -57,7 +70,7 @@ struct ChannelState {
 /// # Ok::<(), imstwin::log::LogError>(())
 /// ```
 pub struct McapLog {
-    writer: mcap::Writer<BufWriter<File>>,
+    writer: mcap::Writer<BufWriter<Box<dyn McapSink>>>,
     path: PathBuf,
     channels: BTreeMap<ChannelId, ChannelState>,
     /// Reused for every message so that serializing allocates nothing once
@@ -75,6 +88,17 @@ impl McapLog {
             action: "creating the MCAP file",
             source,
         })?;
+        Self::with_sink(Box::new(file), path, metadata)
+    }
+
+    /// As [`McapLog::create`], into any sink; `path` only names it in
+    /// errors. Used by the fault-injection tests (a sink that fails after N
+    /// bytes).
+    pub fn with_sink(
+        sink: Box<dyn McapSink>,
+        path: &Path,
+        metadata: &BTreeMap<String, String>,
+    ) -> Result<Self, LogError> {
         // Single-threaded compression: no hidden worker threads next to the
         // step loop (and rayon in parameter sweeps). Compressing a 60 s run
         // this way costs ~0.1 s.
@@ -88,7 +112,7 @@ impl McapLog {
             .compression_threads(0)
             .library(concat!("imstwin/", env!("CARGO_PKG_VERSION")));
         let writer = options
-            .create(BufWriter::new(file))
+            .create(BufWriter::new(sink))
             .map_err(|e| mcap_error(path, "header".to_string(), e))?;
         let mut log = Self {
             writer,
@@ -204,12 +228,12 @@ impl McapLog {
         writer
             .finish()
             .map_err(|e| mcap_error(&path, "summary and footer".to_string(), e))?;
-        let file = writer.into_inner().into_inner().map_err(|e| LogError::Io {
+        let mut file = writer.into_inner().into_inner().map_err(|e| LogError::Io {
             path: path.clone(),
             action: "flushing the MCAP file",
             source: e.into_error(),
         })?;
-        file.sync_all().map_err(|source| LogError::Io {
+        file.sync().map_err(|source| LogError::Io {
             path,
             action: "syncing the MCAP file",
             source,

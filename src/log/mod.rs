@@ -12,7 +12,7 @@ pub mod plot;
 pub mod urdf;
 
 pub use error::LogError;
-pub use mcap_writer::{ChannelId, McapLog, CHUNK_SIZE_BYTES, METADATA_NAME};
+pub use mcap_writer::{ChannelId, McapLog, McapSink, CHUNK_SIZE_BYTES, METADATA_NAME};
 
 pub mod recorder;
 pub mod report;
