@@ -260,7 +260,10 @@ pub fn run_loaded(model: &Model, loaded: &LoadedScenario, opts: &RunOptions) -> 
         if let Some(r) = recorder.as_mut() {
             if let Err(e) = r.record(&twin) {
                 // Finish the run without the log; the metrics say why.
-                write_error = Some(Error::output(partial.as_deref().unwrap_or(Path::new("")), e));
+                write_error = Some(Error::output(
+                    partial.as_deref().unwrap_or(Path::new("")),
+                    e,
+                ));
                 recorder = None;
             }
         }
@@ -279,8 +282,10 @@ pub fn run_loaded(model: &Model, loaded: &LoadedScenario, opts: &RunOptions) -> 
                         &format!("snapshot failed: {e}"),
                     ),
                 } {
-                    write_error =
-                        Some(Error::output(partial.as_deref().unwrap_or(Path::new("")), e));
+                    write_error = Some(Error::output(
+                        partial.as_deref().unwrap_or(Path::new("")),
+                        e,
+                    ));
                     recorder = None;
                 }
             }
@@ -468,7 +473,12 @@ fn report_write_failure(outcome: &RunOutcome, metrics: Option<&Path>, metrics_ok
                 m.display()
             )
         }
-        (Some(m), false) => text += &format!("  the metrics could not be written to {} either\n", m.display()),
+        (Some(m), false) => {
+            text += &format!(
+                "  the metrics could not be written to {} either\n",
+                m.display()
+            )
+        }
         (None, _) => text += "  the run went on without its log; its summary follows on stdout\n",
     }
     output::eprint(&text);
@@ -555,7 +565,12 @@ pub fn compare(
     // Every file compare writes, against the inputs.
     let mut outs: Vec<(String, PathBuf)> = controllers
         .iter()
-        .map(|c| (format!("--out-dir's {c}.mcap"), out_dir.join(format!("{c}.mcap"))))
+        .map(|c| {
+            (
+                format!("--out-dir's {c}.mcap"),
+                out_dir.join(format!("{c}.mcap")),
+            )
+        })
         .collect();
     for name in ["metrics.json", "table.md"] {
         outs.push((format!("--out-dir's {name}"), out_dir.join(name)));
@@ -564,7 +579,10 @@ pub fn compare(
         let name = format!("tracking_{j}.png");
         outs.push((format!("--out-dir's {name}"), out_dir.join(name)));
     }
-    let outputs: Vec<(&str, &Path)> = outs.iter().map(|(w, p)| (w.as_str(), p.as_path())).collect();
+    let outputs: Vec<(&str, &Path)> = outs
+        .iter()
+        .map(|(w, p)| (w.as_str(), p.as_path()))
+        .collect();
     let inputs: [(&str, &Path); 2] = [("scenario", &loaded0.path), ("MJCF", &loaded0.mjcf_path)];
     check_distinct(&inputs, &outputs)?;
     // Plots are every PNG compare writes: no input may be a PNG in out_dir.

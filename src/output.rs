@@ -204,7 +204,9 @@ impl AtomicFile {
 pub fn write_atomic(dest: &Path, bytes: &[u8]) -> Result<()> {
     let mut f = AtomicFile::create(dest)?;
     let tmp = f.partial().to_path_buf();
-    f.file().write_all(bytes).map_err(|e| Error::output(&tmp, e))?;
+    f.file()
+        .write_all(bytes)
+        .map_err(|e| Error::output(&tmp, e))?;
     f.commit().map(|_| ())
 }
 

@@ -82,7 +82,9 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
     // nothing is printed for an unfinished bench.
     let check_stop = || -> Result<()> {
         if stop.load(Ordering::Relaxed) {
-            Err(Error::Stopped("bench stopped before its figures were complete; nothing printed".into()))
+            Err(Error::Stopped(
+                "bench stopped before its figures were complete; nothing printed".into(),
+            ))
         } else {
             Ok(())
         }
@@ -232,4 +234,3 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
     }
     Ok(())
 }
-

@@ -3,7 +3,9 @@
 //! flushed JSON line per finished run, and `sweep merge` to join shards into
 //! exactly the unsharded sweep's lines and summary.
 
-use crate::app::{check_model, command_line, load_model, load_scenario, run_loaded, RunOptions, StopFlag};
+use crate::app::{
+    check_model, command_line, load_model, load_scenario, run_loaded, RunOptions, StopFlag,
+};
 use crate::error::{Error, Result};
 use crate::output::{self, check_distinct, partial_path, AtomicFile, OutputLock};
 use crate::scenario::{LoadedScenario, Scenario, JOINTS};
@@ -131,7 +133,6 @@ pub fn parse_shard(s: &str) -> Result<(usize, usize)> {
     }
     Ok((k, n))
 }
-
 
 /// The summary of a sweep (or of one shard), computed from its lines file.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -397,7 +398,8 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
         OutputLock::acquire(&summary_out, &cmd)?,
     ];
     let stream_path = partial_path(&a.out);
-    let mut stream = std::fs::File::create(&stream_path).map_err(|e| Error::output(&stream_path, e))?;
+    let mut stream =
+        std::fs::File::create(&stream_path).map_err(|e| Error::output(&stream_path, e))?;
     let summary_file = AtomicFile::create(&summary_out)?;
     drop(summary_file); // writable; written (again, atomically) at the end
     let _ = std::fs::remove_file(partial_path(&summary_out));
@@ -454,7 +456,10 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
                     text.push('\n');
                     // One write and a flush per line: a killed sweep keeps
                     // every line written before the kill.
-                    match stream.write_all(text.as_bytes()).and_then(|_| stream.flush()) {
+                    match stream
+                        .write_all(text.as_bytes())
+                        .and_then(|_| stream.flush())
+                    {
                         Ok(()) => {
                             index.push((line.run, offset, text.len()));
                             offset += text.len() as u64;
@@ -501,7 +506,8 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
         },
     )?;
     output::write_json(&summary_out, &summary)?;
-    let text = serde_json::to_string_pretty(&summary).map_err(|e| Error::output(&summary_out, e))?;
+    let text =
+        serde_json::to_string_pretty(&summary).map_err(|e| Error::output(&summary_out, e))?;
     output::print(&format!(
         "{text}\nwrote {} ({} runs) and {}\n",
         a.out.display(),
@@ -541,21 +547,32 @@ fn shard_len(runs: usize, k: usize, n: usize) -> usize {
 /// shards, and interrupted or truncated shards.
 pub fn merge(parts: &[PathBuf], out: &Path) -> Result<()> {
     if parts.is_empty() {
-        return Err(Error::Usage("sweep merge: give the shards' .jsonl files".into()));
+        return Err(Error::Usage(
+            "sweep merge: give the shards' .jsonl files".into(),
+        ));
     }
     let out_summary = summary_path(out);
     let mut inputs: Vec<(String, PathBuf)> = Vec::new();
     for p in parts {
         inputs.push((format!("shard {}", p.display()), p.clone()));
-        inputs.push((format!("shard summary {}", summary_path(p).display()), summary_path(p)));
+        inputs.push((
+            format!("shard summary {}", summary_path(p).display()),
+            summary_path(p),
+        ));
     }
-    let ins: Vec<(&str, &Path)> = inputs.iter().map(|(w, p)| (w.as_str(), p.as_path())).collect();
+    let ins: Vec<(&str, &Path)> = inputs
+        .iter()
+        .map(|(w, p)| (w.as_str(), p.as_path()))
+        .collect();
     check_distinct(&ins, &[("--out", out), ("its summary", &out_summary)])?;
     let mut heads = Vec::new();
     for p in parts {
         let sp = summary_path(p);
         let text = std::fs::read_to_string(&sp).map_err(|e| {
-            Error::Usage(format!("{}: cannot read the shard's summary: {e}", sp.display()))
+            Error::Usage(format!(
+                "{}: cannot read the shard's summary: {e}",
+                sp.display()
+            ))
         })?;
         let s: SweepSummary = serde_json::from_str(&text)
             .map_err(|e| Error::Usage(format!("{}: not a sweep summary: {e}", sp.display())))?;
