@@ -128,9 +128,35 @@ fn camera_names(model: &Model) -> String {
 
 pub fn load_model(path: &Path) -> Result<Model> {
     Model::from_xml(path).map_err(|source| Error::Model {
-        file: path.display().to_string(),
+        file: match included_file(path, &source) {
+            Some(inc) => format!("{} (in its included file {})", path.display(), inc.display()),
+            None => path.display().to_string(),
+        },
         source,
     })
+}
+
+/// MuJoCo reports an error inside an `<include>`d file as "Include error:
+/// ... Element 'include', line N" of the including file, without the
+/// included file's name: find it on that line.
+fn included_file(path: &Path, e: &MjError) -> Option<PathBuf> {
+    let MjError::Load { message, .. } = e else {
+        return None;
+    };
+    if !message.contains("Include error") {
+        return None;
+    }
+    let line: usize = message
+        .split("Element 'include', line ")
+        .nth(1)?
+        .split(|c: char| !c.is_ascii_digit())
+        .next()?
+        .parse()
+        .ok()?;
+    let text = std::fs::read_to_string(path).ok()?;
+    let l = text.lines().nth(line.checked_sub(1)?)?;
+    let file = l.split("file=\"").nth(1)?.split('"').next()?;
+    Some(path.parent().unwrap_or(Path::new(".")).join(file))
 }
 
 /// Load a scenario, apply `--controller` (checked) and return it.

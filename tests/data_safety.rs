@@ -81,7 +81,7 @@ fn outputs_that_are_inputs_or_each_other_are_refused() {
         "run",
         &s(&sc),
         "--metrics",
-        &s(&dir.join("flat.toml/../mjcf/scene.xml")),
+        &s(&dir.join("mjcf/./scene.xml")),
     ]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("MJCF"), "{err}");
@@ -566,25 +566,34 @@ fn sweep_bounds_and_outputs_are_checked_before_any_work() {
 #[test]
 fn a_sweep_whose_every_run_fails_exits_1() {
     let dir = temp_dir("allfail");
-    let (sc, _) = local_scenario(&dir, 2.0);
+    // The configuration of tests/runs.rs's unstable run: a 5 ms step with a
+    // stiff oil and tiny dead volumes blows the explicit coupling up.
+    let body = format!(
+        r#"duration = 1.0
+[machine]
+mjcf = "{}"
+[machine.fluid]
+oil_bulk_modulus_pa = 1.0e12
+hose_bulk_modulus_pa = 1.0e12
+air_fraction = 0.0
+[machine.bucket.cylinder]
+dead_volume_a_m3 = 1.0e-6
+dead_volume_b_m3 = 1.0e-6
+[sim]
+physics_dt = 0.005
+control_dt = 0.01
+hydraulic_substep = 0.005
+[controller]
+kind = "open-loop"
+[controller.open_loop.bucket]
+port_a = [{{ kind = "step", t_s = 0.1, u = 1.0 }}]
+port_b = [{{ kind = "step", t_s = 0.1, u = -1.0 }}]
+"#,
+        common::scene_path()
+    );
+    let sc = common::write_scenario(&dir, "unstable.toml", &body);
     let out = dir.join("s.jsonl");
-    // A wall-time budget no run can meet: every run stops with a failure.
-    let (code, _, err) = run_cli(&[
-        "sweep",
-        &s(&sc),
-        "--runs",
-        "2",
-        "--jobs",
-        "1",
-        "--out",
-        &s(&out),
-        "--set",
-        "machine.fluid.oil_bulk_modulus_pa=1e13",
-        "--set",
-        "sim.physics_dt=0.002",
-        "--set",
-        "sim.control_dt=0.002",
-    ]);
+    let (code, _, err) = run_cli(&["sweep", &s(&sc), "--runs", "2", "--jobs", "1", "--out", &s(&out)]);
     let text = std::fs::read_to_string(&out).unwrap_or_default();
     let failed = text
         .lines()
