@@ -111,6 +111,7 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
         let t0 = Instant::now();
         check_stop()?;
         let out = run_loaded(&model, &loaded, &quiet(None))?;
+        check_stop()?;
         if let Some(e) = out.stopped {
             return Err(e);
         }
@@ -167,6 +168,7 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
         if let Some(e) = out.stopped.or(out.write_error) {
             let _ = std::fs::remove_file(&tmp);
             let _ = std::fs::remove_file(output::partial_path(&tmp));
+            check_stop()?;
             return Err(e);
         }
         logged_best = logged_best.min(t0.elapsed().as_secs_f64());
