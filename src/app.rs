@@ -735,7 +735,9 @@ pub fn snapshot(a: &SnapshotArgs) -> Result<()> {
     let (max_w, max_h) = model.offscreen_size();
     if a.width == 0 || a.height == 0 || a.width > max_w || a.height > max_h {
         return Err(Error::Usage(format!(
-            "--width {} --height {}: allowed is 1x1 to the model's offscreen buffer {max_w}x{max_h} (offwidth/offheight in {})",
+            "--width {} --height {}: image size {}x{} must be between 1x1 and the model's offscreen buffer {max_w}x{max_h} (offwidth/offheight in {})",
+            a.width,
+            a.height,
             a.width,
             a.height,
             mjcf.display()

@@ -49,7 +49,9 @@ fn snapshot_refuses_a_size_beyond_the_offscreen_buffer() {
         .args(["--width", "5000", "--height", "100"])
         .output()
         .unwrap();
-    assert!(!o.status.success());
+    // Bad input: exit 2 (docs/errors.md), nothing written.
+    assert_eq!(o.status.code(), Some(2));
+    assert!(!out.exists());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         err.contains("5000x100") && err.contains("offwidth"),
