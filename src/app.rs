@@ -129,7 +129,11 @@ fn camera_names(model: &Model) -> String {
 pub fn load_model(path: &Path) -> Result<Model> {
     Model::from_xml(path).map_err(|source| Error::Model {
         file: match included_file(path, &source) {
-            Some(inc) => format!("{} (in its included file {})", path.display(), inc.display()),
+            Some(inc) => format!(
+                "{} (in its included file {})",
+                path.display(),
+                inc.display()
+            ),
             None => path.display().to_string(),
         },
         source,

@@ -435,7 +435,7 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
                         .into_par_iter()
                         .with_max_len(1)
                         .filter(|i| i % n == k - 1)
-                        .for_each(|i| work(i)),
+                        .for_each(work),
                 }
             });
         });

@@ -251,15 +251,14 @@ fn mcap_writer_failing_after_n_bytes_keeps_its_finished_chunks() {
                     }
                     written += 1;
                 }
-                let e = match err {
+                match err {
                     Some(e) => e,
                     None => log
                         .finish()
                         .err()
                         .map(|e| e.to_string())
                         .unwrap_or_default(),
-                };
-                e
+                }
             }
         };
         assert!(
@@ -593,7 +592,16 @@ port_b = [{{ kind = "step", t_s = 0.1, u = -1.0 }}]
     );
     let sc = common::write_scenario(&dir, "unstable.toml", &body);
     let out = dir.join("s.jsonl");
-    let (code, _, err) = run_cli(&["sweep", &s(&sc), "--runs", "2", "--jobs", "1", "--out", &s(&out)]);
+    let (code, _, err) = run_cli(&[
+        "sweep",
+        &s(&sc),
+        "--runs",
+        "2",
+        "--jobs",
+        "1",
+        "--out",
+        &s(&out),
+    ]);
     let text = std::fs::read_to_string(&out).unwrap_or_default();
     let failed = text
         .lines()
