@@ -400,7 +400,7 @@ fn sweep_draw_perturbs_the_plant_not_the_nominal() {
     let nominal = scenario::to_table(&base.controller.nominal, FILE).unwrap();
     let mut largest_cut = 0.0f64;
     for i in 0..40 {
-        let (s, _, d) = imstwin::perf::draw(&base, i);
+        let (s, _, d) = imstwin::sweep::draw(&base, i);
         for j in ["boom", "arm", "bucket"] {
             let plant = s.machine.actuator(j).unwrap();
             let base_plant = base.machine.actuator(j).unwrap();
