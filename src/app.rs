@@ -334,7 +334,12 @@ pub fn compare(
     set: &[String],
     progress: bool,
     stop: StopFlag,
+    seeds: usize, // seeds: runs per controller on seeds base..base+N (1 = today's single run)
 ) -> Result<()> {
+    if seeds == 0 {
+        // seeds:
+        return Err(Error::Usage("--seeds 0: allowed range is >= 1".into())); // seeds:
+    }
     if controllers.is_empty() {
         return Err(Error::Usage(
             "--controllers: give at least one controller".into(),
@@ -350,6 +355,7 @@ pub fn compare(
     let mut all = std::collections::BTreeMap::new();
     let mut traces = Vec::new();
     let mut first_stop = None;
+    let mut per_seed = std::collections::BTreeMap::new(); // seeds:
     for (c, loaded) in &runs {
         let mcap = out_dir.join(format!("{c}.mcap"));
         let outcome = run_loaded(
@@ -373,8 +379,28 @@ pub fn compare(
             first_stop = Some(e);
             break;
         }
+        // seeds: the same controller on the next seeds, metrics only.
+        let mut runs_c = vec![outcome.metrics.clone()]; // seeds:
+        for k in 1..seeds as u64 {
+            let mut l = loaded.clone(); // seeds:
+            l.scenario.seed = loaded.scenario.seed.wrapping_add(k); // seeds:
+            let o = run_loaded(&model, &l, &RunOptions { mcap: None, progress: false, stop: Some(&stop), command_line: command_line(), trace: false, snapshots: false })?; // seeds:
+            runs_c.push(o.metrics); // seeds:
+            if let Some(e) = o.stopped {
+                first_stop = Some(e); // seeds:
+                break;
+            }
+        }
+        per_seed.insert(c.clone(), runs_c); // seeds:
+        if first_stop.is_some() {
+            break; // seeds:
+        }
     }
-    let table = crate::log::report::table_markdown(&all);
+    let mut table = crate::log::report::table_markdown(&all);
+    if seeds > 1 {
+        table += &crate::log::report::seeds_markdown(&per_seed); // seeds:
+        write_json(&out_dir.join("seeds.json"), &crate::log::report::seeds_json(&per_seed))?; // seeds:
+    }
     std::fs::write(out_dir.join("table.md"), &table)
         .map_err(|e| Error::output(&out_dir.join("table.md"), e))?;
     crate::log::report::plots(out_dir, &traces, &all).map_err(|e| Error::output(out_dir, e))?;

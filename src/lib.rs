@@ -21,5 +21,6 @@ pub mod mujoco;
 pub mod perf;
 pub mod scenario;
 pub mod sim;
+pub mod stats; // stats: paired multi-seed statistics (engineer CTRL)
 
 pub use error::{Error, Result};

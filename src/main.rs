@@ -53,6 +53,9 @@ enum Command {
         set: Vec<String>,
         #[arg(long)]
         quiet: bool,
+        /// Runs per controller on seeds base..base+N, with paired statistics (>= 1).
+        #[arg(long, default_value_t = 1)] // seeds:
+        seeds: usize, // seeds:
     },
     /// Render a PNG of the machine headless (OSMesa), at home or at a time
     /// of a scenario.
@@ -144,7 +147,8 @@ fn main() -> ExitCode {
             out_dir,
             set,
             quiet,
-        } => app::compare(&scenario, &controllers, &out_dir, &set, !quiet, stop),
+            seeds, // seeds:
+        } => app::compare(&scenario, &controllers, &out_dir, &set, !quiet, stop, seeds), // seeds:
         Command::Snapshot {
             scenario,
             out,

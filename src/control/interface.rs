@@ -294,6 +294,10 @@ pub struct Telemetry {
     pub numeric_resets: u64,
     /// Funnel violations so far.
     pub funnel_violations: u64,
+    /// saturation: time so far with the load chamber's valve or the supply saturated [s] (C1/C2).
+    pub saturated_time_s: f64,
+    /// saturation: funnel violations counted while saturated (included in `funnel_violations`).
+    pub saturated_violations: u64,
 }
 
 impl Telemetry {

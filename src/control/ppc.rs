@@ -94,8 +94,14 @@ impl Funnel {
 
     /// Transform the error `e_y` [m] at time `t` [s].
     pub fn transform(&self, e_y: f64, t: f64) -> PpcOut {
-        let f = self.value(t).max(1e-12);
-        let f_dot_over_f = self.rate(t) / f;
+        self.transform_at(e_y, self.value(t), self.rate(t))
+    }
+
+    /// Transform the error `e_y` [m] against a given funnel value `f` [m] and
+    /// rate `f_dot` [m/s] (a relaxed funnel, `F(t) + relaxation`).
+    pub fn transform_at(&self, e_y: f64, f: f64, f_dot: f64) -> PpcOut {
+        let f = f.max(1e-12);
+        let f_dot_over_f = f_dot / f;
         let lo = -self.delta_lo * (1.0 - self.edge_margin);
         let hi = self.delta_hi * (1.0 - self.edge_margin);
         let eps_raw = if e_y.is_finite() { e_y / f } else { 0.0 };

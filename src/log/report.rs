@@ -238,3 +238,213 @@ pub fn plots(
         (1000, 700),
     )
 }
+
+/// The paper's Table 1 (flat ground), per joint and controller: MAE [deg],
+/// STD [deg], ITAE [deg s] (Li & Qi 2025, Table 1; the rig measured them
+/// through its sensors).
+pub const PAPER_TABLE1: [(&str, &str, [f64; 3]); 4] = [
+    ("boom", "c1", [0.03, 0.02, 1.5]),
+    ("boom", "c2", [0.11, 0.08, 8.2]),
+    ("arm", "c1", [0.05, 0.03, 2.1]),
+    ("arm", "c2", [0.15, 0.10, 12.5]),
+];
+
+/// The paper's Table 2: average return pressure [MPa] with the return
+/// pressure controller (C1) and without it, per actuator and path
+/// ("flat" / "complex").
+pub const PAPER_TABLE2: [(&str, &str, f64, f64); 4] = [
+    ("boom", "flat", 0.15, 0.6),
+    ("arm", "flat", 0.10, 0.4),
+    ("boom", "complex", 0.15, 0.7),
+    ("arm", "complex", 0.10, 0.3),
+];
+
+/// The tracking metrics of one joint that the multi-seed tables report:
+/// (name, unit, value) on the measured signal, then on the true one.
+fn joint_metrics(m: &crate::sim::JointMetrics) -> [(&'static str, f64); 8] {
+    [
+        ("measured MAE [deg]", m.measured_mae_deg),
+        ("measured STD [deg]", m.measured_std_deg),
+        ("measured ITAE [deg s]", m.measured_itae_deg_s),
+        ("measured max [deg]", m.measured_max_abs_deg),
+        ("true MAE [deg]", m.mae_deg),
+        ("true STD [deg]", m.std_deg),
+        ("true ITAE [deg s]", m.itae_deg_s),
+        ("true max [deg]", m.max_abs_deg),
+    ]
+}
+
+/// Per controller and joint, each metric's samples over the seeds.
+fn samples(runs: &[Metrics], joint: &str, k: usize) -> Vec<f64> {
+    runs.iter()
+        .map(|m| joint_metrics(&m.joints[joint])[k].1)
+        .collect()
+}
+
+fn path_kind(scenario: &str) -> &'static str {
+    if scenario.to_lowercase().contains("complex") {
+        "complex"
+    } else {
+        "flat"
+    }
+}
+
+/// `compare --seeds N`: per metric the mean with its 95 % t-interval over the
+/// seeds, the paper's values beside them, and the paired differences of every
+/// controller against the first one given (`c1` if present).
+pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
+    use crate::stats::{paired_difference, paired_improvement_pct, Interval};
+    let mut s = String::new();
+    let Some(first) = per_seed.values().next().and_then(|v| v.first()) else {
+        return s;
+    };
+    let n = per_seed.values().map(|v| v.len()).min().unwrap_or(0);
+    let seeds: Vec<u64> = per_seed.values().next().unwrap().iter().map(|m| m.seed).collect();
+    let _ = writeln!(
+        s,
+        "\n## Multi-seed statistics: {n} seeds ({:?}), mean ± 95 % t-interval\n",
+        seeds
+    );
+    let _ = writeln!(s, "Measured = from the sensor's piston position, as the rig computed its table; true = the twin's joint angle. Paper values (Li & Qi 2025, Table 1, flat ground) beside `c1` and `c2` (the paper's C2 read literally).\n");
+    let _ = writeln!(s, "### Table 1 with intervals\n");
+    let _ = writeln!(s, "| joint | controller | signal | MAE [deg] | STD [deg] | ITAE [deg s] | max [deg] | paper MAE / STD / ITAE |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+    for j in JOINTS {
+        for (c, runs) in per_seed {
+            for (sig, off) in [("measured", 0), ("true", 4)] {
+                let iv: Vec<String> = (0..4)
+                    .map(|k| Interval::of(&samples(runs, j, off + k)).fmt(if k == 2 { 3 } else { 4 }))
+                    .collect();
+                let paper = PAPER_TABLE1
+                    .iter()
+                    .find(|(pj, pc, _)| *pj == j && *pc == c && sig == "measured" && path_kind(&first.scenario) == "flat")
+                    .map(|(_, _, v)| format!("{} / {} / {}", v[0], v[1], v[2]))
+                    .unwrap_or_default();
+                let _ = writeln!(
+                    s,
+                    "| {j} | {c} | {sig} | {} | {} | {} | {} | {paper} |",
+                    iv[0], iv[1], iv[2], iv[3]
+                );
+            }
+        }
+    }
+    // Paired differences against the reference controller.
+    let base = if per_seed.contains_key("c1") {
+        "c1".to_string()
+    } else {
+        per_seed.keys().next().cloned().unwrap_or_default()
+    };
+    let _ = writeln!(s, "\n### Paired differences against `{base}` (same seeds)\n");
+    let _ = writeln!(s, "Difference = {base} - other (negative: {base} better); improvement = 100 (1 - {base}/other) per seed. The paper's C1-over-C2 improvement beside `c2`: boom MAE 73 %, STD 75 %, ITAE 82 %; arm MAE 67 %, STD 70 %, ITAE 83 %.\n");
+    let _ = writeln!(s, "| joint | other | metric | difference | improvement [%] | paper [%] |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    let b = &per_seed[&base];
+    for j in JOINTS {
+        for (c, runs) in per_seed {
+            if *c == base {
+                continue;
+            }
+            for (k, name) in [(0, "measured MAE"), (1, "measured STD"), (2, "measured ITAE"), (4, "true MAE"), (6, "true ITAE")] {
+                let (x, y) = (samples(b, j, k), samples(runs, j, k));
+                let d = paired_difference(&x, &y).map(|i| i.fmt(4)).unwrap_or_else(|| "n/a".into());
+                let r = paired_improvement_pct(&x, &y).map(|i| i.fmt(1)).unwrap_or_else(|| "n/a".into());
+                let paper = PAPER_TABLE1
+                    .iter()
+                    .filter(|(pj, _, _)| *pj == j)
+                    .map(|(_, _, v)| *v)
+                    .collect::<Vec<_>>();
+                let paper = if c == "c2" && base == "c1" && k < 3 && paper.len() == 2 && path_kind(&first.scenario) == "flat" {
+                    format!("{:.0}", 100.0 * (1.0 - paper[0][k] / paper[1][k]))
+                } else {
+                    String::new()
+                };
+                let _ = writeln!(s, "| {j} | {c} | {name} | {d} | {r} | {paper} |");
+            }
+        }
+    }
+    // Table 2 and energy.
+    let kind = path_kind(&first.scenario);
+    let _ = writeln!(s, "\n### Table 2 with intervals: average return pressure [MPa] ({kind} path)\n");
+    let _ = writeln!(s, "| actuator | controller | avg return pressure | paper (C1 / without pressure control) |");
+    let _ = writeln!(s, "|---|---|---|---|");
+    for j in JOINTS {
+        let a = format!("{j}_cyl");
+        for (c, runs) in per_seed {
+            let x: Vec<f64> = runs.iter().map(|m| m.actuators[&a].avg_return_pressure_mpa).collect();
+            let paper = PAPER_TABLE2
+                .iter()
+                .find(|(pj, pk, _, _)| *pj == j && *pk == kind)
+                .map(|(_, _, p1, p0)| match c.as_str() {
+                    "c1" => format!("{p1}"),
+                    "c1-no-rp" => format!("≈{p0}"),
+                    _ => String::new(),
+                })
+                .unwrap_or_default();
+            let _ = writeln!(s, "| {a} | {c} | {} | {paper} |", Interval::of(&x).fmt(3));
+        }
+    }
+    let _ = writeln!(s, "\n### Energy [kJ] and saturation\n");
+    let _ = writeln!(s, "| controller | pump | throttle loss | return-edge loss (boom+arm+bucket) | saturated time boom/arm/bucket [s] | violations while saturated (total) |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    for (c, runs) in per_seed {
+        let pump: Vec<f64> = runs.iter().map(|m| m.energy.pump_j / 1e3).collect();
+        let thr: Vec<f64> = runs.iter().map(|m| m.energy.throttle_loss_j / 1e3).collect();
+        let ret: Vec<f64> = runs
+            .iter()
+            .map(|m| m.actuators.values().map(|a| a.return_throttle_loss_j).sum::<f64>() / 1e3)
+            .collect();
+        let sat: Vec<String> = JOINTS
+            .iter()
+            .map(|j| {
+                let x: Vec<f64> = runs.iter().map(|m| m.joints[*j].saturated_time_s).collect();
+                format!("{:.2}", Interval::of(&x).mean)
+            })
+            .collect();
+        let sv: u64 = runs
+            .iter()
+            .flat_map(|m| m.joints.values().map(|j| j.saturated_violations))
+            .sum();
+        let _ = writeln!(
+            s,
+            "| {c} | {} | {} | {} | {} | {sv} |",
+            Interval::of(&pump).fmt(2),
+            Interval::of(&thr).fmt(2),
+            Interval::of(&ret).fmt(2),
+            sat.join(" / ")
+        );
+    }
+    s
+}
+
+/// The multi-seed statistics as JSON (`seeds.json`): per controller, joint
+/// and metric the interval; per other controller the paired difference
+/// against `c1` (or the first controller).
+pub fn seeds_json(per_seed: &BTreeMap<String, Vec<Metrics>>) -> serde_json::Value {
+    use crate::stats::{paired_difference, Interval};
+    let base = if per_seed.contains_key("c1") {
+        "c1".to_string()
+    } else {
+        per_seed.keys().next().cloned().unwrap_or_default()
+    };
+    let mut out = serde_json::Map::new();
+    for (c, runs) in per_seed {
+        let mut jm = serde_json::Map::new();
+        for j in JOINTS {
+            let mut mm = serde_json::Map::new();
+            for (k, (name, _)) in joint_metrics(&runs[0].joints[j]).iter().enumerate() {
+                let x = samples(runs, j, k);
+                let mut e = serde_json::Map::new();
+                e.insert("interval".into(), serde_json::to_value(Interval::of(&x)).unwrap_or_default());
+                if *c != base {
+                    let d = paired_difference(&samples(&per_seed[&base], j, k), &x);
+                    e.insert(format!("paired_{base}_minus_this"), serde_json::to_value(d).unwrap_or_default());
+                }
+                e.insert("samples".into(), serde_json::to_value(&x).unwrap_or_default());
+                mm.insert((*name).to_string(), serde_json::Value::Object(e));
+            }
+            jm.insert(j.to_string(), serde_json::Value::Object(mm));
+        }
+        out.insert(c.clone(), serde_json::Value::Object(jm));
+    }
+    serde_json::Value::Object(out)
+}

@@ -95,6 +95,14 @@ pub struct JointMetrics {
     /// controller saw them, converted to joint angle.
     pub measured_mae_deg: f64,
     pub measured_max_abs_deg: f64,
+    #[serde(default)] // stats: measured STD and ITAE, saturated time and violations during it
+    pub measured_std_deg: f64,
+    #[serde(default)] // stats:
+    pub measured_itae_deg_s: f64,
+    #[serde(default)] // stats:
+    pub saturated_time_s: f64,
+    #[serde(default)] // stats:
+    pub saturated_violations: u64,
     /// Tracking in piston coordinates [mm] (true position).
     pub mae_mm: f64,
 }

@@ -604,6 +604,10 @@ impl Twin {
                     funnel_violations: self.controllers[j].funnel_violations(),
                     measured_mae_deg: self.err_meas[j].mae(),
                     measured_max_abs_deg: self.err_meas[j].max_abs(),
+                    measured_std_deg: self.err_meas[j].std(), // stats:
+                    measured_itae_deg_s: self.err_meas[j].itae(), // stats:
+                    saturated_time_s: self.controllers[j].telemetry().saturated_time_s, // stats:
+                    saturated_violations: self.controllers[j].telemetry().saturated_violations, // stats:
                     mae_mm: self.err_mm[j].mae(),
                 },
             );
@@ -777,14 +781,17 @@ fn make_controller(
         "c1" => control::C1Controller::c1(ctl.c1.get(j), nominal, dt)
             .and_then(|c| c.check_initial(first, r0).map(|_| c))
             .map(|c| Box::new(c) as _),
-        "c2" => control::C1Controller::c2(ctl.c1.get(j), nominal, dt).map(|c| Box::new(c) as _),
+        k if control::Variant::NAMES.contains(&k) => control::C1Controller::named(k, ctl.c1.get(j), nominal, dt) // variant:
+            .and_then(|c| c.check_initial(first, r0).map(|_| c)) // variant:
+            .map(|c| Box::new(c) as _), // variant:
         "pid" => control::PidController::new(ctl.pid.get(j), nominal, dt).map(|c| Box::new(c) as _),
         "open-loop" => {
             control::OpenLoopController::new(ctl.open_loop.get(j)).map(|c| Box::new(c) as _)
         }
         other => {
             return Err(format!(
-                "unknown controller \"{other}\"; allowed: c1, c2, pid, open-loop"
+                "unknown controller \"{other}\"; allowed: {}", // variant:
+                crate::scenario::CONTROLLERS.join(", ") // variant:
             ))
         }
     };

@@ -1,0 +1,449 @@
+//! One control tick of C1/C2 along its numbered steps (see
+//! `docs/controllers.md`, "The controller per tick"), and the
+//! `JointController` impl.
+
+use nalgebra::Vector3;
+
+use super::{C1Controller, ErrorSource, FlowVelocity, Step1, Surface, Variant, MM, MPA};
+use crate::control::ims_mode::{is_overrunning, Chamber, SwitchForce};
+use crate::control::kfilter::KInputs;
+use crate::control::return_pressure::{ReturnInputs, SetpointRamp};
+use crate::control::valve_layer::{flow_to_spool, PortPressures};
+use crate::control::{
+    sanitize_command, Command, JointController, Measurement, Reference, Telemetry,
+};
+
+impl C1Controller {
+    /// Advance the paper's position-only observer over `dt` (x1 [m], x2 [m/s],
+    /// x3 = p_c [MPa]): known input the applied pressure rate, the low chamber's
+    /// force (its transducer serves the return-pressure loop) and the nominal load.
+    fn step_paper_observer(&mut self, dt: f64, y_m: f64, pa: f64, pb: f64) {
+        let n = &self.nominal;
+        let load = self.modes.load;
+        let low = load.other();
+        let x_p = y_m;
+        let v_c = load.volume(n, x_p);
+        let beta_c = n.bulk_modulus_at(load.pick(pa, pb).max(1e5));
+        let f2_const = (low.signed_area(n) * low.pick(pa, pb) + n.load_force_n) / n.mass_eq_kg;
+        let inp = KInputs {
+            y0: self.y_prev_mm / MM,
+            y1: y_m,
+            v: self.v_applied_prev,
+            f2_const,
+            f2_lin: -n.viscous_n_s_per_m / n.mass_eq_kg,
+            f3_lin: -beta_c / v_c * load.signed_area(n) * MPA,
+        };
+        if let Some(kf) = self.paper_kf.as_mut() {
+            kf.step(dt, &inp);
+        }
+    }
+
+    fn step(&mut self, m: &Measurement, r: &Reference) -> Command {
+        let n = self.nominal.clone();
+        let p = self.params.clone();
+        // Inputs, with non-finite samples replaced by the last good ones.
+        let y_mm = if m.position_m.is_finite() {
+            m.position_m * MM
+        } else {
+            self.y_prev_mm
+        };
+        let x_p = y_mm / MM;
+        let dt = if self.t0.is_some() && (m.t - self.t_prev).is_finite() && m.t - self.t_prev > 0.0
+        {
+            m.t - self.t_prev
+        } else {
+            self.dt
+        };
+        self.lp_a.step(m.p_a_pa, dt);
+        self.lp_b.step(m.p_b_pa, dt);
+        self.lp_s.step(m.p_s_pa, dt);
+        let fin0 = |v: f64| if v.is_finite() { v } else { 0.0 };
+        let yd = if r.position_m.is_finite() {
+            r.position_m
+        } else {
+            x_p
+        };
+        let (yd_dot, yd_ddot) = (fin0(r.velocity_m_s), fin0(r.accel_m_s2));
+        let r = Reference {
+            position_m: yd,
+            velocity_m_s: yd_dot,
+            accel_m_s2: yd_ddot,
+        };
+        let first = self.t0.is_none();
+        if first {
+            self.initialise(m, &r, y_mm);
+        }
+        let t_rel = m.t - self.t0.unwrap_or(m.t);
+        let (pa, pb, _) = self.filtered();
+        let ps = self.supply();
+
+        // 1. Observer over the last period: position with a first-order hold,
+        //    the measured force's acceleration at the mean of the two ticks.
+        let acc = self.known_accel();
+        if !first {
+            let inp = KInputs {
+                y0: self.y_prev_mm,
+                y1: y_mm,
+                v: 0.0,
+                f2_const: 0.5 * (self.acc_prev + acc),
+                f2_lin: -n.viscous_n_s_per_m / n.mass_eq_kg,
+                f3_lin: 0.0,
+            };
+            self.kf.step(dt, &inp);
+            self.step_paper_observer(dt, y_mm / MM, pa, pb);
+        }
+        self.acc_prev = acc;
+
+        // 2. Mode logic.
+        if !first {
+            let f_switch = match p.ims.switch_force {
+                SwitchForce::Desired => self.force_desired_n,
+                SwitchForce::Measured => n.area_a_m2 * pa - n.area_b_m2 * pb,
+            };
+            let ev =
+                self.modes
+                    .update_with_force(m.t, dt, yd_dot, f_switch, self.crossover_level(), &n);
+            if ev.load_switched {
+                self.on_load_switch(m.t);
+            } else if ev.direction_switched {
+                let (now, _) = self.ramp.eval(m.t);
+                let target = self.low_target();
+                if (target - self.ramp.to).abs() > 1.0 {
+                    self.ramp = SetpointRamp {
+                        from: now,
+                        to: target,
+                        t_start: m.t,
+                        duration: p.return_pressure.setpoint_ramp_s,
+                    };
+                }
+            }
+        }
+        let load = self.modes.load;
+        let low = load.other();
+        // Paper observer: x1 [m], x2 [m/s], x3 = p_c [MPa], in the loop's units.
+        let paper_x = self.paper_kf.as_ref().map(|k| k.estimate());
+        let x_hat = match paper_x {
+            Some(x) => Vector3::new(x[0] * MM, x[1] * MM, 0.0),
+            None => self.kf.estimate(),
+        };
+
+        // 3. First surface: PPC (C1), the identity (literal C2) or the funnel's
+        //    linearisation r0 e (matched C2). While saturated (last tick) the
+        //    funnel is relaxed so that the error sits at 1/l0_auto_margin of
+        //    its edge; afterwards the relaxation decays (saturation_relax_tau_s).
+        let e_meas_m = x_p - yd;
+        let e_m = match p.ppc_error_source {
+            ErrorSource::Measured => e_meas_m,
+            ErrorSource::Observer => x_hat[0] / MM - yd,
+        };
+        let frozen = p.saturation_handling && self.saturated_prev;
+        let f_base = self.funnel.value(t_rel);
+        let delta_e = if e_m >= 0.0 { p.delta_hi } else { p.delta_lo };
+        let relax_rate = if frozen && self.surface == Surface::Ppc {
+            let need = p.l0_auto_margin * e_m.abs() / delta_e - f_base;
+            self.relax_m = self.relax_m.max(need).max(0.0);
+            0.0
+        } else {
+            let decay = (-dt / p.saturation_relax_tau_s).exp();
+            let before = self.relax_m;
+            self.relax_m *= decay;
+            if self.relax_m < 1e-9 {
+                self.relax_m = 0.0;
+            }
+            (self.relax_m - before) / dt
+        };
+        let f_eff = f_base + self.relax_m;
+        let ppc = self
+            .funnel
+            .transform_at(e_m, f_eff, self.funnel.rate(t_rel) + relax_rate);
+        if ppc.violated && self.surface == Surface::Ppc {
+            self.violations += 1;
+            if self.saturated_prev {
+                self.saturated_violations += 1;
+            }
+        }
+        // r0 = r at e_y = 0 of the unrelaxed funnel: the linear gain of the
+        // transform, and the normaliser of step 1, so that C1 and the matched
+        // C2 have the same linear gains and C1 only adds gain towards the edges.
+        let r0_per_m = self.funnel.transform(0.0, t_rel).r;
+        let r0_mm = r0_per_m / MM;
+        let (s1, r_mm, fdot_f, e_used_m) = match self.surface {
+            Surface::Ppc => (ppc.s1, ppc.r / MM, ppc.f_dot_over_f, ppc.e_used),
+            // The paper's C2 read literally: s1 = y~ [m], no transform gain.
+            Surface::Identity => (e_m, r0_mm, 0.0, e_m),
+            // Gain-matched C2: the transform's linear part only.
+            Surface::Linear => (r0_per_m * e_m, r0_mm, 0.0, e_m),
+        };
+        let delta_side = if e_used_m >= 0.0 {
+            p.delta_hi
+        } else {
+            p.delta_lo
+        };
+        let z_fuzzy = p.fuzzy_input_scale * e_used_m / (delta_side * f_base);
+        let wphi = if p.fuzzy_enabled {
+            self.fuzzy.output(z_fuzzy)
+        } else {
+            0.0
+        };
+        let xsq = p.robust_gain * p.robust_gain;
+        let robust = s1 * xsq / (s1 * s1 * xsq + p.smooth_eps * p.smooth_eps).sqrt();
+
+        // 4. Step 1: velocity virtual control alpha2 [mm/s] for x2.
+        let vlim = p.velocity_limit_m_s * MM;
+        // Barrier gain r/r0 >= ~1, capped and low-passed (the stiffening is meant
+        // for the slow error, not for the noise on it); held while saturated.
+        let gain = if frozen {
+            self.gain_lpf.get()
+        } else {
+            self.gain_lpf.step((r_mm / r0_mm).min(p.ppc_gain_cap), dt)
+        };
+        // The reference part y_d' is known analytically with its derivative y_d'':
+        // it bypasses the DSC filter, which smooths only the feedback part.
+        let v_fb_raw = e_used_m * MM * fdot_f - (p.c1 * s1 * gain + wphi + robust) / r0_mm;
+        let v_fb = v_fb_raw
+            .clamp(
+                -p.feedback_velocity_limit_m_s * MM,
+                p.feedback_velocity_limit_m_s * MM,
+            )
+            .clamp(-vlim - yd_dot * MM, vlim - yd_dot * MM);
+        if first {
+            self.dsc2.reset(v_fb);
+        }
+        let (a2fb_bar, a2fb_bar_dot) = self.dsc2.step(v_fb, dt);
+        let a2bar = yd_dot * MM + a2fb_bar;
+        let a2bar_dot = yd_ddot * MM + a2fb_bar_dot;
+        let s2 = x_hat[1] - a2bar;
+
+        // 5. Step 2: force, then load-chamber pressure alpha3 [MPa] for x3 = p_c.
+        //    x2' = F/m + f2_lin x2 + d  =>  F_d = m (alpha2_bar' - c2 s2 - f2_lin x2 - d).
+        let f2_lin = -n.viscous_n_s_per_m / n.mass_eq_kg;
+        let acc_d = a2bar_dot - p.c2 * s2;
+        let f_meas = n.area_a_m2 * pa - n.area_b_m2 * pb;
+        // Paper observer: no load state (d = 0 in its model), the pressure force is x3's.
+        let w_force = if paper_x.is_some() {
+            0.0
+        } else {
+            1.0 - p.force_input_weight
+        };
+        let f_d = w_force * f_meas
+            + n.mass_eq_kg * (acc_d - f2_lin * x_hat[1] - x_hat[2]) / MM
+            - n.load_force_n;
+        let p_hi = ps * MPA;
+        let p_lo = (n.tank_pressure_pa - 0.05e6) * MPA;
+        self.force_desired_n = f_d;
+        let alpha3_raw = self.chamber_pressure_for(f_d);
+        let supply_short = alpha3_raw > p_hi;
+        let alpha3 = alpha3_raw.clamp(p_lo, p_hi);
+        if first {
+            self.dsc3.reset(alpha3);
+        }
+        let (a3bar, a3bar_dot) = self.dsc3.step(alpha3, dt);
+        // Measured load-chamber pressure, or the paper observer's estimate.
+        let p_c = match paper_x {
+            Some(x) => x[2],
+            None => load.pick(pa, pb) * MPA,
+        };
+        let s3 = p_c - a3bar;
+
+        // 6. Step 3: pressure-rate command v [MPa/s] of the load chamber.
+        let v_c = load.volume(&n, x_p);
+        let kv_c = load.kv(&n);
+        // Modulus at the higher of the measured and the asked-for pressure (see step 9).
+        let beta_c = n.bulk_modulus_at(load.pick(pa, pb).max(a3bar / MPA));
+        let vmax = beta_c / v_c * kv_c * ps.max(1e5).sqrt() * MPA;
+        let v_raw = a3bar_dot - p.c3 * s3;
+        let v = v_raw.clamp(-vmax, vmax);
+        let rate_short = v_raw.abs() > vmax;
+
+        // 7. Fuzzy adaptation (after use), frozen while saturated.
+        let drive_scale = (p.fuzzy_adapt_error_m / e_used_m.abs().max(1e-12)).min(1.0);
+        if p.fuzzy_enabled && !frozen {
+            self.fuzzy.adapt(s1 * drive_scale, z_fuzzy, dt);
+        }
+        self.step1 = Step1 {
+            error_m: e_m,
+            s1,
+            r0_per_m,
+            barrier_gain: gain,
+            feedback_m_s: p.c1 * s1 * gain / r0_mm / MM,
+            fuzzy_m_s: wphi / r0_mm / MM,
+            fuzzy_drive: s1 * drive_scale,
+            robust_m_s: robust / r0_mm / MM,
+            velocity_feedback_m_s: v_fb_raw / MM,
+            frozen,
+        };
+
+        // 8. Valve layer of the load chamber: p_c' = beta/V (Q - a_c x2).
+        let x2_flow = match p.flow_velocity {
+            FlowVelocity::Desired => a2bar + p.flow_lead_s * a2bar_dot,
+            FlowVelocity::Estimate => x_hat[1],
+        } / MM;
+        let q_c = load.signed_area(&n) * x2_flow + v_c * (v / MPA) / beta_c;
+        let pr_c = PortPressures {
+            chamber_pa: load.pick(pa, pb),
+            supply_pa: ps,
+            tank_pa: n.tank_pressure_pa,
+        };
+        let (u_c, q_c_ok) = flow_to_spool(q_c, kv_c, pr_c, &p.valve);
+        // Meter-out edge at full opening while the piston lags alpha2 in the
+        // direction of motion: the load chamber cannot slow down less (mode logic).
+        self.modes.saturated = u_c <= -0.999 && s2 * x2_flow < 0.0;
+        // Saturation for the barrier (next tick): the valve at full opening
+        // either way, or the supply cannot give the pressure or its rate.
+        let saturated = u_c.abs() >= p.saturation_threshold || supply_short || rate_short;
+        if saturated {
+            self.saturated_time_s += dt;
+        }
+        self.saturated_prev = saturated;
+        // Pressure rate the load chamber receives in the observer's model: v plus
+        // the flow feed-forward beyond the piston's own flow (paper observer input).
+        self.v_applied_prev = v + beta_c / v_c * load.signed_area(&n) * x2_flow * MPA;
+
+        // 9. Low chamber: return / anti-cavitation pressure.
+        let (p_ramp, p_ramp_dot) = self.ramp.eval(m.t);
+        let raise_prev = self.raise_lpf.get();
+        let raise = self.raise_lpf.step(self.raised_low_setpoint(), dt);
+        // Drop the return edge needs for the reference's flow at the planned opening.
+        let q_ref = low.signed_area(&n) * (yd_dot + p.flow_lead_s * yd_ddot);
+        let p_flow_target = if q_ref < 0.0 && p.return_pressure.flow_opening < 1.0 {
+            n.tank_pressure_pa
+                + p.valve
+                    .edge_drop_for(q_ref, low.kv(&n), p.return_pressure.flow_opening)
+        } else {
+            0.0
+        };
+        let flow_prev = self.flow_raise_lpf.get();
+        let p_flow = self.flow_raise_lpf.step(p_flow_target, dt);
+        let rate = |now: f64, prev: f64| if first { 0.0 } else { (now - prev) / dt };
+        let (p_d, p_d_dot) = if raise >= p_ramp.max(p_flow) {
+            (raise, rate(raise, raise_prev))
+        } else if p_flow > p_ramp {
+            (p_flow, rate(p_flow, flow_prev))
+        } else {
+            (p_ramp, p_ramp_dot)
+        };
+        let v_l = low.volume(&n, x_p);
+        let ri = ReturnInputs {
+            pressure_pa: low.pick(pa, pb),
+            setpoint_pa: p_d,
+            setpoint_rate_pa_s: p_d_dot,
+            area_signed_m2: low.signed_area(&n),
+            velocity_m_s: x2_flow,
+            volume_m3: v_l,
+            // The modulus at the higher of the measured pressure and the set point:
+            // near vacuum the measured one is tiny and noisy and would make the
+            // loop gain explode as soon as the air is compressed again.
+            bulk_modulus_pa: n.bulk_modulus_at(low.pick(pa, pb).max(p_d)),
+        };
+        let pr_l = PortPressures {
+            chamber_pa: low.pick(pa, pb),
+            supply_pa: ps,
+            tank_pa: n.tank_pressure_pa,
+        };
+        let low_empties = !is_overrunning(load, self.modes.direction);
+        let (q_l, u_l) = if !p.return_pressure_control && low_empties {
+            // c1-no-rp: return valve fully open to tank, no pressure control.
+            (0.0, -1.0)
+        } else {
+            let q_l = self.rp.update(dt, &ri);
+            (q_l, flow_to_spool(q_l, low.kv(&n), pr_l, &p.valve).0)
+        };
+
+        // 10. Map roles to ports and blend after a swap.
+        let mut cmd = match load {
+            Chamber::A => Command { u_a: u_c, u_b: u_l },
+            Chamber::B => Command { u_a: u_l, u_b: u_c },
+        };
+        let w = self.modes.blend(m.t);
+        if w < 1.0 {
+            cmd = Command {
+                u_a: (1.0 - w) * self.blend_from.u_a + w * cmd.u_a,
+                u_b: (1.0 - w) * self.blend_from.u_b + w * cmd.u_b,
+            };
+        }
+
+        self.tel = Telemetry {
+            velocity_estimate_m_s: x_hat[1] / MM,
+            pressure_estimate_pa: p_c / MPA,
+            pressure_target_pa: a3bar / MPA,
+            load_force_estimate_n: x_hat[2] / MM * n.mass_eq_kg,
+            funnel_upper_m: p.delta_hi * f_eff,
+            funnel_lower_m: -p.delta_lo * f_eff,
+            s1,
+            mode: self.modes.mode(),
+            return_setpoint_pa: p_d,
+            return_pressure_pa: low.pick(pa, pb),
+            position_estimate_m: x_hat[0] / MM,
+            error_m: e_meas_m,
+            s2,
+            s3,
+            pressure_rate_cmd_pa_s: v / MPA,
+            flow_drive_m3_s: q_c_ok,
+            flow_return_m3_s: q_l,
+            bulk_modulus_estimate_pa: self.rp.bulk_estimate_pa(),
+            flow_error_estimate_m3_s: self.rp.flow_error_estimate_m3_s(),
+            fuzzy_output: wphi,
+            load_chamber: if load == Chamber::A { 0 } else { 1 },
+            blend: w,
+            numeric_resets: self.numeric_resets,
+            funnel_violations: self.violations,
+            saturated_time_s: self.saturated_time_s,
+            saturated_violations: self.saturated_violations,
+        };
+        self.t_prev = m.t;
+        self.y_prev_mm = y_mm;
+        cmd
+    }
+}
+
+impl JointController for C1Controller {
+    fn update(&mut self, m: &Measurement, r: &Reference) -> Command {
+        let mut cmd = self.step(m, r);
+        if !self.states_finite()
+            || !self.tel.all_finite()
+            || !cmd.u_a.is_finite()
+            || !cmd.u_b.is_finite()
+        {
+            // Never let a non-finite value out: restart from this measurement, valves closed.
+            self.numeric_resets += 1;
+            let violations = self.violations;
+            let resets = self.numeric_resets;
+            let (sat_t, sat_v) = (self.saturated_time_s, self.saturated_violations);
+            if let Ok(fresh) = C1Controller::new(&self.params, &self.nominal, self.dt, self.variant)
+            {
+                *self = fresh;
+            }
+            self.violations = violations;
+            self.numeric_resets = resets;
+            self.saturated_time_s = sat_t;
+            self.saturated_violations = sat_v;
+            cmd = Command::default();
+            self.tel = Telemetry {
+                numeric_resets: resets,
+                funnel_violations: violations,
+                saturated_time_s: sat_t,
+                saturated_violations: sat_v,
+                ..Telemetry::default()
+            };
+        }
+        let cmd = sanitize_command(cmd);
+        self.last_cmd = cmd;
+        cmd
+    }
+
+    fn telemetry(&self) -> Telemetry {
+        self.tel
+    }
+
+    fn funnel_violations(&self) -> u64 {
+        self.violations
+    }
+
+    fn name(&self) -> &'static str {
+        match self.variant {
+            Variant::C1 => "c1",
+            Variant::C2 => "c2",
+            Variant::C2Matched => "c2-matched",
+        }
+    }
+}
