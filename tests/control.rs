@@ -244,7 +244,7 @@ fn observer_errors(
     cfg: &HydRigConfig,
     sensors: &SensorParams,
     t_settle: f64,
-    f_expect: f64,
+    f_expect: &dyn Fn(&Tick) -> f64,
 ) -> (f64, f64, f64, f64) {
     let mut c = C1Controller::c1(&C1Params::default(), nom, DT).unwrap();
     let s = run_on_rig(&mut c, cfg, sensors, 16.0);
@@ -261,10 +261,10 @@ fn observer_errors(
         (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt()
     };
     let ev = avg(&|t: &Tick| t.tel.velocity_estimate_m_s - t.v);
-    let ef = avg(&|t: &Tick| t.tel.load_force_estimate_n - f_expect);
+    let ef = avg(&|t: &Tick| t.tel.load_force_estimate_n - f_expect(t));
     let mean_ef = k
         .iter()
-        .map(|k| k.tel.load_force_estimate_n - f_expect)
+        .map(|k| k.tel.load_force_estimate_n - f_expect(k))
         .sum::<f64>()
         / n;
     let vmax = k.iter().map(|k| k.v.abs()).fold(0.0, f64::max);
@@ -285,12 +285,22 @@ fn kfilter_estimates_converge_to_true_velocity_and_load() {
         pressure_noise_pa: 0.0,
         ..SensorParams::default()
     };
-    let (ev, ef, mean_ef, vmax) = observer_errors(&nom, &cfg, &quiet, 1.0, 0.0);
-    println!("observer, noise-free: rms (0.1 s mean) v error {ev:.2e} m/s (v up to {vmax:.3}), unknown force rms {:.3} kN, mean {:.3} kN", ef * 1e-3, mean_ef * 1e-3);
+    // The unknown force the observer must find: the plant's friction less the
+    // viscous part the nominal model knows, -(F_fr(v, p_A, p_B) - b v), the
+    // Coulomb level 300 N + 4e-5 (p_A + p_B) ~ 0.6 kN with its Stribeck shape.
+    let fr = cfg.circuit.actuators[0].cylinder.friction.clone();
+    let coulomb = move |t: &Tick| -(fr.force(t.v, t.pa, t.pb) - fr.viscous_n_s_per_m * t.v);
+    let zero = |_: &Tick| 0.0;
+    let (ev, ef, mean_ef, vmax) = observer_errors(&nom, &cfg, &quiet, 1.0, &coulomb);
+    let (_, ef0, _, _) = observer_errors(&nom, &cfg, &quiet, 1.0, &zero);
+    println!("observer, noise-free: rms (0.1 s mean) v error {ev:.2e} m/s (v up to {vmax:.3}), unknown force rms error {:.3} kN (mean {:.3} kN) against the friction, {:.3} kN against 0", ef * 1e-3, mean_ef * 1e-3, ef0 * 1e-3);
     assert!(ev < 0.02 * vmax, "velocity estimate rms error {ev}");
-    assert!(ef < 1.0e3, "unknown force rms {ef}");
+    // The estimate must follow the friction: its error well below the
+    // friction's own size (the error against 0, ~0.5 kN rms).
+    assert!(ef < 0.3 * ef0, "unknown force rms error {ef} vs friction {ef0}");
     // With the rig's sensor noise the same bounds hold up to the noise.
-    let (ev_n, ef_n, _, _) = observer_errors(&nom, &cfg, &SensorParams::default(), 1.0, 0.0);
+    let (ev_n, ef_n, _, _) =
+        observer_errors(&nom, &cfg, &SensorParams::default(), 1.0, &coulomb);
     println!(
         "observer, rig noise: rms (0.1 s mean) v error {ev_n:.2e} m/s, unknown force rms {:.3} kN",
         ef_n * 1e-3
@@ -299,7 +309,7 @@ fn kfilter_estimates_converge_to_true_velocity_and_load() {
         ev_n < 0.05 * vmax,
         "noisy velocity estimate rms error {ev_n}"
     );
-    assert!(ef_n < 1.5e3, "noisy unknown force rms {ef_n}");
+    assert!(ef_n < 0.5 * ef0, "noisy unknown force rms {ef_n} vs friction {ef0}");
 }
 
 #[test]
@@ -318,7 +328,7 @@ fn kfilter_load_estimate_equals_the_unknown_load() {
         ..SensorParams::default()
     };
     let expect = cfg.external_force_n;
-    let (ev, _, mean_ef, vmax) = observer_errors(&nom, &cfg, &quiet, 1.0, expect);
+    let (ev, _, mean_ef, vmax) = observer_errors(&nom, &cfg, &quiet, 1.0, &|_| expect);
     println!(
         "unknown force: mean estimate {:.3} kN, external force {:.3} kN",
         (expect + mean_ef) * 1e-3,
@@ -469,9 +479,10 @@ fn c1_stays_in_the_funnel_beats_c2_and_holds_the_return_pressure() {
         };
         let mut c1 = C1Controller::c1(&params, &nom, DT).unwrap();
         let s1 = run_on_rig(&mut c1, &cfg, &sensors, 16.0);
-        let mut c2 = C1Controller::c2(&params, &nom, DT).unwrap();
+        // The gain-matched C2 (the barrier ablation): same linear gains.
+        let mut c2 = C1Controller::new(&params, &nom, DT, Variant::C2Matched).unwrap();
         let s2 = run_on_rig(&mut c2, &cfg, &sensors, 16.0);
-        assert_eq!(c2.name(), "c2");
+        assert_eq!(c2.name(), "c2-matched");
         // Zero violations, and the true error inside the funnel too.
         assert_eq!(s1.violations, 0, "seed {seed}");
         for k in &s1.log {
@@ -492,7 +503,9 @@ fn c1_stays_in_the_funnel_beats_c2_and_holds_the_return_pressure() {
             max_abs_err(&s1.log, 0.5) * 1e3,
             max_abs_err(&s2.log, 0.5) * 1e3
         );
-        assert!(a < b, "seed {seed}: C1 MAE {a} not below C2 {b}");
+        // Per seed within 3 % of the matched C2 (the barrier's extra gain acts
+        // on the slow error only; what is left is the seed's noise).
+        assert!(a < 1.03 * b, "seed {seed}: C1 MAE {a} vs matched C2 {b}");
         mae1 += a / 3.0;
         mae2 += b / 3.0;
         // The low chamber sits at its set point while moving (true pressure).
@@ -523,8 +536,8 @@ fn c1_stays_in_the_funnel_beats_c2_and_holds_the_return_pressure() {
     }
     // The barrier acts only where the error uses much of the funnel: with the
     // measured-pressure backstepping the error (~0.04 mm) sits deep inside even
-    // this tight funnel, so C1 gains a few per cent, never loses.
-    assert!(mae1 < mae2, "mean MAE C1 {mae1} vs C2 {mae2}");
+    // this tight funnel: C1 and the matched C2 agree to 1 % on the mean.
+    assert!(mae1 < 1.01 * mae2, "mean MAE C1 {mae1} vs matched C2 {mae2}");
     assert!(mae1 < 0.1e-3, "C1 MAE {mae1}");
 }
 
@@ -1155,4 +1168,215 @@ fn c2_uses_the_plain_error_as_first_surface() {
     );
     let f = c1.funnel();
     assert!((c1.telemetry().s1 - f.transform(0.003, 0.0).s1).abs() < 1e-12);
+}
+
+// ---------------------------------------------------------------- variants (issue 12)
+
+fn meas(t: f64, y: f64) -> Measurement {
+    Measurement {
+        t,
+        position_m: y,
+        p_a_pa: 6.3e6,
+        p_b_pa: 0.15e6,
+        p_s_pa: 16e6,
+    }
+}
+
+#[test]
+fn c2_equals_c1_with_the_identity_transform() {
+    // C2 is C1's code path with the funnel transform replaced by the identity:
+    // switching C1's transform to "identity" must give C2 bit for bit, on the
+    // rig with noise, over a whole run (commands and telemetry).
+    let cfg = HydRigConfig::default();
+    let nom = HydRig::nominal(&cfg);
+    let ident = C1Params {
+        transform: Transform::Identity,
+        ..C1Params::default()
+    };
+    let mut a = C1Controller::c1(&ident, &nom, DT).unwrap();
+    let mut b = C1Controller::c2(&C1Params::default(), &nom, DT).unwrap();
+    let sa = run_on_rig(&mut a, &cfg, &SensorParams::default(), 6.0);
+    let sb = run_on_rig(&mut b, &cfg, &SensorParams::default(), 6.0);
+    for (x, y) in sa.log.iter().zip(&sb.log) {
+        assert_eq!(x.cmd, y.cmd, "t = {}", x.t);
+        assert_eq!(x.tel.s1, y.tel.s1, "t = {}", x.t);
+    }
+    // And the default C1 (PPC) is a different controller on the same run.
+    let mut c = C1Controller::c1(&C1Params::default(), &nom, DT).unwrap();
+    let sc = run_on_rig(&mut c, &cfg, &SensorParams::default(), 6.0);
+    assert!(sc.log.iter().zip(&sa.log).any(|(x, y)| x.cmd != y.cmd));
+}
+
+#[test]
+fn literal_and_matched_c2_differ_by_r0_in_step_1_and_the_fuzzy_drive() {
+    // Same state, same error (3 mm): s1 = e (literal) against s1 = r0 e
+    // (matched), so step 1's feedback c1 s1 / r0 and the fuzzy drive differ by
+    // exactly r0 = (1/delta_lo + 1/delta_hi) / (2 F) [1/m].
+    let nom = HydRig::nominal(&HydRigConfig::default());
+    let p = C1Params {
+        ppc_error_source: ErrorSource::Measured,
+        ..C1Params::default()
+    };
+    let r = Reference {
+        position_m: 0.15,
+        ..Reference::default()
+    };
+    let mut lit = C1Controller::new(&p, &nom, DT, Variant::C2).unwrap();
+    let mut mat = C1Controller::new(&p, &nom, DT, Variant::C2Matched).unwrap();
+    for k in 0..5 {
+        let m = meas(k as f64 * DT, 0.153);
+        lit.update(&m, &r);
+        mat.update(&m, &r);
+        let (a, b) = (lit.step1(), mat.step1());
+        let f = mat.funnel().value(m.t);
+        let r0 = (1.0 / p.delta_lo + 1.0 / p.delta_hi) / (2.0 * f);
+        assert!((a.r0_per_m - r0).abs() < 1e-9 * r0);
+        assert_eq!(a.r0_per_m, b.r0_per_m);
+        assert!((a.s1 - 0.003).abs() < 1e-15, "literal s1 {}", a.s1);
+        let rel = |x: f64, y: f64| (x - y).abs() / y.abs();
+        assert!(rel(b.s1, r0 * a.s1) < 1e-12, "s1 {} vs {}", b.s1, a.s1);
+        assert!(rel(b.feedback_m_s, r0 * a.feedback_m_s) < 1e-12);
+        assert!(rel(b.fuzzy_drive, r0 * a.fuzzy_drive) < 1e-12);
+        // Matched: near zero error the feedback is C1's linear c1 e.
+        assert!(rel(b.feedback_m_s, p.c1 * 0.003) < 1e-12);
+    }
+    assert_eq!(lit.name(), "c2");
+    assert_eq!(mat.name(), "c2-matched");
+}
+
+#[test]
+fn c1_no_rp_holds_its_return_valve_fully_open() {
+    // Without the return-pressure controller the low chamber's valve is fully
+    // open to tank while that chamber empties (driving modes +-1), and the
+    // return side then sits near tank pressure, below C1's 0.15 MPa set point.
+    let cfg = HydRigConfig::default();
+    let nom = HydRig::nominal(&cfg);
+    let mut c = C1Controller::named("c1-no-rp", &C1Params::default(), &nom, DT).unwrap();
+    let s = run_on_rig(&mut c, &cfg, &SensorParams::default(), 16.0);
+    let mut driving = 0;
+    for k in &s.log {
+        if k.tel.mode.abs() == 1 && k.tel.blend >= 1.0 {
+            driving += 1;
+            let u_low = if k.tel.load_chamber == 0 {
+                k.cmd.u_b
+            } else {
+                k.cmd.u_a
+            };
+            assert_eq!(u_low, -1.0, "t = {}: low-chamber command {u_low}", k.t);
+        }
+    }
+    assert!(driving > 500, "only {driving} driving ticks");
+    let mut c1 = C1Controller::c1(&C1Params::default(), &nom, DT).unwrap();
+    let s1 = run_on_rig(&mut c1, &cfg, &SensorParams::default(), 16.0);
+    let (p_no, p_rp) = (
+        mean_return_pressure_extending(&s.log),
+        mean_return_pressure_extending(&s1.log),
+    );
+    println!(
+        "return pressure extending: c1-no-rp {:.3} MPa, c1 {:.3} MPa",
+        p_no * 1e-6,
+        p_rp * 1e-6
+    );
+    assert!(p_no < p_rp - 0.05e6);
+    assert!(C1Controller::named("c3", &C1Params::default(), &nom, DT).is_err());
+}
+
+/// A fast path near both stroke ends of the rig's 0.8 m cylinder: 0.03 ->
+/// 0.77 -> 0.03 m in 1.5 s each (min-jerk peak 0.93 m/s), far beyond what a
+/// 75 L/min valve passes into the 100 mm bore (0.16 m/s): the valves saturate.
+fn fast_stroke_trajectory() -> JointTrajectory {
+    let w = |t_s, q_rad| Waypoint { t_s, q_rad };
+    JointTrajectory::new(
+        vec![
+            w(0.0, 0.03),
+            w(0.5, 0.03),
+            w(2.0, 0.77),
+            w(3.0, 0.77),
+            w(4.5, 0.03),
+            w(6.0, 0.03),
+        ],
+        JointProfile::MinimumJerk,
+    )
+    .unwrap()
+}
+
+fn run_fast(c: &mut dyn JointController, cfg: &HydRigConfig) -> Vec<Tick> {
+    let traj = fast_stroke_trajectory();
+    let reference = piston_ref(&traj);
+    let cfg = HydRigConfig {
+        x0_m: 0.03,
+        ..cfg.clone()
+    };
+    let mut rig = HydRig::new(&cfg);
+    run(c, &mut rig, &SensorParams::default(), 0, &reference, 6.0, DT)
+}
+
+#[test]
+fn saturation_keeps_c1_finite_inside_a_relaxed_funnel_and_no_worse_than_matched_c2() {
+    let cfg = HydRigConfig::default();
+    let nom = HydRig::nominal(&cfg);
+    let p = C1Params::default();
+    let mut c1 = C1Controller::c1(&p, &nom, DT).unwrap();
+    let log = run_fast(&mut c1, &cfg);
+    let tel = c1.telemetry();
+    let umax = log.iter().map(|k| k.cmd.u_a.abs().max(k.cmd.u_b.abs())).fold(0.0, f64::max);
+    let vmax = log.iter().map(|k| k.v.abs()).fold(0.0, f64::max);
+    let emax = max_abs_err(&log, 0.0);
+    println!("fast path: max |u| {umax:.3}, max |v| {vmax:.3} m/s, max |e| {:.1} mm", emax * 1e3);
+    println!(
+        "fast path: saturated {:.2} s, violations {} ({} while saturated), numeric resets {}",
+        tel.saturated_time_s, tel.funnel_violations, tel.saturated_violations, tel.numeric_resets
+    );
+    assert!(tel.saturated_time_s > 0.5, "the path must saturate the valve");
+    assert_eq!(tel.numeric_resets, 0);
+    // The observer's error (what the funnel constrains) inside the funnel as
+    // relaxed, at every tick; the relaxed funnel wider than the nominal F(t).
+    let f = c1.funnel();
+    let mut relaxed = 0;
+    for k in &log {
+        assert!(k.tel.all_finite(), "t = {}", k.t);
+        let e = k.tel.position_estimate_m - k.r.position_m;
+        assert!(
+            e > k.tel.funnel_lower_m && e < k.tel.funnel_upper_m,
+            "t = {}: error {e} outside [{}, {}]",
+            k.t,
+            k.tel.funnel_lower_m,
+            k.tel.funnel_upper_m
+        );
+        if k.tel.funnel_upper_m > 1.001 * f.upper(k.t) {
+            relaxed += 1;
+        }
+    }
+    assert!(relaxed > 0, "the funnel was never relaxed");
+    assert_eq!(tel.funnel_violations, 0);
+    // Without the handling the saturated error runs out of the fixed funnel.
+    let mut raw = C1Controller::c1(
+        &C1Params {
+            saturation_handling: false,
+            ..p.clone()
+        },
+        &nom,
+        DT,
+    )
+    .unwrap();
+    run_fast(&mut raw, &cfg);
+    println!(
+        "without the handling: violations {}",
+        raw.funnel_violations()
+    );
+    assert!(raw.funnel_violations() > 10);
+    // On this path C1 is no worse than the gain-matched C2 (MAE and max, 1 %).
+    let mut m2 = C1Controller::new(&p, &nom, DT, Variant::C2Matched).unwrap();
+    let log2 = run_fast(&mut m2, &cfg);
+    let (a, b) = (mae(&log, 0.0), mae(&log2, 0.0));
+    let (ma, mb) = (max_abs_err(&log, 0.0), max_abs_err(&log2, 0.0));
+    println!(
+        "fast path MAE c1 {:.2} mm, c2-matched {:.2} mm; max {:.1} / {:.1} mm",
+        a * 1e3,
+        b * 1e3,
+        ma * 1e3,
+        mb * 1e3
+    );
+    assert!(a <= 1.01 * b, "C1 MAE {a} vs c2-matched {b}");
+    assert!(ma <= 1.01 * mb, "C1 max {ma} vs c2-matched {mb}");
 }

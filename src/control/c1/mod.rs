@@ -88,6 +88,8 @@ pub struct C1Controller {
     saturated_time_s: f64,
     saturated_violations: u64,
     step1: Step1,
+    /// Low-pass of the error for the barrier's nonlinear part [m].
+    err_lpf: LowPass,
 }
 
 /// The first surface as built: C1's funnel, the identity (literal C2) or the
@@ -261,6 +263,7 @@ impl C1Controller {
             saturated_time_s: 0.0,
             saturated_violations: 0,
             step1: Step1::default(),
+            err_lpf: LowPass::new(params.ppc_gain_filter_hz),
         })
     }
 

@@ -101,6 +101,10 @@ pub struct C1Params {
     /// at `1/l0_auto_margin` of its edge; afterwards the relaxation decays with
     /// `saturation_relax_tau_s`. Saturated time and violations are counted apart.
     pub saturation_handling: bool,
+    /// The barrier's nonlinear part `G(e) - r0 e` on the low-passed error
+    /// (`ppc_gain_filter_hz`), the linear part `r0 e` on the raw one (default
+    /// true): noise near a tight funnel's edge then sees C2's linear gain only.
+    pub barrier_on_slow_error: bool,
     /// |u| at or above which a valve counts as saturated [-] (typical 0.999).
     pub saturation_threshold: f64,
     /// Time constant of the funnel relaxation's decay after saturation [s] (typical 0.5).
@@ -165,6 +169,7 @@ impl Default for C1Params {
             observer: ObserverKind::Measured,
             paper_observer_gains: [101.0, 9501.0, 2.2e5],
             saturation_handling: true,
+            barrier_on_slow_error: true,
             saturation_threshold: 0.999,
             saturation_relax_tau_s: 0.5,
             ppc_gain_cap: 2.0,

@@ -152,7 +152,22 @@ impl C1Controller {
             }
             (self.relax_m - before) / dt
         };
-        let f_eff = f_base + self.relax_m;
+        let mut f_eff = f_base + self.relax_m;
+        // An error at or beyond the edge that the loop did not cause to grow
+        // (noise wider than a tight funnel): counted, then the funnel is relaxed
+        // the same way, so the barrier never acts on an error it cannot shrink.
+        if p.saturation_handling
+            && self.surface == Surface::Ppc
+            && (e_m >= p.delta_hi * f_eff || e_m <= -p.delta_lo * f_eff)
+        {
+            self.violations += 1;
+            if self.saturated_prev {
+                self.saturated_violations += 1;
+            }
+            let need = p.l0_auto_margin * e_m.abs() / delta_e - f_base;
+            self.relax_m = self.relax_m.max(need);
+            f_eff = f_base + self.relax_m;
+        }
         let ppc = self
             .funnel
             .transform_at(e_m, f_eff, self.funnel.rate(t_rel) + relax_rate);
@@ -167,7 +182,15 @@ impl C1Controller {
         // C2 have the same linear gains and C1 only adds gain towards the edges.
         let r0_per_m = self.funnel.transform(0.0, t_rel).r;
         let r0_mm = r0_per_m / MM;
+        // The barrier's nonlinear part acts on the slow error (low-passed at
+        // ppc_gain_filter_hz), the noise passes through the linear part r0 e only.
+        let e_slow = self.err_lpf.step(ppc.e_used, dt);
         let (s1, r_mm, fdot_f, e_used_m) = match self.surface {
+            Surface::Ppc if p.barrier_on_slow_error => {
+                let slow = self.funnel.transform_at(e_slow, f_eff, 0.0);
+                let s1 = r0_per_m * ppc.e_used + (slow.s1 - r0_per_m * e_slow);
+                (s1, slow.r / MM, ppc.f_dot_over_f, ppc.e_used)
+            }
             Surface::Ppc => (ppc.s1, ppc.r / MM, ppc.f_dot_over_f, ppc.e_used),
             // The paper's C2 read literally: s1 = y~ [m], no transform gain.
             Surface::Identity => (e_m, r0_mm, 0.0, e_m),
@@ -206,6 +229,7 @@ impl C1Controller {
                 p.feedback_velocity_limit_m_s * MM,
             )
             .clamp(-vlim - yd_dot * MM, vlim - yd_dot * MM);
+        let velocity_clipped = (v_fb - v_fb_raw).abs() > 1e-9 * (1.0 + v_fb_raw.abs());
         if first {
             self.dsc2.reset(v_fb);
         }
@@ -290,7 +314,12 @@ impl C1Controller {
         self.modes.saturated = u_c <= -0.999 && s2 * x2_flow < 0.0;
         // Saturation for the barrier (next tick): the valve at full opening
         // either way, or the supply cannot give the pressure or its rate.
-        let saturated = u_c.abs() >= p.saturation_threshold || supply_short || rate_short;
+        //    The velocity virtual control at its limit counts too: the loop then
+        //    cannot close the error faster whatever the barrier asks.
+        let saturated = u_c.abs() >= p.saturation_threshold
+            || supply_short
+            || rate_short
+            || velocity_clipped;
         if saturated {
             self.saturated_time_s += dt;
         }
