@@ -185,9 +185,11 @@ impl C1Controller {
         // The barrier's nonlinear part acts on the slow error (low-passed at
         // ppc_gain_filter_hz), the noise passes through the linear part r0 e only.
         let e_slow = self.err_lpf.step(ppc.e_used, dt);
+        let mut slow_s1 = None;
         let (s1, r_mm, fdot_f, e_used_m) = match self.surface {
             Surface::Ppc if p.barrier_on_slow_error => {
                 let slow = self.funnel.transform_at(e_slow, f_eff, 0.0);
+                slow_s1 = Some(slow.s1);
                 let s1 = r0_per_m * ppc.e_used + (slow.s1 - r0_per_m * e_slow);
                 (s1, slow.r / MM, ppc.f_dot_over_f, ppc.e_used)
             }
@@ -222,7 +224,13 @@ impl C1Controller {
         };
         // The reference part y_d' is known analytically with its derivative y_d'':
         // it bypasses the DSC filter, which smooths only the feedback part.
-        let v_fb_raw = e_used_m * MM * fdot_f - (p.c1 * s1 * gain + wphi + robust) / r0_mm;
+        // The feedback's first surface times the barrier gain; on the slow
+        // error only when barrier_on_slow_error (the noise keeps gain 1).
+        let s1_fb = match slow_s1 {
+            Some(g_slow) => r0_per_m * e_used_m + gain * g_slow - r0_per_m * e_slow,
+            None => s1 * gain,
+        };
+        let v_fb_raw = e_used_m * MM * fdot_f - (p.c1 * s1_fb + wphi + robust) / r0_mm;
         let v_fb = v_fb_raw
             .clamp(
                 -p.feedback_velocity_limit_m_s * MM,
@@ -289,7 +297,7 @@ impl C1Controller {
             s1,
             r0_per_m,
             barrier_gain: gain,
-            feedback_m_s: p.c1 * s1 * gain / r0_mm / MM,
+            feedback_m_s: p.c1 * s1_fb / r0_mm / MM,
             fuzzy_m_s: wphi / r0_mm / MM,
             fuzzy_drive: s1 * drive_scale,
             robust_m_s: robust / r0_mm / MM,
