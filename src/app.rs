@@ -384,7 +384,18 @@ pub fn compare(
         for k in 1..seeds as u64 {
             let mut l = loaded.clone(); // seeds:
             l.scenario.seed = loaded.scenario.seed.wrapping_add(k); // seeds:
-            let o = run_loaded(&model, &l, &RunOptions { mcap: None, progress: false, stop: Some(&stop), command_line: command_line(), trace: false, snapshots: false })?; // seeds:
+            let o = run_loaded(
+                &model,
+                &l,
+                &RunOptions {
+                    mcap: None,
+                    progress: false,
+                    stop: Some(&stop),
+                    command_line: command_line(),
+                    trace: false,
+                    snapshots: false,
+                },
+            )?; // seeds:
             runs_c.push(o.metrics); // seeds:
             if let Some(e) = o.stopped {
                 first_stop = Some(e); // seeds:
@@ -399,7 +410,10 @@ pub fn compare(
     let mut table = crate::log::report::table_markdown(&all);
     if seeds > 1 {
         table += &crate::log::report::seeds_markdown(&per_seed); // seeds:
-        write_json(&out_dir.join("seeds.json"), &crate::log::report::seeds_json(&per_seed))?; // seeds:
+        write_json(
+            &out_dir.join("seeds.json"),
+            &crate::log::report::seeds_json(&per_seed),
+        )?; // seeds:
     }
     std::fs::write(out_dir.join("table.md"), &table)
         .map_err(|e| Error::output(&out_dir.join("table.md"), e))?;

@@ -297,10 +297,12 @@ fn kfilter_estimates_converge_to_true_velocity_and_load() {
     assert!(ev < 0.02 * vmax, "velocity estimate rms error {ev}");
     // The estimate must follow the friction: its error well below the
     // friction's own size (the error against 0, ~0.5 kN rms).
-    assert!(ef < 0.3 * ef0, "unknown force rms error {ef} vs friction {ef0}");
+    assert!(
+        ef < 0.3 * ef0,
+        "unknown force rms error {ef} vs friction {ef0}"
+    );
     // With the rig's sensor noise the same bounds hold up to the noise.
-    let (ev_n, ef_n, _, _) =
-        observer_errors(&nom, &cfg, &SensorParams::default(), 1.0, &coulomb);
+    let (ev_n, ef_n, _, _) = observer_errors(&nom, &cfg, &SensorParams::default(), 1.0, &coulomb);
     println!(
         "observer, rig noise: rms (0.1 s mean) v error {ev_n:.2e} m/s, unknown force rms {:.3} kN",
         ef_n * 1e-3
@@ -309,7 +311,10 @@ fn kfilter_estimates_converge_to_true_velocity_and_load() {
         ev_n < 0.05 * vmax,
         "noisy velocity estimate rms error {ev_n}"
     );
-    assert!(ef_n < 0.5 * ef0, "noisy unknown force rms {ef_n} vs friction {ef0}");
+    assert!(
+        ef_n < 0.5 * ef0,
+        "noisy unknown force rms {ef_n} vs friction {ef0}"
+    );
 }
 
 #[test]
@@ -537,7 +542,10 @@ fn c1_stays_in_the_funnel_beats_c2_and_holds_the_return_pressure() {
     // The barrier acts only where the error uses much of the funnel: with the
     // measured-pressure backstepping the error (~0.04 mm) sits deep inside even
     // this tight funnel: C1 and the matched C2 agree to 1 % on the mean.
-    assert!(mae1 < 1.01 * mae2, "mean MAE C1 {mae1} vs matched C2 {mae2}");
+    assert!(
+        mae1 < 1.01 * mae2,
+        "mean MAE C1 {mae1} vs matched C2 {mae2}"
+    );
     assert!(mae1 < 0.1e-3, "C1 MAE {mae1}");
 }
 
@@ -1308,7 +1316,15 @@ fn run_fast(c: &mut dyn JointController, cfg: &HydRigConfig) -> Vec<Tick> {
         ..cfg.clone()
     };
     let mut rig = HydRig::new(&cfg);
-    run(c, &mut rig, &SensorParams::default(), 0, &reference, 6.0, DT)
+    run(
+        c,
+        &mut rig,
+        &SensorParams::default(),
+        0,
+        &reference,
+        6.0,
+        DT,
+    )
 }
 
 #[test]
@@ -1319,15 +1335,24 @@ fn saturation_keeps_c1_finite_inside_a_relaxed_funnel_and_no_worse_than_matched_
     let mut c1 = C1Controller::c1(&p, &nom, DT).unwrap();
     let log = run_fast(&mut c1, &cfg);
     let tel = c1.telemetry();
-    let umax = log.iter().map(|k| k.cmd.u_a.abs().max(k.cmd.u_b.abs())).fold(0.0, f64::max);
+    let umax = log
+        .iter()
+        .map(|k| k.cmd.u_a.abs().max(k.cmd.u_b.abs()))
+        .fold(0.0, f64::max);
     let vmax = log.iter().map(|k| k.v.abs()).fold(0.0, f64::max);
     let emax = max_abs_err(&log, 0.0);
-    println!("fast path: max |u| {umax:.3}, max |v| {vmax:.3} m/s, max |e| {:.1} mm", emax * 1e3);
+    println!(
+        "fast path: max |u| {umax:.3}, max |v| {vmax:.3} m/s, max |e| {:.1} mm",
+        emax * 1e3
+    );
     println!(
         "fast path: saturated {:.2} s, violations {} ({} while saturated), numeric resets {}",
         tel.saturated_time_s, tel.funnel_violations, tel.saturated_violations, tel.numeric_resets
     );
-    assert!(tel.saturated_time_s > 0.5, "the path must saturate the valve");
+    assert!(
+        tel.saturated_time_s > 0.5,
+        "the path must saturate the valve"
+    );
     assert_eq!(tel.numeric_resets, 0);
     // The observer's error (what the funnel constrains) inside the funnel as
     // relaxed, at every tick; the relaxed funnel wider than the nominal F(t).

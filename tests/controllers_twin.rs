@@ -169,7 +169,10 @@ fn c1_no_worse_than_matched_c2_where_the_barrier_engages() {
             100.0 * use_frac,
             c1.joints[j].funnel_violations
         );
-        assert!(use_frac > 0.6, "{j}: the barrier never engages ({use_frac})");
+        assert!(
+            use_frac > 0.6,
+            "{j}: the barrier never engages ({use_frac})"
+        );
         assert!(
             c1.joints[j].mae_deg <= 1.02 * c2.joints[j].mae_deg,
             "{j}: C1 {} worse than c2-matched {}",

@@ -22,7 +22,9 @@ pub mod trajectory;
 pub mod valve_layer;
 
 pub use auto::AutoOr;
-pub use c1::{C1Controller, C1Params, ErrorSource, FlowVelocity, ObserverKind, Step1, Transform, Variant};
+pub use c1::{
+    C1Controller, C1Params, ErrorSource, FlowVelocity, ObserverKind, Step1, Transform, Variant,
+};
 pub use error::{ConfigError, ControlError};
 pub use ims_mode::{Chamber, ImsModeParams, ModeManager, SwitchForce};
 pub use interface::{

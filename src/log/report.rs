@@ -299,7 +299,13 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
         return s;
     };
     let n = per_seed.values().map(|v| v.len()).min().unwrap_or(0);
-    let seeds: Vec<u64> = per_seed.values().next().unwrap().iter().map(|m| m.seed).collect();
+    let seeds: Vec<u64> = per_seed
+        .values()
+        .next()
+        .unwrap()
+        .iter()
+        .map(|m| m.seed)
+        .collect();
     let _ = writeln!(
         s,
         "\n## Multi-seed statistics: {n} seeds ({:?}), mean ± 95 % t-interval\n",
@@ -313,11 +319,18 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
         for (c, runs) in per_seed {
             for (sig, off) in [("measured", 0), ("true", 4)] {
                 let iv: Vec<String> = (0..4)
-                    .map(|k| Interval::of(&samples(runs, j, off + k)).fmt(if k == 2 { 3 } else { 4 }))
+                    .map(|k| {
+                        Interval::of(&samples(runs, j, off + k)).fmt(if k == 2 { 3 } else { 4 })
+                    })
                     .collect();
                 let paper = PAPER_TABLE1
                     .iter()
-                    .find(|(pj, pc, _)| *pj == j && *pc == c && sig == "measured" && path_kind(&first.scenario) == "flat")
+                    .find(|(pj, pc, _)| {
+                        *pj == j
+                            && *pc == c
+                            && sig == "measured"
+                            && path_kind(&first.scenario) == "flat"
+                    })
                     .map(|(_, _, v)| format!("{} / {} / {}", v[0], v[1], v[2]))
                     .unwrap_or_default();
                 let _ = writeln!(
@@ -334,9 +347,15 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
     } else {
         per_seed.keys().next().cloned().unwrap_or_default()
     };
-    let _ = writeln!(s, "\n### Paired differences against `{base}` (same seeds)\n");
+    let _ = writeln!(
+        s,
+        "\n### Paired differences against `{base}` (same seeds)\n"
+    );
     let _ = writeln!(s, "Difference = {base} - other (negative: {base} better); improvement = 100 (1 - {base}/other) per seed. The paper's C1-over-C2 improvement beside `c2`: boom MAE 73 %, STD 75 %, ITAE 82 %; arm MAE 67 %, STD 70 %, ITAE 83 %.\n");
-    let _ = writeln!(s, "| joint | other | metric | difference | improvement [%] | paper [%] |");
+    let _ = writeln!(
+        s,
+        "| joint | other | metric | difference | improvement [%] | paper [%] |"
+    );
     let _ = writeln!(s, "|---|---|---|---|---|---|");
     let b = &per_seed[&base];
     for j in JOINTS {
@@ -344,16 +363,31 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
             if *c == base {
                 continue;
             }
-            for (k, name) in [(0, "measured MAE"), (1, "measured STD"), (2, "measured ITAE"), (4, "true MAE"), (6, "true ITAE")] {
+            for (k, name) in [
+                (0, "measured MAE"),
+                (1, "measured STD"),
+                (2, "measured ITAE"),
+                (4, "true MAE"),
+                (6, "true ITAE"),
+            ] {
                 let (x, y) = (samples(b, j, k), samples(runs, j, k));
-                let d = paired_difference(&x, &y).map(|i| i.fmt(4)).unwrap_or_else(|| "n/a".into());
-                let r = paired_improvement_pct(&x, &y).map(|i| i.fmt(1)).unwrap_or_else(|| "n/a".into());
+                let d = paired_difference(&x, &y)
+                    .map(|i| i.fmt(4))
+                    .unwrap_or_else(|| "n/a".into());
+                let r = paired_improvement_pct(&x, &y)
+                    .map(|i| i.fmt(1))
+                    .unwrap_or_else(|| "n/a".into());
                 let paper = PAPER_TABLE1
                     .iter()
                     .filter(|(pj, _, _)| *pj == j)
                     .map(|(_, _, v)| *v)
                     .collect::<Vec<_>>();
-                let paper = if c == "c2" && base == "c1" && k < 3 && paper.len() == 2 && path_kind(&first.scenario) == "flat" {
+                let paper = if c == "c2"
+                    && base == "c1"
+                    && k < 3
+                    && paper.len() == 2
+                    && path_kind(&first.scenario) == "flat"
+                {
                     format!("{:.0}", 100.0 * (1.0 - paper[0][k] / paper[1][k]))
                 } else {
                     String::new()
@@ -364,13 +398,22 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
     }
     // Table 2 and energy.
     let kind = path_kind(&first.scenario);
-    let _ = writeln!(s, "\n### Table 2 with intervals: average return pressure [MPa] ({kind} path)\n");
-    let _ = writeln!(s, "| actuator | controller | avg return pressure | paper (C1 / without pressure control) |");
+    let _ = writeln!(
+        s,
+        "\n### Table 2 with intervals: average return pressure [MPa] ({kind} path)\n"
+    );
+    let _ = writeln!(
+        s,
+        "| actuator | controller | avg return pressure | paper (C1 / without pressure control) |"
+    );
     let _ = writeln!(s, "|---|---|---|---|");
     for j in JOINTS {
         let a = format!("{j}_cyl");
         for (c, runs) in per_seed {
-            let x: Vec<f64> = runs.iter().map(|m| m.actuators[&a].avg_return_pressure_mpa).collect();
+            let x: Vec<f64> = runs
+                .iter()
+                .map(|m| m.actuators[&a].avg_return_pressure_mpa)
+                .collect();
             let paper = PAPER_TABLE2
                 .iter()
                 .find(|(pj, pk, _, _)| *pj == j && *pk == kind)
@@ -388,10 +431,19 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
     let _ = writeln!(s, "|---|---|---|---|---|---|");
     for (c, runs) in per_seed {
         let pump: Vec<f64> = runs.iter().map(|m| m.energy.pump_j / 1e3).collect();
-        let thr: Vec<f64> = runs.iter().map(|m| m.energy.throttle_loss_j / 1e3).collect();
+        let thr: Vec<f64> = runs
+            .iter()
+            .map(|m| m.energy.throttle_loss_j / 1e3)
+            .collect();
         let ret: Vec<f64> = runs
             .iter()
-            .map(|m| m.actuators.values().map(|a| a.return_throttle_loss_j).sum::<f64>() / 1e3)
+            .map(|m| {
+                m.actuators
+                    .values()
+                    .map(|a| a.return_throttle_loss_j)
+                    .sum::<f64>()
+                    / 1e3
+            })
             .collect();
         let sat: Vec<String> = JOINTS
             .iter()
@@ -434,12 +486,21 @@ pub fn seeds_json(per_seed: &BTreeMap<String, Vec<Metrics>>) -> serde_json::Valu
             for (k, (name, _)) in joint_metrics(&runs[0].joints[j]).iter().enumerate() {
                 let x = samples(runs, j, k);
                 let mut e = serde_json::Map::new();
-                e.insert("interval".into(), serde_json::to_value(Interval::of(&x)).unwrap_or_default());
+                e.insert(
+                    "interval".into(),
+                    serde_json::to_value(Interval::of(&x)).unwrap_or_default(),
+                );
                 if *c != base {
                     let d = paired_difference(&samples(&per_seed[&base], j, k), &x);
-                    e.insert(format!("paired_{base}_minus_this"), serde_json::to_value(d).unwrap_or_default());
+                    e.insert(
+                        format!("paired_{base}_minus_this"),
+                        serde_json::to_value(d).unwrap_or_default(),
+                    );
                 }
-                e.insert("samples".into(), serde_json::to_value(&x).unwrap_or_default());
+                e.insert(
+                    "samples".into(),
+                    serde_json::to_value(&x).unwrap_or_default(),
+                );
                 mm.insert((*name).to_string(), serde_json::Value::Object(e));
             }
             jm.insert(j.to_string(), serde_json::Value::Object(mm));

@@ -189,7 +189,15 @@ impl Default for ControllerConfig {
 }
 
 /// The controller kinds `kind` may name.
-pub const CONTROLLERS: [&str; 7] = ["c1", "c2", "c2-matched", "c1-no-rp", "c1-no-fls", "pid", "open-loop"]; // variant:
+pub const CONTROLLERS: [&str; 7] = [
+    "c1",
+    "c2",
+    "c2-matched",
+    "c1-no-rp",
+    "c1-no-fls",
+    "pid",
+    "open-loop",
+]; // variant:
 
 /// One value per joint.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]

@@ -781,9 +781,11 @@ fn make_controller(
         "c1" => control::C1Controller::c1(ctl.c1.get(j), nominal, dt)
             .and_then(|c| c.check_initial(first, r0).map(|_| c))
             .map(|c| Box::new(c) as _),
-        k if control::Variant::NAMES.contains(&k) => control::C1Controller::named(k, ctl.c1.get(j), nominal, dt) // variant:
-            .and_then(|c| c.check_initial(first, r0).map(|_| c)) // variant:
-            .map(|c| Box::new(c) as _), // variant:
+        k if control::Variant::NAMES.contains(&k) => {
+            control::C1Controller::named(k, ctl.c1.get(j), nominal, dt) // variant:
+                .and_then(|c| c.check_initial(first, r0).map(|_| c)) // variant:
+                .map(|c| Box::new(c) as _)
+        } // variant:
         "pid" => control::PidController::new(ctl.pid.get(j), nominal, dt).map(|c| Box::new(c) as _),
         "open-loop" => {
             control::OpenLoopController::new(ctl.open_loop.get(j)).map(|c| Box::new(c) as _)
@@ -791,8 +793,8 @@ fn make_controller(
         other => {
             return Err(format!(
                 "unknown controller \"{other}\"; allowed: {}", // variant:
-                crate::scenario::CONTROLLERS.join(", ") // variant:
-            ))
+                crate::scenario::CONTROLLERS.join(", ")        // variant:
+            ));
         }
     };
     r.map_err(|e| format!("controller.{kind}.{name}: {e}"))

@@ -292,7 +292,11 @@ impl C1Controller {
 
     /// The paper observer's gains for the load chamber `load` and its input
     /// gain h = a_c / m [m/s^2 per MPa] (k3 takes the sign of h so that h k3 > 0).
-    fn paper_gains(params: &C1Params, nominal: &PlantNominal, load: Chamber) -> (Vector3<f64>, f64) {
+    fn paper_gains(
+        params: &C1Params,
+        nominal: &PlantNominal,
+        load: Chamber,
+    ) -> (Vector3<f64>, f64) {
         let h = load.signed_area(nominal) / nominal.mass_eq_kg / MPA;
         let [k1, k2, k3] = params.paper_observer_gains;
         (Vector3::new(k1, k2, k3 * h.signum()), h)
@@ -519,5 +523,4 @@ impl C1Controller {
             && self.paper_kf.as_ref().is_none_or(|k| k.is_finite())
             && self.relax_m.is_finite()
     }
-
 }

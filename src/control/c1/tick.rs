@@ -257,8 +257,7 @@ impl C1Controller {
         } else {
             1.0 - p.force_input_weight
         };
-        let f_d = w_force * f_meas
-            + n.mass_eq_kg * (acc_d - f2_lin * x_hat[1] - x_hat[2]) / MM
+        let f_d = w_force * f_meas + n.mass_eq_kg * (acc_d - f2_lin * x_hat[1] - x_hat[2]) / MM
             - n.load_force_n;
         let p_hi = ps * MPA;
         let p_lo = (n.tank_pressure_pa - 0.05e6) * MPA;
@@ -324,10 +323,8 @@ impl C1Controller {
         // either way, or the supply cannot give the pressure or its rate.
         //    The velocity virtual control at its limit counts too: the loop then
         //    cannot close the error faster whatever the barrier asks.
-        let saturated = u_c.abs() >= p.saturation_threshold
-            || supply_short
-            || rate_short
-            || velocity_clipped;
+        let saturated =
+            u_c.abs() >= p.saturation_threshold || supply_short || rate_short || velocity_clipped;
         if saturated {
             self.saturated_time_s += dt;
         }
