@@ -71,8 +71,8 @@ pub struct ReturnPressureParams {
     pub max_setpoint_pa: f64,
     /// Cut-off of the low-pass on the raised set point [Hz] (typical 2).
     pub setpoint_filter_hz: f64,
-    /// Opening of the return edge the set point is planned for [-] (default 1.0 = off;
-    /// >= 1 = off): when the reference velocity's return flow needs more drop
+    /// Opening of the return edge the set point is planned for [-] (default 1.0 = off,
+    /// any value from 1 up = off): when the reference velocity's return flow needs more drop
     /// than `setpoint_pa - p_t` at this opening, the set point rises to
     /// `p_t + dp(Q)` (low-passed at `flow_setpoint_filter_hz`), so the edge stays
     /// in its linear range instead of saturating at full opening.

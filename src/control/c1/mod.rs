@@ -520,7 +520,7 @@ impl C1Controller {
             && self.fuzzy.weights.iter().all(|w| w.is_finite())
             && self.rp.rho_hat.is_finite()
             && self.rp.theta_q_lpm.is_finite()
-            && self.paper_kf.as_ref().is_none_or(|k| k.is_finite())
+            && !matches!(&self.paper_kf, Some(k) if !k.is_finite())
             && self.relax_m.is_finite()
     }
 }
