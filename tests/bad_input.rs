@@ -114,7 +114,7 @@ fn unknown_controller_lists_the_allowed_ones() {
         "ctrl",
         &base("[controller]\nkind = \"lqr\"\n"),
         &[],
-        &["controller.kind", "c1, c2, pid, open-loop"],
+        &["controller.kind", "c1, c2, c2-matched, c1-no-rp, c1-no-fls, pid, open-loop"],
     );
 }
 
@@ -207,7 +207,7 @@ fn bad_cli_values_are_refused() {
     let (code, _, err) = run_cli(&["run", &s, "--controller", "mpc"]);
     assert_eq!(code, 2);
     assert!(
-        err.contains("--controller mpc") && err.contains("c1, c2, pid, open-loop"),
+        err.contains("--controller mpc") && err.contains("c1, c2, c2-matched, c1-no-rp, c1-no-fls, pid, open-loop"),
         "{err}"
     );
     let (code, _, err) = run_cli(&[

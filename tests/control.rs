@@ -727,7 +727,7 @@ fn long_noisy_run_stays_finite_and_on_track() {
         JointProfile::MinimumJerk,
     )
     .unwrap();
-    for variant in [Variant::C1, Variant::C2] {
+    for variant in [Variant::C1, Variant::C2Matched, Variant::C2] {
         let mut c = C1Controller::new(&params, &nom, DT, variant).unwrap();
         let mut pid = PidController::new(&PidParams::default(), &nom, DT).unwrap();
         let mut rig = HydRig::new(&cfg);
@@ -770,7 +770,10 @@ fn long_noisy_run_stays_finite_and_on_track() {
             "{variant:?}, uniform noise: MAE over the last 20 s {:.3} mm",
             mae_last * 1e3
         );
-        assert!(mae_last < 0.2e-3, "{variant:?}: MAE {mae_last}");
+        // The literal C2's loop is r0 (~640 1/m here) times weaker in step 1:
+        // it tracks, but only to about a millimetre (measured 0.95 mm).
+        let bound = if variant == Variant::C2 { 2.0e-3 } else { 0.2e-3 };
+        assert!(mae_last < bound, "{variant:?}: MAE {mae_last}");
         assert_eq!(c.telemetry().numeric_resets, 0);
     }
 }
