@@ -22,6 +22,7 @@ pub mod output;
 pub mod perf;
 pub mod scenario;
 pub mod sim;
+pub mod stats; // paired multi-seed statistics
 pub mod sweep;
 
 pub use error::{Error, Result};

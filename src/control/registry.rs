@@ -37,23 +37,23 @@ pub struct Entry {
 pub const REGISTRY: &[Entry] = &[
     Entry {
         name: "c1",
-        build: |s| {
-            let p = &gains(&s.config.c1, s.joint)?;
-            let c = C1Controller::c1(p, s.nominal, s.dt_s).map_err(|e| e.to_string())?;
-            c.check_initial(s.first, s.reference)
-                .map_err(|e| e.to_string())?;
-            Ok(Box::new(c))
-        },
+        build: |s| c1_variant("c1", s),
     },
     Entry {
         name: "c2",
-        build: |s| {
-            boxed(C1Controller::c2(
-                &gains(&s.config.c1, s.joint)?,
-                s.nominal,
-                s.dt_s,
-            ))
-        },
+        build: |s| c1_variant("c2", s),
+    },
+    Entry {
+        name: "c2-matched",
+        build: |s| c1_variant("c2-matched", s),
+    },
+    Entry {
+        name: "c1-no-rp",
+        build: |s| c1_variant("c1-no-rp", s),
+    },
+    Entry {
+        name: "c1-no-fls",
+        build: |s| c1_variant("c1-no-fls", s),
     },
     Entry {
         name: "pid",
@@ -86,6 +86,16 @@ pub const CONTROLLERS: [&str; REGISTRY.len()] = {
     }
     names
 };
+
+/// C1 or one of its variants and ablations ([`super::Variant::NAMES`]) on
+/// the joint's C1 table, checked against its first measurement.
+fn c1_variant(name: &str, s: &Setup) -> Result<Box<dyn JointController>, String> {
+    let p = gains(&s.config.c1, s.joint)?;
+    let c = C1Controller::named(name, &p, s.nominal, s.dt_s).map_err(|e| e.to_string())?;
+    c.check_initial(s.first, s.reference)
+        .map_err(|e| e.to_string())?;
+    Ok(Box::new(c))
+}
 
 fn boxed<C: JointController + 'static>(
     c: Result<C, ControlError>,

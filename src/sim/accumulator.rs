@@ -4,6 +4,7 @@
 
 use super::metrics::{ActuatorMetrics, ErrorStats, JointMetrics, Mean};
 use super::sample::Sample;
+use crate::control::Telemetry;
 use crate::hydraulics::{ActuatorEnergy, P_ATM};
 
 /// Running statistics of one joint and its cylinder.
@@ -75,7 +76,7 @@ impl MetricsAccumulator {
     }
 
     /// Joint `k`'s tracking metrics, with its controller's funnel count.
-    pub fn joint(&self, k: usize, funnel_violations: u64) -> JointMetrics {
+    pub fn joint(&self, k: usize, funnel_violations: u64, telemetry: &Telemetry) -> JointMetrics {
         let a = &self.joints[k];
         JointMetrics {
             mae_deg: a.err_true_deg.mae(),
@@ -85,6 +86,10 @@ impl MetricsAccumulator {
             funnel_violations,
             measured_mae_deg: a.err_meas_deg.mae(),
             measured_max_abs_deg: a.err_meas_deg.max_abs(),
+            measured_std_deg: a.err_meas_deg.std(),
+            measured_itae_deg_s: a.err_meas_deg.itae(),
+            saturated_time_s: telemetry.saturated_time_s,
+            saturated_violations: telemetry.saturated_violations,
             mae_mm: a.err_mm.mae(),
         }
     }

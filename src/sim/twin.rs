@@ -352,7 +352,11 @@ impl Twin {
         for (j, joint) in self.joints.iter().enumerate() {
             joints.insert(
                 joint.name.clone(),
-                self.acc.joint(j, self.controllers[j].funnel_violations()),
+                self.acc.joint(
+                    j,
+                    self.controllers[j].funnel_violations(),
+                    &self.controllers[j].telemetry(),
+                ),
             );
             actuators.insert(
                 joint.cylinder_name(),
