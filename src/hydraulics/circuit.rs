@@ -41,164 +41,37 @@
 //!
 //! Sub-steps: `ceil(dt / max_substep_s)` equal steps (default 0.5 ms: two
 //! per 1 ms physics step).
+//!
+//! ## Per sub-step, in order
+//!
+//! 1. supervisory layer (pump supply): fed ports from the commands, the
+//!    pressure and flow set points, the flow-sharing factor (supply.rs);
+//! 2. valve electronics and spools: command -> hysteresis (play) -> overlap
+//!    compensation -> sharing -> spool set point -> 2nd-order spool; the
+//!    edges open by the spool travel beyond the lap (valve.rs);
+//! 3. swivel angle (pump);
+//! 4. the implicit pressure update, with each port's relief and make-up
+//!    valves on the diagonal of its chamber;
+//! 5. the ledger, the cavitation clamp, the LuGre friction state and the
+//!    pin forces.
 
-use serde::{Deserialize, Serialize};
-
-use super::cylinder::{CylinderParams, FrictionParams};
+use super::cylinder::{CylinderParams, FrictionParams, FrictionState, PortValveParams};
 use super::energy::{ActuatorEnergy, EnergyLedger};
-use super::error::{check, non_negative, positive, ParamError};
-use super::fluid::{Fluid, FluidParams, P_FLOOR};
-use super::supply::{PumpParams, SupplyParams};
+use super::fluid::{Fluid, P_FLOOR};
+use super::supply::{PumpParams, SupplyParams, SwivelLoop};
+pub use super::types::{ActuatorParams, ActuatorState, CircuitParams, ForceOutput, SupplyState};
 use super::valve::{
-    edge_openings, orifice_flow_linearised, EdgeLinearisation, SpoolDynamics, SpoolState,
+    edge_openings, orifice_flow_linearised, play, EdgeLinearisation, SpoolDynamics, SpoolState,
     ValveParams,
 };
-
-/// Which pin force [`Circuit::advance`] writes into its output slice.
-///
-/// The simulator applies that force over the next mechanical step while
-/// the hydraulics has been advanced with the velocity held at the start of
-/// the step (MuJoCo: `mj_step1` -> hydraulics -> `mj_step2`, semi-implicit
-/// Euler). For the hydraulic spring `k = beta A^2/V` this coupling is
-/// symplectic Euler only with the end-of-step force (amplification 1); the
-/// mean of the sub-steps' end forces lags it by `h (n_sub - 1)/(2 n_sub)`
-/// and feeds energy in: the amplitude grows by about
-/// `exp(pi w h (n_sub - 1)/(2 n_sub))` per period without damping
-/// (measured at 12.6 Hz, h = 1 ms, 2 sub-steps: x2.0 in 12 periods, where
-/// `End` gives x0.97). With one sub-step the two are the same.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ForceOutput {
-    /// `A_A p_A - A_B p_B - F_fr` at the end of the step (default).
-    #[default]
-    End,
-    /// The time mean over the step's sub-steps (their end states).
-    Mean,
-}
-
-/// One actuator: a cylinder and the valve type used on both of its ports
-/// (`[\[hydraulics.actuators\]]`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
-#[serde(default, deny_unknown_fields)]
-pub struct ActuatorParams {
-    /// Name for logs (`"boom"`, `"arm"`, `"bucket"`). Default empty.
-    pub name: String,
-    pub cylinder: CylinderParams,
-    pub valve: ValveParams,
-}
-
-/// The whole circuit (`\[hydraulics\]`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct CircuitParams {
-    /// Tank (return line) pressure `p_T` [Pa gauge]. Default 2e5: return
-    /// filter and cooler back pressure of a few bar (notes: "a few bar at
-    /// most"); it also keeps meter-out chambers off the cavitation floor.
-    pub tank_pressure_pa: f64,
-    /// Longest pressure sub-step \[s\]. Default 5e-4 (two per 1 ms step).
-    pub max_substep_s: f64,
-    /// Edge-flow linearisation of the pressure update: `"chord"` (default,
-    /// never overshoots) or `"tangent"` (exact Jacobian).
-    pub edge_linearisation: EdgeLinearisation,
-    /// Force written by `advance`: `"end"` (default, stable coupling) or
-    /// `"mean"` (time mean over the step); see [`ForceOutput`].
-    pub force_output: ForceOutput,
-    pub fluid: FluidParams,
-    pub supply: SupplyParams,
-    /// The actuators, in the order the slices of [`Circuit::advance`] use.
-    pub actuators: Vec<ActuatorParams>,
-}
-
-impl Default for CircuitParams {
-    fn default() -> Self {
-        Self {
-            tank_pressure_pa: 2.0e5,
-            max_substep_s: 5.0e-4,
-            edge_linearisation: EdgeLinearisation::Chord,
-            force_output: ForceOutput::End,
-            fluid: FluidParams::default(),
-            supply: SupplyParams::default(),
-            actuators: Vec::new(),
-        }
-    }
-}
-
-impl CircuitParams {
-    /// Checks every value. Keys are paths below `\[hydraulics\]`, e.g.
-    /// `actuators[2].cylinder.bore_m`, `supply.volume_m3`, `max_substep_s`.
-    pub fn validate(&self) -> Result<(), ParamError> {
-        non_negative("tank_pressure_pa", self.tank_pressure_pa)?;
-        positive("max_substep_s", self.max_substep_s)?;
-        self.fluid.validate()?;
-        self.supply.validate()?;
-        let lowest_supply = match &self.supply {
-            SupplyParams::ConstantPressure(c) => c.pressure_pa,
-            SupplyParams::Pump(p) => p.standby_pa.min(p.setpoint_pa.unwrap_or(f64::INFINITY)),
-        };
-        check(
-            "tank_pressure_pa",
-            self.tank_pressure_pa,
-            self.tank_pressure_pa < lowest_supply,
-            "< the supply pressure (stand-by / set point)",
-        )?;
-        if self.actuators.is_empty() {
-            return Err(ParamError::Missing {
-                key: "actuators".into(),
-                detail: "at least one actuator is required",
-            });
-        }
-        for (i, a) in self.actuators.iter().enumerate() {
-            let prefix = format!("actuators[{i}]");
-            a.cylinder.validate().map_err(|e| e.prefixed(&prefix))?;
-            a.valve.validate().map_err(|e| e.prefixed(&prefix))?;
-        }
-        Ok(())
-    }
-}
-
-/// Snapshot of one actuator for logging (end of the last `advance`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
-pub struct ActuatorState {
-    /// Piston position used for the volumes \[m\].
-    pub position_m: f64,
-    /// Chamber A (cap) pressure [Pa gauge].
-    pub p_a_pa: f64,
-    /// Chamber B (rod) pressure [Pa gauge].
-    pub p_b_pa: f64,
-    /// Spool positions \[-\], > 0 meter-in.
-    pub spool_a: f64,
-    pub spool_b: f64,
-    /// Net valve flow into chamber A / B (meter-in minus meter-out) \[m^3/s\].
-    pub flow_a_m3_s: f64,
-    pub flow_b_m3_s: f64,
-    /// Internal leakage A -> B \[m^3/s\].
-    pub leak_m3_s: f64,
-    /// Pin force at the end of the step `A_A p_A - A_B p_B - F_fr` \[N\].
-    pub force_n: f64,
-    /// Time-mean pin force over the last `advance` \[N\].
-    pub mean_force_n: f64,
-    /// Friction force at the end of the step \[N\].
-    pub friction_n: f64,
-}
-
-/// Snapshot of the supply for logging.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
-pub struct SupplyState {
-    /// Supply pressure [Pa gauge].
-    pub pressure_pa: f64,
-    /// Pump flow (constant-pressure supply: net flow drawn) \[m^3/s\].
-    pub pump_flow_m3_s: f64,
-    /// Relief flow \[m^3/s\].
-    pub relief_flow_m3_s: f64,
-    /// Pump controller target \[Pa\] (constant supply: its pressure).
-    pub target_pa: f64,
-}
 
 /// One chamber and its port valve.
 #[derive(Debug, Clone, Default)]
 struct Port {
     /// Command [-1, 1].
     u: f64,
+    /// Command after the hysteresis play \[-\].
+    u_held: f64,
     spool: SpoolState,
     /// Pressure [Pa gauge].
     p: f64,
@@ -210,9 +83,17 @@ struct Port {
     k_in: f64,
     q_out: f64,
     k_out: f64,
-    /// Linearised end-of-sub-step edge flows \[m^3/s\].
+    /// Port relief flow to tank and its slope.
+    q_pr: f64,
+    k_pr: f64,
+    /// Make-up flow from the tank line and its (positive) slope `-dQ/dp`.
+    q_mu: f64,
+    k_mu: f64,
+    /// Linearised end-of-sub-step flows \[m^3/s\].
     q_in_lin: f64,
     q_out_lin: f64,
+    q_pr_lin: f64,
+    q_mu_lin: f64,
 }
 
 #[derive(Debug, Clone)]
@@ -220,21 +101,24 @@ struct Actuator {
     name: String,
     cylinder: CylinderParams,
     friction: FrictionParams,
+    ports_params: PortValveParams,
+    valve: ValveParams,
     area_a: f64,
     area_b: f64,
     leak_c: f64,
     k_v: f64,
+    k_relief: f64,
+    k_makeup: f64,
     p_cr: f64,
     leak_fraction: f64,
     spool_dynamics: SpoolDynamics,
     ports: [Port; 2],
+    fric: FrictionState,
     /// Position at the end of the last advance \[m\] (volumes).
     x_m: f64,
     // Per-advance inputs.
     x_start: f64,
     v: f64,
-    fric_viscous: f64,
-    fric_mult: f64,
     // Per sub-step scratch: volumes, block solve.
     vol1: [f64; 2],
     dvol: [f64; 2],
@@ -245,7 +129,6 @@ struct Actuator {
     force_end: f64,
     force_sum: f64,
     force_mean: f64,
-    friction_end: f64,
     energy: ActuatorEnergy,
     stored_at_reset: f64,
 }
@@ -256,10 +139,15 @@ impl Actuator {
             p: p_init,
             ..Port::default()
         };
+        let pv = params.cylinder.port_valves.clone();
         Self {
             name: params.name.clone(),
             cylinder: params.cylinder.clone(),
             friction: params.cylinder.friction.clone(),
+            k_relief: pv.relief_gain(),
+            k_makeup: pv.makeup_gain(),
+            ports_params: pv,
+            valve: params.valve.clone(),
             area_a: params.cylinder.area_a_m2(),
             area_b: params.cylinder.area_b_m2(),
             leak_c: params.cylinder.leakage_m3_per_s_pa,
@@ -268,11 +156,10 @@ impl Actuator {
             leak_fraction: params.valve.leak_fraction,
             spool_dynamics: SpoolDynamics::new(&params.valve),
             ports: [port.clone(), port],
+            fric: FrictionState::default(),
             x_m: 0.0,
             x_start: 0.0,
             v: 0.0,
-            fric_viscous: 0.0,
-            fric_mult: 0.0,
             vol1: [0.0; 2],
             dvol: [0.0; 2],
             yb: [0.0; 2],
@@ -281,7 +168,6 @@ impl Actuator {
             force_end: 0.0,
             force_sum: 0.0,
             force_mean: 0.0,
-            friction_end: 0.0,
             energy: ActuatorEnergy::default(),
             stored_at_reset: 0.0,
         }
@@ -292,11 +178,15 @@ impl Actuator {
         va * fluid.energy_density(self.ports[0].p) + vb * fluid.energy_density(self.ports[1].p)
     }
 
+    /// Pressure force `A_A p_A - A_B p_B` \[N\].
+    fn pressure_force(&self) -> f64 {
+        self.area_a * self.ports[0].p - self.area_b * self.ports[1].p
+    }
+
+    /// Re-evaluates the end force after a state change (initial
+    /// conditions) with the present seal state.
     fn refresh_force(&mut self) {
-        let (pa, pb) = (self.ports[0].p, self.ports[1].p);
-        let (viscous, mult) = self.friction.velocity_factors(self.v);
-        self.friction_end = viscous + mult * self.friction.coulomb_level(pa, pb);
-        self.force_end = self.area_a * pa - self.area_b * pb - self.friction_end;
+        self.force_end = self.pressure_force() - self.fric.force_n;
     }
 }
 
@@ -306,22 +196,34 @@ struct Pump {
     params: PumpParams,
     q_max: f64,
     relief_gain: f64,
+    swivel_loop: SwivelLoop,
     /// Supply pressure \[Pa\].
     p: f64,
-    /// Delivered flow \[m^3/s\].
-    q: f64,
+    /// Swivel angle \[-\].
+    alpha: f64,
     /// Meter-in flow drawn in the last sub-step (feed-forward) \[m^3/s\].
     q_draw: f64,
     /// Linearised relief flow of the last sub-step \[m^3/s\].
     q_relief: f64,
     target: f64,
-    /// 1 - exp(-h / tau_c) for the cached step.
-    alpha: f64,
+    flow_setpoint: f64,
+    demand: f64,
+    share: f64,
+}
+
+impl Pump {
+    fn q(&self) -> f64 {
+        self.alpha * self.q_max
+    }
 }
 
 #[derive(Debug, Clone)]
 enum Supply {
-    Constant { p: f64, q_drawn: f64 },
+    Constant {
+        p: f64,
+        q_drawn: f64,
+        q_relief: f64,
+    },
     Pump(Box<Pump>),
 }
 
@@ -342,6 +244,8 @@ pub struct Circuit {
     pump_j: f64,
     relief_j: f64,
     pump_leakage_j: f64,
+    saturated_s: f64,
+    pressure_integral: f64,
     supply_stored_at_reset: f64,
 }
 
@@ -349,22 +253,26 @@ impl Circuit {
     /// Validates `params` and builds the circuit with every chamber at tank
     /// pressure, spools centred, pistons at x = 0 and the supply at its
     /// stand-by (pump) or set pressure; the ledger starts from this state.
-    pub fn new(params: &CircuitParams) -> Result<Self, ParamError> {
+    pub fn new(params: &CircuitParams) -> Result<Self, super::ParamError> {
         params.validate()?;
         let supply = match &params.supply {
             SupplyParams::ConstantPressure(c) => Supply::Constant {
                 p: c.pressure_pa,
                 q_drawn: 0.0,
+                q_relief: 0.0,
             },
             SupplyParams::Pump(p) => Supply::Pump(Box::new(Pump {
                 q_max: p.max_flow_m3_s(),
                 relief_gain: p.relief_gain(),
+                swivel_loop: SwivelLoop::new(p),
                 p: p.target_pressure(None),
-                q: 0.0,
+                alpha: 0.0,
                 q_draw: 0.0,
                 q_relief: 0.0,
                 target: p.target_pressure(None),
-                alpha: 0.0,
+                flow_setpoint: 0.0,
+                demand: 0.0,
+                share: 1.0,
                 params: p.clone(),
             })),
         };
@@ -385,6 +293,8 @@ impl Circuit {
             pump_j: 0.0,
             relief_j: 0.0,
             pump_leakage_j: 0.0,
+            saturated_s: 0.0,
+            pressure_integral: 0.0,
             supply_stored_at_reset: 0.0,
         };
         for a in &mut circuit.actuators {
@@ -429,6 +339,18 @@ impl Circuit {
         &self.actuators[i].cylinder
     }
 
+    /// Valve parameters of actuator `i`.
+    pub fn valve(&self, i: usize) -> &ValveParams {
+        &self.actuators[i].valve
+    }
+
+    /// Friction slope `dF_fr/dv` of actuator `i` at the end of the last step
+    /// [N s/m] (>= 0): the part of the friction the simulator integrates
+    /// implicitly (LuGre, bristle state held).
+    pub fn friction_slope_n_s_per_m(&self, i: usize) -> f64 {
+        self.actuators[i].fric.slope_n_s_per_m
+    }
+
     /// Sets the valve commands of actuator `i`, each clamped to [-1, 1]
     /// (a non-finite command is taken as 0: the valve closes).
     pub fn set_command(&mut self, i: usize, u_a: f64, u_b: f64) {
@@ -465,8 +387,9 @@ impl Circuit {
     /// Initial condition: chamber pressures such that actuator `i` exerts
     /// `force_n` statically with its low side at `p_low_pa`:
     /// `F >= 0`: `p_B = p_low`, `p_A = (F + A_B p_B)/A_A`; else
-    /// `p_A = p_low`, `p_B = (A_A p_A - F)/A_B`. Returns `(p_A, p_B)` after
-    /// clamping to the vapour floor. Resets the ledger.
+    /// `p_A = p_low`, `p_B = (A_A p_A - F)/A_B`. The seal starts unloaded
+    /// (bristle deflection 0). Returns `(p_A, p_B)` after clamping to the
+    /// vapour floor. Resets the ledger.
     pub fn set_holding_pressures(&mut self, i: usize, force_n: f64, p_low_pa: f64) -> (f64, f64) {
         let (aa, ab) = self.areas_m2(i);
         let (pa, pb) = if force_n >= 0.0 {
@@ -476,6 +399,18 @@ impl Circuit {
         };
         self.set_pressures(i, pa, pb);
         (self.actuators[i].ports[0].p, self.actuators[i].ports[1].p)
+    }
+
+    /// Initial condition: the seal of actuator `i` at rest carrying
+    /// `force_n` \[N\] (opposing extension positive; clamped to the breakaway
+    /// level at the present pressures). Resets nothing else.
+    pub fn set_friction_preload(&mut self, i: usize, force_n: f64) {
+        let a = &mut self.actuators[i];
+        let g = a
+            .friction
+            .stribeck_level(0.0, a.ports[0].p, a.ports[1].p);
+        a.fric.hold(&a.friction, force_n, g);
+        a.refresh_force();
     }
 
     /// Initial condition: spool positions of actuator `i` (clamped to
@@ -516,7 +451,11 @@ impl Circuit {
             leak_m3_s: a.q_leak,
             force_n: a.force_end,
             mean_force_n: a.force_mean,
-            friction_n: a.friction_end,
+            friction_n: a.fric.force_n,
+            friction_slope_n_s_per_m: a.fric.slope_n_s_per_m,
+            bristle_m: a.fric.z_m,
+            port_relief_m3_s: [pa.q_pr_lin, pb.q_pr_lin],
+            makeup_m3_s: [pa.q_mu_lin, pb.q_mu_lin],
         }
     }
 
@@ -528,17 +467,29 @@ impl Circuit {
     /// Snapshot of the supply.
     pub fn supply_state(&self) -> SupplyState {
         match &self.supply {
-            Supply::Constant { p, q_drawn } => SupplyState {
+            Supply::Constant {
+                p,
+                q_drawn,
+                q_relief,
+            } => SupplyState {
                 pressure_pa: *p,
-                pump_flow_m3_s: *q_drawn,
-                relief_flow_m3_s: 0.0,
+                pump_flow_m3_s: q_drawn.max(0.0),
+                relief_flow_m3_s: *q_relief,
                 target_pa: *p,
+                flow_setpoint_m3_s: q_drawn.max(0.0),
+                demand_m3_s: q_drawn.max(0.0),
+                share: 1.0,
+                swivel: 0.0,
             },
             Supply::Pump(pump) => SupplyState {
                 pressure_pa: pump.p,
-                pump_flow_m3_s: pump.q,
+                pump_flow_m3_s: pump.q(),
                 relief_flow_m3_s: pump.q_relief,
                 target_pa: pump.target,
+                flow_setpoint_m3_s: pump.flow_setpoint,
+                demand_m3_s: pump.demand,
+                share: pump.share,
+                swivel: pump.alpha,
             },
         }
     }
@@ -556,6 +507,8 @@ impl Circuit {
         self.pump_j = 0.0;
         self.relief_j = 0.0;
         self.pump_leakage_j = 0.0;
+        self.saturated_s = 0.0;
+        self.pressure_integral = 0.0;
         self.supply_stored_at_reset = self.supply_stored_energy();
         for i in 0..self.actuators.len() {
             let stored = self.actuators[i].stored_energy(&self.fluid);
@@ -582,6 +535,8 @@ impl Circuit {
             self.relief_j,
             self.pump_leakage_j,
             self.supply_stored_energy() - self.supply_stored_at_reset,
+            self.saturated_s,
+            self.pressure_integral,
             actuators,
         )
     }
@@ -589,7 +544,7 @@ impl Circuit {
     /// Advances pressures, spools and pump by `dt_s` while piston `i` moves
     /// from `positions_m\[i\]` at constant `velocities_m_s\[i\]` (positive =
     /// extension). Fills `forces_n\[i\]` with the pin force
-    /// `A_A p_A - A_B p_B - F_fr(v)` \[N\] to apply over the next mechanical
+    /// `A_A p_A - A_B p_B - F_fr` \[N\] to apply over the next mechanical
     /// step: by default the end-of-step value, or the time mean over the
     /// step (see [`ForceOutput`]); both are in [`Circuit::actuator_state`].
     /// No allocation.
@@ -619,16 +574,17 @@ impl Circuit {
                 a.spool_dynamics.prepare(h);
             }
             if let Supply::Pump(pump) = &mut self.supply {
-                pump.alpha = 1.0 - (-h / pump.params.controller_time_constant_s).exp();
+                pump.swivel_loop.prepare(h);
             }
         }
         for (i, a) in self.actuators.iter_mut().enumerate() {
             a.x_start = positions_m[i];
             a.v = velocities_m_s[i];
-            let (viscous, mult) = a.friction.velocity_factors(a.v);
-            a.fric_viscous = viscous;
-            a.fric_mult = mult;
             a.force_sum = 0.0;
+            let w = a.valve.hysteresis_fraction;
+            for port in &mut a.ports {
+                port.u_held = play(port.u_held, port.u, w);
+            }
         }
         for k in 0..n_sub {
             self.substep(h, k);
@@ -644,36 +600,79 @@ impl Circuit {
         self.duration_s += dt_s;
     }
 
+    /// Supervisory layer of the pump (see supply.rs): pressure set point,
+    /// demanded flow, flow set point and the sharing factor.
+    fn supervise(&mut self) {
+        let Supply::Pump(pump) = &mut self.supply else {
+            return;
+        };
+        let mut p_ls: Option<f64> = None;
+        for a in &self.actuators {
+            for port in &a.ports {
+                if a.valve.commanded_meter_in_opening(port.u_held) > 0.0 {
+                    p_ls = Some(p_ls.map_or(port.p, |m: f64| m.max(port.p)));
+                }
+            }
+        }
+        let target = pump.params.target_pressure(p_ls);
+        let mut demand = 0.0;
+        for a in &self.actuators {
+            for port in &a.ports {
+                let open = a.valve.commanded_meter_in_opening(port.u_held);
+                if open > 0.0 {
+                    let dp = (target - port.p).max(0.0);
+                    demand += super::valve::orifice_flow(a.k_v * open, dp, a.p_cr).0;
+                }
+            }
+        }
+        let available = pump.q_max - pump.params.leakage_m3_per_s_pa * pump.p.max(0.0);
+        pump.share = if demand > available && demand > 0.0 {
+            (available / demand).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        pump.target = target;
+        pump.demand = demand;
+        pump.flow_setpoint = pump.params.flow_setpoint(demand, pump.p);
+    }
+
     /// One linearly implicit pressure sub-step `k` of length `h`.
     fn substep(&mut self, h: f64, k: usize) {
+        self.supervise();
+        let share = match &self.supply {
+            Supply::Pump(pump) => pump.share,
+            Supply::Constant { .. } => 1.0,
+        };
         let fluid = &self.fluid;
         let p_t = self.p_tank;
         let lin = self.linearisation;
 
-        // Spools first: the edges use the end-of-sub-step openings.
+        // Valve electronics and spools: the edges use the end-of-sub-step
+        // openings.
         for a in &mut self.actuators {
+            let lap = a.valve.overlap_fraction;
             for port in &mut a.ports {
-                a.spool_dynamics.step(&mut port.spool, port.u);
+                let mut s_set = a.valve.spool_setpoint(port.u_held);
+                if share < 1.0 && s_set > lap {
+                    s_set = lap + share * (s_set - lap);
+                }
+                a.spool_dynamics.step(&mut port.spool, s_set);
             }
         }
 
-        // Supply pressure and, for the pump, its controller (explicit).
+        // Supply pressure and, for the pump, its swivel angle (explicit).
         let p_s = match &mut self.supply {
             Supply::Constant { p, .. } => *p,
             Supply::Pump(pump) => {
-                let mut p_ls: Option<f64> = None;
-                for a in &self.actuators {
-                    for port in &a.ports {
-                        if port.spool.position > 0.0 {
-                            p_ls = Some(p_ls.map_or(port.p, |m: f64| m.max(port.p)));
-                        }
-                    }
+                let c_l = pump.params.leakage_m3_per_s_pa;
+                let q_pc = pump.q_draw
+                    + c_l * pump.p.max(0.0)
+                    + (pump.target - pump.p) * pump.q_max / pump.params.pressure_band_pa;
+                let cmd = q_pc.min(pump.flow_setpoint) / pump.q_max;
+                pump.alpha = pump.swivel_loop.step(pump.alpha, cmd);
+                if pump.share < 1.0 {
+                    self.saturated_s += h;
                 }
-                pump.target = pump.params.target_pressure(p_ls);
-                let q_ref = (pump.q_draw
-                    + (pump.target - pump.p) * pump.q_max / pump.params.pressure_band_pa)
-                    .clamp(0.0, pump.q_max);
-                pump.q += pump.alpha * (q_ref - pump.q);
                 pump.p
             }
         };
@@ -694,6 +693,7 @@ impl Circuit {
             let vol1 = a.cylinder.volumes_m3(x1);
             a.vol1 = [vol1.0, vol1.1];
             a.dvol = [vol1.0 - vol0.0, vol1.1 - vol0.1];
+            let pv = &a.ports_params;
             for (j, port) in a.ports.iter_mut().enumerate() {
                 let state = fluid.state(port.p);
                 port.beta = state.beta_pa;
@@ -708,7 +708,9 @@ impl Circuit {
                     let new = if j == 0 { vol0.0 } else { vol0.1 };
                     a.energy.transport_j += port.g0 * (new - old);
                 }
-                let (a_in, a_out) = edge_openings(port.spool.position, a.leak_fraction);
+                let s = port.spool.position;
+                let opening = a.valve.opening(s) * s.signum();
+                let (a_in, a_out) = edge_openings(opening, a.leak_fraction);
                 let (q_in, k_in) = orifice_flow_linearised(a.k_v * a_in, p_s - port.p, a.p_cr, lin);
                 let (q_out, k_out) =
                     orifice_flow_linearised(a.k_v * a_out, port.p - p_t, a.p_cr, lin);
@@ -716,17 +718,34 @@ impl Circuit {
                 port.k_in = k_in;
                 port.q_out = q_out;
                 port.k_out = k_out;
+                // Port relief (linear above cracking) and make-up check.
+                let over = port.p - pv.relief_cracking_pa;
+                (port.q_pr, port.k_pr) = if over > 0.0 {
+                    (a.k_relief * over, a.k_relief)
+                } else {
+                    (0.0, 0.0)
+                };
+                let under = p_t - pv.makeup_opening_pa - port.p;
+                (port.q_mu, port.k_mu) = if under > 0.0 && a.k_makeup > 0.0 {
+                    orifice_flow_linearised(a.k_makeup, under, a.p_cr, lin)
+                } else {
+                    (0.0, 0.0)
+                };
             }
             let [pa, pb] = &a.ports;
             let c = a.leak_c;
             let q_leak = c * (pa.p - pb.p);
-            let net_a = pa.q_in - pa.q_out - q_leak - a.dvol[0] * inv_h;
-            let net_b = pb.q_in - pb.q_out + q_leak - a.dvol[1] * inv_h;
+            let net_a =
+                pa.q_in - pa.q_out - pa.q_pr + pa.q_mu - q_leak - a.dvol[0] * inv_h;
+            let net_b =
+                pb.q_in - pb.q_out - pb.q_pr + pb.q_mu + q_leak - a.dvol[1] * inv_h;
             let ka = pa.beta / a.vol1[0];
             let kb = pb.beta / a.vol1[1];
             // Jacobian entries \[1/s\]; beta' only where it stabilises.
-            let jaa = -ka * (pa.k_in + pa.k_out + c) + (pa.dbeta / a.vol1[0] * net_a).min(0.0);
-            let jbb = -kb * (pb.k_in + pb.k_out + c) + (pb.dbeta / a.vol1[1] * net_b).min(0.0);
+            let jaa = -ka * (pa.k_in + pa.k_out + pa.k_pr + pa.k_mu + c)
+                + (pa.dbeta / a.vol1[0] * net_a).min(0.0);
+            let jbb = -kb * (pb.k_in + pb.k_out + pb.k_pr + pb.k_mu + c)
+                + (pb.dbeta / a.vol1[1] * net_b).min(0.0);
             let jab = ka * c;
             let jba = kb * c;
             // M = I - h J_cc, and its inverse applied to b and c.
@@ -772,7 +791,7 @@ impl Circuit {
                     (0.0, 0.0)
                 };
                 let c_l = pump.params.leakage_m3_per_s_pa;
-                let net_s = pump.q - sum_q_in - q_rel - c_l * pump.p;
+                let net_s = pump.q() - sum_q_in - q_rel - c_l * pump.p;
                 let jss = -ks * (sum_k_in + k_rel + c_l) + (state.dbeta_dp / v_s * net_s).min(0.0);
                 // Row entries r_c = -h * ks * k_in (factor ks*h applied here).
                 let s = 1.0 - h * jss - (-h * ks) * schur;
@@ -784,7 +803,7 @@ impl Circuit {
         };
         let p_s1 = p_s + dp_s;
 
-        // Back-substitute, book the ledger, clamp, forces.
+        // Back-substitute, book the ledger, clamp, friction, forces.
         let mut sum_q_in_lin = 0.0;
         for a in &mut self.actuators {
             let dp = [a.yb[0] - a.yc[0] * dp_s, a.yb[1] - a.yc[1] * dp_s];
@@ -798,6 +817,8 @@ impl Circuit {
                 let port = &mut a.ports[j];
                 port.q_in_lin = port.q_in + port.k_in * (dp_s - dp[j]);
                 port.q_out_lin = port.q_out + port.k_out * dp[j];
+                port.q_pr_lin = port.q_pr + port.k_pr * dp[j];
+                port.q_mu_lin = port.q_mu - port.k_mu * dp[j];
                 sum_q_in_lin += port.q_in_lin;
                 let throttle_in = (p_s1 - p1[j]) * port.q_in_lin * h;
                 let throttle_out = (p1[j] - p_t) * port.q_out_lin * h;
@@ -808,7 +829,11 @@ impl Circuit {
                     e.throttle_b_in_j += throttle_in;
                     e.throttle_b_out_j += throttle_out;
                 }
-                e.return_line_j += p_t * port.q_out_lin * h;
+                e.port_relief_j += (p1[j] - p_t) * port.q_pr_lin * h;
+                e.makeup_j += (p_t - p1[j]) * port.q_mu_lin * h;
+                e.port_relief_volume_m3[j] += port.q_pr_lin * h;
+                e.makeup_volume_m3[j] += port.q_mu_lin * h;
+                e.return_line_j += p_t * (port.q_out_lin + port.q_pr_lin - port.q_mu_lin) * h;
                 e.transport_j += port.g0 * a.dvol[j];
                 let mut p_new = p1[j];
                 if p_new.is_nan() || p_new <= P_FLOOR {
@@ -823,24 +848,34 @@ impl Circuit {
                 port.p = p_new;
             }
             let (pa, pb) = (a.ports[0].p, a.ports[1].p);
-            let friction = a.fric_viscous + a.fric_mult * a.friction.coulomb_level(pa, pb);
+            let g = a.friction.stribeck_level(a.v, pa, pb);
+            a.fric.advance(&a.friction, a.v, h, g);
+            let friction = a.fric.force_n;
             e.friction_j += friction * a.v * h;
-            a.friction_end = friction;
             a.force_end = a.area_a * pa - a.area_b * pb - friction;
             a.force_sum += a.force_end;
         }
 
         match &mut self.supply {
-            Supply::Constant { p, q_drawn } => {
+            Supply::Constant {
+                p,
+                q_drawn,
+                q_relief,
+            } => {
+                // Net back-flow into the source leaves over its main relief.
                 *q_drawn = sum_q_in_lin;
-                self.pump_j += *p * sum_q_in_lin * h;
+                *q_relief = (-sum_q_in_lin).max(0.0);
+                self.pump_j += *p * sum_q_in_lin.max(0.0) * h;
+                self.relief_j += *p * *q_relief * h;
+                self.pressure_integral += *p * h;
             }
             Supply::Pump(pump) => {
-                self.pump_j += p_s1 * pump.q * h;
+                self.pump_j += p_s1 * pump.q() * h;
                 self.relief_j += p_s1 * pump.q_relief * h;
                 self.pump_leakage_j += p_s1 * pump.params.leakage_m3_per_s_pa * p_s1 * h;
                 pump.q_draw = sum_q_in_lin;
                 pump.p = if p_s1 > P_FLOOR { p_s1 } else { P_FLOOR };
+                self.pressure_integral += pump.p * h;
             }
         }
     }

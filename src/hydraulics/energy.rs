@@ -17,6 +17,12 @@
 //! - return line `p_T sum Q_out`: the power the tank back-pressure
 //!   (filter, cooler) takes; counted in the total throttle loss;
 //! - relief `p_s Q_relief` (drop to tank and the return line together);
+//! - port reliefs `(p_c - p_T) Q_pr` (the return line takes `p_T Q_pr`);
+//! - anti-cavitation make-up `(p_T - p_c) Q_mu` (throttling from the tank
+//!   line into a chamber below it; the return line gives back `p_T Q_mu`,
+//!   so the return-line term is `p_T (Q_out + Q_pr - Q_mu)`, net);
+//! - constant-pressure source: pump `p_s max(sum Q_in, 0)`, and a net
+//!   back-flow into it leaves over its main relief, `p_s max(-sum Q_in, 0)`;
 //! - pump internal leakage `p_s c_l p_s` (counted in the total leakage);
 //! - internal leakage `(p_A - p_B) Q_leak`;
 //! - hydraulic work on the piston `(A_A p_A - A_B p_B) v` = `p_A dV_A + p_B
@@ -50,8 +56,16 @@ pub struct ActuatorEnergy {
     pub throttle_b_in_j: f64,
     /// Meter-out edge B -> tank.
     pub throttle_b_out_j: f64,
-    /// Return line `int p_T (Q_out,A + Q_out,B) dt`.
+    /// Return line `int p_T (Q_out + Q_pr - Q_mu) dt`, both ports (net).
     pub return_line_j: f64,
+    /// Port relief loss `int (p_c - p_T) Q_pr dt`, both ports.
+    pub port_relief_j: f64,
+    /// Make-up (anti-cavitation) throttling `int (p_T - p_c) Q_mu dt`.
+    pub makeup_j: f64,
+    /// Volume relieved by the port reliefs \[m^3\] (A, B).
+    pub port_relief_volume_m3: [f64; 2],
+    /// Volume made up from the tank line \[m^3\] (A, B).
+    pub makeup_volume_m3: [f64; 2],
     /// Internal leakage `int (p_A - p_B) Q_leak dt`.
     pub leakage_j: f64,
     /// Hydraulic work on the piston `int (A_A p_A - A_B p_B) v dt`.
@@ -84,8 +98,19 @@ pub struct EnergyLedger {
     pub duration_s: f64,
     /// Pump (or source) energy.
     pub pump_j: f64,
-    /// Relief valve loss `int p_s Q_relief dt`.
+    /// All relief losses: the supply's (pump relief or the constant source's
+    /// main relief) plus the port reliefs.
     pub relief_j: f64,
+    /// The supply's share of `relief_j`.
+    pub supply_relief_j: f64,
+    /// The port reliefs' share of `relief_j`.
+    pub port_relief_j: f64,
+    /// Make-up throttling, all ports.
+    pub makeup_j: f64,
+    /// Time the pump's flow was saturated (flow sharing active) \[s\].
+    pub saturated_s: f64,
+    /// Time-mean supply pressure over the window \[Pa\].
+    pub mean_supply_pressure_pa: f64,
     /// All edge throttling plus return line, all actuators.
     pub throttle_j: f64,
     /// The return-line share of `throttle_j`.
@@ -104,8 +129,8 @@ pub struct EnergyLedger {
     pub transport_j: f64,
     /// Energy removed by the cavitation clamp.
     pub cavitation_j: f64,
-    /// `(pump - (work + throttle + relief + leakage + stored - transport
-    /// + cavitation)) / max(|pump|, |work|, 1 J)`.
+    /// `(pump - (work + throttle + relief + makeup + leakage + stored -
+    /// transport + cavitation)) / max(|pump|, |work|, 1 J)`.
     pub balance_error: f64,
     /// Per-actuator terms, in configuration order.
     pub actuators: Vec<ActuatorEnergy>,
@@ -114,12 +139,15 @@ pub struct EnergyLedger {
 impl EnergyLedger {
     /// Builds the totals and the balance from the per-actuator terms and
     /// the supply-side terms.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn assemble(
         duration_s: f64,
         pump_j: f64,
-        relief_j: f64,
+        supply_relief_j: f64,
         pump_leakage_j: f64,
         supply_stored_change_j: f64,
+        saturated_s: f64,
+        pressure_integral_pa_s: f64,
         actuators: Vec<ActuatorEnergy>,
     ) -> Self {
         let sum = |f: fn(&ActuatorEnergy) -> f64| actuators.iter().map(f).sum::<f64>();
@@ -131,12 +159,25 @@ impl EnergyLedger {
         let stored_change_j = sum(|a| a.stored_change_j) + supply_stored_change_j;
         let transport_j = sum(|a| a.transport_j);
         let cavitation_j = sum(|a| a.cavitation_j);
-        let rhs = useful_work_j + throttle_j + relief_j + leakage_j + stored_change_j - transport_j
+        let port_relief_j = sum(|a| a.port_relief_j);
+        let makeup_j = sum(|a| a.makeup_j);
+        let relief_j = supply_relief_j + port_relief_j;
+        let rhs = useful_work_j + throttle_j + relief_j + makeup_j + leakage_j + stored_change_j
+            - transport_j
             + cavitation_j;
         Self {
             duration_s,
             pump_j,
             relief_j,
+            supply_relief_j,
+            port_relief_j,
+            makeup_j,
+            saturated_s,
+            mean_supply_pressure_pa: if duration_s > 0.0 {
+                pressure_integral_pa_s / duration_s
+            } else {
+                0.0
+            },
             throttle_j,
             return_line_j,
             leakage_j,
@@ -148,6 +189,16 @@ impl EnergyLedger {
             cavitation_j,
             balance_error: (pump_j - rhs) / pump_j.abs().max(useful_work_j.abs()).max(1.0),
             actuators,
+        }
+    }
+
+    /// Hydraulic efficiency: work on the pistons over pump energy \[-\]
+    /// (0 when the pump gave nothing).
+    pub fn efficiency(&self) -> f64 {
+        if self.pump_j > 0.0 {
+            self.useful_work_j / self.pump_j
+        } else {
+            0.0
         }
     }
 }

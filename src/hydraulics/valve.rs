@@ -37,6 +37,29 @@ pub struct ValveParams {
     /// Spool rate limit [full strokes per second]. Default 20 /s: 0 -> 100 %
     /// in no less than 50 ms, in line with a 4WREE 10 step response.
     pub spool_rate_per_s: f64,
+    /// Spool overlap (positive lap) per control edge, as a fraction of the
+    /// stroke \[-\], `[0, 0.5)`: the edge opens only for `|s| > overlap`.
+    /// Default 0.10 (assumed: an E-type overlapped spool, V1 lists the
+    /// overlapped spool types but no figure; FluidSIM's proportional valve
+    /// allows -50 .. 50 %).
+    pub overlap_fraction: f64,
+    /// Overlap compensation of the valve electronics (OBE) \[-\], `[0,
+    /// overlap]`: a command `|u| > 0` is mapped to the spool set point
+    /// `sign(u) (c + (1 - c) |u|)` (a "jump" over the lap, ramped in over
+    /// `|u| < compensation_ramp`). Default 0.08: the OBE is set for the nominal
+    /// lap and a production spool's lap exceeds it (assumed 20 % under-
+    /// compensation), so a residual dead band of `(d - c)/(1 - c)` = 2.2 %
+    /// of the command remains for the controllers to handle.
+    pub overlap_compensation: f64,
+    /// Command range over which the compensation jump is ramped in \[-\],
+    /// `(0, 0.1]`. Default 0.01 (assumed): continuous map, no chatter at 0.
+    pub compensation_ramp: f64,
+    /// Hysteresis: width of the command play (backlash) between the rising
+    /// and the falling branch of flow vs command \[-\], `[0, 0.1)`. Default
+    /// 0.002 (0.2 %: direct-operated proportional valves with electrical
+    /// position feedback, FluidSIM 4/3 control valve "hysteresis < 0.2 %";
+    /// the 4WREE 10 figure is not public, rig-datasheets.md section 1).
+    pub hysteresis_fraction: f64,
 }
 
 impl Default for ValveParams {
@@ -49,6 +72,10 @@ impl Default for ValveParams {
             spool_frequency_hz: 25.0,
             spool_damping: 0.7,
             spool_rate_per_s: 20.0,
+            overlap_fraction: 0.10,
+            overlap_compensation: 0.08,
+            compensation_ramp: 0.01,
+            hysteresis_fraction: 0.002,
         }
     }
 }
@@ -71,7 +98,76 @@ impl ValveParams {
             self.spool_rate_per_s,
             self.spool_rate_per_s > 0.0,
             "> 0 (inf = no rate limit)",
+        )?;
+        check(
+            "overlap_fraction",
+            self.overlap_fraction,
+            (0.0..0.5).contains(&self.overlap_fraction),
+            "in [0, 0.5)",
+        )?;
+        check(
+            "overlap_compensation",
+            self.overlap_compensation,
+            self.overlap_compensation >= 0.0 && self.overlap_compensation <= self.overlap_fraction,
+            "in [0, overlap_fraction]",
+        )?;
+        check(
+            "compensation_ramp",
+            self.compensation_ramp,
+            self.compensation_ramp > 0.0 && self.compensation_ramp <= 0.1,
+            "in (0, 0.1]",
+        )?;
+        check(
+            "hysteresis_fraction",
+            self.hysteresis_fraction,
+            (0.0..0.1).contains(&self.hysteresis_fraction),
+            "in [0, 0.1)",
         )
+    }
+
+    /// Frequency \[Hz\] at which the spool's small-signal response lags
+    /// 90 deg: the second-order natural frequency (`spool_frequency_hz`).
+    pub fn minus90_deg_hz(&self) -> f64 {
+        self.spool_frequency_hz
+    }
+
+    /// Frequency \[Hz\] at which the spool's small-signal amplitude ratio is
+    /// -3 dB (1/sqrt 2): `f_n sqrt(1 - 2 z^2 + sqrt((1 - 2 z^2)^2 + 1))`.
+    pub fn minus3_db_hz(&self) -> f64 {
+        let a = 1.0 - 2.0 * self.spool_damping * self.spool_damping;
+        self.spool_frequency_hz * (a + (a * a + 1.0).sqrt()).sqrt()
+    }
+
+    /// The OBE's spool set point for a (hysteresis-free) command `u`
+    /// (overlap compensation, see `overlap_compensation`) \[-\].
+    #[inline]
+    pub fn spool_setpoint(&self, u: f64) -> f64 {
+        let c = self.overlap_compensation;
+        let mag = u.abs().min(1.0);
+        let jump = c * (mag / self.compensation_ramp).min(1.0);
+        if u == 0.0 {
+            0.0
+        } else {
+            u.signum() * (jump + (1.0 - c) * mag).min(1.0)
+        }
+    }
+
+    /// Flow-producing opening fraction of a spool at `s` \[-\] in [0, 1]
+    /// (overlap removed; the closed-edge leak is added by [`edge_openings`]).
+    #[inline]
+    pub fn opening(&self, s: f64) -> f64 {
+        ((s.abs() - self.overlap_fraction) / (1.0 - self.overlap_fraction)).clamp(0.0, 1.0)
+    }
+
+    /// Static opening the command `u` asks for (hysteresis ignored), > 0 only
+    /// if the command opens the meter-in edge beyond the lap \[-\].
+    #[inline]
+    pub fn commanded_meter_in_opening(&self, u: f64) -> f64 {
+        if u > 0.0 {
+            self.opening(self.spool_setpoint(u))
+        } else {
+            0.0
+        }
     }
 
     /// Flow gain of one fully open edge `K_v = Q_N / sqrt(dp_N / 2)`
@@ -134,15 +230,26 @@ pub fn orifice_flow_linearised(
     }
 }
 
-/// Opening fractions (meter-in, meter-out) of a spool position: the edge the
-/// spool opens gets `leak + (1 - leak) |s|`, the other keeps `leak`.
+/// Opening fractions (meter-in, meter-out) of a signed flow-producing
+/// opening `a` (`a > 0` meter-in, overlap already removed, see
+/// [`ValveParams::opening`]): the open edge gets `leak + (1 - leak) |a|`, the
+/// other keeps `leak`.
 #[inline]
-pub fn edge_openings(spool: f64, leak_fraction: f64) -> (f64, f64) {
+pub fn edge_openings(a: f64, leak_fraction: f64) -> (f64, f64) {
     let open = 1.0 - leak_fraction;
     (
-        leak_fraction + open * spool.max(0.0),
-        leak_fraction + open * (-spool).max(0.0),
+        leak_fraction + open * a.max(0.0),
+        leak_fraction + open * (-a).max(0.0),
     )
+}
+
+/// Play (backlash) operator of width `w`: the output follows the input only
+/// once it has moved `w/2` past it, so a rising and a falling sweep differ
+/// by `w` in the input (the hysteresis loop width) \[-\].
+#[inline]
+pub fn play(held: f64, u: f64, w: f64) -> f64 {
+    let half = 0.5 * w;
+    held.clamp(u - half, u + half)
 }
 
 /// Spool state: position `s` \[-\] in [-1, 1] and velocity \[1/s\].

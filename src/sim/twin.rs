@@ -410,12 +410,9 @@ impl Twin {
 
     fn apply_cylinder(&mut self, j: usize) -> Result<()> {
         let st = self.circuit.actuator_state(j);
-        let friction = &self.circuit.cylinder(j).friction;
         let v = self.v_p[j];
-        const DV: f64 = 1e-5;
-        let slope = (friction.force(v + DV, st.p_a_pa, st.p_b_pa)
-            - friction.force(v - DV, st.p_a_pa, st.p_b_pa))
-            / (2.0 * DV);
+        // friction: the LuGre seal's slope dF/dv (bristle state held), from the circuit.
+        let slope = st.friction_slope_n_s_per_m;
         let slope = if slope.is_finite() {
             slope.max(0.0)
         } else {
