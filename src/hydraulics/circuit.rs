@@ -803,16 +803,23 @@ impl Circuit {
         };
         let p_s1 = p_s + dp_s;
 
-        // Back-substitute, book the ledger, clamp, friction, forces.
+        // Back-substitute, book the ledger, clamp, friction, forces. Powers
+        // use the mid-sub-step pressures (p_n + p_n+1)/2 with the flows the
+        // update used: every edge's loss then cancels exactly against its
+        // two nodes, and each node's `p_mid V dp / beta_n` matches its stored
+        // energy change to second order (with `p_n+1` it was first order:
+        // the backward-Euler dissipation `V dp^2 / (2 beta)` per sub-step).
+        let p_s_mid = 0.5 * (p_s + p_s1);
         let mut sum_q_in_lin = 0.0;
         for a in &mut self.actuators {
             let dp = [a.yb[0] - a.yc[0] * dp_s, a.yb[1] - a.yc[1] * dp_s];
             let p1 = [a.ports[0].p + dp[0], a.ports[1].p + dp[1]];
+            let pm = [a.ports[0].p + 0.5 * dp[0], a.ports[1].p + 0.5 * dp[1]];
             let q_leak = a.leak_c * (p1[0] - p1[1]);
             a.q_leak = q_leak;
             let e = &mut a.energy;
-            e.leakage_j += (p1[0] - p1[1]) * q_leak * h;
-            e.hydraulic_work_j += p1[0] * a.dvol[0] + p1[1] * a.dvol[1];
+            e.leakage_j += (pm[0] - pm[1]) * q_leak * h;
+            e.hydraulic_work_j += pm[0] * a.dvol[0] + pm[1] * a.dvol[1];
             for j in 0..2 {
                 let port = &mut a.ports[j];
                 port.q_in_lin = port.q_in + port.k_in * (dp_s - dp[j]);
@@ -820,8 +827,8 @@ impl Circuit {
                 port.q_pr_lin = port.q_pr + port.k_pr * dp[j];
                 port.q_mu_lin = port.q_mu - port.k_mu * dp[j];
                 sum_q_in_lin += port.q_in_lin;
-                let throttle_in = (p_s1 - p1[j]) * port.q_in_lin * h;
-                let throttle_out = (p1[j] - p_t) * port.q_out_lin * h;
+                let throttle_in = (p_s_mid - pm[j]) * port.q_in_lin * h;
+                let throttle_out = (pm[j] - p_t) * port.q_out_lin * h;
                 if j == 0 {
                     e.throttle_a_in_j += throttle_in;
                     e.throttle_a_out_j += throttle_out;
@@ -829,8 +836,8 @@ impl Circuit {
                     e.throttle_b_in_j += throttle_in;
                     e.throttle_b_out_j += throttle_out;
                 }
-                e.port_relief_j += (p1[j] - p_t) * port.q_pr_lin * h;
-                e.makeup_j += (p_t - p1[j]) * port.q_mu_lin * h;
+                e.port_relief_j += (pm[j] - p_t) * port.q_pr_lin * h;
+                e.makeup_j += (p_t - pm[j]) * port.q_mu_lin * h;
                 e.port_relief_volume_m3[j] += port.q_pr_lin * h;
                 e.makeup_volume_m3[j] += port.q_mu_lin * h;
                 e.return_line_j += p_t * (port.q_out_lin + port.q_pr_lin - port.q_mu_lin) * h;
@@ -870,9 +877,9 @@ impl Circuit {
                 self.pressure_integral += *p * h;
             }
             Supply::Pump(pump) => {
-                self.pump_j += p_s1 * pump.q() * h;
-                self.relief_j += p_s1 * pump.q_relief * h;
-                self.pump_leakage_j += p_s1 * pump.params.leakage_m3_per_s_pa * p_s1 * h;
+                self.pump_j += p_s_mid * pump.q() * h;
+                self.relief_j += p_s_mid * pump.q_relief * h;
+                self.pump_leakage_j += p_s_mid * pump.params.leakage_m3_per_s_pa * p_s1 * h;
                 pump.q_draw = sum_q_in_lin;
                 pump.p = if p_s1 > P_FLOOR { p_s1 } else { P_FLOOR };
                 self.pressure_integral += pump.p * h;
