@@ -89,8 +89,14 @@ fn steady_velocity_matches_orifice_and_force_balance() {
     let k_v = valve.flow_gain();
     let p_cr = valve.transition_pressure_pa;
     let c = cyl.leakage_m3_per_s_pa;
-    let (in_a, out_a) = edge_openings(u_a, valve.leak_fraction);
-    let (in_b, out_b) = edge_openings(u_b, valve.leak_fraction);
+    // Command -> OBE set point (overlap compensation) -> opening beyond the
+    // lap (the spools have settled; the hysteresis play has moved past).
+    let open = |u: f64| {
+        let s = valve.spool_setpoint(u);
+        valve.opening(s) * s.signum()
+    };
+    let (in_a, out_a) = edge_openings(open(u_a), valve.leak_fraction);
+    let (in_b, out_b) = edge_openings(open(u_b), valve.leak_fraction);
     let q = |a: f64, dp: f64| orifice_flow(k_v * a, dp, p_cr).0;
     let residual = |x: [f64; 3]| {
         let [v, pa, pb] = x;
@@ -196,7 +202,10 @@ fn closed_valve_frequency_matches_hydraulic_stiffness() {
         "end-force coupling must not pump energy"
     );
 
-    // The same with the time-mean force: report its growth (see ForceOutput).
+    // The same with the time-mean force: it lags the end force by
+    // h (n_sub - 1)/(2 n_sub) and pumps energy in (see ForceOutput): the
+    // amplitude grows by exp(pi w h (n_sub - 1)/(2 n_sub)) per period,
+    // exp(pi w h / 4) with the two sub-steps of 1 ms.
     let (mut rig, _) = closed_valve_oscillator(ForceOutput::Mean);
     let mut v = Vec::new();
     rig.run_until(1.0, dt, |r| v.push(r.v_m_s));
@@ -204,9 +213,16 @@ fn closed_valve_frequency_matches_hydraulic_stiffness() {
     let last_m = v[v.len() - 100..]
         .iter()
         .fold(0.0_f64, |m, x| m.max(x.abs()));
+    let growth = last_m / first_m;
+    // The windows are 0.9 s apart.
+    let predicted = (std::f64::consts::PI * w * dt / 4.0 * f_sim * 0.9).exp();
     println!(
-        "frequency (time-mean force): amplitude ratio last/first over {n} periods {:.4}",
-        last_m / first_m
+        "frequency (time-mean force): amplitude ratio last/first {growth:.4}, predicted {predicted:.4}"
+    );
+    assert!(growth > 1.2, "the mean force must pump energy in: {growth}");
+    assert!(
+        (growth.ln() / predicted.ln() - 1.0).abs() < 0.3,
+        "growth {growth} vs predicted {predicted}"
     );
 }
 
@@ -216,7 +232,11 @@ fn closed_valve_frequency_matches_hydraulic_stiffness() {
 /// `v = (A_A k_A q_A - A_B k_B q_B) / (A_A^2 k_A + A_B^2 k_B)`, `k = beta/V`.
 #[test]
 fn closed_valves_drift_at_the_leakage_rate() {
-    let actuator = ActuatorParams::default();
+    // Without seal stiction: with it the seal holds the slow drift
+    // (tests/rig_plant.rs covers stiction).
+    let mut actuator = ActuatorParams::default();
+    actuator.cylinder.friction.coulomb_n = 0.0;
+    actuator.cylinder.friction.coulomb_per_pa = 0.0;
     let params = constant_supply(20e6, actuator.clone());
     let circuit = Circuit::new(&params).unwrap();
     let fluid = Fluid::new(&params.fluid);
@@ -607,51 +627,4 @@ fn config_parses_validates_and_holds() {
         let s = circuit.actuator_state(0);
         assert!((s.force_n - f).abs() < 1e-6);
     }
-}
-
-/// Cost of one `advance` for 3 cylinders + pump at dt = 1 ms (printed,
-/// never asserted), with the default 2 sub-steps and with 1.
-#[test]
-fn bench_advance_three_cylinders() {
-    for max_substep_s in [5e-4, 1e-3] {
-        bench_advance(max_substep_s);
-    }
-}
-
-fn bench_advance(max_substep_s: f64) {
-    let params = CircuitParams {
-        actuators: vec![ActuatorParams::default(); 3],
-        max_substep_s,
-        ..CircuitParams::default()
-    };
-    let mut circuit = Circuit::new(&params).unwrap();
-    for i in 0..3 {
-        circuit.set_holding_pressures(i, 30e3, 1e6);
-    }
-    let dt = 1e-3;
-    let steps = 100_000;
-    let mut x = [0.4; 3];
-    let mut v = [0.0; 3];
-    let mut f = [0.0; 3];
-    let start = std::time::Instant::now();
-    for k in 0..steps {
-        let t = k as f64 * dt;
-        for i in 0..3 {
-            let phase = t * (1.0 + i as f64) + i as f64;
-            let u = 0.6 * phase.sin();
-            circuit.set_command(i, u, -u);
-            v[i] = 0.1 * phase.sin();
-            x[i] = (x[i] + v[i] * dt).clamp(0.0, 0.8);
-        }
-        circuit.advance(dt, &x, &v, &mut f);
-    }
-    let elapsed = start.elapsed();
-    let per_step = elapsed.as_secs_f64() / steps as f64;
-    std::hint::black_box(&f);
-    println!(
-        "bench: advance, 3 cylinders + pump, dt = 1 ms, max sub-step {:.1} ms: {:.3} us per step ({:.0}x real time for the hydraulics alone)",
-        max_substep_s * 1e3,
-        per_step * 1e6,
-        dt / per_step
-    );
 }
