@@ -65,7 +65,10 @@ fn pump_returns_to_standby_with_all_valves_closed() {
         p_a / 1e6,
         s.swivel
     );
-    assert!(p_lift > p_a + 0.5 * pump.margin_pa, "the lift must have been load-sensed");
+    assert!(
+        p_lift > p_a + 0.5 * pump.margin_pa,
+        "the lift must have been load-sensed"
+    );
     assert!(
         (s.pressure_pa - pump.standby_pa).abs() < 0.02 * pump.standby_pa,
         "p_s {} vs stand-by {}",
@@ -257,8 +260,8 @@ fn valve_flow_across_overlap_and_hysteresis_loop() {
     let omega = 2.0 * std::f64::consts::PI * valve.spool_frequency_hz;
     let lag = 2.0 * valve.spool_damping / omega * rate;
     let q_leak_max = kv * valve.leak_fraction * (p_s - 4.9e6).sqrt();
-    let dead = (valve.overlap_fraction - valve.overlap_compensation)
-        / (1.0 - valve.overlap_compensation);
+    let dead =
+        (valve.overlap_fraction - valve.overlap_compensation) / (1.0 - valve.overlap_compensation);
     // Inside the residual dead band (minus the play and lag): leak only.
     for &(u, q, _) in &rising {
         if u < dead - w {
@@ -446,7 +449,10 @@ fn seal_breaks_away_at_the_static_friction_level() {
     // friction drop alone, while the ramp goes on: a bound of twice that.
     let f_c = fr.coulomb_level(p_t, p_t);
     let bound = f_s + rate * 2.0 * 2000.0 * 0.02 / (f_s - f_c);
-    assert!(moved_at > 0.97 * f_s && moved_at < bound, "{moved_at} vs {bound}");
+    assert!(
+        moved_at > 0.97 * f_s && moved_at < bound,
+        "{moved_at} vs {bound}"
+    );
     // Before breakaway: pre-sliding only, with the force ramped to 0.9 F_s
     // and held (a sudden 0.9 F_s would overshoot the bristle mode past F_s
     // and slide on, since it exceeds F_c).
@@ -460,13 +466,21 @@ fn seal_breaks_away_at_the_static_friction_level() {
     // (F_s / sigma_0) ln(1 / (1 - F / F_s)) quasi-statically (0.26 mm at 0.9
     // F_s); the bristle mode's ringing on the ramp adds to it: allow twice.
     let presliding = f_s / fr.bristle_stiffness_n_per_m * (1.0f64 / 0.1).ln();
-    println!("pre-sliding at 0.9 F_s: {:.4} mm (quasi-static {:.4} mm)", (rig.x_m - x0) * 1e3, presliding * 1e3);
+    println!(
+        "pre-sliding at 0.9 F_s: {:.4} mm (quasi-static {:.4} mm)",
+        (rig.x_m - x0) * 1e3,
+        presliding * 1e3
+    );
     assert!(
         (rig.x_m - x0).abs() <= 2.0 * presliding,
         "moved {} at 0.9 F_s",
         rig.x_m - x0
     );
-    assert!(rig.v_m_s.abs() < 1e-4, "still sliding at 0.9 F_s: {}", rig.v_m_s);
+    assert!(
+        rig.v_m_s.abs() < 1e-4,
+        "still sliding at 0.9 F_s: {}",
+        rig.v_m_s
+    );
 }
 
 /// Stick-slip: a small constant meter-in flow fills chamber A (a long hose:
@@ -508,7 +522,8 @@ fn seal_friction_sticks_and_slips_with_the_analytic_period() {
     let cyl = &actuator.cylinder;
     let (aa, m, f_ext) = (cyl.area_a_m2(), 8000.0, -30e3);
     let mut rig = Rig::new(Circuit::new(&params).unwrap(), m, f_ext, 0.3);
-    rig.circuit.set_holding_pressures(0, -f_ext, params.tank_pressure_pa);
+    rig.circuit
+        .set_holding_pressures(0, -f_ext, params.tank_pressure_pa);
     let u = 2.0e-3;
     let dt = 1e-3;
     let mut xs = Vec::new();
@@ -561,6 +576,9 @@ fn seal_friction_sticks_and_slips_with_the_analytic_period() {
         period > 0.95 * t_stick && period < 1.02 * period_an,
         "period {period} outside [{t_stick}, {period_an}]"
     );
-    assert!((jump / jump_an - 1.0).abs() < 0.15, "slip {jump} vs {jump_an}");
+    assert!(
+        (jump / jump_an - 1.0).abs() < 0.15,
+        "slip {jump} vs {jump_an}"
+    );
     assert!(stuck > 0.0, "the piston must stop between slips");
 }

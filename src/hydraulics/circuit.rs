@@ -219,11 +219,7 @@ impl Pump {
 
 #[derive(Debug, Clone)]
 enum Supply {
-    Constant {
-        p: f64,
-        q_drawn: f64,
-        q_relief: f64,
-    },
+    Constant { p: f64, q_drawn: f64, q_relief: f64 },
     Pump(Box<Pump>),
 }
 
@@ -406,9 +402,7 @@ impl Circuit {
     /// level at the present pressures). Resets nothing else.
     pub fn set_friction_preload(&mut self, i: usize, force_n: f64) {
         let a = &mut self.actuators[i];
-        let g = a
-            .friction
-            .stribeck_level(0.0, a.ports[0].p, a.ports[1].p);
+        let g = a.friction.stribeck_level(0.0, a.ports[0].p, a.ports[1].p);
         a.fric.hold(&a.friction, force_n, g);
         a.refresh_force();
     }
@@ -735,10 +729,8 @@ impl Circuit {
             let [pa, pb] = &a.ports;
             let c = a.leak_c;
             let q_leak = c * (pa.p - pb.p);
-            let net_a =
-                pa.q_in - pa.q_out - pa.q_pr + pa.q_mu - q_leak - a.dvol[0] * inv_h;
-            let net_b =
-                pb.q_in - pb.q_out - pb.q_pr + pb.q_mu + q_leak - a.dvol[1] * inv_h;
+            let net_a = pa.q_in - pa.q_out - pa.q_pr + pa.q_mu - q_leak - a.dvol[0] * inv_h;
+            let net_b = pb.q_in - pb.q_out - pb.q_pr + pb.q_mu + q_leak - a.dvol[1] * inv_h;
             let ka = pa.beta / a.vol1[0];
             let kb = pb.beta / a.vol1[1];
             // Jacobian entries \[1/s\]; beta' only where it stabilises.

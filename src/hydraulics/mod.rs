@@ -30,6 +30,6 @@ pub use error::ParamError;
 pub use fluid::{Fluid, FluidParams, FluidState, P_ATM, P_FLOOR, P_VAPOUR};
 pub use supply::{ConstantPressureParams, PumpParams, SupplyParams, SwivelLoop};
 pub use valve::{
-    edge_openings, orifice_flow, orifice_flow_linearised, play, EdgeLinearisation,
-    SpoolDynamics, SpoolState, ValveParams,
+    edge_openings, orifice_flow, orifice_flow_linearised, play, EdgeLinearisation, SpoolDynamics,
+    SpoolState, ValveParams,
 };

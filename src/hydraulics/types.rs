@@ -165,4 +165,3 @@ pub struct SupplyState {
     /// Swivel angle \[-\] in [0, 1] (constant supply: 0).
     pub swivel: f64,
 }
-
