@@ -4,7 +4,9 @@
 //! with the same flows and pressures the implicit update used: per sub-step,
 //! the edge flows are the linearised flows at the end of the sub-step
 //! (`Q(p_n) + dQ/dp (p_n+1 - p_n)`, exactly what `(I - hJ) dp = h f`
-//! integrates) and powers use the end-of-sub-step pressures. The stored
+//! integrates) and powers use the mid-sub-step pressures `(p_n + p_n+1)/2`
+//! (every edge loss cancels against its two nodes; each node's booked
+//! energy matches its stored change to second order in the step). The stored
 //! energy is a state function evaluated at the start and end, so the
 //! balance is a genuine check of the discretisation.
 //!

@@ -120,14 +120,20 @@ pub struct PumpParams {
     /// at stand-by).
     pub flow_margin_lpm: f64,
     /// Swivel-angle loop time constant `tau` \[s\] (small signal). Default
-    /// 0.03 (assumed; hydraulics-notes: 20-50 ms; the SYDFEE data sheet is
-    /// not public, rig-datasheets section 2).
+    /// 0.015: a 10.6 Hz swivel-angle bandwidth of a valve-controlled
+    /// adjusting piston with angle feedback (assumed; the SYDFEE data sheet
+    /// is not public, rig-datasheets section 2).
     pub swivel_time_constant_s: f64,
     /// Shortest full stroke 0 -> 100 % of the swivel angle \[s\] (rate limit
     /// of the adjusting piston). Default 0.06 (assumed, see above).
     pub swivel_stroke_time_s: f64,
     /// Proportional band of the pressure controller \[Pa\]: a pressure error
-    /// of one band commands Q_max. Default 2e6 (assumed).
+    /// of one band commands Q_max. Default 35e6: the electronic pressure
+    /// loop tuned for a dead-head damping ratio of 0.7,
+    /// `zeta = 0.5 sqrt(V_s / (beta K tau))`, `K = Q_max / band`, at beta =
+    /// 1 GPa (7.5 Hz); steady state needs no gain (flow feed-forward).
+    /// With 2 MPa the loop rang at 23 Hz, zeta 0.11, and the meter-in loops
+    /// saw that ringing (docs/hydraulics.md).
     pub pressure_band_pa: f64,
     /// Internal leakage `c_l` of the pump \[m^3/s/Pa\]. Default 2e-12:
     /// 3.4 L/min at 28 MPa, a volumetric efficiency of ~97 % at Q_max
@@ -155,9 +161,9 @@ impl Default for PumpParams {
             max_pressure_pa: 28.0e6,
             flow_margin_fraction: 0.10,
             flow_margin_lpm: 3.0,
-            swivel_time_constant_s: 0.03,
+            swivel_time_constant_s: 0.015,
             swivel_stroke_time_s: 0.06,
-            pressure_band_pa: 2.0e6,
+            pressure_band_pa: 35.0e6,
             leakage_m3_per_s_pa: 2.0e-12,
             volume_m3: 1.5e-3,
             relief_cracking_pa: 30.0e6,

@@ -35,6 +35,25 @@ pub struct HydRigConfig {
     pub p_low0_pa: f64,
 }
 
+/// The controller tests' plant: the hydraulics defaults with the issue-11
+/// small-signal effects switched off (zero-lap valve without hysteresis)
+/// and the pre-issue-11 light seal (300 N preload, breakaway 1.3 x), so the
+/// controllers' own logic is tested on the plant it was written for. The
+/// rig-faithful plant (overlap, hysteresis, 0.29 MPa breakaway) is tested in
+/// tests/rig_plant.rs and through the full twin.
+pub fn ideal_actuator() -> ActuatorParams {
+    let mut a = ActuatorParams {
+        name: "rig".into(),
+        ..ActuatorParams::default()
+    };
+    a.valve.overlap_fraction = 0.0;
+    a.valve.overlap_compensation = 0.0;
+    a.valve.hysteresis_fraction = 0.0;
+    a.cylinder.friction.coulomb_n = 300.0;
+    a.cylinder.friction.breakaway_ratio = 1.3;
+    a
+}
+
 impl Default for HydRigConfig {
     /// A 100/60 mm x 0.8 m cylinder (the hydraulics defaults), 75 L/min port valves,
     /// a constant 16 MPa supply, tank at 0 gauge (so the paper's 0.15 MPa return
@@ -45,10 +64,7 @@ impl Default for HydRigConfig {
             supply: SupplyParams::ConstantPressure(ConstantPressureParams {
                 pressure_pa: 16.0e6,
             }),
-            actuators: vec![ActuatorParams {
-                name: "rig".into(),
-                ..ActuatorParams::default()
-            }],
+            actuators: vec![ideal_actuator()],
             ..CircuitParams::default()
         };
         Self {
