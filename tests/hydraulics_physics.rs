@@ -345,15 +345,18 @@ fn pump_scenario(dt: f64) -> Rig {
     let f_ext = -20e3;
     let mut rig = Rig::new(circuit, 2000.0, f_ext, 0.5);
     rig.circuit.set_holding_pressures(0, -f_ext, 1e6);
-    rig.run_until(3.6, dt, |r| {
+    // The piston reaches its end stop at ~1.9 s (0.19 m/s at the 2 MPa
+    // margin); the stall lasts 0.7 s so that the pump climbs to its cut-off
+    // and the relief (25 MPa) opens.
+    rig.run_until(4.2, dt, |r| {
         let t = r.t_s + 1e-9;
         let (ua, ub) = if t < 0.05 {
             (0.0, 0.0)
-        } else if t < 2.0 {
+        } else if t < 2.6 {
             (0.6, -0.8)
-        } else if t < 2.3 {
+        } else if t < 2.9 {
             (0.0, 0.0)
-        } else if t < 3.0 {
+        } else if t < 3.6 {
             (-0.7, 0.5)
         } else {
             (0.0, 0.0)
