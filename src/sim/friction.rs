@@ -16,11 +16,7 @@
 //! otherwise be a force that no ledger books.
 
 use crate::hydraulics::ActuatorState;
-use crate::hydraulics::FrictionParams;
 use crate::mujoco::{Data, MjError};
-
-/// Velocity step of the central difference for the friction slope [m/s].
-const DV_M_S: f64 = 1e-5;
 
 /// One cylinder's linearisation this step.
 #[derive(Debug, Clone, Copy, Default)]
@@ -70,16 +66,15 @@ impl FrictionLinearisation {
         &mut self,
         data: &mut Data<'static>,
         j: usize,
-        friction: &FrictionParams,
         st: &ActuatorState,
         force_n: f64,
         v: f64,
         dof: usize,
         moment: f64,
     ) -> Result<f64, MjError> {
-        let slope = (friction.force(v + DV_M_S, st.p_a_pa, st.p_b_pa)
-            - friction.force(v - DV_M_S, st.p_a_pa, st.p_b_pa))
-            / (2.0 * DV_M_S);
+        // friction: the LuGre seal's slope dF/dv (bristle state held), as
+        // the circuit computed it with the friction force.
+        let slope = st.friction_slope_n_s_per_m;
         let slope = if slope.is_finite() {
             slope.max(0.0)
         } else {

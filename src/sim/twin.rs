@@ -149,7 +149,6 @@ impl Twin {
             let ctrl = self.friction.apply(
                 &mut self.data,
                 j,
-                &self.circuit.cylinder(j).friction,
                 &self.circuit.actuator_state(j),
                 self.force[j],
                 self.v_p[j],
@@ -301,11 +300,8 @@ impl Twin {
             js.spool_a = st.spool_a;
             js.spool_b = st.spool_b;
             js.pressure_force_n = area_a * st.p_a_pa - area_b * st.p_b_pa;
-            js.friction_n = self
-                .circuit
-                .cylinder(j)
-                .friction
-                .force(v, st.p_a_pa, st.p_b_pa);
+            // friction: the LuGre seal's force as the circuit computed it.
+            js.friction_n = st.friction_n;
             js.force_n = js.pressure_force_n - js.friction_n;
             // four-bar: the joint torque through the chain, F dL/dq.
             js.effort_n_m = js.force_n * joint.map.piston(js.q_rad).1;
