@@ -199,10 +199,7 @@ impl Recorder {
         meta.insert("seed".into(), loaded.scenario.seed.to_string());
         meta.insert("command_line".into(), command_line.to_string());
         meta.insert("overrides".into(), loaded.overrides.join(" "));
-        meta.insert(
-            "mujoco_version".into(),
-            crate::mujoco::library_version().to_string(),
-        );
+        meta.insert("mujoco_version".into(), machine.mujoco_version.to_string());
         let mut mcap = McapLog::create(path, &meta)?;
         let mut messages = 0;
 

@@ -200,6 +200,8 @@ pub struct MachineInfo {
     pub bodies: Vec<BodyInfo>,
     /// Per body: true if it has no joint of its own (a static transform).
     pub body_fixed: Vec<bool>,
+    /// The MuJoCo library's version number (e.g. 222), for the metadata.
+    pub mujoco_version: i32,
 }
 
 impl MachineInfo {
@@ -211,6 +213,7 @@ impl MachineInfo {
             body_fixed: (0..model.nbody())
                 .map(|b| model.body_jntnum()[b] == 0)
                 .collect(),
+            mujoco_version: crate::mujoco::library_version(),
         }
     }
 }
