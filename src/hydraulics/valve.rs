@@ -441,4 +441,45 @@ mod tests {
             0.5 * (1.0 - (-z * w * t).exp() * ((wd * t).cos() + z * w / wd * (wd * t).sin()));
         assert!((a - exact).abs() < 1e-9, "{a} vs {exact}");
     }
+
+    /// Small-signal frequency response (+-5 % command, no rate limit): -90
+    /// deg at `minus90_deg_hz` (amplitude 1/(2 zeta) there) and -3 dB at
+    /// `minus3_db_hz`, measured by correlating the spool with sin/cos over
+    /// whole periods after the transient.
+    #[test]
+    fn spool_frequency_response_matches_the_minus90_and_minus3db_figures() {
+        let params = ValveParams {
+            spool_rate_per_s: f64::INFINITY,
+            ..ValveParams::default()
+        };
+        let respond = |f: f64| {
+            let mut d = SpoolDynamics::new(&params);
+            let h = 1e-5;
+            d.prepare(h);
+            let mut s = SpoolState::default();
+            let w = 2.0 * std::f64::consts::PI * f;
+            let n_per = (1.0 / (f * h)).round() as usize;
+            let (mut si, mut co) = (0.0, 0.0);
+            for k in 0..(20 * n_per) {
+                let t = k as f64 * h;
+                d.step(&mut s, 0.05 * (w * t).sin());
+                if k >= 10 * n_per {
+                    let te = t + h;
+                    si += s.position * (w * te).sin();
+                    co += s.position * (w * te).cos();
+                }
+            }
+            let n = (10 * n_per) as f64;
+            let (a, b) = (2.0 * si / n, 2.0 * co / n);
+            ((a * a + b * b).sqrt() / 0.05, b.atan2(a).to_degrees())
+        };
+        let (amp90, ph90) = respond(params.minus90_deg_hz());
+        assert!((ph90 + 90.0).abs() < 1.0, "phase {ph90} at f_-90");
+        assert!((amp90 - 1.0 / (2.0 * params.spool_damping)).abs() < 0.01);
+        let (amp3, _) = respond(params.minus3_db_hz());
+        assert!(
+            (amp3 - 0.5f64.sqrt()).abs() < 0.01,
+            "amplitude {amp3} at f_-3dB"
+        );
+    }
 }
