@@ -186,13 +186,8 @@ fn arm_falls_onto_its_end_stops_without_warnings() {
     assert!(l0 - l > 0.1, "boom fell from {l0} m to {l} m");
     assert!(d.qvel()[0].abs() < 1e-3, "boom at rest on its stop");
     // No cylinder ever went meaningfully through its end stop.
-    for k in 0..m.ntendon() {
-        let [lo, _] = m.tendon_range()[k];
-        assert!(
-            min_len[k] > lo - 5e-3,
-            "tendon {k} overran its stop: {} < {lo}",
-            min_len[k]
-        );
+    for (k, (&[lo, _], &min)) in m.tendon_range().iter().zip(&min_len).enumerate() {
+        assert!(min > lo - 5e-3, "tendon {k} overran its stop: {min} < {lo}");
     }
     // The fall dissipated energy (pin friction, the stop) and made none.
     d.compute_energy().unwrap();

@@ -140,8 +140,8 @@ fn saturated_pump_shares_flow_in_proportion_to_demand() {
     let mut t = 0.0;
     let mut samples = Vec::new();
     while t < 1.5 {
-        for i in 0..2 {
-            c.set_command(i, u[i], -1.0);
+        for (i, &ui) in u.iter().enumerate() {
+            c.set_command(i, ui, -1.0);
         }
         c.advance(dt, &x, &v, &mut f);
         for i in 0..2 {
@@ -160,9 +160,8 @@ fn saturated_pump_shares_flow_in_proportion_to_demand() {
         }
     }
     let n = samples.len() as f64;
-    let mean = |g: &dyn Fn(&(imstwin::hydraulics::SupplyState, f64, f64, [f64; 2])) -> f64| {
-        samples.iter().map(g).sum::<f64>() / n
-    };
+    type Row = (imstwin::hydraulics::SupplyState, f64, f64, [f64; 2]);
+    let mean = |g: &dyn Fn(&Row) -> f64| samples.iter().map(g).sum::<f64>() / n;
     let (q0, q1) = (mean(&|s| s.1), mean(&|s| s.2));
     let k = mean(&|s| s.0.share);
     let p_s = mean(&|s| s.0.pressure_pa);

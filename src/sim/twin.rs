@@ -119,13 +119,13 @@ impl Twin {
 
         // 4. Controllers at their period, on sampled sensors; valve
         //    commands are held until the next tick.
-        let tick = self.step_index % self.control_every == 0;
+        let tick = self.step_index.is_multiple_of(self.control_every);
         if tick {
             self.control_tick(t);
         }
 
         // 5. The sample at t, before the hydraulics move on.
-        let energy = self.step_index % self.energy_every == 0;
+        let energy = self.step_index.is_multiple_of(self.energy_every);
         self.fill_sample(t, tick, energy);
         self.acc.add(&self.sample, dt, tick);
 
