@@ -109,6 +109,7 @@ fn excavator_bodies() -> Vec<BodyInfo> {
             pos: [0.0; 3],
             quat: [1.0, 0.0, 0.0, 0.0],
             joint: None,
+            inertial: None,
             geoms: vec![],
         },
         BodyInfo {
@@ -123,6 +124,7 @@ fn excavator_bodies() -> Vec<BodyInfo> {
                 (15f64).to_radians().sin(),
             ],
             joint: None,
+            inertial: None,
             geoms: vec![GeomInfo {
                 shape: GeomShape::Box {
                     half: [1.0, 0.8, 0.4],
@@ -130,6 +132,7 @@ fn excavator_bodies() -> Vec<BodyInfo> {
                 pos: [0.0, 0.0, -0.4],
                 quat: [1.0, 0.0, 0.0, 0.0],
                 rgba: [0.3, 0.3, 0.3, 1.0],
+                collision: false,
             }],
         },
         BodyInfo {
@@ -143,7 +146,10 @@ fn excavator_bodies() -> Vec<BodyInfo> {
                 axis: [0.0, 2.0, 0.0],
                 range: Some([-0.6, 1.1]),
                 pos: [0.0; 3],
+                damping_n_m_s_per_rad: 0.0,
+                limits: None,
             }),
+            inertial: None,
             geoms: vec![GeomInfo {
                 shape: GeomShape::Capsule {
                     radius: 0.15,
@@ -153,6 +159,7 @@ fn excavator_bodies() -> Vec<BodyInfo> {
                 // Capsule along the body x axis: 90 deg about y.
                 quat: [0.5_f64.sqrt(), 0.0, 0.5_f64.sqrt(), 0.0],
                 rgba: rust,
+                collision: false,
             }],
         },
         BodyInfo {
@@ -165,7 +172,10 @@ fn excavator_bodies() -> Vec<BodyInfo> {
                 axis: [0.0, 1.0, 0.0],
                 range: None,
                 pos: [0.0; 3],
+                damping_n_m_s_per_rad: 0.0,
+                limits: None,
             }),
+            inertial: None,
             geoms: vec![GeomInfo {
                 shape: GeomShape::Cylinder {
                     radius: 0.1,
@@ -174,6 +184,7 @@ fn excavator_bodies() -> Vec<BodyInfo> {
                 pos: [0.8, 0.0, 0.0],
                 quat: [0.5_f64.sqrt(), 0.0, 0.5_f64.sqrt(), 0.0],
                 rgba: rust,
+                collision: false,
             }],
         },
         BodyInfo {
@@ -186,12 +197,16 @@ fn excavator_bodies() -> Vec<BodyInfo> {
                 axis: [0.0, 1.0, 0.0],
                 range: Some([-1.0, 0.5]),
                 pos: [0.0; 3],
+                damping_n_m_s_per_rad: 0.0,
+                limits: None,
             }),
+            inertial: None,
             geoms: vec![GeomInfo {
                 shape: GeomShape::Sphere { radius: 0.3 },
                 pos: [0.3, 0.0, 0.0],
                 quat: [1.0, 0.0, 0.0, 0.0],
                 rgba: [0.2, 0.2, 0.2, 0.8],
+                collision: false,
             }],
         },
     ]

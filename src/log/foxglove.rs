@@ -194,24 +194,6 @@ pub struct RobotDescription {
     pub data: String,
 }
 
-/// A JSON Schema for a flat object whose properties are all numbers, such
-/// as the twin's `/control/<joint>` or `/energy` messages.
-///
-/// Non-finite values serialize as `null` in JSON (serde_json), so a NaN in
-/// a message shows up as a gap in Foxglove's plots.
-pub fn number_object_schema(title: &str, fields: &[&str]) -> String {
-    let properties: serde_json::Map<String, serde_json::Value> = fields
-        .iter()
-        .map(|field| (field.to_string(), serde_json::json!({ "type": "number" })))
-        .collect();
-    serde_json::json!({
-        "title": title,
-        "type": "object",
-        "properties": properties,
-    })
-    .to_string()
-}
-
 /// The `timestamp` property shared by the schemas below.
 macro_rules! time_schema {
     ($description:literal) => {
@@ -278,4 +260,487 @@ mod base64_bytes {
             .decode(text.as_bytes())
             .map_err(serde::de::Error::custom)
     }
+}
+
+// ---------------------------------------------------------------------------
+// The twin's own flat channels: schemas with units and descriptions.
+
+/// The unit a field name's suffix declares (the project's naming rule:
+/// `_m`, `_mm`, `_deg`, `_pa`, `_mpa`, `_n`, `_lpm` ...), as written in
+/// `docs/mcap.md`; `None` for a name without a unit suffix. The longest
+/// matching suffix wins (`velocity_mm_s` is mm/s, not s).
+pub fn unit_of_field(name: &str) -> Option<&'static str> {
+    const SUFFIXES: &[(&str, &str)] = &[
+        ("_n_m_s_per_rad", "N m s/rad"),
+        ("_rad_s", "rad/s"),
+        ("_deg_s", "deg/s"),
+        ("_mm_s", "mm/s"),
+        ("_m_s", "m/s"),
+        ("_n_m", "N m"),
+        ("_kg_m2", "kg m^2"),
+        ("_rad", "rad"),
+        ("_deg", "deg"),
+        ("_mm", "mm"),
+        ("_mpa", "MPa"),
+        ("_kpa", "kPa"),
+        ("_bar", "bar"),
+        ("_pa", "Pa"),
+        ("_kn", "kN"),
+        ("_lpm", "L/min"),
+        ("_m3_s", "m^3/s"),
+        ("_kj", "kJ"),
+        ("_j", "J"),
+        ("_kw", "kW"),
+        ("_w", "W"),
+        ("_kg", "kg"),
+        ("_hz", "Hz"),
+        ("_ms", "ms"),
+        ("_s", "s"),
+        ("_m", "m"),
+        ("_n", "N"),
+        ("_frac", "1"),
+        ("_pct", "%"),
+        ("_count", "1"),
+    ];
+    SUFFIXES
+        .iter()
+        .find(|(suffix, _)| name.ends_with(suffix) && name.len() > suffix.len())
+        .map(|(_, unit)| *unit)
+}
+
+/// One documented field of a flat number message.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FieldDoc<'a> {
+    pub name: &'a str,
+    /// What the number is, in a sentence (its unit is added from the name).
+    pub description: &'a str,
+}
+
+/// A JSON Schema for a flat object whose properties are all numbers, such
+/// as the twin's `/control/<joint>` or `/energy` messages: every property
+/// is `["number", "null"]` (serde_json writes a non-finite value as `null`,
+/// which shows as a gap in Foxglove's plots) and carries a description with
+/// the unit its name's suffix declares ([`unit_of_field`]).
+pub fn number_object_schema(title: &str, fields: &[&str]) -> String {
+    let docs: Vec<FieldDoc> = fields
+        .iter()
+        .map(|name| FieldDoc {
+            name,
+            description: "",
+        })
+        .collect();
+    documented_object_schema(title, "", &docs)
+}
+
+/// As [`number_object_schema`], with a description of the message and of
+/// each field.
+pub fn documented_object_schema(title: &str, description: &str, fields: &[FieldDoc]) -> String {
+    let properties: serde_json::Map<String, serde_json::Value> = fields
+        .iter()
+        .map(|f| {
+            let unit = unit_of_field(f.name).unwrap_or("1");
+            let text = if f.description.is_empty() {
+                format!("{} [{unit}]", f.name)
+            } else {
+                format!("{} [{unit}]", f.description)
+            };
+            (
+                f.name.to_string(),
+                serde_json::json!({ "type": ["number", "null"], "description": text }),
+            )
+        })
+        .collect();
+    let mut schema = serde_json::json!({
+        "title": title,
+        "type": "object",
+        "properties": properties,
+    });
+    if !description.is_empty() {
+        schema["description"] = serde_json::Value::String(description.to_string());
+    }
+    schema.to_string()
+}
+
+// ---------------------------------------------------------------------------
+// Floats with the precision the signals carry.
+
+/// Decimal places per kind of logged signal, in the unit of its field name.
+/// Each is finer than what the signal carries (sensor noise and resolution,
+/// `/work/shared/spec/rig-datasheets.md`), so rounding never hides a real
+/// change, but drops the 10-12 digits of float noise beyond it:
+pub mod precision {
+    /// Piston positions [mm]: 1 um, 100 x finer than the 0.1 mm step of an
+    /// encoder draw-wire sensor and 500 x finer than the cable sensors'
+    /// ±0.5 mm noise.
+    pub const POSITION_MM: u32 = 3;
+    /// Piston speeds [mm/s]: 1 um/s.
+    pub const VELOCITY_MM_S: u32 = 3;
+    /// Lengths and speeds in metres [m], [m/s]: 1 um, 1 um/s.
+    pub const POSITION_M: u32 = 6;
+    /// Joint angles [deg]: 1e-4 deg = 1.7 urad, 5 um at the 3 m boom.
+    pub const ANGLE_DEG: u32 = 4;
+    /// Pressures [MPa]: 100 Pa, 10 x finer than the 1 kPa quantum of the
+    /// pressure sensor model and 700 x finer than the ±0.07 MPa noise.
+    pub const PRESSURE_MPA: u32 = 4;
+    /// Flows [L/min]: 1 mL/min (a closed edge leaks ~0.1 L/min).
+    pub const FLOW_LPM: u32 = 3;
+    /// Spool positions and valve commands [-1, 1]: 1e-4 of full stroke.
+    pub const FRACTION: u32 = 4;
+    /// Forces [kN]: 1 N.
+    pub const FORCE_KN: u32 = 3;
+    /// Energies [J]: 0.01 J (a dig cycle moves ~1e5 J).
+    pub const ENERGY_J: u32 = 2;
+    /// Masses [kg]: 1 g.
+    pub const MASS_KG: u32 = 3;
+    /// Times [s]: 1 us (the physics step is 1 ms).
+    pub const TIME_S: u32 = 6;
+}
+
+/// `x` rounded to `decimals` places (half away from zero), as the double
+/// nearest to that decimal, so that serde_json's shortest representation
+/// prints at most `decimals` places (`0.1 + 0.2` -> `0.3`). Non-finite
+/// values and values too large to round (|x| 10^decimals >= 2^53, where
+/// every double is already an integer multiple of the step) pass through.
+pub fn round_decimals(x: f64, decimals: u32) -> f64 {
+    const POW10: [f64; 16] = [
+        1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
+    ];
+    let Some(&scale) = POW10.get(decimals as usize) else {
+        return x;
+    };
+    let scaled = x * scale;
+    if !scaled.is_finite() || scaled.abs() >= 9_007_199_254_740_992.0 {
+        return x;
+    }
+    // n / 10^d: both exact, and IEEE division rounds correctly, so this is
+    // the double nearest the decimal n * 10^-d.
+    let rounded = scaled.round() / scale;
+    if rounded == 0.0 {
+        0.0
+    } else {
+        rounded
+    }
+}
+
+/// A number serialised with `D` decimal places (see [`round_decimals`]);
+/// NaN and infinities as `null`. Use as a field type,
+/// `pressure_a_mpa: Fixed<{ precision::PRESSURE_MPA }>`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Fixed<const D: u32>(pub f64);
+
+impl<const D: u32> Serialize for Fixed<D> {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let x = round_decimals(self.0, D);
+        if x.is_finite() {
+            serializer.serialize_f64(x)
+        } else {
+            serializer.serialize_none()
+        }
+    }
+}
+
+impl<'de, const D: u32> Deserialize<'de> for Fixed<D> {
+    fn deserialize<De: Deserializer<'de>>(deserializer: De) -> Result<Self, De::Error> {
+        Ok(Fixed(Option::<f64>::deserialize(deserializer)?.unwrap_or(f64::NAN)))
+    }
+}
+
+/// `serialize_with` helpers for plain `f64` fields:
+/// `#[serde(serialize_with = "crate::log::foxglove::fixed::<3, _>")]`.
+pub fn fixed<const D: u32, S: Serializer>(x: &f64, serializer: S) -> Result<S::Ok, S::Error> {
+    Fixed::<D>(*x).serialize(serializer)
+}
+
+// ---------------------------------------------------------------------------
+// The hydraulic cylinders in the 3-D view (`foxglove.SceneUpdate`).
+
+/// An RGBA colour, components in [0, 1] (`foxglove.Color`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Color {
+    pub r: f64,
+    pub g: f64,
+    pub b: f64,
+    pub a: f64,
+}
+
+/// A position and orientation (`foxglove.Pose`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Pose {
+    pub position: Vector3,
+    pub orientation: Quaternion,
+}
+
+/// A cylinder along its z axis, centred on `pose` (`foxglove.CylinderPrimitive`):
+/// `size.x`, `size.y` are the diameters [m] at the base, `size.z` the length [m].
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct CylinderPrimitive {
+    pub pose: Pose,
+    pub size: Vector3,
+    /// Diameter of the bottom (-z) face relative to `size` [-].
+    pub bottom_scale: f64,
+    /// Diameter of the top (+z) face relative to `size` [-].
+    pub top_scale: f64,
+    pub color: Color,
+}
+
+/// A duration (`foxglove.Duration`), 0 = forever for a lifetime.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Duration {
+    pub sec: i32,
+    pub nsec: u32,
+}
+
+/// A key/value pair on an entity (`foxglove.KeyValuePair`).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct KeyValuePair {
+    pub key: String,
+    pub value: String,
+}
+
+/// One entity of a scene (`foxglove.SceneEntity`): only cylinders are drawn
+/// by the twin; the other primitive lists are written empty, as the schema
+/// lists them.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct SceneEntity {
+    pub timestamp: Timestamp,
+    pub frame_id: String,
+    /// Same id = replaces the entity of an earlier message.
+    pub id: String,
+    pub lifetime: Duration,
+    pub frame_locked: bool,
+    pub metadata: Vec<KeyValuePair>,
+    pub arrows: Vec<serde_json::Value>,
+    pub cubes: Vec<serde_json::Value>,
+    pub spheres: Vec<serde_json::Value>,
+    pub cylinders: Vec<CylinderPrimitive>,
+    pub lines: Vec<serde_json::Value>,
+    pub triangles: Vec<serde_json::Value>,
+    pub texts: Vec<serde_json::Value>,
+    pub models: Vec<serde_json::Value>,
+}
+
+/// Entities to add or replace (`foxglove.SceneUpdate`).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct SceneUpdate {
+    pub deletions: Vec<serde_json::Value>,
+    pub entities: Vec<SceneEntity>,
+}
+
+/// What the 3-D view needs to draw one hydraulic cylinder at one instant.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CylinderDrawing {
+    /// Entity id, e.g. `boom_cyl`.
+    pub name: String,
+    /// Barrel (cap-end) pin and rod-end pin in `world` [m] (MuJoCo `site_xpos`).
+    pub barrel_pin_m: [f64; 3],
+    pub rod_pin_m: [f64; 3],
+    /// Pin-to-pin length fully retracted [m] and stroke [m] (the tendon range).
+    pub retracted_m: f64,
+    pub stroke_m: f64,
+    /// Bore and rod diameters [m].
+    pub bore_m: f64,
+    pub rod_m: f64,
+    /// Cap-side (A) and rod-side (B) chamber pressures [Pa].
+    pub p_a_pa: f64,
+    pub p_b_pa: f64,
+}
+
+/// Colour of a chamber at `p_pa` on a blue (0 Pa) -> red (`p_max_pa`) scale,
+/// clamped; NaN is grey.
+pub fn pressure_color(p_pa: f64, p_max_pa: f64) -> Color {
+    if !p_pa.is_finite() || !(p_max_pa > 0.0) {
+        return Color {
+            r: 0.5,
+            g: 0.5,
+            b: 0.5,
+            a: 1.0,
+        };
+    }
+    let s = (p_pa / p_max_pa).clamp(0.0, 1.0);
+    Color {
+        r: 0.15 + 0.85 * s,
+        g: 0.25 * (1.0 - s) + 0.15,
+        b: 0.9 * (1.0 - s) + 0.1,
+        a: 1.0,
+    }
+}
+
+/// Distance from the rod-end pin to the barrel's mouth when fully
+/// extended, and from the barrel pin to the barrel's cap, as a fraction of
+/// the retracted length [-]: where the eyes and the gland sit.
+pub const CYLINDER_EYE_FRACTION: f64 = 0.08;
+
+/// The `/cylinders` message: one entity per cylinder in frame `world`, a
+/// barrel from the barrel pin and a rod from the rod pin, along the pin
+/// line, the barrel coloured by the cap-side pressure and the rod by the
+/// rod-side pressure ([`pressure_color`] up to `p_max_pa`).
+///
+/// Geometry: with `e = CYLINDER_EYE_FRACTION * retracted` the barrel spans
+/// `[e, retracted - e]` from the barrel pin and the rod `[0, stroke + e]`
+/// back from the rod pin, so the rod just reaches the barrel mouth at full
+/// extension and sits inside it otherwise. A cylinder whose pins coincide
+/// or are not finite is left out.
+pub fn cylinder_scene(
+    timestamp: Timestamp,
+    cylinders: &[CylinderDrawing],
+    p_max_pa: f64,
+) -> SceneUpdate {
+    let entities = cylinders
+        .iter()
+        .filter_map(|c| {
+            let d = [
+                c.rod_pin_m[0] - c.barrel_pin_m[0],
+                c.rod_pin_m[1] - c.barrel_pin_m[1],
+                c.rod_pin_m[2] - c.barrel_pin_m[2],
+            ];
+            let length = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            if !(length.is_finite() && length > 1e-9) {
+                return None;
+            }
+            let u = d.map(|v| v / length);
+            let orientation = z_to(u);
+            let eye = CYLINDER_EYE_FRACTION * c.retracted_m;
+            let along = |from: [f64; 3], dir: f64, s: f64| Vector3 {
+                x: from[0] + dir * s * u[0],
+                y: from[1] + dir * s * u[1],
+                z: from[2] + dir * s * u[2],
+            };
+            let barrel_len = (c.retracted_m - 2.0 * eye).max(0.0);
+            let rod_len = c.stroke_m + eye;
+            let barrel = CylinderPrimitive {
+                pose: Pose {
+                    position: along(c.barrel_pin_m, 1.0, eye + 0.5 * barrel_len),
+                    orientation,
+                },
+                size: Vector3 {
+                    x: c.bore_m * 1.25,
+                    y: c.bore_m * 1.25,
+                    z: barrel_len,
+                },
+                bottom_scale: 1.0,
+                top_scale: 1.0,
+                color: pressure_color(c.p_a_pa, p_max_pa),
+            };
+            let rod = CylinderPrimitive {
+                pose: Pose {
+                    position: along(c.rod_pin_m, -1.0, 0.5 * rod_len),
+                    orientation,
+                },
+                size: Vector3 {
+                    x: c.rod_m,
+                    y: c.rod_m,
+                    z: rod_len,
+                },
+                bottom_scale: 1.0,
+                top_scale: 1.0,
+                color: pressure_color(c.p_b_pa, p_max_pa),
+            };
+            Some(SceneEntity {
+                timestamp,
+                frame_id: "world".to_string(),
+                id: c.name.clone(),
+                lifetime: Duration::default(),
+                frame_locked: false,
+                metadata: vec![
+                    KeyValuePair {
+                        key: "p_a_mpa".into(),
+                        value: format!("{:.3}", c.p_a_pa / 1e6),
+                    },
+                    KeyValuePair {
+                        key: "p_b_mpa".into(),
+                        value: format!("{:.3}", c.p_b_pa / 1e6),
+                    },
+                    KeyValuePair {
+                        key: "length_m".into(),
+                        value: format!("{length:.4}"),
+                    },
+                ],
+                cylinders: vec![barrel, rod],
+                ..SceneEntity::default()
+            })
+        })
+        .collect();
+    SceneUpdate {
+        deletions: Vec::new(),
+        entities,
+    }
+}
+
+/// The rotation taking +z onto the unit vector `u` (shortest arc).
+fn z_to(u: [f64; 3]) -> Quaternion {
+    // q = (1 + z.u, z x u), normalised; z x u = (-u_y, u_x, 0).
+    let w = 1.0 + u[2];
+    if w < 1e-12 {
+        // u = -z: half a turn about x.
+        return Quaternion {
+            x: 1.0,
+            y: 0.0,
+            z: 0.0,
+            w: 0.0,
+        };
+    }
+    let (x, y) = (-u[1], u[0]);
+    let n = (w * w + x * x + y * y).sqrt();
+    Quaternion {
+        x: x / n,
+        y: y / n,
+        z: 0.0,
+        w: w / n,
+    }
+}
+
+impl FoxgloveSchema for SceneUpdate {
+    const NAME: &'static str = "foxglove.SceneUpdate";
+    const JSON_SCHEMA: &'static str = include_str!("schemas/foxglove.SceneUpdate.json");
+}
+
+// ---------------------------------------------------------------------------
+// Metadata.
+
+/// The git revision the binary was built from: the `IMSTWIN_GIT_REVISION`
+/// variable set at build time (by build.rs: `cargo:rustc-env`), else at run
+/// time, else `"unknown"` (a build from a source archive).
+pub fn git_revision() -> String {
+    option_env!("IMSTWIN_GIT_REVISION")
+        .map(str::to_string)
+        .or_else(|| std::env::var("IMSTWIN_GIT_REVISION").ok())
+        .filter(|s| !s.trim().is_empty())
+        .unwrap_or_else(|| "unknown".to_string())
+}
+
+/// MuJoCo's integer version (`mj_version()`, e.g. 222) as `2.2.2`.
+pub fn mujoco_version_text(version: i32) -> String {
+    if version < 100 {
+        return version.to_string();
+    }
+    format!("{}.{}.{}", version / 100, (version / 10) % 10, version % 10)
+}
+
+/// Nanoseconds since the Unix epoch of a wall-clock instant, for MCAP
+/// attachment `create_time` (0 before 1970).
+pub fn unix_ns(t: std::time::SystemTime) -> u64 {
+    t.duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos().min(u128::from(u64::MAX)) as u64)
+        .unwrap_or(0)
+}
+
+/// A wall-clock instant as RFC 3339 UTC with milliseconds,
+/// `2026-12-15T17:05:59.123Z` (civil-from-days, no time-zone database).
+pub fn utc_rfc3339(t: std::time::SystemTime) -> String {
+    let ns = unix_ns(t);
+    let secs = (ns / 1_000_000_000) as i64;
+    let millis = (ns / 1_000_000) % 1000;
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    let (h, m, s) = (rem / 3600, (rem / 60) % 60, rem % 60);
+    // Howard Hinnant's civil_from_days.
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!("{year:04}-{month:02}-{day:02}T{h:02}:{m:02}:{s:02}.{millis:03}Z")
 }

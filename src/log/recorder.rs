@@ -7,11 +7,9 @@ use super::foxglove::{
     LogLevel, Quaternion, RobotDescription, Timestamp, Vector3,
 };
 use super::mcap_writer::{ChannelId, McapLog};
-use super::urdf::{
-    body_pose_in_parent, urdf_from_bodies, BodyInfo, GeomInfo, GeomShape, JointInfo,
-};
+use super::urdf::{body_pose_in_parent, urdf_from_bodies, BodyInfo};
 use super::LogError;
-use crate::mujoco::{GeomType, Model, ObjKind};
+use crate::mujoco::Model;
 use crate::scenario::{LoadedScenario, JOINTS};
 use crate::sim::{Metrics, Twin};
 use serde::Serialize;
@@ -97,62 +95,10 @@ fn ns(t: f64) -> u64 {
     (t.max(0.0) * 1e9).round() as u64
 }
 
-/// The model's kinematic tree and simple geometry, for the URDF.
+/// The model's kinematic tree, mass properties and geometry, for the URDF.
+// log: the extraction lives in urdf::bodies_from_model (dynamics, materials, collisions).
 pub fn urdf_bodies(model: &Model) -> Vec<BodyInfo> {
-    let mut bodies = Vec::with_capacity(model.nbody());
-    for b in 0..model.nbody() {
-        let mut name = model.name(ObjKind::Body, b);
-        if b == 0 {
-            name = "world".into();
-        } else if name.is_empty() {
-            name = format!("body{b}");
-        }
-        let joint = if model.body_jntnum()[b] > 0 {
-            let j = model.body_jntadr()[b] as usize;
-            model.jnt_is_hinge(j).then(|| JointInfo {
-                name: model.name(ObjKind::Joint, j),
-                axis: model.jnt_axis()[j],
-                range: (model.jnt_limited()[j] != 0).then(|| model.jnt_range()[j]),
-                pos: model.jnt_pos()[j],
-            })
-        } else {
-            None
-        };
-        let geoms = (0..model.ngeom())
-            .filter(|&g| model.geom_bodyid()[g] as usize == b)
-            .filter_map(|g| {
-                let s = model.geom_size()[g];
-                let shape = match model.geom_shape(g) {
-                    GeomType::Box => GeomShape::Box { half: s },
-                    GeomType::Sphere => GeomShape::Sphere { radius: s[0] },
-                    GeomType::Cylinder => GeomShape::Cylinder {
-                        radius: s[0],
-                        half_length: s[1],
-                    },
-                    GeomType::Capsule => GeomShape::Capsule {
-                        radius: s[0],
-                        half_length: s[1],
-                    },
-                    _ => return None,
-                };
-                Some(GeomInfo {
-                    shape,
-                    pos: model.geom_pos()[g],
-                    quat: model.geom_quat()[g],
-                    rgba: model.geom_rgba()[g],
-                })
-            })
-            .collect();
-        bodies.push(BodyInfo {
-            name,
-            parent: (b > 0).then(|| model.body_parent()[b] as usize),
-            pos: model.body_pos()[b],
-            quat: model.body_quat()[b],
-            joint,
-            geoms,
-        });
-    }
-    bodies
+    super::urdf::bodies_from_model(model, &BTreeMap::new())
 }
 
 struct Channels {
@@ -236,7 +182,9 @@ impl Recorder {
         }
 
         let model = twin.data().model();
-        let bodies = urdf_bodies(model);
+        // log: joint effort/velocity limits from the hydraulics.
+        let limits = super::urdf::joint_limits_of_twin(twin, &loaded.scenario);
+        let bodies = super::urdf::bodies_from_model(model, &limits);
         let urdf = urdf_from_bodies("excavator", &bodies)?;
         let rd = mcap.channel(
             "/robot_description",

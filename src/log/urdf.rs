@@ -1,31 +1,75 @@
-//! A URDF built from MuJoCo's kinematic tree, for Foxglove's 3D panel.
+//! A URDF built from MuJoCo's compiled model, for Foxglove's 3D panel and
+//! for any tool that imports URDF (MuJoCo's own importer among them).
 //!
 //! # Frames: one URDF link per MuJoCo body, at the body frame
 //!
 //! Each body becomes a link of the same name (body 0, MuJoCo's `world`,
-//! becomes the root link `world`), with its geoms as visuals placed in the
-//! body frame. The joint from the parent link to the link has the body's
-//! rest pose in its parent (`pos`, `quat`) as origin; a body without joint
-//! gets a `fixed` joint, a hinge a `revolute` (with `range`) or `continuous`
-//! (without) joint about its axis.
+//! becomes the root link `world`). The joint from the parent link to the
+//! link has the body's rest pose in its parent (`pos`, `quat`) as origin; a
+//! body without joint gets a `fixed` joint, a hinge a `revolute` (with
+//! `range`) or `continuous` (without) joint about its axis. Nothing is
+//! named by hand: the tree, whatever bodies the MJCF has (passive linkage
+//! bodies included), is read from `mjModel`.
 //!
 //! The /tf publisher sends, for every body, the pose of the body frame in
 //! its parent body's frame: `parent_frame_id` = parent link name,
 //! `child_frame_id` = body name (see [`body_pose_in_parent`]). Foxglove
 //! places each link's visuals with those transforms, so what it shows is
-//! exactly MuJoCo's pose, whatever the joint.
+//! exactly MuJoCo's pose, whatever the joint. (A URDF cannot close a loop:
+//! a body held by an equality constraint, such as a four-bar's link, is a
+//! plain child of its tree parent here and follows /tf like every body.)
 //!
 //! URDF rotates a joint about the child link origin, MuJoCo about the
 //! joint's anchor (`JointInfo::pos`). The two agree when the anchor is at the
-//! body origin (put the body frame at the pin); otherwise the URDF is right at zero joint angle and under /tf, but
-//! a viewer that drives it from joint angles alone would pivot about the
-//! body origin instead of the pin.
+//! body origin (put the body frame at the pin); otherwise the URDF is right
+//! at zero joint angle and under /tf, but a viewer that drives it from joint
+//! angles alone would pivot about the body origin instead of the pin.
+//!
+//! # Dynamics
+//!
+//! - `<inertial>`: MuJoCo's body mass, centre of mass `body_ipos` as the
+//!   inertial origin (rpy 0, i.e. the link's axes), and the full inertia
+//!   tensor about the centre of mass in the link's axes,
+//!   `R diag(body_inertia) R^T` with `R` the rotation of `body_iquat`.
+//!   Reading it back (MuJoCo diagonalises it again) gives the MJCF's
+//!   masses and inertias.
+//! - `<limit>`: `lower`/`upper` from `jnt_range`; `effort` [N m] and
+//!   `velocity` [rad/s] from [`JointLimits`] (the hydraulics bound them,
+//!   not the MJCF: see [`JointLimits::from_cylinder`]).
+//! - `<dynamics damping>`: MuJoCo's `dof_damping` [N m s/rad].
+//!
+//! # Looks
+//!
+//! - Colour: the geom's own `rgba` when it differs from MuJoCo's default
+//!   grey (it then wins over the material, as in MuJoCo's renderer), else
+//!   its material's `rgba`.
+//! - Geoms that can collide (`contype` or `conaffinity` non-zero) become
+//!   `<collision>` elements; the others become `<visual>` elements.
+//! - Capsules become a cylinder and two spheres (URDF 1.0 has no capsule).
+//! - Meshes become boxes (a URDF mesh needs a file or URL, and an MCAP has
+//!   neither): the mesh's thinnest axis (in MuJoCo's mesh frame, the
+//!   principal axes) is the extrusion, and the convex hull of the vertices
+//!   seen along it is cut into strips at most [`MESH_STRIP_M`] wide along
+//!   its longer axis; each strip is one box spanning the hull's chord at the
+//!   strip's middle. For a plate (the bucket's side plates: a 12 mm prism of
+//!   the bucket profile) the boxes cover the plate's outline to within
+//!   `MESH_STRIP_M / 2 * tan(edge slope)` at each slanted edge.
+
+use std::collections::BTreeMap;
 
 use urdf_rs as urdf;
 
 use super::LogError;
+use crate::mujoco::{GeomType, Model, ObjKind};
 
-/// One MuJoCo body, as the sim copies it from `mjModel`.
+/// Widest strip [m] of the boxes that stand for a mesh (see the module doc).
+pub const MESH_STRIP_M: f64 = 0.04;
+
+/// MuJoCo's default geom colour: a geom with this `rgba` takes its
+/// material's colour.
+const MUJOCO_DEFAULT_RGBA: [f32; 4] = [0.5, 0.5, 0.5, 1.0];
+
+/// One MuJoCo body, as copied from `mjModel` by [`bodies_from_model`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct BodyInfo {
     /// Body name; body 0 must be `world`.
@@ -39,8 +83,129 @@ pub struct BodyInfo {
     pub quat: [f64; 4],
     /// The hinge joining the body to its parent, `None` for a welded body.
     pub joint: Option<JointInfo>,
+    /// Mass properties, `None` for a massless body (MuJoCo's `world`).
+    pub inertial: Option<InertialInfo>,
     /// Geoms attached to the body.
     pub geoms: Vec<GeomInfo>,
+}
+
+/// A body's mass properties, as MuJoCo stores them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InertialInfo {
+    /// [kg] (`body_mass`).
+    pub mass_kg: f64,
+    /// Centre of mass in the body frame [m] (`body_ipos`).
+    pub com_m: [f64; 3],
+    /// Principal axes in the body frame, `[w, x, y, z]` (`body_iquat`).
+    pub principal_quat: [f64; 4],
+    /// Principal moments about the centre of mass [kg m^2] (`body_inertia`).
+    pub principal_kg_m2: [f64; 3],
+}
+
+impl InertialInfo {
+    /// The inertia tensor about the centre of mass in the body frame's axes
+    /// [kg m^2], `R diag(I) R^T` (row-major, symmetric).
+    pub fn tensor_in_body_kg_m2(&self) -> [[f64; 3]; 3] {
+        let r = quat_to_matrix(normalized_quat(self.principal_quat).unwrap_or([1.0, 0.0, 0.0, 0.0]));
+        let d = self.principal_kg_m2;
+        let mut t = [[0.0; 3]; 3];
+        for (i, row) in t.iter_mut().enumerate() {
+            for (j, cell) in row.iter_mut().enumerate() {
+                *cell = (0..3).map(|k| r[i][k] * d[k] * r[j][k]).sum();
+            }
+        }
+        // Exact symmetry, and rounding noise (1e-16 of the trace) to 0.
+        let trace = d.iter().sum::<f64>().abs();
+        for i in 0..3 {
+            for j in (i + 1)..3 {
+                let mut v = 0.5 * (t[i][j] + t[j][i]);
+                if v.abs() <= 1e-13 * trace {
+                    v = 0.0;
+                }
+                t[i][j] = v;
+                t[j][i] = v;
+            }
+        }
+        t
+    }
+}
+
+/// Effort and velocity bounds of a joint, for URDF's `<limit>`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct JointLimits {
+    /// Largest joint torque [N m].
+    pub effort_n_m: f64,
+    /// Largest joint speed [rad/s].
+    pub velocity_rad_s: f64,
+}
+
+impl JointLimits {
+    /// The bounds a hydraulic cylinder puts on its joint: a pin force of at
+    /// most `max_force_n` and a piston speed of at most
+    /// `max_piston_speed_m_s`, through the moment arm `|dL/dq|` [m/rad]
+    /// sampled over the stroke (`moment_arms_m`). Effort = force x the
+    /// largest arm; velocity = speed / the smallest arm.
+    ///
+    /// `None` if the inputs are not positive and finite.
+    pub fn from_cylinder(
+        max_force_n: f64,
+        max_piston_speed_m_s: f64,
+        moment_arms_m: &[f64],
+    ) -> Option<JointLimits> {
+        let arms: Vec<f64> = moment_arms_m.iter().map(|a| a.abs()).collect();
+        let max_arm = arms.iter().cloned().fold(f64::NAN, f64::max);
+        let min_arm = arms.iter().cloned().fold(f64::NAN, f64::min);
+        let ok = |v: f64| v.is_finite() && v > 0.0;
+        (ok(max_force_n) && ok(max_piston_speed_m_s) && ok(max_arm) && ok(min_arm)).then(|| {
+            JointLimits {
+                effort_n_m: max_force_n * max_arm,
+                velocity_rad_s: max_piston_speed_m_s / min_arm,
+            }
+        })
+    }
+}
+
+/// The effort and velocity bounds the hydraulics put on each of the twin's
+/// joints (`boom`, `arm`, `bucket`), by joint name, for [`urdf_from_model`]:
+/// [`JointLimits::from_cylinder`] with
+/// - pin force = highest supply pressure x bore area (the pump's cut-off
+///   `max_pressure_pa`, or the constant supply pressure);
+/// - piston speed = the largest flow into the smaller (rod-side) area: the
+///   pump's displacement limit, capped by one valve edge passing its rated
+///   flow `Q_N` at the whole supply pressure (`Q_N sqrt(2 p_max / dp_N)`, the
+///   rating being for two edges in series);
+/// - moment arms `dL/dq` sampled at 64 angles over the stroke from the
+///   twin's cylinder map (MuJoCo's tendon Jacobian).
+pub fn joint_limits_of_twin(
+    twin: &crate::sim::Twin,
+    scenario: &crate::scenario::Scenario,
+) -> BTreeMap<String, JointLimits> {
+    use crate::hydraulics::SupplyParams;
+    let (p_max_pa, pump_flow_m3_s) = match &scenario.supply {
+        SupplyParams::Pump(p) => (p.max_pressure_pa, Some(p.max_flow_m3_s())),
+        SupplyParams::ConstantPressure(c) => (c.pressure_pa, None),
+    };
+    let machine = &scenario.machine;
+    let actuators = [&machine.boom, &machine.arm, &machine.bucket];
+    let mut limits = BTreeMap::new();
+    for (j, (name, actuator)) in crate::scenario::JOINTS.iter().zip(actuators).enumerate() {
+        let cylinder = &actuator.cylinder;
+        let valve = &actuator.valve;
+        let valve_flow_m3_s = valve.rated_flow_lpm / 60_000.0
+            * (2.0 * p_max_pa / valve.rated_pressure_drop_pa).sqrt();
+        let flow_m3_s = pump_flow_m3_s.map_or(valve_flow_m3_s, |q| q.min(valve_flow_m3_s));
+        let speed_m_s = flow_m3_s / cylinder.area_b_m2().min(cylinder.area_a_m2());
+        let force_n = p_max_pa * cylinder.area_a_m2().max(cylinder.area_b_m2());
+        let map = twin.cylinder_map(j);
+        let [q0, q1] = map.q_stroke;
+        let arms: Vec<f64> = (0..64)
+            .map(|k| map.length(q0 + (q1 - q0) * k as f64 / 63.0).1)
+            .collect();
+        if let Some(l) = JointLimits::from_cylinder(force_n, speed_m_s, &arms) {
+            limits.insert(name.to_string(), l);
+        }
+    }
+    limits
 }
 
 /// A MuJoCo hinge joint.
@@ -53,10 +218,15 @@ pub struct JointInfo {
     pub range: Option<[f64; 2]>,
     /// Joint anchor in the body frame [m] (see the module doc).
     pub pos: [f64; 3],
+    /// Viscous damping [N m s/rad] (`dof_damping`).
+    pub damping_n_m_s_per_rad: f64,
+    /// Effort and velocity bounds; `None` writes 0 (URDF requires both
+    /// attributes; 0 means "not known" to every importer we know).
+    pub limits: Option<JointLimits>,
 }
 
 /// Geom shapes, with MuJoCo's size conventions (half sizes).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum GeomShape {
     /// Half extents along x, y, z [m].
     Box {
@@ -75,25 +245,133 @@ pub enum GeomShape {
         radius: f64,
         half_length: f64,
     },
+    /// Vertices [m] in the geom frame (MuJoCo's mesh frame).
+    Mesh {
+        vertices: Vec<[f64; 3]>,
+    },
 }
 
 /// A geom in its body's frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct GeomInfo {
     pub shape: GeomShape,
     /// [m], in the body frame.
     pub pos: [f64; 3],
     /// `[w, x, y, z]`, in the body frame.
     pub quat: [f64; 4],
+    /// Colour as MuJoCo draws it (see the module doc).
     pub rgba: [f32; 4],
+    /// True for a geom that takes part in contacts: a `<collision>`.
+    pub collision: bool,
+}
+
+/// The model's kinematic tree, mass properties, joint data and geoms.
+/// `limits` gives effort and velocity bounds by joint name (joints not in
+/// it get none). Geoms of kinds URDF cannot show (planes, height fields,
+/// ellipsoids) are left out.
+pub fn bodies_from_model(model: &Model, limits: &BTreeMap<String, JointLimits>) -> Vec<BodyInfo> {
+    let mut bodies = Vec::with_capacity(model.nbody());
+    for b in 0..model.nbody() {
+        let mut name = model.name(ObjKind::Body, b);
+        if b == 0 {
+            name = "world".into();
+        } else if name.is_empty() {
+            name = format!("body{b}");
+        }
+        let joint = if model.body_jntnum()[b] > 0 {
+            let j = model.body_jntadr()[b] as usize;
+            model.jnt_is_hinge(j).then(|| {
+                let joint_name = model.name(ObjKind::Joint, j);
+                JointInfo {
+                    axis: model.jnt_axis()[j],
+                    range: (model.jnt_limited()[j] != 0).then(|| model.jnt_range()[j]),
+                    pos: model.jnt_pos()[j],
+                    damping_n_m_s_per_rad: model.dof_damping()[model.jnt_dofadr()[j] as usize],
+                    limits: limits.get(&joint_name).copied(),
+                    name: joint_name,
+                }
+            })
+        } else {
+            None
+        };
+        let mass_kg = model.body_mass()[b];
+        let inertial = (mass_kg > 0.0).then(|| InertialInfo {
+            mass_kg,
+            com_m: model.body_ipos()[b],
+            principal_quat: model.body_iquat()[b],
+            principal_kg_m2: model.body_inertia()[b],
+        });
+        let geoms = (0..model.ngeom())
+            .filter(|&g| model.geom_bodyid()[g] as usize == b)
+            .filter_map(|g| geom_from_model(model, g))
+            .collect();
+        bodies.push(BodyInfo {
+            name,
+            parent: (b > 0).then(|| model.body_parent()[b] as usize),
+            pos: model.body_pos()[b],
+            quat: model.body_quat()[b],
+            joint,
+            inertial,
+            geoms,
+        });
+    }
+    bodies
+}
+
+/// The URDF text of `model` (see [`bodies_from_model`], [`urdf_from_bodies`]).
+pub fn urdf_from_model(
+    robot_name: &str,
+    model: &Model,
+    limits: &BTreeMap<String, JointLimits>,
+) -> Result<String, LogError> {
+    urdf_from_bodies(robot_name, &bodies_from_model(model, limits))
+}
+
+fn geom_from_model(model: &Model, g: usize) -> Option<GeomInfo> {
+    let s = model.geom_size()[g];
+    let shape = if model.geom_is_mesh(g) {
+        let mesh = usize::try_from(model.geom_dataid()[g]).ok()?;
+        let vertices = model
+            .mesh_vertices(mesh)?
+            .iter()
+            .map(|v| v.map(f64::from))
+            .collect();
+        GeomShape::Mesh { vertices }
+    } else {
+        match model.geom_shape(g) {
+            GeomType::Box => GeomShape::Box { half: s },
+            GeomType::Sphere => GeomShape::Sphere { radius: s[0] },
+            GeomType::Cylinder => GeomShape::Cylinder {
+                radius: s[0],
+                half_length: s[1],
+            },
+            GeomType::Capsule => GeomShape::Capsule {
+                radius: s[0],
+                half_length: s[1],
+            },
+            _ => return None,
+        }
+    };
+    let own = model.geom_rgba()[g];
+    let rgba = match usize::try_from(model.geom_matid()[g]) {
+        Ok(mat) if own == MUJOCO_DEFAULT_RGBA => model.mat_rgba().get(mat).copied().unwrap_or(own),
+        _ => own,
+    };
+    Some(GeomInfo {
+        shape,
+        pos: model.geom_pos()[g],
+        quat: model.geom_quat()[g],
+        rgba,
+        collision: model.geom_contype()[g] != 0 || model.geom_conaffinity()[g] != 0,
+    })
 }
 
 /// Builds the URDF text of `bodies` (MuJoCo's body order, body 0 = `world`).
 ///
-/// Capsules become a cylinder and two spheres, since URDF 1.0 has no capsule.
 /// Fixed joints are named `<parent>_to_<child>`. Errors name the body or
 /// joint at fault: a bad tree, duplicate names, non-finite or zero
-/// quaternions and axes, inverted ranges, non-positive sizes.
+/// quaternions and axes, inverted ranges, non-positive sizes or masses,
+/// inertias that are not positive or break the triangle inequality.
 pub fn urdf_from_bodies(robot_name: &str, bodies: &[BodyInfo]) -> Result<String, LogError> {
     let fail = |detail: String| LogError::Urdf {
         robot: robot_name.to_string(),
@@ -105,7 +383,7 @@ pub fn urdf_from_bodies(robot_name: &str, bodies: &[BodyInfo]) -> Result<String,
     let mut joints = Vec::with_capacity(bodies.len().saturating_sub(1));
     let mut joint_names = std::collections::BTreeSet::new();
     for (index, body) in bodies.iter().enumerate() {
-        // The link with its visuals.
+        // The link with its inertial, visuals and collisions.
         links.push(link_from_body(body).map_err(&fail)?);
         let Some(parent_index) = body.parent else {
             continue;
@@ -165,7 +443,395 @@ pub fn urdf_from_bodies(robot_name: &str, bodies: &[BodyInfo]) -> Result<String,
         materials: Vec::new(),
     };
     let xml = urdf::write_to_string(&robot).map_err(|e| fail(format!("writing XML: {e}")))?;
-    Ok(format!("<?xml version=\"1.0\"?>\n{xml}\n"))
+    Ok(format!(
+        "<?xml version=\"1.0\"?>\n{}\n",
+        with_mujoco_extension(&xml)
+    ))
+}
+
+/// MuJoCo's URDF extension, right after `<robot ...>`: keep the visuals
+/// (MuJoCo drops URDF visuals by default) and one body per link (MuJoCo
+/// fuses links on fixed joints into their parent by default). Other URDF
+/// readers ignore the unknown element.
+pub const MUJOCO_EXTENSION: &str =
+    r#"<mujoco><compiler discardvisual="false" fusestatic="false" angle="radian"/></mujoco>"#;
+
+fn with_mujoco_extension(xml: &str) -> String {
+    match xml.find("<robot").and_then(|start| xml[start..].find('>').map(|end| start + end + 1)) {
+        Some(at) => format!("{}\n  {MUJOCO_EXTENSION}{}", &xml[..at], &xml[at..]),
+        None => xml.to_string(),
+    }
+}
+
+/// The revolute (limited) or continuous joint of a hinge.
+fn hinge_joint(
+    hinge: &JointInfo,
+    parent: &BodyInfo,
+    body: &BodyInfo,
+    origin: urdf::Pose,
+) -> Result<urdf::Joint, String> {
+    if hinge.name.is_empty() {
+        return Err(format!("the joint of body '{}' has no name", body.name));
+    }
+    let norm = hinge.axis.iter().map(|c| c * c).sum::<f64>().sqrt();
+    if !(norm.is_finite() && norm > 1e-12) {
+        return Err(format!(
+            "joint '{}': axis {:?} has no direction",
+            hinge.name, hinge.axis
+        ));
+    }
+    let axis = hinge.axis.map(|c| c / norm);
+    let JointLimits {
+        effort_n_m,
+        velocity_rad_s,
+    } = hinge.limits.unwrap_or_default();
+    if !(effort_n_m.is_finite() && effort_n_m >= 0.0)
+        || !(velocity_rad_s.is_finite() && velocity_rad_s >= 0.0)
+    {
+        return Err(format!(
+            "joint '{}': effort {effort_n_m} N m and velocity {velocity_rad_s} rad/s must be finite and >= 0",
+            hinge.name
+        ));
+    }
+    let (joint_type, limit) = match hinge.range {
+        Some([lower, upper]) => {
+            if !(lower.is_finite() && upper.is_finite() && lower <= upper) {
+                return Err(format!(
+                    "joint '{}': range [{lower}, {upper}] rad is not an interval",
+                    hinge.name
+                ));
+            }
+            let limit = urdf::JointLimit {
+                lower,
+                upper,
+                effort: effort_n_m,
+                velocity: velocity_rad_s,
+                ..urdf::JointLimit::default()
+            };
+            (urdf::JointType::Revolute, limit)
+        }
+        None => {
+            // Infinite bounds are left out of the XML.
+            let limit = urdf::JointLimit {
+                lower: f64::NEG_INFINITY,
+                upper: f64::INFINITY,
+                effort: effort_n_m,
+                velocity: velocity_rad_s,
+                ..urdf::JointLimit::default()
+            };
+            (urdf::JointType::Continuous, limit)
+        }
+    };
+    let damping = hinge.damping_n_m_s_per_rad;
+    if !(damping.is_finite() && damping >= 0.0) {
+        return Err(format!(
+            "joint '{}': damping {damping} N m s/rad must be finite and >= 0",
+            hinge.name
+        ));
+    }
+    Ok(urdf::Joint {
+        name: hinge.name.clone(),
+        joint_type,
+        origin,
+        parent: urdf::LinkName {
+            link: parent.name.clone(),
+        },
+        child: urdf::LinkName {
+            link: body.name.clone(),
+        },
+        axis: urdf::Axis {
+            xyz: urdf::Vec3(axis),
+        },
+        limit,
+        calibration: None,
+        dynamics: (damping > 0.0).then_some(urdf::Dynamics {
+            damping,
+            friction: 0.0,
+        }),
+        mimic: None,
+        safety_controller: None,
+    })
+}
+
+/// The `<inertial>` of a body (mass 0 and zero inertia for a massless one).
+fn inertial_of(body: &BodyInfo) -> Result<urdf::Inertial, String> {
+    let Some(inertial) = body.inertial else {
+        return Ok(urdf::Inertial::default());
+    };
+    let InertialInfo {
+        mass_kg,
+        com_m,
+        principal_kg_m2: d,
+        ..
+    } = inertial;
+    if !(mass_kg.is_finite() && mass_kg > 0.0) {
+        return Err(format!("body '{}': mass {mass_kg} kg must be > 0", body.name));
+    }
+    check_finite(&com_m)
+        .map_err(|_| format!("body '{}': centre of mass {com_m:?} is not finite", body.name))?;
+    // Principal moments: positive and each at most the sum of the others
+    // (with MuJoCo's own slack of 1e-10 relative).
+    let triangle = (0..3).all(|i| d[i] <= (d[(i + 1) % 3] + d[(i + 2) % 3]) * (1.0 + 1e-10));
+    if !(d.iter().all(|v| v.is_finite() && *v > 0.0) && triangle) {
+        return Err(format!(
+            "body '{}': principal inertia {d:?} kg m^2 must be > 0 and obey the triangle inequality",
+            body.name
+        ));
+    }
+    normalized_quat(inertial.principal_quat).ok_or_else(|| {
+        format!(
+            "body '{}': inertia axes quat {:?} is not a rotation",
+            body.name, inertial.principal_quat
+        )
+    })?;
+    let t = inertial.tensor_in_body_kg_m2();
+    Ok(urdf::Inertial {
+        origin: urdf::Pose {
+            xyz: urdf::Vec3(tidy(com_m)),
+            rpy: urdf::Vec3([0.0; 3]),
+        },
+        mass: urdf::Mass { value: mass_kg },
+        inertia: urdf::Inertia {
+            ixx: t[0][0],
+            ixy: t[0][1],
+            ixz: t[0][2],
+            iyy: t[1][1],
+            iyz: t[1][2],
+            izz: t[2][2],
+        },
+    })
+}
+
+/// One URDF shape placed in the body frame.
+struct Part {
+    geometry: urdf::Geometry,
+    pos: [f64; 3],
+    quat: [f64; 4],
+    suffix: String,
+}
+
+/// The URDF shapes of one geom (several for a capsule or a mesh).
+fn parts_of(geom: &GeomInfo, context: &dyn Fn() -> String) -> Result<Vec<Part>, String> {
+    let quat = normalized_quat(geom.quat)
+        .ok_or_else(|| format!("{}: quat {:?} is not a rotation", context(), geom.quat))?;
+    check_finite(&geom.pos).map_err(|_| format!("{}: pos {:?} is not finite", context(), geom.pos))?;
+    // A point of the geom frame in the body frame.
+    let place = |p: [f64; 3]| {
+        let r = quat_rotate(quat, p);
+        [geom.pos[0] + r[0], geom.pos[1] + r[1], geom.pos[2] + r[2]]
+    };
+    let one = |geometry| {
+        vec![Part {
+            geometry,
+            pos: geom.pos,
+            quat,
+            suffix: String::new(),
+        }]
+    };
+    Ok(match &geom.shape {
+        GeomShape::Box { half } => {
+            check_positive(half)
+                .map_err(|_| format!("{}: box half sizes {half:?} must be > 0", context()))?;
+            one(urdf::Geometry::Box {
+                size: urdf::Vec3(half.map(|h| 2.0 * h)),
+            })
+        }
+        &GeomShape::Cylinder {
+            radius,
+            half_length,
+        } => {
+            check_positive(&[radius, half_length]).map_err(|_| {
+                format!(
+                    "{}: cylinder radius {radius}, half length {half_length} must be > 0",
+                    context()
+                )
+            })?;
+            one(urdf::Geometry::Cylinder {
+                radius,
+                length: 2.0 * half_length,
+            })
+        }
+        &GeomShape::Sphere { radius } => {
+            check_positive(&[radius])
+                .map_err(|_| format!("{}: sphere radius {radius} must be > 0", context()))?;
+            one(urdf::Geometry::Sphere { radius })
+        }
+        &GeomShape::Capsule {
+            radius,
+            half_length,
+        } => {
+            check_positive(&[radius, half_length]).map_err(|_| {
+                format!(
+                    "{}: capsule radius {radius}, half length {half_length} must be > 0",
+                    context()
+                )
+            })?;
+            // Cylinder along the geom z axis, a sphere capping each end.
+            let mut parts = one(urdf::Geometry::Cylinder {
+                radius,
+                length: 2.0 * half_length,
+            });
+            for (sign, suffix) in [(1.0, "_cap_top"), (-1.0, "_cap_bottom")] {
+                parts.push(Part {
+                    geometry: urdf::Geometry::Sphere { radius },
+                    pos: place([0.0, 0.0, sign * half_length]),
+                    quat,
+                    suffix: suffix.to_string(),
+                });
+            }
+            parts
+        }
+        GeomShape::Mesh { vertices } => {
+            let boxes = mesh_as_boxes(vertices, MESH_STRIP_M)
+                .ok_or_else(|| format!("{}: mesh has no extent to draw", context()))?;
+            boxes
+                .into_iter()
+                .enumerate()
+                .map(|(k, (centre, half))| Part {
+                    geometry: urdf::Geometry::Box {
+                        size: urdf::Vec3(half.map(|h| 2.0 * h)),
+                    },
+                    pos: place(centre),
+                    quat,
+                    suffix: format!("_strip{k}"),
+                })
+                .collect()
+        }
+    })
+}
+
+/// Boxes standing for a mesh (module doc): `(centre, half extents)` in the
+/// mesh frame, axis-aligned. `None` for fewer than 3 distinct vertices or a
+/// mesh without thickness.
+pub fn mesh_as_boxes(vertices: &[[f64; 3]], strip_m: f64) -> Option<Vec<([f64; 3], [f64; 3])>> {
+    if vertices.len() < 3 || !vertices.iter().all(|v| check_finite(v).is_ok()) {
+        return None;
+    }
+    let lo = |k: usize| vertices.iter().map(|v| v[k]).fold(f64::INFINITY, f64::min);
+    let hi = |k: usize| vertices.iter().map(|v| v[k]).fold(f64::NEG_INFINITY, f64::max);
+    let extent = |k: usize| hi(k) - lo(k);
+    let mut axes = [0usize, 1, 2];
+    axes.sort_by(|&a, &b| extent(a).total_cmp(&extent(b)));
+    // thin = extrusion axis, along = strip direction, across = chord direction.
+    let [thin, across, along] = axes;
+    if !(extent(thin) > 0.0 && extent(across) > 0.0) {
+        return None;
+    }
+    let hull = convex_hull(vertices.iter().map(|v| [v[along], v[across]]).collect());
+    if hull.len() < 3 {
+        return None;
+    }
+    let (a0, a1) = (lo(along), hi(along));
+    let n = ((a1 - a0) / strip_m).ceil().max(1.0) as usize;
+    let width = (a1 - a0) / n as f64;
+    let thin_mid = 0.5 * (lo(thin) + hi(thin));
+    let mut boxes = Vec::with_capacity(n);
+    for i in 0..n {
+        let a = a0 + (i as f64 + 0.5) * width;
+        // The hull's chord on the line `along = a`.
+        let mut b_lo = f64::INFINITY;
+        let mut b_hi = f64::NEG_INFINITY;
+        for k in 0..hull.len() {
+            let (p, q) = (hull[k], hull[(k + 1) % hull.len()]);
+            if (p[0] - a) * (q[0] - a) <= 0.0 && p[0] != q[0] {
+                let b = p[1] + (q[1] - p[1]) * (a - p[0]) / (q[0] - p[0]);
+                b_lo = b_lo.min(b);
+                b_hi = b_hi.max(b);
+            }
+        }
+        if b_hi > b_lo {
+            let mut centre = [0.0; 3];
+            let mut half = [0.0; 3];
+            centre[along] = a;
+            half[along] = 0.5 * width;
+            centre[across] = 0.5 * (b_lo + b_hi);
+            half[across] = 0.5 * (b_hi - b_lo);
+            centre[thin] = thin_mid;
+            half[thin] = 0.5 * extent(thin);
+            boxes.push((centre, half));
+        }
+    }
+    (!boxes.is_empty()).then_some(boxes)
+}
+
+/// Convex hull of 2-D points, counter-clockwise (Andrew's monotone chain).
+fn convex_hull(mut points: Vec<[f64; 2]>) -> Vec<[f64; 2]> {
+    points.sort_by(|p, q| p[0].total_cmp(&q[0]).then(p[1].total_cmp(&q[1])));
+    points.dedup();
+    if points.len() < 3 {
+        return points;
+    }
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
+    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(2 * points.len());
+    for pass in 0..2 {
+        let start = hull.len();
+        let iter: Box<dyn Iterator<Item = &[f64; 2]>> = if pass == 0 {
+            Box::new(points.iter())
+        } else {
+            Box::new(points.iter().rev())
+        };
+        for &p in iter {
+            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0 {
+                hull.pop();
+            }
+            hull.push(p);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+/// The link of a body: its inertial, then one visual or collision per
+/// URDF shape of each geom.
+fn link_from_body(body: &BodyInfo) -> Result<urdf::Link, String> {
+    let mut visual = Vec::new();
+    let mut collision = Vec::new();
+    for (i, geom) in body.geoms.iter().enumerate() {
+        let context = || format!("body '{}', geom #{i}", body.name);
+        let kind = if geom.collision { "collision" } else { "geom" };
+        for part in parts_of(geom, &context)? {
+            let name = Some(format!("{}_{kind}{i}{}", body.name, part.suffix));
+            let origin = urdf::Pose {
+                xyz: urdf::Vec3(tidy(part.pos)),
+                rpy: urdf::Vec3(tidy(quat_to_rpy(part.quat))),
+            };
+            if geom.collision {
+                collision.push(urdf::Collision {
+                    name,
+                    origin,
+                    geometry: part.geometry,
+                });
+            } else {
+                visual.push(urdf::Visual {
+                    name,
+                    origin,
+                    geometry: part.geometry,
+                    material: Some(urdf::Material {
+                        name: rgba_name(geom.rgba),
+                        color: Some(urdf::Color {
+                            rgba: urdf::Vec4(geom.rgba.map(f32_to_f64_shortest)),
+                        }),
+                        texture: None,
+                    }),
+                });
+            }
+        }
+    }
+    Ok(urdf::Link {
+        name: body.name.clone(),
+        inertial: inertial_of(body)?,
+        visual,
+        collision,
+    })
+}
+
+/// A material name from its colour (`rgba_242_173_20_255`), so that equal
+/// colours share one name and different ones never clash.
+fn rgba_name(rgba: [f32; 4]) -> String {
+    let c = rgba.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8);
+    format!("rgba_{}_{}_{}_{}", c[0], c[1], c[2], c[3])
 }
 
 /// The pose of a body frame in its parent body frame, from both world
@@ -268,167 +934,6 @@ fn check_tree(bodies: &[BodyInfo]) -> Result<(), String> {
         }
     }
     Ok(())
-}
-
-/// The revolute (limited) or continuous joint of a hinge.
-fn hinge_joint(
-    hinge: &JointInfo,
-    parent: &BodyInfo,
-    body: &BodyInfo,
-    origin: urdf::Pose,
-) -> Result<urdf::Joint, String> {
-    if hinge.name.is_empty() {
-        return Err(format!("the joint of body '{}' has no name", body.name));
-    }
-    let norm = hinge.axis.iter().map(|c| c * c).sum::<f64>().sqrt();
-    if !(norm.is_finite() && norm > 1e-12) {
-        return Err(format!(
-            "joint '{}': axis {:?} has no direction",
-            hinge.name, hinge.axis
-        ));
-    }
-    let axis = hinge.axis.map(|c| c / norm);
-    let (joint_type, limit) = match hinge.range {
-        Some([lower, upper]) => {
-            if !(lower.is_finite() && upper.is_finite() && lower <= upper) {
-                return Err(format!(
-                    "joint '{}': range [{lower}, {upper}] rad is not an interval",
-                    hinge.name
-                ));
-            }
-            // Effort and velocity limits live in the MJCF and the hydraulics,
-            // not here; URDF requires the attributes, so they are 0.
-            let limit = urdf::JointLimit {
-                lower,
-                upper,
-                effort: 0.0,
-                velocity: 0.0,
-                ..urdf::JointLimit::default()
-            };
-            (urdf::JointType::Revolute, limit)
-        }
-        None => {
-            // Infinite bounds are left out of the XML.
-            let limit = urdf::JointLimit {
-                lower: f64::NEG_INFINITY,
-                upper: f64::INFINITY,
-                effort: 0.0,
-                velocity: 0.0,
-                ..urdf::JointLimit::default()
-            };
-            (urdf::JointType::Continuous, limit)
-        }
-    };
-    Ok(urdf::Joint {
-        name: hinge.name.clone(),
-        joint_type,
-        origin,
-        parent: urdf::LinkName {
-            link: parent.name.clone(),
-        },
-        child: urdf::LinkName {
-            link: body.name.clone(),
-        },
-        axis: urdf::Axis {
-            xyz: urdf::Vec3(axis),
-        },
-        limit,
-        calibration: None,
-        dynamics: None,
-        mimic: None,
-        safety_controller: None,
-    })
-}
-
-/// The link of a body: one visual per geom (three for a capsule).
-fn link_from_body(body: &BodyInfo) -> Result<urdf::Link, String> {
-    let mut visual = Vec::with_capacity(body.geoms.len());
-    for (i, geom) in body.geoms.iter().enumerate() {
-        let context = || format!("body '{}', geom #{i}", body.name);
-        let quat = normalized_quat(geom.quat)
-            .ok_or_else(|| format!("{}: quat {:?} is not a rotation", context(), geom.quat))?;
-        check_finite(&geom.pos)
-            .map_err(|_| format!("{}: pos {:?} is not finite", context(), geom.pos))?;
-        let material = urdf::Material {
-            name: format!("{}_geom{i}", body.name),
-            color: Some(urdf::Color {
-                rgba: urdf::Vec4(geom.rgba.map(f32_to_f64_shortest)),
-            }),
-            texture: None,
-        };
-        let make = |geometry: urdf::Geometry, pos: [f64; 3], part: &str| urdf::Visual {
-            name: Some(format!("{}_geom{i}{part}", body.name)),
-            origin: urdf::Pose {
-                xyz: urdf::Vec3(tidy(pos)),
-                rpy: urdf::Vec3(tidy(quat_to_rpy(quat))),
-            },
-            geometry,
-            material: Some(material.clone()),
-        };
-        match geom.shape {
-            GeomShape::Box { half } => {
-                check_positive(&half)
-                    .map_err(|_| format!("{}: box half sizes {half:?} must be > 0", context()))?;
-                let size = urdf::Vec3(half.map(|h| 2.0 * h));
-                visual.push(make(urdf::Geometry::Box { size }, geom.pos, ""));
-            }
-            GeomShape::Cylinder {
-                radius,
-                half_length,
-            } => {
-                check_positive(&[radius, half_length]).map_err(|_| {
-                    format!(
-                        "{}: cylinder radius {radius}, half length {half_length} must be > 0",
-                        context()
-                    )
-                })?;
-                let length = 2.0 * half_length;
-                visual.push(make(
-                    urdf::Geometry::Cylinder { radius, length },
-                    geom.pos,
-                    "",
-                ));
-            }
-            GeomShape::Sphere { radius } => {
-                check_positive(&[radius])
-                    .map_err(|_| format!("{}: sphere radius {radius} must be > 0", context()))?;
-                visual.push(make(urdf::Geometry::Sphere { radius }, geom.pos, ""));
-            }
-            GeomShape::Capsule {
-                radius,
-                half_length,
-            } => {
-                check_positive(&[radius, half_length]).map_err(|_| {
-                    format!(
-                        "{}: capsule radius {radius}, half length {half_length} must be > 0",
-                        context()
-                    )
-                })?;
-                // Cylinder along the geom z axis, a sphere capping each end.
-                let length = 2.0 * half_length;
-                visual.push(make(
-                    urdf::Geometry::Cylinder { radius, length },
-                    geom.pos,
-                    "",
-                ));
-                for (sign, part) in [(1.0, "_cap_top"), (-1.0, "_cap_bottom")] {
-                    let end_in_body = quat_rotate(quat, [0.0, 0.0, sign * half_length]);
-                    let pos = [
-                        geom.pos[0] + end_in_body[0],
-                        geom.pos[1] + end_in_body[1],
-                        geom.pos[2] + end_in_body[2],
-                    ];
-                    visual.push(make(urdf::Geometry::Sphere { radius }, pos, part));
-                }
-            }
-        }
-    }
-    Ok(urdf::Link {
-        name: body.name.clone(),
-        inertial: urdf::Inertial::default(),
-        visual,
-        collision: Vec::new(),
-    })
 }
 
 fn check_finite(values: &[f64]) -> Result<(), ()> {

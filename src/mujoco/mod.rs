@@ -483,6 +483,9 @@ impl Model {
     }
 }
 
+// log: model arrays for the URDF/scene export (a second `impl Model`).
+mod model_info;
+
 /// Geom shapes (the ones a URDF export can show).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum GeomType {
