@@ -15,6 +15,8 @@
 pub mod app;
 pub mod control;
 pub mod error;
+// export: MCAP -> Parquet/CSV tables (engineer LOG).
+pub mod export;
 pub mod hydraulics;
 pub mod log;
 pub mod mujoco;

@@ -110,6 +110,18 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+    // export: one table per MCAP channel, Parquet or CSV (src/export.rs).
+    /// Export an MCAP log: one Parquet or CSV table per channel.
+    Export {
+        /// The MCAP file.
+        file: PathBuf,
+        /// parquet or csv.
+        #[arg(long, default_value = "parquet")]
+        format: imstwin::export::Format,
+        /// Output folder (created).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Parse and validate a scenario against its model, run nothing.
     Check {
         scenario: PathBuf,
@@ -190,6 +202,14 @@ fn main() -> ExitCode {
             stop,
         }),
         Command::Check { scenario, set } => app::check(&scenario, &set),
+        // export:
+        Command::Export { file, format, out } => {
+            imstwin::export::export(&file, format, &out).map(|files| {
+                for f in files {
+                    println!("{}", f.display());
+                }
+            })
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
