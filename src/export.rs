@@ -248,7 +248,7 @@ pub fn export(mcap_path: &Path, format: Format, out_dir: &Path) -> Result<Vec<Pa
     let mut tables: BTreeMap<String, Table> = BTreeMap::new();
     let mut units_by_topic: BTreeMap<String, BTreeMap<String, String>> = BTreeMap::new();
     for message in stream {
-        let message = message.map_err(|e| bad_input(format!("bad record: {e}")))?;
+        let message = message.map_err(|e| bad_input(format!("not an MCAP file, or a damaged one: {e}")))?;
         let topic = message.channel.topic.clone();
         if message.channel.message_encoding != "json" {
             return Err(bad_input(format!(
