@@ -166,7 +166,8 @@ impl JointLimits {
 }
 
 /// The effort and velocity bounds the hydraulics put on each of the twin's
-/// joints (`boom`, `arm`, `bucket`), by joint name, for [`urdf_from_model`]:
+/// joints (`boom`, `arm`, `bucket`; other names are skipped), by joint
+/// name, for [`urdf_from_model`] or [`set_joint_limits`]:
 /// [`JointLimits::from_cylinder`] with
 /// - pin force = highest supply pressure x bore area (the pump's cut-off
 ///   `max_pressure_pa`, or the constant supply pressure);
@@ -175,10 +176,10 @@ impl JointLimits {
 ///   flow `Q_N` at the whole supply pressure (`Q_N sqrt(2 p_max / dp_N)`, the
 ///   rating being for two edges in series);
 /// - moment arms `dL/dq` sampled at 64 angles over the stroke from the
-///   twin's cylinder map (MuJoCo's tendon Jacobian).
-pub fn joint_limits_of_twin(
-    twin: &crate::sim::Twin,
+///   joint's cylinder map (MuJoCo's tendon Jacobian).
+pub fn hydraulic_joint_limits(
     scenario: &crate::scenario::Scenario,
+    joints: &[(&str, &crate::sim::CylinderMap)],
 ) -> BTreeMap<String, JointLimits> {
     use crate::hydraulics::SupplyParams;
     let (p_max_pa, pump_flow_m3_s) = match &scenario.supply {
@@ -186,9 +187,14 @@ pub fn joint_limits_of_twin(
         SupplyParams::ConstantPressure(c) => (c.pressure_pa, None),
     };
     let machine = &scenario.machine;
-    let actuators = [&machine.boom, &machine.arm, &machine.bucket];
     let mut limits = BTreeMap::new();
-    for (j, (name, actuator)) in crate::scenario::JOINTS.iter().zip(actuators).enumerate() {
+    for &(name, map) in joints {
+        let actuator = match name {
+            "boom" => &machine.boom,
+            "arm" => &machine.arm,
+            "bucket" => &machine.bucket,
+            _ => continue,
+        };
         let cylinder = &actuator.cylinder;
         let valve = &actuator.valve;
         let valve_flow_m3_s = valve.rated_flow_lpm / 60_000.0
@@ -196,7 +202,6 @@ pub fn joint_limits_of_twin(
         let flow_m3_s = pump_flow_m3_s.map_or(valve_flow_m3_s, |q| q.min(valve_flow_m3_s));
         let speed_m_s = flow_m3_s / cylinder.area_b_m2().min(cylinder.area_a_m2());
         let force_n = p_max_pa * cylinder.area_a_m2().max(cylinder.area_b_m2());
-        let map = twin.cylinder_map(j);
         let [q0, q1] = map.q_stroke;
         let arms: Vec<f64> = (0..64)
             .map(|k| map.length(q0 + (q1 - q0) * k as f64 / 63.0).1)
@@ -206,6 +211,15 @@ pub fn joint_limits_of_twin(
         }
     }
     limits
+}
+
+/// Sets the effort and velocity bounds of the bodies' joints by joint name.
+pub fn set_joint_limits(bodies: &mut [BodyInfo], limits: &BTreeMap<String, JointLimits>) {
+    for joint in bodies.iter_mut().filter_map(|b| b.joint.as_mut()) {
+        if let Some(l) = limits.get(&joint.name) {
+            joint.limits = Some(*l);
+        }
+    }
 }
 
 /// A MuJoCo hinge joint.
