@@ -127,7 +127,10 @@ fn suffix_for_unit(unit: &str) -> Option<String> {
         "N m" => "n_m".to_string(),
         "m^2" => "m2".to_string(),
         "L/min" => "lpm".to_string(),
-        other => other.to_lowercase().replace(['/', ' '], "_").replace('^', ""),
+        other => other
+            .to_lowercase()
+            .replace(['/', ' '], "_")
+            .replace('^', ""),
     };
     Some(s)
 }
@@ -149,17 +152,23 @@ fn flatten(
     };
     match value {
         Value::Object(map) => {
-            let names: Option<Vec<String>> = map.get("name").and_then(Value::as_array).and_then(|a| {
-                let n: Vec<String> = a.iter().filter_map(|v| v.as_str().map(str::to_string)).collect();
-                let unique: std::collections::BTreeSet<_> = n.iter().collect();
-                (n.len() == a.len() && unique.len() == n.len()).then_some(n)
-            });
+            let names: Option<Vec<String>> =
+                map.get("name").and_then(Value::as_array).and_then(|a| {
+                    let n: Vec<String> = a
+                        .iter()
+                        .filter_map(|v| v.as_str().map(str::to_string))
+                        .collect();
+                    let unique: std::collections::BTreeSet<_> = n.iter().collect();
+                    (n.len() == a.len() && unique.len() == n.len()).then_some(n)
+                });
             for (key, sub) in map {
                 let sub_path = join(path, key);
                 let sub_schema = join(schema_path, key);
                 match (sub, &names) {
                     (Value::Array(items), Some(names))
-                        if key != "name" && items.len() == names.len() && items.iter().all(|v| !v.is_object()) =>
+                        if key != "name"
+                            && items.len() == names.len()
+                            && items.iter().all(|v| !v.is_object()) =>
                     {
                         let suffix = leaf_suffix(key, &sub_schema, units);
                         for (n, item) in names.iter().zip(items) {
@@ -174,7 +183,9 @@ fn flatten(
             let item_schema = format!("{schema_path}[]");
             let keys = object_keys(items);
             for (i, item) in items.iter().enumerate() {
-                let label = keys.as_ref().map_or_else(|| i.to_string(), |k| k[i].clone());
+                let label = keys
+                    .as_ref()
+                    .map_or_else(|| i.to_string(), |k| k[i].clone());
                 if item.is_object() || item.is_array() {
                     flatten(item, &format!("{path}.{label}"), &item_schema, units, out);
                 } else {
@@ -244,11 +255,13 @@ pub fn table_name(topic: &str) -> String {
 pub fn export(mcap_path: &Path, format: Format, out_dir: &Path) -> Result<Vec<PathBuf>> {
     let bad_input = |what: String| Error::Usage(format!("{}: {what}", mcap_path.display()));
     let bytes = std::fs::read(mcap_path).map_err(|e| bad_input(format!("cannot read: {e}")))?;
-    let stream = mcap::MessageStream::new(&bytes).map_err(|e| bad_input(format!("not an MCAP file: {e}")))?;
+    let stream = mcap::MessageStream::new(&bytes)
+        .map_err(|e| bad_input(format!("not an MCAP file: {e}")))?;
     let mut tables: BTreeMap<String, Table> = BTreeMap::new();
     let mut units_by_topic: BTreeMap<String, BTreeMap<String, String>> = BTreeMap::new();
     for message in stream {
-        let message = message.map_err(|e| bad_input(format!("not an MCAP file, or a damaged one: {e}")))?;
+        let message =
+            message.map_err(|e| bad_input(format!("not an MCAP file, or a damaged one: {e}")))?;
         let topic = message.channel.topic.clone();
         if message.channel.message_encoding != "json" {
             return Err(bad_input(format!(
@@ -266,11 +279,17 @@ pub fn export(mcap_path: &Path, format: Format, out_dir: &Path) -> Result<Vec<Pa
             u
         });
         let value: Value = serde_json::from_slice(&message.data).map_err(|e| {
-            bad_input(format!("channel {topic}, message {}: not JSON: {e}", message.sequence))
+            bad_input(format!(
+                "channel {topic}, message {}: not JSON: {e}",
+                message.sequence
+            ))
         })?;
         let mut cells = vec![
             ("log_time_ns".to_string(), Value::from(message.log_time)),
-            ("t_s".to_string(), Value::from(message.log_time as f64 * 1e-9)),
+            (
+                "t_s".to_string(),
+                Value::from(message.log_time as f64 * 1e-9),
+            ),
         ];
         flatten(&value, "", "", units, &mut cells);
         tables.entry(topic).or_default().push(cells);
@@ -290,7 +309,11 @@ pub fn export(mcap_path: &Path, format: Format, out_dir: &Path) -> Result<Vec<Pa
 
 /// The column's type from its values (module doc).
 fn column_type(table: &Table, c: usize) -> DataType {
-    let values = table.rows.iter().filter_map(|r| r.get(c)).filter(|v| !v.is_null());
+    let values = table
+        .rows
+        .iter()
+        .filter_map(|r| r.get(c))
+        .filter(|v| !v.is_null());
     let (mut ints, mut nums, mut bools, mut n) = (true, true, true, 0);
     for v in values {
         n += 1;
@@ -335,16 +358,17 @@ fn record_batch(table: &Table) -> Result<RecordBatch> {
             DataType::Boolean => Arc::new(BooleanArray::from_iter(
                 (0..n).map(|r| cell(table, r, c).as_bool()),
             )),
-            _ => Arc::new(StringArray::from_iter((0..n).map(|r| text_of(cell(table, r, c))))),
+            _ => Arc::new(StringArray::from_iter(
+                (0..n).map(|r| text_of(cell(table, r, c))),
+            )),
         };
         fields.push(Field::new(name, ty, true));
         arrays.push(array);
     }
-    RecordBatch::try_new(Arc::new(Schema::new(fields)), arrays)
-        .map_err(|e| Error::Output {
-            path: String::new(),
-            message: format!("building the table: {e}"),
-        })
+    RecordBatch::try_new(Arc::new(Schema::new(fields)), arrays).map_err(|e| Error::Output {
+        path: String::new(),
+        message: format!("building the table: {e}"),
+    })
 }
 
 fn write_parquet(path: &Path, table: &Table) -> Result<()> {
@@ -356,8 +380,8 @@ fn write_parquet(path: &Path, table: &Table) -> Result<()> {
     let props = WriterProperties::builder()
         .set_compression(Compression::ZSTD(ZstdLevel::default()))
         .build();
-    let mut writer =
-        ArrowWriter::try_new(file, batch.schema(), Some(props)).map_err(|e| Error::output(path, e))?;
+    let mut writer = ArrowWriter::try_new(file, batch.schema(), Some(props))
+        .map_err(|e| Error::output(path, e))?;
     writer.write(&batch).map_err(|e| Error::output(path, e))?;
     writer.close().map_err(|e| Error::output(path, e))?;
     Ok(())
@@ -379,7 +403,11 @@ fn write_csv(path: &Path, table: &Table) -> Result<()> {
     writeln!(w, "{}", header.join(",")).map_err(|e| Error::output(path, e))?;
     for r in 0..table.rows.len() {
         let line: Vec<String> = (0..table.columns.len())
-            .map(|c| text_of(cell(table, r, c)).map(|s| quote(&s)).unwrap_or_default())
+            .map(|c| {
+                text_of(cell(table, r, c))
+                    .map(|s| quote(&s))
+                    .unwrap_or_default()
+            })
             .collect();
         writeln!(w, "{}", line.join(",")).map_err(|e| Error::output(path, e))?;
     }

@@ -39,7 +39,10 @@ fn export_tables_read_back_in_pandas_with_the_mcap_values() {
             out.to_str().unwrap(),
         ]);
         assert_eq!(code, 0, "export --format {format} failed: {err}");
-        assert!(stdout.contains("control.boom."), "lists its tables: {stdout}");
+        assert!(
+            stdout.contains("control.boom."),
+            "lists its tables: {stdout}"
+        );
     }
     let probe = Command::new("python3")
         .args(["-c", "import mcap, pyarrow, pandas"])
@@ -79,10 +82,17 @@ fn export_refuses_bad_input_with_exit_code_2() {
     assert!(err.contains("missing.mcap"), "names the file: {err}");
     let not_mcap = dir.join("not.mcap");
     std::fs::write(&not_mcap, b"hello").unwrap();
-    let (code, _, err) =
-        common::run_cli(&["export", not_mcap.to_str().unwrap(), "--out", dir.to_str().unwrap()]);
+    let (code, _, err) = common::run_cli(&[
+        "export",
+        not_mcap.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("not.mcap") && err.contains("not an MCAP"), "{err}");
+    assert!(
+        err.contains("not.mcap") && err.contains("not an MCAP"),
+        "{err}"
+    );
     let (code, _, err) = common::run_cli(&[
         "export",
         not_mcap.to_str().unwrap(),
@@ -92,5 +102,8 @@ fn export_refuses_bad_input_with_exit_code_2() {
         dir.to_str().unwrap(),
     ]);
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("parquet, csv"), "names the allowed formats: {err}");
+    assert!(
+        err.contains("parquet, csv"),
+        "names the allowed formats: {err}"
+    );
 }

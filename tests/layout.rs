@@ -21,7 +21,12 @@ fn first_messages(path: &std::path::Path) -> BTreeMap<String, (String, Value)> {
     let mut out = BTreeMap::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
-        let schema = m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
+        let schema = m
+            .channel
+            .schema
+            .as_ref()
+            .map(|s| s.name.clone())
+            .unwrap_or_default();
         out.entry(m.channel.topic.clone())
             .or_insert_with(|| (schema, serde_json::from_slice(&m.data).unwrap()));
     }
@@ -97,7 +102,13 @@ fn resolve<'a>(msg: &'a Value, path: &str) -> Option<&'a Value> {
 }
 
 fn same_unit(a: &str, b: &str) -> bool {
-    let norm = |u: &str| if u == "-" { "1".to_string() } else { u.to_string() };
+    let norm = |u: &str| {
+        if u == "-" {
+            "1".to_string()
+        } else {
+            u.to_string()
+        }
+    };
     norm(a) == norm(b)
 }
 
@@ -168,7 +179,9 @@ fn layout_paths_exist_in_a_fresh_mcap_with_the_documented_units() {
             let field = &path[topic.len() + 1..];
             match resolve(&messages[topic].1, field) {
                 Some(v) if v.is_number() || v.is_null() => {}
-                other => problems.push(format!("{id}: {path}: not a number in the MCAP ({other:?})")),
+                other => problems.push(format!(
+                    "{id}: {path}: not a number in the MCAP ({other:?})"
+                )),
             }
             let bare = field.split('[').next().unwrap();
             match doc_unit(&docs, topic, bare) {

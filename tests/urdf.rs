@@ -38,9 +38,21 @@ fn import_with_pip_mujoco(urdf_path: &std::path::Path) -> serde_json::Value {
 fn tensor(quat: [f64; 4], d: [f64; 3]) -> [[f64; 3]; 3] {
     let [w, x, y, z] = quat;
     let r = [
-        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
-        [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
-        [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
+        [
+            1.0 - 2.0 * (y * y + z * z),
+            2.0 * (x * y - w * z),
+            2.0 * (x * z + w * y),
+        ],
+        [
+            2.0 * (x * y + w * z),
+            1.0 - 2.0 * (x * x + z * z),
+            2.0 * (y * z - w * x),
+        ],
+        [
+            2.0 * (x * z - w * y),
+            2.0 * (y * z + w * x),
+            1.0 - 2.0 * (x * x + y * y),
+        ],
     ];
     let mut t = [[0.0; 3]; 3];
     for i in 0..3 {
@@ -73,7 +85,10 @@ fn pip_mujoco_imports_the_urdf_with_the_mjcf_dynamics_and_looks() {
         },
     );
     let urdf = urdf_from_model("excavator", &model, &limits).unwrap();
-    assert!(urdf.contains(r#"effort="250000" velocity="0.8""#), "joint limits written");
+    assert!(
+        urdf.contains(r#"effort="250000" velocity="0.8""#),
+        "joint limits written"
+    );
     let dir = common::temp_dir("urdf");
     let path = dir.join("excavator.urdf");
     std::fs::write(&path, &urdf).unwrap();
@@ -88,7 +103,10 @@ fn pip_mujoco_imports_the_urdf_with_the_mjcf_dynamics_and_looks() {
             model.name(ObjKind::Body, b)
         };
         let got = &bodies[&name];
-        assert!(got.is_object(), "body '{name}' missing from the import: {bodies}");
+        assert!(
+            got.is_object(),
+            "body '{name}' missing from the import: {bodies}"
+        );
         let mass = model.body_mass()[b];
         let got_mass = got["mass"].as_f64().unwrap();
         assert!(
@@ -165,7 +183,10 @@ fn pip_mujoco_imports_the_urdf_with_the_mjcf_dynamics_and_looks() {
             mjcf_colours.insert(c.map(|v| (f64::from(v) * 100.0).round() as i64));
         }
     }
-    assert_eq!(colliding_bodies_urdf, colliding_bodies_mjcf, "collision geoms");
+    assert_eq!(
+        colliding_bodies_urdf, colliding_bodies_mjcf,
+        "collision geoms"
+    );
     assert_eq!(
         visual_colours, mjcf_colours,
         "visual colours = the MJCF materials' colours (not MuJoCo's default grey)"
@@ -206,7 +227,9 @@ fn mesh_boxes_cover_the_bucket_side_plate() {
             _ => (0, 1),
         };
         let mut pts: Vec<[f64; 2]> = vertices.iter().map(|p| [p[u], p[v]]).collect();
-        let c = pts.iter().fold([0.0, 0.0], |s, p| [s[0] + p[0], s[1] + p[1]]);
+        let c = pts
+            .iter()
+            .fold([0.0, 0.0], |s, p| [s[0] + p[0], s[1] + p[1]]);
         let c = [c[0] / pts.len() as f64, c[1] / pts.len() as f64];
         pts.sort_by(|a, b| {
             (a[1] - c[1])
@@ -229,7 +252,9 @@ fn mesh_boxes_cover_the_bucket_side_plate() {
                 let (du, dv) = ((q[0] - p[0]).abs(), (q[1] - p[1]).abs());
                 // slope of the chord direction against the strip direction,
                 // whichever axis the strips run along
-                (dv / du.max(1e-12)).min(du / dv.max(1e-12)).max(dv.min(du) / dv.max(du))
+                (dv / du.max(1e-12))
+                    .min(du / dv.max(1e-12))
+                    .max(dv.min(du) / dv.max(du))
             })
             .fold(0.0, f64::max);
         let bound = pts.len() as f64 * strip * strip * 2.0 * max_slope.max(1.0);

@@ -441,7 +441,9 @@ impl<const D: u32> Serialize for Fixed<D> {
 
 impl<'de, const D: u32> Deserialize<'de> for Fixed<D> {
     fn deserialize<De: Deserializer<'de>>(deserializer: De) -> Result<Self, De::Error> {
-        Ok(Fixed(Option::<f64>::deserialize(deserializer)?.unwrap_or(f64::NAN)))
+        Ok(Fixed(
+            Option::<f64>::deserialize(deserializer)?.unwrap_or(f64::NAN),
+        ))
     }
 }
 
@@ -743,4 +745,110 @@ pub fn utc_rfc3339(t: std::time::SystemTime) -> String {
     let month = if mp < 10 { mp + 3 } else { mp - 9 };
     let year = yoe + era * 400 + i64::from(month <= 2);
     format!("{year:04}-{month:02}-{day:02}T{h:02}:{m:02}:{s:02}.{millis:03}Z")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Logged values round-trip within the precision they are written with:
+    /// |parse(json(Fixed<D>(x))) - x| <= 0.5e-D (plus one ulp of x), and
+    /// the JSON has at most D decimals.
+    #[test]
+    fn fixed_precision_round_trips_within_half_a_step() {
+        let mut x = 0.123_456_789_f64;
+        for d in [2u32, 3, 4, 6] {
+            for k in 0..2000 {
+                // Deterministic spread over signs and magnitudes 1e-3 .. 1e4.
+                x = (x * 7919.0 + 0.318_309_886).fract();
+                let v = (x - 0.5) * 10f64.powi((k % 8) - 3);
+                let text = match d {
+                    2 => serde_json::to_string(&Fixed::<2>(v)),
+                    3 => serde_json::to_string(&Fixed::<3>(v)),
+                    4 => serde_json::to_string(&Fixed::<4>(v)),
+                    _ => serde_json::to_string(&Fixed::<6>(v)),
+                }
+                .unwrap();
+                let back: f64 = text.parse().unwrap();
+                let step = 10f64.powi(-(d as i32));
+                assert!(
+                    (back - v).abs() <= 0.5 * step + 2.0 * f64::EPSILON * v.abs(),
+                    "{v} with {d} decimals wrote {text}"
+                );
+                // No longer than the number printed with d decimals.
+                let fixed_text = format!("{:.*}", d as usize, round_decimals(v, d));
+                assert!(
+                    text.len() <= fixed_text.len().max(3),
+                    "{v} with {d} decimals wrote {text}, longer than {fixed_text}"
+                );
+            }
+        }
+        assert_eq!(
+            serde_json::to_string(&Fixed::<3>(f64::NAN)).unwrap(),
+            "null"
+        );
+        assert_eq!(
+            serde_json::to_string(&Fixed::<1>(0.1 + 0.2)).unwrap(),
+            "0.3"
+        );
+        assert_eq!(round_decimals(-0.0004, 3), 0.0);
+    }
+
+    /// The barrel starts an eye from the barrel pin, the rod ends at the rod
+    /// pin, both along the pin line (the quaternion turns +z onto it).
+    #[test]
+    fn cylinder_scene_puts_barrel_and_rod_on_the_pin_line() {
+        let c = CylinderDrawing {
+            name: "boom_cyl".into(),
+            barrel_pin_m: [0.7, 0.0, 0.58],
+            rod_pin_m: [1.9, 0.0, 1.6],
+            retracted_m: 1.21,
+            stroke_m: 0.8,
+            bore_m: 0.11,
+            rod_m: 0.06,
+            p_a_pa: 20e6,
+            p_b_pa: 1e6,
+        };
+        let scene = cylinder_scene(Timestamp::from_ns(5), &[c.clone()], 28e6);
+        let e = &scene.entities[0];
+        assert_eq!((e.id.as_str(), e.frame_id.as_str()), ("boom_cyl", "world"));
+        let d: Vec<f64> = (0..3).map(|k| c.rod_pin_m[k] - c.barrel_pin_m[k]).collect();
+        let len = d.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let u: Vec<f64> = d.iter().map(|v| v / len).collect();
+        for cyl in &e.cylinders {
+            let q = cyl.pose.orientation;
+            // R(q) * z = third column of the rotation matrix.
+            let z = [
+                2.0 * (q.x * q.z + q.w * q.y),
+                2.0 * (q.y * q.z - q.w * q.x),
+                1.0 - 2.0 * (q.x * q.x + q.y * q.y),
+            ];
+            for k in 0..3 {
+                assert!((z[k] - u[k]).abs() < 1e-12, "axis {z:?} vs {u:?}");
+            }
+        }
+        let rod = &e.cylinders[1];
+        let p = rod.pose.position;
+        let end = [p.x, p.y, p.z]
+            .iter()
+            .zip(&u)
+            .map(|(p, u)| p + u * 0.5 * rod.size.z)
+            .collect::<Vec<_>>();
+        for k in 0..3 {
+            assert!((end[k] - c.rod_pin_m[k]).abs() < 1e-12);
+        }
+        assert!((rod.size.z - (c.stroke_m + CYLINDER_EYE_FRACTION * c.retracted_m)).abs() < 1e-12);
+        // High cap pressure is redder than the low rod pressure.
+        assert!(e.cylinders[0].color.r > e.cylinders[1].color.r);
+    }
+
+    #[test]
+    fn metadata_texts() {
+        assert_eq!(mujoco_version_text(222), "2.2.2");
+        let t = std::time::UNIX_EPOCH + std::time::Duration::from_millis(1_797_354_359_123);
+        assert_eq!(utc_rfc3339(t), "2026-12-15T17:05:59.123Z");
+        assert_eq!(unit_of_field("velocity_true_mm_s"), Some("mm/s"));
+        assert_eq!(unit_of_field("p_a_mpa"), Some("MPa"));
+        assert_eq!(unit_of_field("spool_a"), None);
+    }
 }

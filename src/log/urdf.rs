@@ -106,7 +106,8 @@ impl InertialInfo {
     /// The inertia tensor about the centre of mass in the body frame's axes
     /// [kg m^2], `R diag(I) R^T` (row-major, symmetric).
     pub fn tensor_in_body_kg_m2(&self) -> [[f64; 3]; 3] {
-        let r = quat_to_matrix(normalized_quat(self.principal_quat).unwrap_or([1.0, 0.0, 0.0, 0.0]));
+        let r =
+            quat_to_matrix(normalized_quat(self.principal_quat).unwrap_or([1.0, 0.0, 0.0, 0.0]));
         let d = self.principal_kg_m2;
         let mut t = [[0.0; 3]; 3];
         for (i, row) in t.iter_mut().enumerate() {
@@ -471,7 +472,10 @@ pub const MUJOCO_EXTENSION: &str =
     r#"<mujoco><compiler discardvisual="false" fusestatic="false" angle="radian"/></mujoco>"#;
 
 fn with_mujoco_extension(xml: &str) -> String {
-    match xml.find("<robot").and_then(|start| xml[start..].find('>').map(|end| start + end + 1)) {
+    match xml
+        .find("<robot")
+        .and_then(|start| xml[start..].find('>').map(|end| start + end + 1))
+    {
         Some(at) => format!("{}\n  {MUJOCO_EXTENSION}{}", &xml[..at], &xml[at..]),
         None => xml.to_string(),
     }
@@ -579,10 +583,17 @@ fn inertial_of(body: &BodyInfo) -> Result<urdf::Inertial, String> {
         ..
     } = inertial;
     if !(mass_kg.is_finite() && mass_kg > 0.0) {
-        return Err(format!("body '{}': mass {mass_kg} kg must be > 0", body.name));
+        return Err(format!(
+            "body '{}': mass {mass_kg} kg must be > 0",
+            body.name
+        ));
     }
-    check_finite(&com_m)
-        .map_err(|_| format!("body '{}': centre of mass {com_m:?} is not finite", body.name))?;
+    check_finite(&com_m).map_err(|_| {
+        format!(
+            "body '{}': centre of mass {com_m:?} is not finite",
+            body.name
+        )
+    })?;
     // Principal moments: positive and each at most the sum of the others
     // (with MuJoCo's own slack of 1e-10 relative).
     let triangle = (0..3).all(|i| d[i] <= (d[(i + 1) % 3] + d[(i + 2) % 3]) * (1.0 + 1e-10));
@@ -628,7 +639,8 @@ struct Part {
 fn parts_of(geom: &GeomInfo, context: &dyn Fn() -> String) -> Result<Vec<Part>, String> {
     let quat = normalized_quat(geom.quat)
         .ok_or_else(|| format!("{}: quat {:?} is not a rotation", context(), geom.quat))?;
-    check_finite(&geom.pos).map_err(|_| format!("{}: pos {:?} is not finite", context(), geom.pos))?;
+    check_finite(&geom.pos)
+        .map_err(|_| format!("{}: pos {:?} is not finite", context(), geom.pos))?;
     // A point of the geom frame in the body frame.
     let place = |p: [f64; 3]| {
         let r = quat_rotate(quat, p);
@@ -722,7 +734,12 @@ pub fn mesh_as_boxes(vertices: &[[f64; 3]], strip_m: f64) -> Option<Vec<([f64; 3
         return None;
     }
     let lo = |k: usize| vertices.iter().map(|v| v[k]).fold(f64::INFINITY, f64::min);
-    let hi = |k: usize| vertices.iter().map(|v| v[k]).fold(f64::NEG_INFINITY, f64::max);
+    let hi = |k: usize| {
+        vertices
+            .iter()
+            .map(|v| v[k])
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
     let extent = |k: usize| hi(k) - lo(k);
     let mut axes = [0usize, 1, 2];
     axes.sort_by(|&a, &b| extent(a).total_cmp(&extent(b)));
@@ -787,7 +804,9 @@ fn convex_hull(mut points: Vec<[f64; 2]>) -> Vec<[f64; 2]> {
             Box::new(points.iter().rev())
         };
         for &p in iter {
-            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0 {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0
+            {
                 hull.pop();
             }
             hull.push(p);

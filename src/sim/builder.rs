@@ -191,7 +191,8 @@ impl Twin {
 
         let mut info = MachineInfo::new(model, &joints);
         // log: joint effort/velocity limits for the URDF, from the hydraulics.
-        let maps: Vec<(&str, &crate::sim::CylinderMap)> = joints.iter().map(|j| (j.name.as_str(), &j.map)).collect();
+        let maps: Vec<(&str, &crate::sim::CylinderMap)> =
+            joints.iter().map(|j| (j.name.as_str(), &j.map)).collect();
         crate::log::urdf::set_joint_limits(
             &mut info.bodies,
             &crate::log::urdf::hydraulic_joint_limits(scenario, &maps),
