@@ -550,7 +550,7 @@ pub struct CylinderDrawing {
 /// Colour of a chamber at `p_pa` on a blue (0 Pa) -> red (`p_max_pa`) scale,
 /// clamped; NaN is grey.
 pub fn pressure_color(p_pa: f64, p_max_pa: f64) -> Color {
-    if !p_pa.is_finite() || !(p_max_pa > 0.0) {
+    if !p_pa.is_finite() || p_max_pa.is_nan() || p_max_pa <= 0.0 {
         return Color {
             r: 0.5,
             g: 0.5,
@@ -760,7 +760,7 @@ mod tests {
         for d in [2u32, 3, 4, 6] {
             for k in 0..2000 {
                 // Deterministic spread over signs and magnitudes 1e-3 .. 1e4.
-                x = (x * 7919.0 + 0.318_309_886).fract();
+                x = (x * 7919.0 + 0.271_3).fract();
                 let v = (x - 0.5) * 10f64.powi((k % 8) - 3);
                 let text = match d {
                     2 => serde_json::to_string(&Fixed::<2>(v)),
@@ -809,7 +809,7 @@ mod tests {
             p_a_pa: 20e6,
             p_b_pa: 1e6,
         };
-        let scene = cylinder_scene(Timestamp::from_ns(5), &[c.clone()], 28e6);
+        let scene = cylinder_scene(Timestamp::from_ns(5), std::slice::from_ref(&c), 28e6);
         let e = &scene.entities[0];
         assert_eq!((e.id.as_str(), e.frame_id.as_str()), ("boom_cyl", "world"));
         let d: Vec<f64> = (0..3).map(|k| c.rod_pin_m[k] - c.barrel_pin_m[k]).collect();
@@ -834,8 +834,8 @@ mod tests {
             .zip(&u)
             .map(|(p, u)| p + u * 0.5 * rod.size.z)
             .collect::<Vec<_>>();
-        for k in 0..3 {
-            assert!((end[k] - c.rod_pin_m[k]).abs() < 1e-12);
+        for (e, pin) in end.iter().zip(c.rod_pin_m) {
+            assert!((e - pin).abs() < 1e-12);
         }
         assert!((rod.size.z - (c.stroke_m + CYLINDER_EYE_FRACTION * c.retracted_m)).abs() < 1e-12);
         // High cap pressure is redder than the low rod pressure.

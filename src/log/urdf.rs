@@ -117,8 +117,8 @@ impl InertialInfo {
         }
         // Exact symmetry, and rounding noise (1e-16 of the trace) to 0.
         let trace = d.iter().sum::<f64>().abs();
-        for i in 0..3 {
-            for j in (i + 1)..3 {
+        for (i, j) in [(0, 1), (0, 2), (1, 2)] {
+            {
                 let mut v = 0.5 * (t[i][j] + t[j][i]);
                 if v.abs() <= 1e-13 * trace {
                     v = 0.0;
@@ -503,9 +503,8 @@ fn hinge_joint(
         effort_n_m,
         velocity_rad_s,
     } = hinge.limits.unwrap_or_default();
-    if !(effort_n_m.is_finite() && effort_n_m >= 0.0)
-        || !(velocity_rad_s.is_finite() && velocity_rad_s >= 0.0)
-    {
+    let non_negative = |v: f64| v.is_finite() && v >= 0.0;
+    if !non_negative(effort_n_m) || !non_negative(velocity_rad_s) {
         return Err(format!(
             "joint '{}': effort {effort_n_m} N m and velocity {velocity_rad_s} rad/s must be finite and >= 0",
             hinge.name
