@@ -779,7 +779,16 @@ fn foxglove_json_shapes() {
     assert_eq!(energy["title"], "imstwin.Energy");
     assert_eq!(energy["type"], "object");
     assert_eq!(energy["properties"].as_object().unwrap().len(), 3);
-    assert_eq!(energy["properties"]["useful_work_j"]["type"], "number");
+    // log: the writer writes NaN as null, so the schema allows it; the
+    // description carries the unit of the name's suffix.
+    assert_eq!(
+        energy["properties"]["useful_work_j"]["type"],
+        serde_json::json!(["number", "null"])
+    );
+    assert_eq!(
+        energy["properties"]["useful_work_j"]["description"],
+        "useful_work_j [J]"
+    );
 }
 
 #[test]
