@@ -73,6 +73,7 @@ fn find_lib(dirs: &[PathBuf], name: &str, package: &str) -> PathBuf {
 
 fn main() {
     println!("cargo:rerun-if-changed=build.rs");
+    git_revision();
     println!("cargo:rerun-if-env-changed=MUJOCO_INCLUDE_DIR");
     println!("cargo:rerun-if-env-changed=MUJOCO_LIB_DIR");
 
@@ -119,4 +120,28 @@ fn main() {
     bindings
         .write_to_file(out.join("mujoco_bindings.rs"))
         .expect("write bindings to OUT_DIR");
+}
+
+/// The git revision the crate is built from, for the MCAP metadata
+/// (`IMSTWIN_GIT_REVISION`; absent outside a checkout, e.g. from a tarball).
+fn git_revision() {
+    let git = |args: &[&str]| {
+        std::process::Command::new("git")
+            .args(args)
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    };
+    if let Some(rev) = git(&["rev-parse", "--short=12", "HEAD"]) {
+        println!("cargo:rustc-env=IMSTWIN_GIT_REVISION={rev}");
+        // Rebuilt when HEAD moves to another branch or its branch moves.
+        let mut watch = vec!["HEAD".to_string()];
+        watch.extend(git(&["symbolic-ref", "-q", "HEAD"]));
+        for r in watch {
+            if let Some(path) = git(&["rev-parse", "--git-path", &r]) {
+                println!("cargo:rerun-if-changed={path}");
+            }
+        }
+    }
 }

@@ -89,6 +89,7 @@ fn excavator_bodies() -> Vec<BodyInfo> {
             pos: [0.0; 3],
             quat: [1.0, 0.0, 0.0, 0.0],
             joint: None,
+            inertial: None,
             geoms: vec![],
         },
         BodyInfo {
@@ -103,6 +104,7 @@ fn excavator_bodies() -> Vec<BodyInfo> {
                 (15f64).to_radians().sin(),
             ],
             joint: None,
+            inertial: None,
             geoms: vec![GeomInfo {
                 shape: GeomShape::Box {
                     half: [1.0, 0.8, 0.4],
@@ -110,6 +112,7 @@ fn excavator_bodies() -> Vec<BodyInfo> {
                 pos: [0.0, 0.0, -0.4],
                 quat: [1.0, 0.0, 0.0, 0.0],
                 rgba: [0.3, 0.3, 0.3, 1.0],
+                collision: false,
             }],
         },
         BodyInfo {
@@ -123,7 +126,10 @@ fn excavator_bodies() -> Vec<BodyInfo> {
                 axis: [0.0, 2.0, 0.0],
                 range: Some([-0.6, 1.1]),
                 pos: [0.0; 3],
+                damping_n_m_s_per_rad: 0.0,
+                limits: None,
             }),
+            inertial: None,
             geoms: vec![GeomInfo {
                 shape: GeomShape::Capsule {
                     radius: 0.15,
@@ -133,6 +139,7 @@ fn excavator_bodies() -> Vec<BodyInfo> {
                 // Capsule along the body x axis: 90 deg about y.
                 quat: [0.5_f64.sqrt(), 0.0, 0.5_f64.sqrt(), 0.0],
                 rgba: rust,
+                collision: false,
             }],
         },
         BodyInfo {
@@ -145,7 +152,10 @@ fn excavator_bodies() -> Vec<BodyInfo> {
                 axis: [0.0, 1.0, 0.0],
                 range: None,
                 pos: [0.0; 3],
+                damping_n_m_s_per_rad: 0.0,
+                limits: None,
             }),
+            inertial: None,
             geoms: vec![GeomInfo {
                 shape: GeomShape::Cylinder {
                     radius: 0.1,
@@ -154,6 +164,7 @@ fn excavator_bodies() -> Vec<BodyInfo> {
                 pos: [0.8, 0.0, 0.0],
                 quat: [0.5_f64.sqrt(), 0.0, 0.5_f64.sqrt(), 0.0],
                 rgba: rust,
+                collision: false,
             }],
         },
         BodyInfo {
@@ -166,12 +177,16 @@ fn excavator_bodies() -> Vec<BodyInfo> {
                 axis: [0.0, 1.0, 0.0],
                 range: Some([-1.0, 0.5]),
                 pos: [0.0; 3],
+                damping_n_m_s_per_rad: 0.0,
+                limits: None,
             }),
+            inertial: None,
             geoms: vec![GeomInfo {
                 shape: GeomShape::Sphere { radius: 0.3 },
                 pos: [0.3, 0.0, 0.0],
                 quat: [1.0, 0.0, 0.0, 0.0],
                 rgba: [0.2, 0.2, 0.2, 0.8],
+                collision: false,
             }],
         },
     ]
@@ -764,7 +779,16 @@ fn foxglove_json_shapes() {
     assert_eq!(energy["title"], "imstwin.Energy");
     assert_eq!(energy["type"], "object");
     assert_eq!(energy["properties"].as_object().unwrap().len(), 3);
-    assert_eq!(energy["properties"]["useful_work_j"]["type"], "number");
+    // log: the writer writes NaN as null, so the schema allows it; the
+    // description carries the unit of the name's suffix.
+    assert_eq!(
+        energy["properties"]["useful_work_j"]["type"],
+        serde_json::json!(["number", "null"])
+    );
+    assert_eq!(
+        energy["properties"]["useful_work_j"]["description"],
+        "useful_work_j [J]"
+    );
 }
 
 #[test]

@@ -53,6 +53,8 @@ pub mod data;
 pub mod error;
 pub mod lean;
 pub mod model;
+// log: model arrays for the URDF/scene export (a second `impl Model`).
+mod model_info;
 pub mod render;
 
 pub use data::{Data, Pose, PrivateModel};

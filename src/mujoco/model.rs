@@ -361,7 +361,7 @@ impl Model {
         Ok(())
     }
 
-    fn raw(&self) -> &ffi::mjModel {
+    pub(super) fn raw(&self) -> &ffi::mjModel {
         // SAFETY: valid for the lifetime of self.
         unsafe { self.ptr.as_ref() }
     }

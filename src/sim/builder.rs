@@ -196,7 +196,14 @@ impl Twin {
             );
         }
 
-        let info = MachineInfo::new(model, &joints);
+        let mut info = MachineInfo::new(model, &joints);
+        // log: joint effort/velocity limits for the URDF, from the hydraulics.
+        let maps: Vec<(&str, &crate::sim::CylinderMap)> =
+            joints.iter().map(|j| (j.name.as_str(), &j.map)).collect();
+        crate::log::urdf::set_joint_limits(
+            &mut info.bodies,
+            &crate::log::urdf::hydraulic_joint_limits(scenario, &maps),
+        );
         let sample = Sample {
             joints: vec![JointSample::default(); n],
             bodies: vec![BodyPose::default(); model.nbody()],

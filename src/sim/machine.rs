@@ -10,8 +10,8 @@
 
 use super::kinematics::{CylinderMap, JointIds};
 use crate::error::{Error, Result};
-use crate::log::urdf::{BodyInfo, GeomInfo, GeomShape, JointInfo};
-use crate::mujoco::{GeomType, MjError, Model, ObjKind};
+use crate::log::urdf::BodyInfo;
+use crate::mujoco::{MjError, Model, ObjKind};
 
 /// Samples of each cylinder's length map over its joint's range.
 const MAP_SAMPLES: usize = 721;
@@ -132,62 +132,11 @@ pub fn actuated_joints(model: &Model, file: &str) -> Result<Vec<ActuatedJoint>> 
         .collect()
 }
 
-/// The model's kinematic tree and simple geometry, for the URDF.
+/// The model's kinematic tree, mass properties and geometry, for the URDF.
+// log: the extraction lives in log::urdf::bodies_from_model (dynamics,
+// materials, collisions, meshes); joint limits are set by the builder.
 pub fn body_infos(model: &Model) -> Vec<BodyInfo> {
-    let mut bodies = Vec::with_capacity(model.nbody());
-    for b in 0..model.nbody() {
-        let mut name = model.name(ObjKind::Body, b);
-        if b == 0 {
-            name = "world".into();
-        } else if name.is_empty() {
-            name = format!("body{b}");
-        }
-        let joint = if model.body_jntnum()[b] > 0 {
-            let j = model.body_jntadr()[b] as usize;
-            model.jnt_is_hinge(j).then(|| JointInfo {
-                name: model.name(ObjKind::Joint, j),
-                axis: model.jnt_axis()[j],
-                range: (model.jnt_limited()[j] != 0).then(|| model.jnt_range()[j]),
-                pos: model.jnt_pos()[j],
-            })
-        } else {
-            None
-        };
-        let geoms = (0..model.ngeom())
-            .filter(|&g| model.geom_bodyid()[g] as usize == b)
-            .filter_map(|g| {
-                let s = model.geom_size()[g];
-                let shape = match model.geom_shape(g) {
-                    GeomType::Box => GeomShape::Box { half: s },
-                    GeomType::Sphere => GeomShape::Sphere { radius: s[0] },
-                    GeomType::Cylinder => GeomShape::Cylinder {
-                        radius: s[0],
-                        half_length: s[1],
-                    },
-                    GeomType::Capsule => GeomShape::Capsule {
-                        radius: s[0],
-                        half_length: s[1],
-                    },
-                    _ => return None,
-                };
-                Some(GeomInfo {
-                    shape,
-                    pos: model.geom_pos()[g],
-                    quat: model.geom_quat()[g],
-                    rgba: model.geom_rgba()[g],
-                })
-            })
-            .collect();
-        bodies.push(BodyInfo {
-            name,
-            parent: (b > 0).then(|| model.body_parent()[b] as usize),
-            pos: model.body_pos()[b],
-            quat: model.body_quat()[b],
-            joint,
-            geoms,
-        });
-    }
-    bodies
+    crate::log::urdf::bodies_from_model(model, &std::collections::BTreeMap::new())
 }
 
 /// What the logs need to know of the machine, once, at the start: the
