@@ -373,10 +373,16 @@ fn mcap_round_trip_messages_attachments_metadata() {
     };
     write(&mut log, ch_log, "/log", 750_000_000, &warning);
     let scenario_toml = b"[scenario]\nname = \"dig_cycle\"\nduration_s = 1.0\n".to_vec();
-    log.attach("scenario.toml", "application/toml", &scenario_toml, 0)
+    log.attach("scenario.toml", "application/toml", &scenario_toml, 0, 0)
         .unwrap();
-    log.attach("snapshot.png", "image/png", &png_bytes, 500_000_000)
-        .unwrap();
+    log.attach(
+        "snapshot.png",
+        "image/png",
+        &png_bytes,
+        500_000_000,
+        500_000_000,
+    )
+    .unwrap();
     log.finish().unwrap();
 
     // Read back every message, in file order.

@@ -191,16 +191,19 @@ impl McapLog {
     /// Stores a file (a plot, the scenario TOML, the MJCF) in the log.
     /// This closes the current chunk, so attach at the start or the end of a
     /// run rather than at every step.
+    /// Attach a file: `log_time_ns` on the run's clock (simulated time),
+    /// `create_time_ns` when its content was made (wall clock, Unix ns).
     pub fn attach(
         &mut self,
         name: &str,
         media_type: &str,
         data: &[u8],
         log_time_ns: u64,
+        create_time_ns: u64,
     ) -> Result<(), LogError> {
         let attachment = mcap::Attachment {
             log_time: log_time_ns,
-            create_time: log_time_ns,
+            create_time: create_time_ns,
             name: name.to_string(),
             media_type: media_type.to_string(),
             data: Cow::Borrowed(data),

@@ -199,7 +199,15 @@ impl Recorder {
         meta.insert("seed".into(), loaded.scenario.seed.to_string());
         meta.insert("command_line".into(), command_line.to_string());
         meta.insert("overrides".into(), loaded.overrides.join(" "));
-        meta.insert("mujoco_version".into(), machine.mujoco_version.to_string());
+        meta.insert(
+            "mujoco_version".into(),
+            super::foxglove::mujoco_version_text(machine.mujoco_version),
+        );
+        meta.insert("git_revision".into(), super::foxglove::git_revision());
+        meta.insert(
+            "wall_clock_start_utc".into(),
+            super::foxglove::utc_rfc3339(std::time::SystemTime::now()),
+        );
         let mut mcap = McapLog::create(path, &meta)?;
         let mut messages = 0;
 
@@ -213,6 +221,7 @@ impl Recorder {
             "application/toml",
             loaded.text.as_bytes(),
             0,
+            modified_ns(&loaded.path),
         )?;
         if let Some(dir) = loaded.mjcf_path.parent() {
             if let Ok(entries) = std::fs::read_dir(dir) {
@@ -227,7 +236,7 @@ impl Recorder {
                             "mjcf/{}",
                             f.file_name().unwrap_or_default().to_string_lossy()
                         );
-                        mcap.attach(&name, "application/xml", &bytes, 0)?;
+                        mcap.attach(&name, "application/xml", &bytes, 0, modified_ns(&f))?;
                     }
                 }
             }
@@ -514,8 +523,13 @@ impl Recorder {
         };
         self.log(t, level, &what)?;
         let json = serde_json::to_vec_pretty(metrics).unwrap_or_default();
-        self.mcap
-            .attach("metrics.json", "application/json", &json, ns(t))?;
+        self.mcap.attach(
+            "metrics.json",
+            "application/json",
+            &json,
+            ns(t),
+            super::foxglove::unix_ns(std::time::SystemTime::now()),
+        )?;
         let path = self.path.clone();
         self.mcap.finish()?;
         Ok(path)
@@ -541,4 +555,12 @@ fn transform(
         },
         rotation: Quaternion::from_wxyz(quat_wxyz),
     }
+}
+
+/// When a file attached to the log was last changed [Unix ns] (0 unknown).
+fn modified_ns(path: &Path) -> u64 {
+    std::fs::metadata(path)
+        .and_then(|m| m.modified())
+        .map(super::foxglove::unix_ns)
+        .unwrap_or(0)
 }
