@@ -161,7 +161,7 @@ mod tests {
         };
         let e = build("pid", &swing).err().unwrap();
         assert!(
-            e.contains("controller.pid.swing") && e.contains("'swing'"),
+            e.contains("controller.pid.swing") && e.contains("joint `swing`"),
             "{e}"
         );
     }
