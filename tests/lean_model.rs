@@ -5,6 +5,7 @@
 //! for pictures, and the guards that refuse a model of another layout.
 
 use imstwin::mujoco::{Data, MjError, Model, ObjKind};
+use imstwin::sim::{CylinderMap, JointIds};
 
 const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/mjcf/scene.xml");
 
@@ -15,18 +16,21 @@ fn models() -> (Model, Model) {
     )
 }
 
-/// Cylinder forces that hold the front still at its current pose
-/// (qfrc_bias / moment arm), plus `extra_n` on each cylinder.
+/// Cylinder forces that hold the front still at its current pose, plus
+/// `extra_n` on each cylinder, indexed by actuator. Four-bar: the bucket
+/// tendon spans the arm and the side link, so its moment on the `bucket`
+/// dof is zero; the holding force goes through the linkage chain
+/// (`CylinderMap::holding_force_n`: reduced bias / chain slope dL/dq).
 fn holding_ctrl(d: &mut Data<'_>, extra_n: [f64; 3]) -> [f64; 3] {
     d.forward().unwrap();
     let m = d.model();
     let mut out = [0.0; 3];
     for (j, name) in ["boom", "arm", "bucket"].iter().enumerate() {
-        let t = m.id(ObjKind::Tendon, &format!("{name}_cyl")).unwrap();
-        let jnt = m.id(ObjKind::Joint, name).unwrap();
-        let dof = m.jnt_dofadr()[jnt] as usize;
-        let moment = d.ten_moment(t)[dof];
-        out[j] = d.qfrc_bias()[dof] / moment + extra_n[j];
+        let ids = JointIds::find(m, name).unwrap();
+        let map = CylinderMap::build(m, &ids, 181).unwrap();
+        let f = map.holding_force_n(d, &ids);
+        assert!(f.is_finite(), "{name}: holding force {f} N");
+        out[ids.actuator] = f + extra_n[j];
     }
     out
 }
