@@ -96,14 +96,27 @@ fn every_value_belongs_to_its_timestamp(r: &Read) {
     let mut moving = 0.0f64;
     for (t, js) in &states {
         let names = js["name"].as_array().unwrap();
+        // four-bar: /joint_states holds the passive linkage hinges too (the
+        // loop is a soft equality, so closing it from the actuated angles
+        // alone would be off by its compliance, ~3 um on the bucket).
         for (k, n) in names.iter().enumerate() {
             let j = model.id(ObjKind::Joint, n.as_str().unwrap()).unwrap();
             let adr = model.jnt_qposadr()[j] as usize;
             data.qpos_mut()[adr] = js["position"][k].as_f64().unwrap();
             moving = moving.max(js["velocity"][k].as_f64().unwrap().abs());
         }
+        assert_eq!(
+            names.len(),
+            model.njnt(),
+            "/joint_states names every joint of the machine: {names:?}"
+        );
         data.kinematics().unwrap();
-        for n in names {
+        // The actuated ones have a cylinder and a /control topic.
+        for n in names.iter().filter(|n| {
+            model
+                .id(ObjKind::Tendon, &format!("{}_cyl", n.as_str().unwrap()))
+                .is_ok()
+        }) {
             let n = n.as_str().unwrap();
             let tendon = model.id(ObjKind::Tendon, &format!("{n}_cyl")).unwrap();
             let x_mm = (data.ten_length()[tendon] - model.tendon_range()[tendon][0]) * 1e3;

@@ -112,7 +112,9 @@ pub struct Header {
 
 /// /joint_states, shaped like ROS sensor_msgs/JointState: per actuated
 /// joint its name, position [rad], velocity [rad/s] and effort [N m] (the
-/// cylinder's pin force about the joint).
+/// cylinder's pin force about the joint), then the passive linkage hinges
+/// (four-bar side link and H-link) with effort 0, so the message holds the
+/// whole configuration.
 #[derive(Debug, Clone, Serialize, Deserialize, Default, PartialEq)]
 pub struct JointStateMsg {
     pub header: Header,
@@ -320,7 +322,13 @@ impl Recorder {
                 snapshot,
                 log,
             },
-            joint_names: machine.joint_names.clone(),
+            // The actuated joints, then the passive linkage hinges.
+            joint_names: machine
+                .joint_names
+                .iter()
+                .chain(&machine.passive_joint_names)
+                .cloned()
+                .collect(),
             body_names: bodies.iter().map(|b| b.name.clone()).collect(),
             body_parents: bodies.iter().map(|b| b.parent.unwrap_or(0)).collect(),
             moving_bodies: (1..bodies.len())
@@ -413,9 +421,25 @@ impl Recorder {
                 frame_id: String::new(),
             },
             name: self.joint_names.clone(),
-            position: s.joints.iter().map(|j| j.q_rad).collect(),
-            velocity: s.joints.iter().map(|j| j.qd_rad_s).collect(),
-            effort: s.joints.iter().map(|j| j.effort_n_m).collect(),
+            position: s
+                .joints
+                .iter()
+                .map(|j| j.q_rad)
+                .chain(s.passive_q_rad.iter().copied())
+                .collect(),
+            velocity: s
+                .joints
+                .iter()
+                .map(|j| j.qd_rad_s)
+                .chain(s.passive_qd_rad_s.iter().copied())
+                .collect(),
+            // Passive hinges carry no actuator: effort 0.
+            effort: s
+                .joints
+                .iter()
+                .map(|j| j.effort_n_m)
+                .chain(s.passive_q_rad.iter().map(|_| 0.0))
+                .collect(),
         };
         self.put(self.ch.joint_states, time_ns, &js)?;
         for (k, j) in s.joints.iter().enumerate() {

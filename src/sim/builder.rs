@@ -199,6 +199,8 @@ impl Twin {
         let info = MachineInfo::new(model, &joints);
         let sample = Sample {
             joints: vec![JointSample::default(); n],
+            passive_q_rad: vec![0.0; info.passive_joint_names.len()],
+            passive_qd_rad_s: vec![0.0; info.passive_joint_names.len()],
             bodies: vec![BodyPose::default(); model.nbody()],
             ..Sample::default()
         };

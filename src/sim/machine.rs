@@ -8,7 +8,7 @@
 //! Also here: the model's kinematic tree as plain data for the URDF, so that
 //! `log/` never reads MuJoCo.
 
-use super::kinematics::{CylinderMap, JointIds};
+use super::kinematics::{CylinderMap, Hinge, JointIds};
 use crate::error::{Error, Result};
 use crate::log::urdf::{BodyInfo, GeomInfo, GeomShape, JointInfo};
 use crate::mujoco::{GeomType, MjError, Model, ObjKind};
@@ -197,6 +197,11 @@ pub fn body_infos(model: &Model) -> Vec<BodyInfo> {
 pub struct MachineInfo {
     pub joint_names: Vec<String>,
     pub cylinder_names: Vec<String>,
+    /// The passive linkage hinges (four-bar: side link, then H-link of each
+    /// actuated joint that has a linkage, in the joints' order), as
+    /// `Sample::passive_q_rad` lists them; logged on /joint_states so a
+    /// reader can rebuild the whole configuration.
+    pub passive_joint_names: Vec<String>,
     pub bodies: Vec<BodyInfo>,
     /// Per body: true if it has no joint of its own (a static transform).
     pub body_fixed: Vec<bool>,
@@ -204,11 +209,23 @@ pub struct MachineInfo {
     pub mujoco_version: i32,
 }
 
+/// The passive linkage hinges of `joints`, in the order of
+/// `MachineInfo::passive_joint_names`.
+pub fn passive_hinges(joints: &[ActuatedJoint]) -> impl Iterator<Item = &Hinge> {
+    joints
+        .iter()
+        .filter_map(|j| j.map.linkage())
+        .flat_map(|l| l.passive.iter())
+}
+
 impl MachineInfo {
     pub fn new(model: &Model, joints: &[ActuatedJoint]) -> MachineInfo {
         MachineInfo {
             joint_names: joints.iter().map(|j| j.name.clone()).collect(),
             cylinder_names: joints.iter().map(|j| j.cylinder_name()).collect(),
+            passive_joint_names: passive_hinges(joints)
+                .map(|h| model.name(ObjKind::Joint, h.joint).to_string())
+                .collect(),
             bodies: body_infos(model),
             body_fixed: (0..model.nbody())
                 .map(|b| model.body_jntnum()[b] == 0)

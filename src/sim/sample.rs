@@ -91,6 +91,12 @@ pub struct Sample {
     pub t_s: f64,
     /// One entry per actuated joint, in the machine's order.
     pub joints: Vec<JointSample>,
+    /// Angle [rad] and rate [rad/s] of every passive linkage hinge, in the
+    /// order of `MachineInfo::passive_joint_names` (MuJoCo's state: the
+    /// four-bar loop is a soft equality, so these are not exactly the
+    /// closed-loop angles of `joints`).
+    pub passive_q_rad: Vec<f64>,
+    pub passive_qd_rad_s: Vec<f64>,
     pub supply: SupplySample,
     /// Payload in the bucket [kg].
     pub payload_kg: f64,

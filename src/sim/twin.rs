@@ -9,7 +9,7 @@ use super::disturbance::{payload_inertia, payload_mass, soil_force};
 use super::friction::FrictionLinearisation;
 use super::kinematics::{CylinderMap, JointIds};
 use super::ledger::MechLedger;
-use super::machine::{ActuatedJoint, MachineInfo};
+use super::machine::{passive_hinges, ActuatedJoint, MachineInfo};
 use super::metrics::*;
 use super::reference::Reference;
 use super::sample::{return_pressure, BodyPose, EnergySample, Sample, SupplySample};
@@ -307,6 +307,10 @@ impl Twin {
             js.effort_n_m = js.force_n * joint.map.piston(js.q_rad).1;
             (js.return_pressure_pa, js.outlet_pressure_pa) =
                 return_pressure(v, st.p_a_pa, st.p_b_pa, area_a, area_b);
+        }
+        for (k, h) in passive_hinges(&self.joints).enumerate() {
+            s.passive_q_rad[k] = qpos[h.qpos];
+            s.passive_qd_rad_s[k] = qvel[h.dof];
         }
         let sup = self.circuit.supply_state();
         s.supply = SupplySample {
