@@ -116,7 +116,10 @@ fn every_command_under_sigint_and_sigterm_exits_130_with_finished_marked_outputs
         .map(String::from)
         .to_vec();
         args.extend(no_shots.clone());
-        args.extend(["--set".into(), "duration=120".into()]);
+        // 1200 s simulated: ~19 s wall at the lean model's ~64x real time
+        // (flat ground, c1, this machine), so the signal at <= 1.5 s always
+        // lands inside the work; the run stops there, so the test stays short.
+        args.extend(["--set".into(), "duration=1200".into()]);
         let t = rng.uniform(0.3, 1.5);
         let (code, err) = interrupt(&args, sig, t);
         assert_eq!(code, Some(130), "run after {t:.2} s: {err}");
@@ -139,7 +142,10 @@ fn every_command_under_sigint_and_sigterm_exits_130_with_finished_marked_outputs
         .map(String::from)
         .to_vec();
         args.extend(no_shots.clone());
-        args.extend(["--set".into(), "duration=120".into()]);
+        // 1200 s simulated: ~19 s wall at the lean model's ~64x real time
+        // (flat ground, c1, this machine), so the signal at <= 1.5 s always
+        // lands inside the work; the run stops there, so the test stays short.
+        args.extend(["--set".into(), "duration=1200".into()]);
         let t = rng.uniform(0.3, 1.5);
         let (code, err) = interrupt(&args, sig, t);
         assert_eq!(code, Some(130), "compare after {t:.2} s: {err}");
@@ -157,8 +163,10 @@ fn every_command_under_sigint_and_sigterm_exits_130_with_finished_marked_outputs
         let mut args: Vec<String> = [
             "sweep",
             &flat,
+            // 1000 one-second runs on 2 jobs: > 8 s of work at 64x real
+            // time, past the latest signal (2 s).
             "--runs",
-            "300",
+            "1000",
             "--jobs",
             "2",
             "--out",
