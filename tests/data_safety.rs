@@ -719,6 +719,13 @@ fn mjcf_problems_exit_2_naming_the_file() {
             let (code, _, err) = run_cli(&[cmd, &s(&sc)]);
             assert_eq!(code, 2, "{cmd} {from}: {err}");
             assert!(err.contains("scene.xml"), "{cmd} {from}: {err}");
+            if from.starts_with("joint") {
+                // The cylinder left without its joint, by both names.
+                assert!(
+                    err.contains("'arm_cyl'") && err.contains("joint named 'arm'"),
+                    "{cmd} {from}: {err}"
+                );
+            }
         }
     }
     // An unlimited cylinder tendon.

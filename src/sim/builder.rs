@@ -47,7 +47,18 @@ impl Twin {
         let joints = actuated_joints(model, &mjcf_file)?;
         let n = joints.len();
         let names: Vec<&str> = joints.iter().map(|j| j.name.as_str()).collect();
-        scenario.check_joints(file, &names)?;
+        // A joint table the MJCF lacks: the message names the MJCF as well
+        // as the scenario key, so the user knows which model to look at.
+        scenario.check_joints(file, &names).map_err(|e| match e {
+            crate::scenario::ScenarioError::Key { file, key, message } => {
+                crate::scenario::ScenarioError::Key {
+                    file,
+                    key,
+                    message: format!("{message}; the MJCF is {mjcf_file}"),
+                }
+            }
+            other => other,
+        })?;
         let model_err = |source| Error::Model {
             file: mjcf_file.clone(),
             source,

@@ -48,6 +48,31 @@ fn contract_names(name: &str) -> [(ObjKind, String); 4] {
 /// The actuated joints of `model` (loaded from `file`, for the messages),
 /// in model order, with their ids. Passive joints are skipped.
 pub fn discover_joints(model: &Model, file: &str) -> Result<Vec<JointIds>> {
+    // A cylinder (tendon or actuator NAME_cyl) whose joint NAME is missing,
+    // e.g. a renamed joint: an error naming the MJCF and both names, not a
+    // silently dropped cylinder.
+    for (kind, count) in [
+        (ObjKind::Tendon, model.ntendon()),
+        (ObjKind::Actuator, model.nu()),
+    ] {
+        for i in 0..count {
+            let cyl = model.name(kind, i);
+            let Some(joint) = cyl.strip_suffix("_cyl") else {
+                continue;
+            };
+            if model.id(ObjKind::Joint, joint).is_err() {
+                return Err(Error::Inconsistent {
+                    file: file.to_string(),
+                    message: format!(
+                        "the model has a {} named '{cyl}' but no joint named '{joint}' for it to \
+                         drive (the cylinder contract in mjcf/README.md: hinge joint NAME with \
+                         tendon and actuator NAME_cyl)",
+                        kind_label(kind)
+                    ),
+                });
+            }
+        }
+    }
     let mut found = Vec::new();
     for j in 0..model.njnt() {
         let name = model.name(ObjKind::Joint, j);
