@@ -294,6 +294,14 @@ pub fn export(mcap_path: &Path, format: Format, out_dir: &Path) -> Result<Vec<Pa
         flatten(&value, "", "", units, &mut cells);
         tables.entry(topic).or_default().push(cells);
     }
+    // Rows in log-time order (stable): a file may hold messages written
+    // after later ones (snapshots and their /log lines come from the render
+    // worker at the end of a run); readers index by log time.
+    for table in tables.values_mut() {
+        table
+            .rows
+            .sort_by_key(|row| row.first().and_then(Value::as_u64).unwrap_or(0));
+    }
     std::fs::create_dir_all(out_dir).map_err(|e| Error::output(out_dir, e))?;
     let mut written = Vec::new();
     for (topic, table) in &tables {
