@@ -286,10 +286,15 @@ fn kfilter_estimates_converge_to_true_velocity_and_load() {
         ..SensorParams::default()
     };
     // The unknown force the observer must find: the plant's friction less the
-    // viscous part the nominal model knows, -(F_fr(v, p_A, p_B) - b v), the
-    // Coulomb level 300 N + 4e-5 (p_A + p_B) ~ 0.6 kN with its Stribeck shape.
-    let fr = cfg.circuit.actuators[0].cylinder.friction.clone();
-    let coulomb = move |t: &Tick| -(fr.force(t.v, t.pa, t.pb) - fr.viscous_n_s_per_m * t.v);
+    // viscous part the nominal model knows, -(F_fr - b v), the Coulomb level
+    // 300 N + 4e-5 (p_A + p_B) ~ 0.6 kN. F_fr is the plant's LuGre force
+    // itself (the bristle state), not the steady Stribeck curve
+    // `FrictionParams::force`: at rest and through each reversal the seal
+    // holds any force within +-F_s while the static curve says 0 (at v = 0)
+    // or +-F_c, so the curve is no truth to converge to (against it the
+    // estimate missed by 0.58 kN rms, as much as an estimate of 0).
+    let b = cfg.circuit.actuators[0].cylinder.friction.viscous_n_s_per_m;
+    let coulomb = move |t: &Tick| -(t.fr - b * t.v);
     let zero = |_: &Tick| 0.0;
     let (ev, ef, mean_ef, vmax) = observer_errors(&nom, &cfg, &quiet, 1.0, &coulomb);
     let (_, ef0, _, _) = observer_errors(&nom, &cfg, &quiet, 1.0, &zero);

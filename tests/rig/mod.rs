@@ -15,6 +15,9 @@ pub trait Plant {
     fn truth(&self) -> TrueSignals;
     fn x(&self) -> f64;
     fn v(&self) -> f64;
+    /// The plant's seal friction force now [N], + opposing extension (the
+    /// LuGre state's force, not a static curve).
+    fn friction_n(&self) -> f64;
     fn step(&mut self, cmd: Command, dt: f64);
 }
 
@@ -147,6 +150,9 @@ impl Plant for HydRig {
     fn v(&self) -> f64 {
         self.rig.v_m_s
     }
+    fn friction_n(&self) -> f64 {
+        self.rig.circuit.actuator_state(0).friction_n
+    }
     fn step(&mut self, cmd: Command, dt: f64) {
         self.rig.circuit.set_command(0, cmd.u_a, cmd.u_b);
         let n = (dt / self.dt_mech).round().max(1.0) as usize;
@@ -166,6 +172,8 @@ pub struct Tick {
     pub v: f64,
     pub pa: f64,
     pub pb: f64,
+    /// The plant's friction force at t [N] (LuGre state).
+    pub fr: f64,
     pub cmd: Command,
     pub tel: Telemetry,
 }
@@ -201,6 +209,7 @@ pub fn run(
             v: rig.v(),
             pa: tr.p_a_pa,
             pb: tr.p_b_pa,
+            fr: rig.friction_n(),
             cmd,
             tel: ctrl.telemetry(),
         });
