@@ -32,6 +32,18 @@ pub struct ValveLayerParams {
     /// Laminar-transition pressure p_cr of the valve's orifice law [Pa] (data sheet;
     /// the twin's valves: 1e5). 0 = pure square-root law.
     pub transition_pressure_pa: f64,
+    /// Residual command dead band of the valve the controller believes in
+    /// [-], in [0, 0.5): the part of the command that opens no edge after
+    /// the valve electronics' own overlap compensation, `(d - c)/(1 - c)`
+    /// for a spool lap `d` and an OBE jump `c` (the 4WREE's nominal 0.10
+    /// and 0.08: 0.0217, docs/controllers.md, "Valve dead band"). The layer
+    /// adds it back (`u -> sign(u)(b + (1 - b)|u|)`, ramped in over
+    /// `deadband_ramp`), so that the opening is linear in the flow command
+    /// again. Default 0: a zero-lap valve (the ideal plant).
+    pub command_deadband: f64,
+    /// Command range over which the dead-band jump is ramped in [-], in
+    /// (0, 0.1] (typical 0.01, the OBE's own ramp: a continuous map).
+    pub deadband_ramp: f64,
 }
 
 impl Default for ValveLayerParams {
@@ -41,6 +53,8 @@ impl Default for ValveLayerParams {
             flow_blend_m3_s: 1.0e-6,
             pressure_filter_hz: 200.0,
             transition_pressure_pa: 1.0e5,
+            command_deadband: 0.0,
+            deadband_ramp: 0.01,
         }
     }
 }
@@ -75,7 +89,35 @@ impl ValveLayerParams {
             self.transition_pressure_pa >= 0.0 && self.transition_pressure_pa < 5.0e6,
             "in [0, 5e6)",
         )?;
+        check(
+            p,
+            "command_deadband",
+            self.command_deadband,
+            (0.0..0.5).contains(&self.command_deadband),
+            "in [0, 0.5)",
+        )?;
+        check(
+            p,
+            "deadband_ramp",
+            self.deadband_ramp,
+            self.deadband_ramp > 0.0 && self.deadband_ramp <= 0.1,
+            "in (0, 0.1]",
+        )?;
         Ok(())
+    }
+
+    /// The spool command that gives the opening `u` [-] through the
+    /// residual dead band `command_deadband` (`b`): `sign(u) (b j + (1 - b)
+    /// |u|)`, `j = min(|u| / deadband_ramp, 1)`; odd, monotone, `0 -> 0`,
+    /// `+-1 -> +-1`, the identity for `b = 0`.
+    pub fn compensate_deadband(&self, u: f64) -> f64 {
+        let b = self.command_deadband;
+        if b <= 0.0 || u == 0.0 || !u.is_finite() {
+            return u;
+        }
+        let mag = u.abs().min(1.0);
+        let jump = b * (mag / self.deadband_ramp).min(1.0);
+        u.signum() * (jump + (1.0 - b) * mag).min(1.0)
     }
 
     /// The edge drop [Pa] at which an opening `u` in (0, 1] passes the flow `q`

@@ -383,7 +383,12 @@ impl C1Controller {
             (q_l, flow_to_spool(q_l, low.kv(&n), pr_l, &p.valve).0)
         };
 
-        // 10. Map roles to ports and blend after a swap.
+        // 10. Map roles to ports and blend after a swap. Each command goes out
+        //     through the believed residual dead band of the valve (valve layer).
+        let (u_c, u_l) = (
+            p.valve.compensate_deadband(u_c),
+            p.valve.compensate_deadband(u_l),
+        );
         let mut cmd = match load {
             Chamber::A => Command { u_a: u_c, u_b: u_l },
             Chamber::B => Command { u_a: u_l, u_b: u_c },
