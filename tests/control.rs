@@ -1417,3 +1417,39 @@ fn saturation_keeps_c1_finite_inside_a_relaxed_funnel_and_no_worse_than_matched_
     assert!(a <= 1.01 * b, "C1 MAE {a} vs c2-matched {b}");
     assert!(ma <= 1.01 * mb, "C1 max {ma} vs c2-matched {mb}");
 }
+
+/// The valve layer's dead-band compensation against the plant's own valve
+/// (spool lap d = 0.10, OBE jump c = 0.08, `hydraulics::ValveParams`): with
+/// the believed band b = (d - c)/(1 - c) the opening the plant makes of the
+/// compensated command is the asked-for opening |u| (analytic: ((c + (1-c)(b
+/// + (1-b)u)) - d)/(1 - d) = u), for every |u| beyond both ramps; without
+/// it the small commands open nothing.
+#[test]
+fn deadband_compensation_makes_the_lapped_valve_linear_again() {
+    let valve = imstwin::hydraulics::ValveParams::default();
+    let (d, c) = (valve.overlap_fraction, valve.overlap_compensation);
+    let layer = ValveLayerParams {
+        command_deadband: (d - c) / (1.0 - c),
+        ..ValveLayerParams::default()
+    };
+    let opening = |u: f64| valve.opening(valve.spool_setpoint(u));
+    for k in 2..=100 {
+        let u = 0.01 * k as f64;
+        for s in [1.0, -1.0] {
+            let got = opening(layer.compensate_deadband(s * u));
+            assert!((got - u).abs() < 1e-12, "u = {}: opening {got}", s * u);
+        }
+    }
+    // Uncompensated, a 2 % command opens no edge.
+    assert_eq!(opening(0.02), 0.0);
+    // Identity at b = 0, odd and monotone through null.
+    assert_eq!(ValveLayerParams::default().compensate_deadband(0.3), 0.3);
+    let mut prev = -1.0;
+    for k in -1000..=1000 {
+        let y = layer.compensate_deadband(k as f64 * 1e-3);
+        assert!(y >= prev, "not monotone at {k}");
+        prev = y;
+    }
+    assert_eq!(layer.compensate_deadband(0.0), 0.0);
+    assert_eq!(layer.compensate_deadband(1.0), 1.0);
+}
