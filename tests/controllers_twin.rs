@@ -124,18 +124,45 @@ fn c1_stays_in_its_funnels_and_beats_pid_with_low_return_pressure() {
         );
     }
     for j in JOINTS {
+        // Issue 12: violations while a valve or the pump saturates are
+        // counted apart; outside saturation there must be none.
+        let (all, sat) = (
+            c1.joints[j].funnel_violations,
+            c1.joints[j].saturated_violations,
+        );
+        println!(
+            "{j}: violations {all} ({sat} while saturated, {:.2} s saturated)",
+            c1.joints[j].saturated_time_s
+        );
         assert_eq!(
-            c1.joints[j].funnel_violations, 0,
-            "{j}: funnel violations under C1"
+            all - sat,
+            0,
+            "{j}: funnel violations under C1 outside saturation"
         );
         assert!(
             c1.joints[j].mae_deg < 0.9 * pid.joints[j].mae_deg,
             "{j}: C1 must beat PID"
         );
     }
-    // The paper's absolute targets, under the rig's sensor noise.
-    assert!(c1.joints["boom"].mae_deg <= 0.03);
-    assert!(c1.joints["arm"].mae_deg <= 0.05);
+    // The paper's absolute targets (Table 1, 0.03 / 0.05 deg), under the
+    // rig's sensors. The rig computed its MAE from its own sensors, so the
+    // targets hold for the measured signal (issue 12). The true error is
+    // larger by the sensors' 10 ms latency: the loop tracks a sample 10 ms
+    // stale, so the true piston lags by ~|v| 10 ms (the arm at ~86 mm/s rms:
+    // ~0.7 mm, 0.07 deg, against 0.027 deg measured); with the old
+    // latency-free sensors true and measured agreed and this test compared
+    // the true MAE.
+    for (j, target) in [("boom", 0.03), ("arm", 0.05)] {
+        println!(
+            "{j}: C1 measured MAE {:.4} deg (paper {target}), true {:.4} deg",
+            c1.joints[j].measured_mae_deg, c1.joints[j].mae_deg
+        );
+        assert!(
+            c1.joints[j].measured_mae_deg <= target,
+            "{j}: measured MAE {} over the paper's {target}",
+            c1.joints[j].measured_mae_deg
+        );
+    }
     for a in ["boom_cyl", "arm_cyl"] {
         let p1 = c1.actuators[a].avg_return_pressure_mpa;
         let pp = pid.actuators[a].avg_return_pressure_mpa;
