@@ -286,10 +286,15 @@ fn kfilter_estimates_converge_to_true_velocity_and_load() {
         ..SensorParams::default()
     };
     // The unknown force the observer must find: the plant's friction less the
-    // viscous part the nominal model knows, -(F_fr(v, p_A, p_B) - b v), the
-    // Coulomb level 300 N + 4e-5 (p_A + p_B) ~ 0.6 kN with its Stribeck shape.
-    let fr = cfg.circuit.actuators[0].cylinder.friction.clone();
-    let coulomb = move |t: &Tick| -(fr.force(t.v, t.pa, t.pb) - fr.viscous_n_s_per_m * t.v);
+    // viscous part the nominal model knows, -(F_fr - b v), the Coulomb level
+    // 300 N + 4e-5 (p_A + p_B) ~ 0.6 kN. F_fr is the plant's LuGre force
+    // itself (the bristle state), not the steady Stribeck curve
+    // `FrictionParams::force`: at rest and through each reversal the seal
+    // holds any force within +-F_s while the static curve says 0 (at v = 0)
+    // or +-F_c, so the curve is no truth to converge to (against it the
+    // estimate missed by 0.58 kN rms, as much as an estimate of 0).
+    let b = cfg.circuit.actuators[0].cylinder.friction.viscous_n_s_per_m;
+    let coulomb = move |t: &Tick| -(t.fr - b * t.v);
     let zero = |_: &Tick| 0.0;
     let (ev, ef, mean_ef, vmax) = observer_errors(&nom, &cfg, &quiet, 1.0, &coulomb);
     let (_, ef0, _, _) = observer_errors(&nom, &cfg, &quiet, 1.0, &zero);
@@ -1411,4 +1416,40 @@ fn saturation_keeps_c1_finite_inside_a_relaxed_funnel_and_no_worse_than_matched_
     );
     assert!(a <= 1.01 * b, "C1 MAE {a} vs c2-matched {b}");
     assert!(ma <= 1.01 * mb, "C1 max {ma} vs c2-matched {mb}");
+}
+
+/// The valve layer's dead-band compensation against the plant's own valve
+/// (spool lap d = 0.10, OBE jump c = 0.08, `hydraulics::ValveParams`): with
+/// the believed band b = (d - c)/(1 - c) the opening the plant makes of the
+/// compensated command is the asked-for opening |u| (analytic: ((c + (1-c)(b
+/// + (1-b)u)) - d)/(1 - d) = u), for every |u| beyond both ramps; without
+/// it the small commands open nothing.
+#[test]
+fn deadband_compensation_makes_the_lapped_valve_linear_again() {
+    let valve = imstwin::hydraulics::ValveParams::default();
+    let (d, c) = (valve.overlap_fraction, valve.overlap_compensation);
+    let layer = ValveLayerParams {
+        command_deadband: (d - c) / (1.0 - c),
+        ..ValveLayerParams::default()
+    };
+    let opening = |u: f64| valve.opening(valve.spool_setpoint(u));
+    for k in 2..=100 {
+        let u = 0.01 * k as f64;
+        for s in [1.0, -1.0] {
+            let got = opening(layer.compensate_deadband(s * u));
+            assert!((got - u).abs() < 1e-12, "u = {}: opening {got}", s * u);
+        }
+    }
+    // Uncompensated, a 2 % command opens no edge.
+    assert_eq!(opening(0.02), 0.0);
+    // Identity at b = 0, odd and monotone through null.
+    assert_eq!(ValveLayerParams::default().compensate_deadband(0.3), 0.3);
+    let mut prev = -1.0;
+    for k in -1000..=1000 {
+        let y = layer.compensate_deadband(k as f64 * 1e-3);
+        assert!(y >= prev, "not monotone at {k}");
+        prev = y;
+    }
+    assert_eq!(layer.compensate_deadband(0.0), 0.0);
+    assert_eq!(layer.compensate_deadband(1.0), 1.0);
 }
