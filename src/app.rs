@@ -244,11 +244,26 @@ pub struct RunOutcome {
 /// `Err`; a run that starts always finishes its MCAP and returns its
 /// metrics, with `stopped` saying why it ended early.
 pub fn run_loaded(model: &Model, loaded: &LoadedScenario, opts: &RunOptions) -> Result<RunOutcome> {
+    let kind = loaded.scenario.controller.kind.clone();
+    run_loaded_with(model, loaded, opts, &mut |s| {
+        crate::control::registry::build(&kind, s)
+    })
+}
+
+// python: [`run_loaded`] with the controllers `factory` makes (the Python
+// package's own controllers), named `scenario.controller.kind`.
+/// [`run_loaded`] with each joint's controller from `factory`.
+pub fn run_loaded_with(
+    model: &Model,
+    loaded: &LoadedScenario,
+    opts: &RunOptions,
+    factory: &mut crate::sim::ControllerFactory<'_>,
+) -> Result<RunOutcome> {
     let sc = &loaded.scenario;
     let controller = sc.controller.kind.clone();
     let file = loaded.path.display().to_string();
-    let mut twin =
-        Twin::new(model, sc, &controller, &file).map_err(|e| model_error(&loaded.mjcf_path, e))?;
+    let mut twin = Twin::with_controllers(model, sc, &controller, &file, factory)
+        .map_err(|e| model_error(&loaded.mjcf_path, e))?;
     // The MCAP is written to NAME.partial and renamed onto NAME once finished.
     let partial = opts.mcap.map(partial_path);
     let mut write_error: Option<Error> = None;

@@ -16,12 +16,17 @@ use super::reference::Reference;
 use super::sample::{BodyPose, JointSample, Sample};
 use super::twin::{energy_of, piston_reference, set_payload, Twin};
 use crate::control::registry::{self, Setup};
-use crate::control::{JointSensors, JointState, Measurement, PlantNominal};
+use crate::control::{JointController, JointSensors, JointState, Measurement, PlantNominal};
 use crate::error::{Error, Result};
 use crate::hydraulics::{ActuatorParams, Circuit, CircuitParams};
 use crate::mujoco::{Data, Model, ObjKind};
 use crate::scenario::{ActuatorConfig, JointWaypoint, Scenario, TrajectoryConfig, JOINTS};
 use std::path::Path;
+
+// python: the type of [`Twin::with_controllers`]'s factory.
+/// Makes one joint's controller from its [`Setup`] (error: the message).
+pub type ControllerFactory<'f> =
+    dyn FnMut(&Setup) -> std::result::Result<Box<dyn JointController>, String> + 'f;
 
 /// Reference samples per second checked against the cylinders' strokes.
 const REFERENCE_CHECK_HZ: f64 = 100.0;
@@ -34,6 +39,22 @@ impl Twin {
     /// Build the twin for `scenario` on `model` with controller `kind`.
     /// `file` names the scenario in error messages.
     pub fn new(model: &Model, scenario: &Scenario, kind: &str, file: &str) -> Result<Twin> {
+        Twin::with_controllers(model, scenario, kind, file, &mut |s| {
+            registry::build(kind, s)
+        })
+    }
+
+    // python: the one hook for controllers from outside the registry (the
+    // Python package's). `factory` makes each joint's controller from its
+    // [`Setup`]; `kind` names the controller in the metrics and logs.
+    /// Build the twin with the controllers `factory` makes, one per joint.
+    pub fn with_controllers(
+        model: &Model,
+        scenario: &Scenario,
+        kind: &str,
+        file: &str,
+        factory: &mut ControllerFactory<'_>,
+    ) -> Result<Twin> {
         let inconsistent = |message: String| Error::Inconsistent {
             file: file.to_string(),
             message,
@@ -189,7 +210,7 @@ impl Twin {
                 first: &first,
                 reference: &r0,
             };
-            controllers.push(registry::build(kind, &setup).map_err(inconsistent)?);
+            controllers.push(factory(&setup).map_err(inconsistent)?);
             sensors.push(
                 JointSensors::new(&sensor_params, j as u64)
                     .map_err(|e| inconsistent(e.to_string()))?,

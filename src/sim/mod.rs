@@ -28,7 +28,7 @@ pub mod reference;
 pub mod sample;
 mod twin;
 
-pub use builder::{build_reference, nominal_for_joint};
+pub use builder::{build_reference, nominal_for_joint, ControllerFactory}; // python: ControllerFactory
 pub use kinematics::{CylinderMap, JointIds};
 pub use machine::{actuated_joints, discover_joints, ActuatedJoint, MachineInfo};
 pub use metrics::*;
