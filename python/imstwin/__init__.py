@@ -35,7 +35,7 @@ from typing import Any, Mapping, Sequence
 from . import _core
 from ._core import Measurement, Reference
 
-__all__ = ["run", "compare", "controllers", "Measurement", "Reference", "to_toml"]
+__all__ = ["run", "compare", "load", "controllers", "Measurement", "Reference", "to_toml"]
 __version__ = _core.__version__
 
 
@@ -106,6 +106,17 @@ def _name(controller: Any) -> str:
         return controller
     n = getattr(controller, "name", None)
     return n if isinstance(n, str) and n else type(controller).__name__.lower()
+
+
+def load(
+    scenario: str | os.PathLike | Mapping[str, Any],
+    overrides: Mapping[str, Any] | Sequence[str] | None = None,
+) -> dict:
+    """The scenario as a run sees it: every default merged, the overrides
+    applied, validated (``ValueError`` with the CLI's message otherwise).
+    Units are in the key names (``_m``, ``_pa``, ``_hz``...)."""
+    path, text, name = _scenario(scenario)
+    return json.loads(_core.scenario_json(path, text, name, _overrides(overrides)))
 
 
 def run(

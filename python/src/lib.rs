@@ -341,6 +341,20 @@ fn same_file(a: &Path, b: &Path) -> bool {
     }
 }
 
+/// The scenario as imstwin resolves it (defaults merged, overrides applied,
+/// validated), as JSON text.
+#[pyfunction]
+#[pyo3(signature = (path, text, name, overrides))]
+fn scenario_json(
+    path: Option<PathBuf>,
+    text: Option<String>,
+    name: String,
+    overrides: Vec<String>,
+) -> PyResult<String> {
+    let loaded = load(path, text, &name, &overrides, None).map_err(to_py_err)?;
+    serde_json::to_string(&loaded.scenario).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+}
+
 /// `controller.kind` names the built-in controllers accept, in order.
 #[pyfunction]
 fn controllers() -> Vec<&'static str> {
@@ -362,6 +376,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Reference>()?;
     m.add_function(wrap_pyfunction!(run_json, m)?)?;
     m.add_function(wrap_pyfunction!(controllers, m)?)?;
+    m.add_function(wrap_pyfunction!(scenario_json, m)?)?;
     m.add_function(wrap_pyfunction!(table_markdown, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

@@ -1,0 +1,154 @@
+"""imstwin.run / compare against the CLI, bad arguments, controller errors."""
+
+import json
+import math
+import subprocess
+
+import pytest
+
+import imstwin
+from conftest import FLAT, SHORT, without_wall_clock
+
+
+def cli_metrics(cli, tmp_path, controller, sets):
+    out = tmp_path / f"{controller}.json"
+    args = [str(cli), "run", str(FLAT), "--controller", controller, "--metrics", str(out)]
+    for s in sets:
+        args += ["--set", s]
+    subprocess.run(args, check=True, capture_output=True)
+    return json.loads(out.read_text())
+
+
+SETS = ["duration=2.0", "snapshots.times=[]", "seed=7"]
+
+
+@pytest.mark.parametrize("controller", ["c1", "pid"])
+def test_run_matches_cli_bit_for_bit(cli, tmp_path, controller):
+    want = cli_metrics(cli, tmp_path, controller, SETS)
+    got = imstwin.run(FLAT, controller, dict(SHORT, seed=7))
+    # json.loads of both sides: every float compared exactly.
+    assert without_wall_clock(got) == without_wall_clock(want)
+    assert got["controller"] == controller and got["seed"] == 7
+
+
+def test_compare_matches_cli_and_writes_its_files(cli, tmp_path):
+    class Hold:
+        name = "hold"
+
+        def reset(self, joint, nominal):
+            pass
+
+        def tick(self, joint, m, r):
+            return (0.0, 0.0)
+
+    got = imstwin.compare(FLAT, ["c1", Hold()], SHORT, out_dir=tmp_path / "cmp")
+    want = cli_metrics(cli, tmp_path, "c1", SETS[:2])
+    assert without_wall_clock(got["c1"]) == without_wall_clock(want)
+    written = json.loads((tmp_path / "cmp" / "metrics.json").read_text())
+    assert list(written) == ["c1", "hold"] and written["hold"]["controller"] == "hold"
+    assert "hold" in (tmp_path / "cmp" / "table.md").read_text()
+    assert (tmp_path / "cmp" / "hold.mcap").stat().st_size > 0
+
+
+def test_dict_scenario_is_the_file(tmp_path, monkeypatch):
+    """A dict goes through the same parser: the same run as the file."""
+    import tomllib
+
+    d = tomllib.loads(FLAT.read_text())
+    # Relative mjcf paths of a dict resolve against the current directory.
+    monkeypatch.chdir(FLAT.parent)
+    got = imstwin.run(d, "c1", SHORT)
+    want = imstwin.run(FLAT, "c1", SHORT)
+    got.pop("scenario"), want.pop("scenario")
+    assert without_wall_clock(got) == without_wall_clock(want)
+
+
+def test_bad_controller_name_raises_value_error_with_the_cli_message(cli):
+    with pytest.raises(ValueError) as e:
+        imstwin.run(FLAT, "lqr", SHORT)
+    p = subprocess.run([str(cli), "run", str(FLAT), "--controller", "lqr"], capture_output=True, text=True)
+    assert p.returncode == 2
+    assert str(e.value) in p.stderr and "allowed: c1" in str(e.value)
+
+
+def test_bad_override_raises_value_error_naming_the_key(cli):
+    with pytest.raises(ValueError) as e:
+        imstwin.run(FLAT, "c1", {"duration": -1.0})
+    p = subprocess.run([str(cli), "run", str(FLAT), "--set", "duration=-1.0"], capture_output=True, text=True)
+    assert p.returncode == 2 and str(e.value) in p.stderr and "duration" in str(e.value)
+
+
+def test_object_without_tick_is_a_value_error():
+    with pytest.raises(ValueError, match="has no reset"):
+        imstwin.run(FLAT, object(), SHORT)
+
+
+class Boom(Exception):
+    pass
+
+
+class FailsAt:
+    """Holds the valves closed, then raises in tick at t >= t_fail."""
+
+    def __init__(self, t_fail):
+        self.t_fail = t_fail
+        self.ticks = 0
+
+    def reset(self, joint, nominal):
+        pass
+
+    def tick(self, joint, m, r):
+        self.ticks += 1
+        if m.t >= self.t_fail:
+            raise Boom(f"at {m.t}")
+        return (0.0, 0.0)
+
+
+def test_exception_in_tick_surfaces_with_its_type_and_traceback(tmp_path):
+    c = FailsAt(0.5)
+    out = tmp_path / "fail.mcap"
+    with pytest.raises(Boom) as e:
+        imstwin.run(FLAT, c, SHORT, out=out)
+    # The traceback reaches into tick itself.
+    assert any(f.name == "tick" for f in e.traceback)
+    # The run stopped at the next step: tick was not called again after the
+    # failure (3 joints, 100 Hz, 0.5 s -> 50 ticks each before it, then one).
+    assert c.ticks == 3 * 50 + 1
+    # The MCAP was finished (renamed from .partial) and says it was interrupted.
+    assert out.exists() and not (tmp_path / "fail.mcap.partial").exists()
+
+
+def test_exception_in_reset_surfaces():
+    class BadReset:
+        def reset(self, joint, nominal):
+            raise KeyError(joint)
+
+        def tick(self, joint, m, r):
+            return (0.0, 0.0)
+
+    with pytest.raises(KeyError):
+        imstwin.run(FLAT, BadReset(), SHORT)
+
+
+def test_tick_sees_the_sampled_sensors_and_the_reference():
+    seen = {}
+
+    class Spy:
+        def reset(self, joint, nominal):
+            seen.setdefault("nominal", {})[joint] = nominal
+
+        def tick(self, joint, m, r):
+            seen.setdefault(joint, []).append((m.t, m.position_m, m.p_a_pa, r.position_m))
+            return (0.0, 0.0)
+
+    imstwin.run(FLAT, Spy(), SHORT)
+    sc = imstwin.load(FLAT, SHORT)
+    dt = sc["sim"]["control_dt"]
+    for j in ["boom", "arm", "bucket"]:
+        ts = [t for t, *_ in seen[j]]
+        # One tick per control period over the 2 s.
+        assert len(ts) == round(2.0 / dt)
+        assert all(math.isclose(b - a, dt, rel_tol=1e-9) for a, b in zip(ts, ts[1:]))
+        nom = seen["nominal"][j]
+        assert nom["dt_s"] == dt
+        assert all(0.0 <= x <= nom["stroke_m"] for _, x, _, _ in seen[j])
