@@ -1,0 +1,50 @@
+"""imstwin from Python: run and compare the excavator twin with built-in or
+Python controllers. SI units, pressures gauge [Pa], valve commands per port
+in [-1, 1]."""
+
+import os
+from typing import Any, Mapping, Protocol, Sequence
+
+from ._core import Measurement as Measurement, Reference as Reference
+
+__version__: str
+
+Scenario = str | os.PathLike[str] | Mapping[str, Any]
+Overrides = Mapping[str, Any] | Sequence[str] | None
+
+class Controller(Protocol):
+    """A Python controller, one object for all joints."""
+
+    def reset(self, joint: str, nominal: dict[str, float]) -> None:
+        """Before the run, per joint: the controller's nominal model
+        (PlantNominal's keys, SI, plus `dt_s`, the control period [s])."""
+    def tick(self, joint: str, measurement: Measurement, reference: Reference) -> tuple[float, float]:
+        """Per joint and control period: the port commands (u_a, u_b), each in [-1, 1]."""
+
+def controllers() -> list[str]:
+    """The built-in controller names."""
+
+def to_toml(d: Mapping[str, Any]) -> str:
+    """A scenario dict as TOML text."""
+
+def load(scenario: Scenario, overrides: Overrides = None) -> dict[str, Any]:
+    """The resolved scenario (defaults merged, overrides applied, validated)."""
+
+def run(
+    scenario: Scenario,
+    controller: str | Controller = "c1",
+    overrides: Overrides = None,
+    out: str | os.PathLike[str] | None = None,
+    trace: bool = False,
+) -> dict[str, Any]:
+    """One run; its metrics (the metrics JSON's contract). A dict scenario's
+    relative `machine.mjcf` resolves against the current directory."""
+
+def compare(
+    scenario: Scenario,
+    controllers: Sequence[str | Controller] = ("c1", "c2", "pid"),
+    overrides: Overrides = None,
+    out_dir: str | os.PathLike[str] | None = None,
+) -> dict[str, dict[str, Any]]:
+    """Each controller on the same scenario: {name: metrics}; with out_dir,
+    NAME.mcap, metrics.json and table.md."""
