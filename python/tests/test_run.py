@@ -7,6 +7,8 @@ import subprocess
 import pytest
 
 import imstwin
+from mcap.reader import make_reader
+
 from conftest import FLAT, SHORT, without_wall_clock
 
 
@@ -47,7 +49,8 @@ def test_compare_matches_cli_and_writes_its_files(cli, tmp_path):
     written = json.loads((tmp_path / "cmp" / "metrics.json").read_text())
     assert list(written) == ["c1", "hold"] and written["hold"]["controller"] == "hold"
     assert "hold" in (tmp_path / "cmp" / "table.md").read_text()
-    assert (tmp_path / "cmp" / "hold.mcap").stat().st_size > 0
+    logged = mcap_metrics(tmp_path / "cmp" / "hold.mcap")
+    assert logged["controller"] == "hold" and logged["joints"] == got["hold"]["joints"]
 
 
 def test_dict_scenario_is_the_file(tmp_path, monkeypatch):
@@ -61,6 +64,15 @@ def test_dict_scenario_is_the_file(tmp_path, monkeypatch):
     want = imstwin.run(FLAT, "c1", SHORT)
     got.pop("scenario"), want.pop("scenario")
     assert without_wall_clock(got) == without_wall_clock(want)
+
+
+def mcap_metrics(path):
+    """The metrics.json the recorder attaches when it finishes an MCAP."""
+    with open(path, "rb") as f:
+        for a in make_reader(f).iter_attachments():
+            if a.name == "metrics.json":
+                return json.loads(a.data)
+    raise AssertionError(f"{path} has no metrics.json attachment")
 
 
 def test_bad_controller_name_raises_value_error_with_the_cli_message(cli):
@@ -116,6 +128,8 @@ def test_exception_in_tick_surfaces_with_its_type_and_traceback(tmp_path):
     assert c.ticks == 3 * 50 + 1
     # The MCAP was finished (renamed from .partial) and says it was interrupted.
     assert out.exists() and not (tmp_path / "fail.mcap.partial").exists()
+    logged = mcap_metrics(out)
+    assert logged["interrupted"] is True and logged["controller"] == "failsat"
 
 
 def test_exception_in_reset_surfaces():
