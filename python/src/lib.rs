@@ -167,10 +167,7 @@ impl JointController for PyJointController {
 
 /// `json.loads(text)`.
 fn json_to_py(py: Python<'_>, text: &str) -> PyResult<Py<PyAny>> {
-    Ok(py
-        .import("json")?
-        .call_method1("loads", (text,))?
-        .unbind())
+    Ok(py.import("json")?.call_method1("loads", (text,))?.unbind())
 }
 
 fn to_py_err(e: Error) -> PyErr {
@@ -312,8 +309,8 @@ fn reset(
     failure: &Failure,
 ) -> Result<Box<dyn JointController>, String> {
     let call = || -> PyResult<Box<dyn JointController>> {
-        let mut nominal = serde_json::to_value(s.nominal)
-            .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        let mut nominal =
+            serde_json::to_value(s.nominal).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
         nominal["dt_s"] = serde_json::json!(s.dt_s);
         let nominal = json_to_py(py, &nominal.to_string())?;
         let joint = pyo3::types::PyString::new(py, s.joint).into_any().unbind();
