@@ -137,17 +137,21 @@ def run(
     overrides: ``{"key.path": value}`` merged like the CLI's ``--set``
         (e.g. ``{"duration": 2.0, "seed": 3}``).
     out: where to write the run's MCAP (as ``imstwin run --out``).
-    trace: reserved; the per-step trace is not returned yet (the MCAP carries it).
+    trace: also return the run's trace, decimated to 50 Hz: then the result
+        is ``(metrics, trace)`` with ``trace = {"t_s": [s], "p_s_mpa": [MPa],
+        "joints": {name: {"q_ref_deg", "q_deg" [deg], "error_mm" (piston
+        position minus reference) [mm], "funnel_upper_mm", "funnel_lower_mm"
+        [mm], "p_a_mpa", "p_b_mpa", "p_return_mpa" (NaN where none) [MPa]}}}``,
+        numpy arrays when numpy is installed, else lists. The MCAP carries
+        every step.
 
     Errors: bad arguments raise ValueError with the CLI's message; an
     exception in a Python controller is re-raised as it was; a numerical
     failure of the plant is not an error: the metrics carry ``failure``.
     """
-    if trace:
-        raise ValueError("trace=True is not implemented yet; use out= and read the MCAP")
     path, text, name = _scenario(scenario)
     cname = _name(controller)
-    return json.loads(
+    result = json.loads(
         _core.run_json(
             path,
             text,
@@ -157,8 +161,27 @@ def run(
             _overrides(overrides),
             None if out is None else os.fspath(out),
             " ".join(["python"] + sys.argv),
+            bool(trace),
         )
     )
+    if not trace:
+        return result["metrics"]
+    return result["metrics"], _arrays(result["trace"])
+
+
+def _arrays(tr: dict) -> dict:
+    """The trace's lists as numpy float arrays (lists without numpy); null -> NaN."""
+    try:
+        import numpy as np
+
+        conv = lambda xs: np.array([np.nan if x is None else x for x in xs], dtype=float)  # noqa: E731
+    except ImportError:
+        conv = lambda xs: [float("nan") if x is None else x for x in xs]  # noqa: E731
+    return {
+        "t_s": conv(tr["t_s"]),
+        "p_s_mpa": conv(tr["p_s_mpa"]),
+        "joints": {j: {k: conv(v) for k, v in sig.items()} for j, sig in tr["joints"].items()},
+    }
 
 
 def compare(

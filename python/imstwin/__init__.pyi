@@ -36,9 +36,13 @@ def run(
     overrides: Overrides = None,
     out: str | os.PathLike[str] | None = None,
     trace: bool = False,
-) -> dict[str, Any]:
-    """One run; its metrics (the metrics JSON's contract). A dict scenario's
-    relative `machine.mjcf` resolves against the current directory."""
+) -> dict[str, Any] | tuple[dict[str, Any], dict[str, Any]]:
+    """One run; its metrics (the metrics JSON's contract), or with
+    trace=True (metrics, trace): the 50 Hz trace as numpy arrays (t_s [s],
+    p_s_mpa [MPa], joints.NAME.{q_ref_deg, q_deg [deg], error_mm,
+    funnel_upper_mm, funnel_lower_mm [mm], p_a_mpa, p_b_mpa, p_return_mpa
+    [MPa]}). A dict scenario's relative `machine.mjcf` resolves against the
+    current directory."""
 
 def compare(
     scenario: Scenario,

@@ -46,8 +46,9 @@ def run_json(
     overrides: list[str],
     out: str | None,
     command_line: str,
+    trace: bool = False,
 ) -> str:
-    """One run; the metrics as JSON text."""
+    """One run; {"metrics": ..., "trace": ...} as JSON text."""
 
 def scenario_json(path: str | None, text: str | None, name: str, overrides: list[str]) -> str:
     """The resolved scenario as JSON text."""

@@ -227,7 +227,7 @@ fn load(
 /// `reset(joint, nominal)` and `tick(joint, measurement, reference)`, then
 /// named `name`. Returns the metrics as JSON text.
 #[pyfunction]
-#[pyo3(signature = (path, text, name, controller, controller_name, overrides, out, command_line))]
+#[pyo3(signature = (path, text, name, controller, controller_name, overrides, out, command_line, trace=false))]
 #[allow(clippy::too_many_arguments)]
 fn run_json(
     py: Python<'_>,
@@ -239,6 +239,7 @@ fn run_json(
     overrides: Vec<String>,
     out: Option<PathBuf>,
     command_line: String,
+    trace: bool,
 ) -> PyResult<String> {
     let builtin: Option<String> = controller.extract().ok();
     let mut loaded = load(path, text, &name, &overrides, builtin.as_deref()).map_err(to_py_err)?;
@@ -274,15 +275,20 @@ fn run_json(
     let result = py.detach(|| {
         let model = app::load_model(&loaded.mjcf_path)?;
         app::check_model(&model, &loaded)?;
+        let names: Vec<String> =
+            imstwin::sim::actuated_joints(&model, &loaded.mjcf_path.display().to_string())?
+                .into_iter()
+                .map(|j| j.name)
+                .collect();
         let opts = RunOptions {
             mcap: out.as_deref(),
             progress: false,
             stop: Some(&stop),
             command_line,
-            trace: false,
+            trace,
             snapshots: true,
         };
-        match &object {
+        let outcome = match &object {
             None => app::run_loaded(&model, &loaded, &opts),
             Some(obj) => {
                 let f = failure.clone();
@@ -290,15 +296,43 @@ fn run_json(
                     Python::attach(|py| reset(py, obj, s, &f))
                 })
             }
-        }
+        }?;
+        Ok((outcome, names))
     });
     // A Python exception first: in reset (the build failed) or in a tick
     // (the run stopped early, its MCAP finished and marked interrupted).
     if let Some(e) = failure.take() {
         return Err(e);
     }
-    let outcome = result.map_err(to_py_err)?;
-    serde_json::to_string(&outcome.metrics).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+    let (outcome, names) = result.map_err(to_py_err)?;
+    let mut value = serde_json::json!({ "metrics": outcome.metrics });
+    if let Some(tr) = &outcome.trace {
+        value["trace"] = trace_json(tr, &names);
+    }
+    serde_json::to_string(&value).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+}
+
+/// The decimated trace (50 Hz, compare's plots' data) as
+/// `{"t_s", "p_s_mpa", "joints": {name: {...}}}`. NaN (no return pressure)
+/// becomes null in JSON; the Python side turns it back into NaN.
+fn trace_json(tr: &imstwin::log::Trace, names: &[String]) -> serde_json::Value {
+    let mut joints = serde_json::Map::new();
+    for (name, j) in names.iter().zip(&tr.joints) {
+        joints.insert(
+            name.clone(),
+            serde_json::json!({
+                "q_ref_deg": j.q_ref_deg,
+                "q_deg": j.q_deg,
+                "error_mm": j.error_mm,
+                "funnel_upper_mm": j.funnel_upper_mm,
+                "funnel_lower_mm": j.funnel_lower_mm,
+                "p_a_mpa": j.p_a_mpa,
+                "p_b_mpa": j.p_b_mpa,
+                "p_return_mpa": j.p_return_mpa,
+            }),
+        );
+    }
+    serde_json::json!({ "t_s": tr.t, "p_s_mpa": tr.p_s_mpa, "joints": joints })
 }
 
 /// `obj.reset(joint, nominal)` for the joint of `s`, then its controller.
