@@ -172,7 +172,7 @@ fn c1_stays_in_its_funnels_and_beats_pid_with_low_return_pressure() {
     // plant). 10 % is the margin the return-pressure loop keeps on its
     // valve (it never drives the edge to the stop: docs/controllers.md).
     let open = metrics("c1-no-rp");
-    for (a, setpoint_mpa) in [("boom_cyl", 0.15), ("arm_cyl", 0.10)] {
+    for (a, setpoint_mpa) in [("boom_cyl", 0.15_f64), ("arm_cyl", 0.10)] {
         let p1 = c1.actuators[a].avg_return_pressure_mpa;
         let pp = pid.actuators[a].avg_return_pressure_mpa;
         let floor = open.actuators[a].avg_return_pressure_mpa;
