@@ -1421,9 +1421,9 @@ fn saturation_keeps_c1_finite_inside_a_relaxed_funnel_and_no_worse_than_matched_
 /// The valve layer's dead-band compensation against the plant's own valve
 /// (spool lap d = 0.10, OBE jump c = 0.08, `hydraulics::ValveParams`): with
 /// the believed band b = (d - c)/(1 - c) the opening the plant makes of the
-/// compensated command is the asked-for opening |u| (analytic: ((c + (1-c)(b
-/// + (1-b)u)) - d)/(1 - d) = u), for every |u| beyond both ramps; without
-/// it the small commands open nothing.
+/// compensated command is the asked-for opening |u| (analytic:
+/// `((c + (1-c)(b + (1-b)u)) - d)/(1 - d) = u`), for every |u| beyond both
+/// ramps; without it the small commands open nothing.
 #[test]
 fn deadband_compensation_makes_the_lapped_valve_linear_again() {
     let valve = imstwin::hydraulics::ValveParams::default();
