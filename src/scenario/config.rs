@@ -85,7 +85,7 @@ impl Default for MachineConfig {
     fn default() -> Self {
         MachineConfig {
             mjcf: PathBuf::from("../mjcf/scene.xml"),
-            tank_pressure_pa: 0.02e6,
+            tank_pressure_pa: 0.05e6,
             edge_linearisation: EdgeLinearisation::default(),
             force_output: ForceOutput::default(),
             fluid: FluidParams::default(),
