@@ -612,6 +612,12 @@ pub fn summary_table(m: &Metrics) -> String {
         e.balance_error
     );
     s += &format!(
+        "supply: mean pressure {:.2} MPa  pump flow saturated {:.2} s  efficiency (cylinder work / pump) {:.1} %\n",
+        e.supply_mean_pressure_mpa,
+        e.supply_saturated_s,
+        100.0 * e.efficiency
+    );
+    s += &format!(
         "mechanical [kJ]: cylinders {:.2}  friction {:.2}  dKE {:.3}  dPE {:.2}  external {:.2}  balance error {:.2e}\n",
         m.mechanical.cylinder_work_j / 1e3,
         m.mechanical.friction_loss_j / 1e3,

@@ -118,7 +118,11 @@ struct Actuator {
     x_m: f64,
     // Per-advance inputs.
     x_start: f64,
+    /// Piston speed the seal friction sees (held at the step's start) \[m/s\].
     v: f64,
+    /// Piston speed the chambers are displaced with over the step \[m/s\]
+    /// (the held speed, or the coupling's prediction, see `advance_with`).
+    v_disp: f64,
     // Per sub-step scratch: volumes, block solve.
     vol1: [f64; 2],
     dvol: [f64; 2],
@@ -160,6 +164,7 @@ impl Actuator {
             x_m: 0.0,
             x_start: 0.0,
             v: 0.0,
+            v_disp: 0.0,
             vol1: [0.0; 2],
             dvol: [0.0; 2],
             yb: [0.0; 2],
@@ -552,9 +557,29 @@ impl Circuit {
         velocities_m_s: &[f64],
         forces_n: &mut [f64],
     ) {
+        self.advance_with(dt_s, positions_m, velocities_m_s, velocities_m_s, forces_n);
+    }
+
+    /// [`Circuit::advance`] with the chambers displaced at
+    /// `displacement_m_s\[i\]` over the step while the seal friction sees
+    /// `velocities_m_s\[i\]`. The twin passes the piston speed predicted at
+    /// the step's middle there (`sim.coupling = "predicted"`,
+    /// docs/hydraulics.md "Coupling"); with both slices equal this is
+    /// `advance`.
+    pub fn advance_with(
+        &mut self,
+        dt_s: f64,
+        positions_m: &[f64],
+        velocities_m_s: &[f64],
+        displacement_m_s: &[f64],
+        forces_n: &mut [f64],
+    ) {
         let n = self.actuators.len();
         assert!(
-            positions_m.len() == n && velocities_m_s.len() == n && forces_n.len() == n,
+            positions_m.len() == n
+                && velocities_m_s.len() == n
+                && displacement_m_s.len() == n
+                && forces_n.len() == n,
             "advance: slices must have one entry per actuator ({n})"
         );
         assert!(dt_s.is_finite() && dt_s > 0.0, "advance: dt_s = {dt_s}");
@@ -574,6 +599,7 @@ impl Circuit {
         for (i, a) in self.actuators.iter_mut().enumerate() {
             a.x_start = positions_m[i];
             a.v = velocities_m_s[i];
+            a.v_disp = displacement_m_s[i];
             a.force_sum = 0.0;
             let w = a.valve.hysteresis_fraction;
             for port in &mut a.ports {
@@ -584,7 +610,7 @@ impl Circuit {
             self.substep(h, k);
         }
         for (i, a) in self.actuators.iter_mut().enumerate() {
-            a.x_m = a.x_start + a.v * dt_s;
+            a.x_m = a.x_start + a.v_disp * dt_s;
             a.force_mean = a.force_sum / n_sub as f64;
             forces_n[i] = match self.force_output {
                 ForceOutput::End => a.force_end,
@@ -681,8 +707,8 @@ impl Circuit {
         let mut rhs_corr = 0.0; // sum r . yb
         for a in &mut self.actuators {
             let stroke = a.cylinder.stroke_m;
-            let x0 = (a.x_start + a.v * t0).clamp(0.0, stroke);
-            let x1 = (a.x_start + a.v * (t0 + h)).clamp(0.0, stroke);
+            let x0 = (a.x_start + a.v_disp * t0).clamp(0.0, stroke);
+            let x1 = (a.x_start + a.v_disp * (t0 + h)).clamp(0.0, stroke);
             let vol0 = a.cylinder.volumes_m3(x0);
             let vol1 = a.cylinder.volumes_m3(x1);
             a.vol1 = [vol1.0, vol1.1];

@@ -61,16 +61,19 @@ pub fn table_markdown(all: &BTreeMap<String, Metrics>) -> String {
     let _ = writeln!(s, "\n## Energy [kJ]\n");
     let _ = writeln!(
         s,
-        "| controller | pump | cylinder work | throttle loss | relief loss | leakage | stored change | balance error |"
+        "| controller | pump | cylinder work | efficiency | mean supply pressure [MPa] | pump saturated [s] | throttle loss | relief loss | leakage | stored change | balance error |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
     for (c, m) in all {
         let e = &m.energy;
         let _ = writeln!(
             s,
-            "| {c} | {:.2} | {:.2} | {:.2} | {:.2} | {:.3} | {:.3} | {:.2e} |",
+            "| {c} | {:.2} | {:.2} | {:.1} % | {:.2} | {:.2} | {:.2} | {:.2} | {:.3} | {:.3} | {:.2e} |",
             e.pump_j / 1e3,
             e.useful_work_j / 1e3,
+            100.0 * e.efficiency,
+            e.supply_mean_pressure_mpa,
+            e.supply_saturated_s,
             e.throttle_loss_j / 1e3,
             e.relief_loss_j / 1e3,
             e.leakage_loss_j / 1e3,
@@ -427,10 +430,16 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
         }
     }
     let _ = writeln!(s, "\n### Energy [kJ] and saturation\n");
-    let _ = writeln!(s, "| controller | pump | throttle loss | return-edge loss (boom+arm+bucket) | saturated time boom/arm/bucket [s] | violations while saturated (total) |");
-    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    let _ = writeln!(s, "| controller | pump | efficiency [%] | mean supply pressure [MPa] | pump saturated [s] | throttle loss | return-edge loss (boom+arm+bucket) | valve saturated time boom/arm/bucket [s] | violations while saturated (total) |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
     for (c, runs) in per_seed {
         let pump: Vec<f64> = runs.iter().map(|m| m.energy.pump_j / 1e3).collect();
+        let eff: Vec<f64> = runs.iter().map(|m| 100.0 * m.energy.efficiency).collect();
+        let p_s: Vec<f64> = runs
+            .iter()
+            .map(|m| m.energy.supply_mean_pressure_mpa)
+            .collect();
+        let p_sat: Vec<f64> = runs.iter().map(|m| m.energy.supply_saturated_s).collect();
         let thr: Vec<f64> = runs
             .iter()
             .map(|m| m.energy.throttle_loss_j / 1e3)
@@ -458,8 +467,11 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
             .sum();
         let _ = writeln!(
             s,
-            "| {c} | {} | {} | {} | {} | {sv} |",
+            "| {c} | {} | {} | {} | {} | {} | {} | {} | {sv} |",
             Interval::of(&pump).fmt(2),
+            Interval::of(&eff).fmt(1),
+            Interval::of(&p_s).fmt(2),
+            Interval::of(&p_sat).fmt(2),
             Interval::of(&thr).fmt(2),
             Interval::of(&ret).fmt(2),
             sat.join(" / ")

@@ -253,6 +253,30 @@ pub struct SimConfig {
     pub tf_hz: f64,
     /// Largest hydraulic sub-step [s] inside one physics step.
     pub hydraulic_substep: f64,
+    /// Which piston speed displaces the chambers over a physics step
+    /// (docs/hydraulics.md, "Coupling").
+    pub coupling: Coupling,
+}
+
+/// How the hydraulics see the piston's motion over one physics step.
+///
+/// MuJoCo's Euler step moves the pin with the velocity at the step's END
+/// (`x_n+1 = x_n + dt v_n+1`), so the velocity it reports at t_n is the
+/// velocity of the interval before, centred on `t_n - dt/2`. Displacing the
+/// chambers over `[t_n, t_n+1]` with it (`Held`) lags the oil spring's
+/// response by one step: a first-order coupling error (PID bucket MAE 1.6 %
+/// off at 1 ms). `Predicted` extrapolates the two last interval velocities
+/// linearly to the middle of this interval, `2 v_n - v_n-1`, which makes the
+/// displacement second order (a leapfrog); the seal friction stays
+/// linearised about `v_n` (friction.rs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Coupling {
+    /// `2 v_n - v_n-1` (default).
+    #[default]
+    Predicted,
+    /// `v_n` held over the step (the first landing's coupling).
+    Held,
 }
 
 impl Default for SimConfig {
@@ -263,6 +287,7 @@ impl Default for SimConfig {
             log_hz: 100.0,
             tf_hz: 50.0,
             hydraulic_substep: 5.0e-4,
+            coupling: Coupling::default(),
         }
     }
 }

@@ -267,6 +267,8 @@ impl Twin {
             ref_now,
             x_p: vec![0.0; n],
             v_p: vec![0.0; n],
+            v_p_prev: vec![0.0; n],
+            v_disp: vec![0.0; n],
             force: vec![0.0; n],
             acc: MetricsAccumulator::new(n, scenario.sim.control_dt),
             sample,

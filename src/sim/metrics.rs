@@ -141,6 +141,17 @@ pub struct EnergyMetrics {
     pub stored_change_j: f64,
     /// (pump - work - losses - stored change) / pump.
     pub balance_error: f64,
+    /// Time-mean supply pressure over the run [MPa] (the pump's outlet, or
+    /// the constant source's pressure): a load-following supply draws less.
+    #[serde(default)]
+    pub supply_mean_pressure_mpa: f64,
+    /// Time the pump's flow was saturated and the demands were shared [s]
+    /// (0 for the constant source, which has no flow limit).
+    #[serde(default)]
+    pub supply_saturated_s: f64,
+    /// Hydraulic efficiency: work on the pistons / pump energy [-].
+    #[serde(default)]
+    pub efficiency: f64,
 }
 
 /// The mechanical energy ledger [J]: cylinder work = friction + change of

@@ -19,7 +19,7 @@ use crate::control::{
 use crate::error::{Error, Result};
 use crate::hydraulics::Circuit;
 use crate::mujoco::Data;
-use crate::scenario::Scenario;
+use crate::scenario::{Coupling, Scenario};
 use std::collections::BTreeMap;
 
 /// Payload box of soil [m] (the heaped load of a 0.25 m^3 bucket) for its
@@ -50,6 +50,10 @@ pub struct Twin {
     pub(super) ref_now: Vec<JointState>,
     pub(super) x_p: Vec<f64>,
     pub(super) v_p: Vec<f64>,
+    /// Piston speeds of the step before [m/s] (the coupling's predictor).
+    pub(super) v_p_prev: Vec<f64>,
+    /// Piston speeds the chambers are displaced with this step [m/s].
+    pub(super) v_disp: Vec<f64>,
     pub(super) force: Vec<f64>,
     pub(super) qvel_prev: Vec<f64>,
     pub(super) friction: FrictionLinearisation,
@@ -129,9 +133,12 @@ impl Twin {
         self.fill_sample(t, tick, energy);
         self.acc.add(&self.sample, dt, tick);
 
-        // 6. Hydraulics over [t, t + dt], then their physical bounds.
+        // 6. Hydraulics over [t, t + dt], then their physical bounds. The
+        //    chambers are displaced at the piston speed predicted for the
+        //    step's middle, the seals see v_n (config.rs, `Coupling`).
+        self.predict_displacement();
         self.circuit
-            .advance(dt, &self.x_p, &self.v_p, &mut self.force);
+            .advance_with(dt, &self.x_p, &self.v_p, &self.v_disp, &mut self.force);
         for (j, joint) in self.joints.iter().enumerate() {
             bounds::check_actuator(&joint.cylinder_name(), &self.circuit.actuator_state(j))
                 .map_err(|m| self.numerical(m))?;
@@ -217,6 +224,21 @@ impl Twin {
             let tendon = joint.ids.tendon;
             self.x_p[j] = self.data.ten_length()[tendon] - joint.map.retracted_m;
             self.v_p[j] = self.data.ten_velocity()[tendon];
+        }
+    }
+
+    /// The chambers' displacement speed over this step: `2 v_n - v_n-1`
+    /// (`Predicted`, the interval velocities extrapolated to the step's
+    /// middle) or `v_n` (`Held`); then `v_n` becomes the previous speed.
+    fn predict_displacement(&mut self) {
+        let first = self.step_index == 0;
+        for j in 0..self.v_p.len() {
+            let (v, prev) = (self.v_p[j], self.v_p_prev[j]);
+            self.v_disp[j] = match self.scenario.sim.coupling {
+                Coupling::Predicted if !first => 2.0 * v - prev,
+                _ => v,
+            };
+            self.v_p_prev[j] = v;
         }
     }
 
@@ -387,6 +409,9 @@ impl Twin {
                 leakage_loss_j: ledger.leakage_j,
                 stored_change_j: ledger.stored_change_j,
                 balance_error: ledger.balance_error,
+                supply_mean_pressure_mpa: ledger.mean_supply_pressure_pa / 1e6,
+                supply_saturated_s: ledger.saturated_s,
+                efficiency: ledger.efficiency(),
             },
             mechanical,
             wall_s,
