@@ -113,16 +113,15 @@ fn quartering_the_physics_step_moves_every_controllers_energy_by_under_one_perce
             let fine = run_metrics(name, &FINE, Some(c));
             // Not the cylinder work: the literal c2 hunts in stick-slip
             // and its friction work moves 1.1 % on the complex path.
-            for (what, a, b) in [("pump_j", coarse.energy.pump_j, fine.energy.pump_j)] {
-                println!(
-                    "{name} {c} {what}: {a:.1} vs {b:.1} ({:.3} %)",
-                    100.0 * rel(a, b)
-                );
-                assert!(
-                    rel(a, b) < 0.01,
-                    "{name} {c} {what}: {a} at 1 ms vs {b} at 0.25 ms"
-                );
-            }
+            let (a, b) = (coarse.energy.pump_j, fine.energy.pump_j);
+            println!(
+                "{name} {c} pump_j: {a:.1} vs {b:.1} ({:.3} %)",
+                100.0 * rel(a, b)
+            );
+            assert!(
+                rel(a, b) < 0.01,
+                "{name} {c} pump_j: {a} at 1 ms vs {b} at 0.25 ms"
+            );
         }
     }
 }
