@@ -416,7 +416,8 @@ fn the_closed_linkage_holds_under_gravity() {
 
 /// Every shipped scenario's reference stays inside the new strokes (0.5 deg
 /// off the stops, as the twin checks) and asks the pump for at most 100
-/// L/min at any instant (the rig's pump gives 106.5 L/min): demand = sum
+/// L/min at any instant (the rig's pump gives 106.5 L/min), except
+/// saturation.toml, which must ask for over 1.5x the pump: demand = sum
 /// over cylinders of the meter-in area (cap side extending, annulus
 /// retracting) times the reference piston speed dL/dq * qd through each
 /// joint's chain, sampled every millisecond.
@@ -495,7 +496,16 @@ fn shipped_scenarios_fit_the_stroke_and_the_pump() {
                 .map(|p| (p * 10.0).round() / 10.0)
                 .collect::<Vec<_>>()
         );
-        if peak_lpm > 100.0 {
+        // saturation.toml exists to show saturation (issue 11: "unless a
+        // scenario exists to show saturation"); it must really ask for more.
+        let shows_saturation = path.file_name().is_some_and(|n| n == "saturation.toml");
+        if shows_saturation {
+            assert!(
+                peak_lpm > 1.5 * 106.5,
+                "{}: a saturation scenario that fits the pump ({peak_lpm:.1} L/min)",
+                path.display()
+            );
+        } else if peak_lpm > 100.0 {
             over.push(format!(
                 "{}: the reference asks {peak_lpm:.1} L/min at t = {t_peak:.3} s (> 100)",
                 path.display()

@@ -264,7 +264,7 @@ pub const PAPER_TABLE2: [(&str, &str, f64, f64); 4] = [
 
 /// The tracking metrics of one joint that the multi-seed tables report:
 /// (name, unit, value) on the measured signal, then on the true one.
-fn joint_metrics(m: &crate::sim::JointMetrics) -> [(&'static str, f64); 8] {
+fn joint_metrics(m: &crate::sim::JointMetrics) -> [(&'static str, f64); 10] {
     [
         ("measured MAE [deg]", m.measured_mae_deg),
         ("measured STD [deg]", m.measured_std_deg),
@@ -274,6 +274,8 @@ fn joint_metrics(m: &crate::sim::JointMetrics) -> [(&'static str, f64); 8] {
         ("true STD [deg]", m.std_deg),
         ("true ITAE [deg s]", m.itae_deg_s),
         ("true max [deg]", m.max_abs_deg),
+        ("measured STD of |e| [deg]", m.measured_std_abs_deg),
+        ("true STD of |e| [deg]", m.std_abs_deg),
     ]
 }
 
@@ -316,14 +318,17 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
     );
     let _ = writeln!(s, "Measured = from the sensor's piston position, as the rig computed its table; true = the twin's joint angle. Paper values (Li & Qi 2025, Table 1, flat ground) beside `c1` and `c2` (the paper's C2 read literally).\n");
     let _ = writeln!(s, "### Table 1 with intervals\n");
-    let _ = writeln!(s, "| joint | controller | signal | MAE [deg] | STD [deg] | ITAE [deg s] | max [deg] | paper MAE / STD / ITAE |");
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "STD of |e| is the paper's STD as its own table reads (docs/reproduction.md, \"Which STD\"): compare the paper's STD with it.\n");
+    let _ = writeln!(s, "| joint | controller | signal | MAE [deg] | STD of e [deg] | STD of \\|e\\| [deg] | ITAE [deg s] | max [deg] | paper MAE / STD / ITAE |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
     for j in JOINTS {
         for (c, runs) in per_seed {
-            for (sig, off) in [("measured", 0), ("true", 4)] {
-                let iv: Vec<String> = (0..4)
-                    .map(|k| {
-                        Interval::of(&samples(runs, j, off + k)).fmt(if k == 2 { 3 } else { 4 })
+            for (sig, idx) in [("measured", [0, 1, 8, 2, 3]), ("true", [4, 5, 9, 6, 7])] {
+                let iv: Vec<String> = idx
+                    .iter()
+                    .enumerate()
+                    .map(|(col, k)| {
+                        Interval::of(&samples(runs, j, *k)).fmt(if col == 3 { 3 } else { 4 })
                     })
                     .collect();
                 let paper = PAPER_TABLE1
@@ -338,8 +343,8 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
                     .unwrap_or_default();
                 let _ = writeln!(
                     s,
-                    "| {j} | {c} | {sig} | {} | {} | {} | {} | {paper} |",
-                    iv[0], iv[1], iv[2], iv[3]
+                    "| {j} | {c} | {sig} | {} | {} | {} | {} | {} | {paper} |",
+                    iv[0], iv[1], iv[2], iv[3], iv[4]
                 );
             }
         }
@@ -366,12 +371,14 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
             if *c == base {
                 continue;
             }
-            for (k, name) in [
-                (0, "measured MAE"),
-                (1, "measured STD"),
-                (2, "measured ITAE"),
-                (4, "true MAE"),
-                (6, "true ITAE"),
+            // (metric index, name, the paper's Table 1 column it compares with)
+            for (k, name, col) in [
+                (0, "measured MAE", Some(0)),
+                (8, "measured STD of |e|", Some(1)),
+                (1, "measured STD of e", None),
+                (2, "measured ITAE", Some(2)),
+                (4, "true MAE", None),
+                (6, "true ITAE", None),
             ] {
                 let (x, y) = (samples(b, j, k), samples(runs, j, k));
                 let d = paired_difference(&x, &y)
@@ -385,15 +392,16 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
                     .filter(|(pj, _, _)| *pj == j)
                     .map(|(_, _, v)| *v)
                     .collect::<Vec<_>>();
-                let paper = if c == "c2"
-                    && base == "c1"
-                    && k < 3
-                    && paper.len() == 2
-                    && path_kind(&first.scenario) == "flat"
-                {
-                    format!("{:.0}", 100.0 * (1.0 - paper[0][k] / paper[1][k]))
-                } else {
-                    String::new()
+                let paper = match col {
+                    Some(col)
+                        if c == "c2"
+                            && base == "c1"
+                            && paper.len() == 2
+                            && path_kind(&first.scenario) == "flat" =>
+                    {
+                        format!("{:.0}", 100.0 * (1.0 - paper[0][col] / paper[1][col]))
+                    }
+                    _ => String::new(),
                 };
                 let _ = writeln!(s, "| {j} | {c} | {name} | {d} | {r} | {paper} |");
             }

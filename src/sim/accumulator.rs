@@ -91,6 +91,8 @@ impl MetricsAccumulator {
             saturated_time_s: telemetry.saturated_time_s,
             saturated_violations: telemetry.saturated_violations,
             mae_mm: a.err_mm.mae(),
+            std_abs_deg: a.err_true_deg.std_abs(),
+            measured_std_abs_deg: a.err_meas_deg.std_abs(),
         }
     }
 

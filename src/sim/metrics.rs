@@ -43,6 +43,18 @@ impl ErrorStats {
         let mean = self.sum / n;
         (self.sum_sq / n - mean * mean).max(0.0).sqrt()
     }
+    /// Standard deviation of the absolute error |e| (population): the
+    /// reading of the paper's "STD" that its own Table 1 allows (a STD about
+    /// the mean below the MAE needs a mean error of at least
+    /// sqrt(MAE^2 - STD^2), docs/reproduction.md "Which STD").
+    pub fn std_abs(&self) -> f64 {
+        if self.n == 0 {
+            return 0.0;
+        }
+        let n = self.n as f64;
+        let mae = self.sum_abs / n;
+        (self.sum_sq / n - mae * mae).max(0.0).sqrt()
+    }
     /// Integral of time times absolute error [unit s].
     pub fn itae(&self) -> f64 {
         self.itae
@@ -105,6 +117,12 @@ pub struct JointMetrics {
     pub saturated_violations: u64,
     /// Tracking in piston coordinates [mm] (true position).
     pub mae_mm: f64,
+    /// Standard deviation of |e| of the true and the measured error [deg]
+    /// (the paper's STD as its Table 1 reads, docs/reproduction.md).
+    #[serde(default)]
+    pub std_abs_deg: f64,
+    #[serde(default)]
+    pub measured_std_abs_deg: f64,
 }
 
 /// One cylinder's pressures and energy.

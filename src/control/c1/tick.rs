@@ -185,15 +185,26 @@ impl C1Controller {
         // The barrier's nonlinear part acts on the slow error (low-passed at
         // ppc_gain_filter_hz), the noise passes through the linear part r0 e only.
         let e_slow = self.err_lpf.step(ppc.e_used, dt);
+        // A relaxed funnel keeps the unrelaxed linear gain r0: the transform
+        // on the wider funnel f_eff is scaled by f_eff / f_base (its gain at
+        // e = 0 is r0 f_base / f_eff), so relaxing widens the barrier without
+        // weakening the loop (1 exactly when nothing is relaxed).
+        let k_rel = f_eff / f_base;
         let mut slow_s1 = None;
         let (s1, r_mm, fdot_f, e_used_m) = match self.surface {
             Surface::Ppc if p.barrier_on_slow_error => {
                 let slow = self.funnel.transform_at(e_slow, f_eff, 0.0);
-                slow_s1 = Some(slow.s1);
-                let s1 = r0_per_m * ppc.e_used + (slow.s1 - r0_per_m * e_slow);
-                (s1, slow.r / MM, ppc.f_dot_over_f, ppc.e_used)
+                let slow_s = k_rel * slow.s1;
+                slow_s1 = Some(slow_s);
+                let s1 = r0_per_m * ppc.e_used + (slow_s - r0_per_m * e_slow);
+                (s1, k_rel * slow.r / MM, ppc.f_dot_over_f, ppc.e_used)
             }
-            Surface::Ppc => (ppc.s1, ppc.r / MM, ppc.f_dot_over_f, ppc.e_used),
+            Surface::Ppc => (
+                k_rel * ppc.s1,
+                k_rel * ppc.r / MM,
+                ppc.f_dot_over_f,
+                ppc.e_used,
+            ),
             // The paper's C2 read literally: s1 = y~ [m], no transform gain.
             Surface::Identity => (e_m, r0_mm, 0.0, e_m),
             // Gain-matched C2: the transform's linear part only.
