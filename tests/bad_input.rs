@@ -258,3 +258,52 @@ fn bad_cli_values_are_refused() {
     assert_eq!(code, 2);
     assert!(err.contains("--reps 0"), "{err}");
 }
+
+// Joint waypoints and the initial pose are keyed by the model's actuated
+// joints (`<joint>_deg`, `pose_deg` in the model's order), not by three
+// fixed names: a name the model lacks, a joint left out, a pose of the
+// wrong length and a field that is neither are refused with the key.
+
+#[test]
+fn waypoint_naming_a_joint_the_model_lacks_is_refused() {
+    rejects(
+        "stick",
+        &base("[trajectory]\nkind = \"joint\"\nwaypoints = [{ t = 0.0, boom_deg = 0.0, arm_deg = 0.0, bucket_deg = 0.0, stick_deg = 1.0 }, { t = 1.0, boom_deg = 1.0, arm_deg = 0.0, bucket_deg = 0.0, stick_deg = 1.0 }]\n"),
+        &[],
+        &["trajectory.waypoints[0].stick_deg", "no actuated joint 'stick'", "boom_deg, arm_deg, bucket_deg"],
+    );
+}
+
+#[test]
+fn waypoint_without_a_joint_is_refused() {
+    rejects(
+        "missing",
+        &base("[trajectory]\nkind = \"joint\"\nwaypoints = [{ t = 0.0, boom_deg = 0.0, arm_deg = 0.0 }, { t = 1.0, boom_deg = 1.0, arm_deg = 0.0 }]\n"),
+        &[],
+        &["trajectory.waypoints[0]", "missing bucket_deg"],
+    );
+}
+
+#[test]
+fn waypoint_field_that_is_no_joint_angle_is_refused() {
+    rejects(
+        "field",
+        &base("[trajectory]\nkind = \"joint\"\nwaypoints = [{ t = 0.0, boom_rad = 0.0, arm_deg = 0.0, bucket_deg = 0.0 }]\n"),
+        &[],
+        &["boom_rad", "expected `t` or `<joint>_deg`"],
+    );
+}
+
+#[test]
+fn initial_pose_of_the_wrong_length_is_refused() {
+    rejects(
+        "pose",
+        &base("[initial]\npose_deg = [1.0, 2.0]\n"),
+        &[],
+        &[
+            "initial.pose_deg has 2 values",
+            "exactly 3",
+            "boom, arm, bucket",
+        ],
+    );
+}

@@ -338,14 +338,68 @@ pub enum TrajectoryConfig {
     Tip { waypoints: Vec<TipWaypoint> },
 }
 
-/// A joint-space waypoint [s, deg].
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// A joint-space waypoint: time [s] and one angle [deg] per actuated joint,
+/// written `<joint>_deg` (`{ t = 1.0, boom_deg = 5.0, arm_deg = -3.0,
+/// bucket_deg = 10.0 }` for the shipped MJCF). The builder checks that the
+/// names are exactly the model's actuated joints.
+#[derive(Debug, Clone, PartialEq)]
 pub struct JointWaypoint {
     pub t: f64,
-    pub boom_deg: f64,
-    pub arm_deg: f64,
-    pub bucket_deg: f64,
+    /// Angle [deg] by joint name (without the `_deg` suffix).
+    pub deg: BTreeMap<String, f64>,
+}
+
+impl Serialize for JointWaypoint {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut m = s.serialize_map(Some(1 + self.deg.len()))?;
+        m.serialize_entry("t", &self.t)?;
+        for (name, v) in &self.deg {
+            m.serialize_entry(&format!("{name}_deg"), v)?;
+        }
+        m.end()
+    }
+}
+
+impl<'de> Deserialize<'de> for JointWaypoint {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = JointWaypoint;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a waypoint `{ t = <s>, <joint>_deg = <deg>, ... }`")
+            }
+            fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<JointWaypoint, A::Error> {
+                use serde::de::Error;
+                let mut t = None;
+                let mut deg = BTreeMap::new();
+                while let Some(key) = map.next_key::<String>()? {
+                    if key == "t" {
+                        t = Some(map.next_value::<f64>()?);
+                    } else if let Some(name) = key.strip_suffix("_deg").filter(|n| !n.is_empty()) {
+                        if deg
+                            .insert(name.to_string(), map.next_value::<f64>()?)
+                            .is_some()
+                        {
+                            return Err(A::Error::custom(format!("duplicate field `{key}`")));
+                        }
+                    } else {
+                        return Err(A::Error::custom(format!(
+                            "unknown field `{key}`, expected `t` or `<joint>_deg` (boom_deg, arm_deg, bucket_deg, ...)"
+                        )));
+                    }
+                }
+                let t = t.ok_or_else(|| A::Error::missing_field("t"))?;
+                if deg.is_empty() {
+                    return Err(A::Error::custom(
+                        "a joint waypoint needs `<joint>_deg` for every actuated joint (boom_deg, arm_deg, bucket_deg, ...)",
+                    ));
+                }
+                Ok(JointWaypoint { t, deg })
+            }
+        }
+        d.deserialize_map(V)
+    }
 }
 
 /// A bucket-tip waypoint: time [s], tip position in the arm's plane [m]
@@ -364,9 +418,10 @@ pub struct TipWaypoint {
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct InitialConfig {
-    /// Joint angles [deg] (boom, arm, bucket) at t = 0; absent: the
+    /// Joint angles [deg] at t = 0, one per actuated joint in the model's
+    /// order (boom, arm, bucket for the shipped MJCF); absent: the
     /// reference's angles at t = 0, so the run starts with zero error.
-    pub pose_deg: Option<[f64; 3]>,
+    pub pose_deg: Option<Vec<f64>>,
 }
 
 /// A payload in the bucket: a point mass that appears with a ramp.
@@ -676,7 +731,7 @@ impl Scenario {
         hyd(c, "supply", self.supply.validate());
         ctl(c, self.sensors.validate_at("sensors"));
         self.validate_trajectory(c);
-        if let Some(p) = self.initial.pose_deg {
+        if let Some(p) = &self.initial.pose_deg {
             for (k, v) in p.iter().enumerate() {
                 c.range(&format!("initial.pose_deg[{k}]"), *v, -180.0, 180.0);
             }
@@ -750,12 +805,13 @@ impl Scenario {
             TrajectoryConfig::Hold => return,
             TrajectoryConfig::Joint { waypoints } => {
                 for (i, w) in waypoints.iter().enumerate() {
-                    for (k, v) in [
-                        ("boom_deg", w.boom_deg),
-                        ("arm_deg", w.arm_deg),
-                        ("bucket_deg", w.bucket_deg),
-                    ] {
-                        c.range(&format!("trajectory.waypoints[{i}].{k}"), v, -180.0, 180.0);
+                    for (name, v) in &w.deg {
+                        c.range(
+                            &format!("trajectory.waypoints[{i}].{name}_deg"),
+                            *v,
+                            -180.0,
+                            180.0,
+                        );
                     }
                 }
                 waypoints.iter().map(|w| w.t).collect()

@@ -20,7 +20,7 @@ use crate::control::{JointController, JointSensors, JointState, Measurement, Pla
 use crate::error::{Error, Result};
 use crate::hydraulics::{ActuatorParams, Circuit, CircuitParams};
 use crate::mujoco::{Data, Model, ObjKind};
-use crate::scenario::{ActuatorConfig, JointWaypoint, Scenario, TrajectoryConfig, JOINTS};
+use crate::scenario::{ActuatorConfig, JointWaypoint, Scenario, TrajectoryConfig};
 use std::path::Path;
 
 // python: the type of [`Twin::with_controllers`]'s factory.
@@ -336,12 +336,16 @@ pub fn build_reference(
             initial.map_or_else(|| vec![0.0; joints.len()], <[f64]>::to_vec),
         )),
         TrajectoryConfig::Joint { waypoints } => {
+            for (i, w) in waypoints.iter().enumerate() {
+                check_waypoint_names(i, w, joints)?;
+            }
             let per_joint = joints
                 .iter()
                 .map(|j| {
                     waypoints
                         .iter()
-                        .map(|w| Ok((w.t, waypoint_deg(w, &j.name)?.to_radians())))
+                        .enumerate()
+                        .map(|(i, w)| Ok((w.t, waypoint_deg(i, w, &j.name)?.to_radians())))
                         .collect::<Result<Vec<_>, String>>()
                 })
                 .collect::<Result<Vec<_>, String>>()?;
@@ -403,24 +407,41 @@ fn check_reference(r: &Reference, joints: &[ActuatedJoint], duration: f64) -> Re
 // The scenario's per-joint tables, by joint name (the only place that knows
 // their layout; see the scenario issue for the maps keyed by name).
 
-/// Index of joint `name` in the scenario's per-joint tables.
-fn table_index(name: &str) -> Result<usize, String> {
-    JOINTS.iter().position(|&n| n == name).ok_or_else(|| {
-        format!(
-            "the model's joint '{name}' has no entry in the scenario's per-joint tables (they have {})",
-            JOINTS.join(", ")
-        )
-    })
-}
-
 /// The scenario's cylinder and valves of joint `name`.
 fn actuator_config(scenario: &Scenario, name: &str) -> Result<ActuatorConfig, String> {
     scenario.machine.actuator(name).map_err(|e| e.to_string())
 }
 
-/// A joint waypoint's angle of joint `name` [deg].
-fn waypoint_deg(w: &JointWaypoint, name: &str) -> Result<f64, String> {
-    Ok([w.boom_deg, w.arm_deg, w.bucket_deg][table_index(name)?])
+fn joint_names(joints: &[ActuatedJoint]) -> String {
+    joints
+        .iter()
+        .map(|j| format!("{}_deg", j.name))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Waypoint `i` names exactly the model's actuated joints.
+fn check_waypoint_names(
+    i: usize,
+    w: &JointWaypoint,
+    joints: &[ActuatedJoint],
+) -> Result<(), String> {
+    for name in w.deg.keys() {
+        if !joints.iter().any(|j| &j.name == name) {
+            return Err(format!(
+                "trajectory.waypoints[{i}].{name}_deg: the model has no actuated joint '{name}' (allowed: {})",
+                joint_names(joints)
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Waypoint `i`'s angle of joint `name` [deg].
+fn waypoint_deg(i: usize, w: &JointWaypoint, name: &str) -> Result<f64, String> {
+    w.deg.get(name).copied().ok_or_else(|| {
+        format!("trajectory.waypoints[{i}]: missing {name}_deg (every waypoint gives every actuated joint)")
+    })
 }
 
 /// The scenario's initial pose [rad], in the joints' order, if it gives one.
@@ -428,12 +449,16 @@ fn initial_pose_rad(
     scenario: &Scenario,
     joints: &[ActuatedJoint],
 ) -> Result<Option<Vec<f64>>, String> {
-    let Some(p) = scenario.initial.pose_deg else {
+    let Some(p) = &scenario.initial.pose_deg else {
         return Ok(None);
     };
-    joints
-        .iter()
-        .map(|j| Ok(p[table_index(&j.name)?].to_radians()))
-        .collect::<Result<Vec<_>, String>>()
-        .map(Some)
+    if p.len() != joints.len() {
+        return Err(format!(
+            "initial.pose_deg has {} values: allowed exactly {}, one per actuated joint in the model's order ({})",
+            p.len(),
+            joints.len(),
+            joints.iter().map(|j| j.name.as_str()).collect::<Vec<_>>().join(", ")
+        ));
+    }
+    Ok(Some(p.iter().map(|d| d.to_radians()).collect()))
 }
