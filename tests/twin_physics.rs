@@ -467,10 +467,11 @@ fn a_payload_at_the_start_is_in_the_initial_equilibrium() {
 /// With 760 kg in the bucket from t = 0 on the flat-ground path, the
 /// mechanical ledger closes to 1e-3 (the payload's energy is in the
 /// initial state, not booked as brought in). Under the PID: this tests the
-/// ledger's booking, and C1, whose nominal model does not know the payload,
-/// rings with it (arm MAE 0.69 deg, 0.78 kJ of kinetic energy left at the
-/// end: docs/reproduction.md "Open"), which moves its ledger to 1.1e-3 by
-/// the step's own first-order work booking, not by the payload's.
+/// ledger's booking; C1 rings with this payload on the load-sensing pump
+/// (arm MAE 0.69 deg, 0.78 kJ of kinetic energy left at the end: the pump's
+/// set point follows the measured chamber, docs/reproduction.md "Open"),
+/// which moves its ledger to 1.1e-3 by the step's own first-order work
+/// booking, not by the payload's.
 #[test]
 fn a_payload_from_the_start_keeps_the_mechanical_ledger_closed() {
     let m = run_metrics(
