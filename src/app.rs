@@ -245,19 +245,26 @@ pub struct RunOutcome {
 /// metrics, with `stopped` saying why it ended early.
 pub fn run_loaded(model: &Model, loaded: &LoadedScenario, opts: &RunOptions) -> Result<RunOutcome> {
     let kind = loaded.scenario.controller.kind.clone();
-    run_loaded_with(model, loaded, opts, &mut |s| {
-        crate::control::registry::build(&kind, s)
-    })
+    run_loaded_with(
+        model,
+        loaded,
+        opts,
+        &mut |s| crate::control::registry::build(&kind, s),
+        &|| None,
+    )
 }
 
 // python: [`run_loaded`] with the controllers `factory` makes (the Python
 // package's own controllers), named `scenario.controller.kind`.
-/// [`run_loaded`] with each joint's controller from `factory`.
+/// [`run_loaded`] with each joint's controller from `factory`. When the
+/// stop flag is set and `controller_failure` gives a message, the run ends
+/// as failed with it (metrics `failure`), not as interrupted.
 pub fn run_loaded_with(
     model: &Model,
     loaded: &LoadedScenario,
     opts: &RunOptions,
     factory: &mut crate::sim::ControllerFactory<'_>,
+    controller_failure: &dyn Fn() -> Option<String>,
 ) -> Result<RunOutcome> {
     let sc = &loaded.scenario;
     let controller = sc.controller.kind.clone();
@@ -320,7 +327,11 @@ pub fn run_loaded_with(
     let mut next_shot = 0;
     for k in 0..steps {
         if opts.stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
-            stopped = Some(Error::Interrupted { time: twin.time() });
+            let time = twin.time();
+            stopped = Some(match controller_failure() {
+                Some(message) => Error::Numerical { time, message },
+                None => Error::Interrupted { time },
+            });
             break;
         }
         if let Err(e) = twin.step() {

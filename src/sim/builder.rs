@@ -270,6 +270,7 @@ impl Twin {
             force: vec![0.0; n],
             acc: MetricsAccumulator::new(n, scenario.sim.control_dt),
             sample,
+            pending_tick: false,
             joints,
         })
     }

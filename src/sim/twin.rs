@@ -14,7 +14,8 @@ use super::metrics::*;
 use super::reference::Reference;
 use super::sample::{return_pressure, BodyPose, EnergySample, Sample, SupplySample};
 use crate::control::{
-    self, JointController, JointSensors, JointState, Reference as PistonRef, TrueSignals,
+    self, Command, JointController, JointSensors, JointState, Reference as PistonRef, Telemetry,
+    TrueSignals,
 };
 use crate::error::{Error, Result};
 use crate::hydraulics::Circuit;
@@ -56,6 +57,8 @@ pub struct Twin {
     pub(super) ledger: MechLedger,
     pub(super) acc: MetricsAccumulator,
     pub(super) sample: Sample,
+    /// python: a step begun by `begin_tick` waits for `apply_commands`.
+    pub(super) pending_tick: bool,
 }
 
 impl Twin {
@@ -100,9 +103,87 @@ impl Twin {
 
     /// Advance one physics step from t to t + dt.
     pub fn step(&mut self) -> Result<()> {
-        let dt = self.dt;
+        if self.pending_tick {
+            return Err(Error::Usage(
+                "step: a step begun by begin_tick waits for apply_commands".into(),
+            ));
+        }
         let t = self.data.time();
 
+        // 1.-3. The payload, mj_step1 and the reference at t.
+        self.begin_step(t)?;
+
+        // 4. Controllers at their period, on sampled sensors; valve
+        //    commands are held until the next tick.
+        let tick = self.step_index.is_multiple_of(self.control_every);
+        if tick {
+            self.sense(t);
+            for j in 0..self.joints.len() {
+                let held = &self.sample.joints[j];
+                let cmd = self.controllers[j].update(&held.measurement, &held.controller_reference);
+                let telemetry = self.controllers[j].telemetry();
+                self.actuate(j, cmd, telemetry);
+            }
+        }
+
+        // 5.-9. The sample at t, the hydraulics and MuJoCo to t + dt.
+        self.finish_step(t, tick)
+    }
+
+    // python: the step split for an outside agent (`imstwin.Sim`): the
+    // same phases as `step`, stopped between the sensors and the commands.
+    /// Physics steps taken so far.
+    pub fn step_index(&self) -> u64 {
+        self.step_index
+    }
+
+    /// True if the next step starts with a control tick.
+    pub fn tick_next(&self) -> bool {
+        self.step_index.is_multiple_of(self.control_every)
+    }
+
+    /// Begin the next step and stop after its sensors are sampled (phases
+    /// 1-4 of [`Twin::step`] up to the controllers): the measurements and
+    /// piston references are in `sample().joints[j].measurement` and
+    /// `.controller_reference`, and the rest of `sample()` is the true
+    /// state at this instant. Finish it with [`Twin::apply_commands`].
+    pub fn begin_tick(&mut self) -> Result<()> {
+        if self.pending_tick {
+            return Err(Error::Usage(
+                "begin_tick: the step begun at this tick waits for apply_commands".into(),
+            ));
+        }
+        let t = self.data.time();
+        self.begin_step(t)?;
+        self.sense(t);
+        let energy = self.step_index.is_multiple_of(self.energy_every);
+        self.fill_sample(t, true, energy);
+        self.pending_tick = true;
+        Ok(())
+    }
+
+    /// Finish the step [`Twin::begin_tick`] began with one command (and
+    /// the telemetry for the logs) per joint, as a controller's update
+    /// would have returned them (sanitised the same way).
+    pub fn apply_commands(&mut self, commands: &[Command], telemetry: &[Telemetry]) -> Result<()> {
+        let n = self.joints.len();
+        if !self.pending_tick || !self.tick_next() || commands.len() != n || telemetry.len() != n {
+            return Err(Error::Usage(format!(
+                "apply_commands: needs a begun control tick and {n} commands; tick begun {}, {} commands",
+                self.pending_tick,
+                commands.len()
+            )));
+        }
+        self.pending_tick = false;
+        for j in 0..n {
+            self.actuate(j, commands[j], telemetry[j]);
+        }
+        let t = self.data.time();
+        self.finish_step(t, true)
+    }
+
+    /// Phases 1-3 of a step at t.
+    fn begin_step(&mut self, t: f64) -> Result<()> {
         // 1. The payload for this instant (changes the mass matrix).
         self.update_payload(t)?;
 
@@ -115,14 +196,12 @@ impl Twin {
         // 3. The reference at t.
         self.reference
             .sample_into(t, &mut self.ref_now)
-            .map_err(|e| self.numerical(format!("reference: {e}")))?;
+            .map_err(|e| self.numerical(format!("reference: {e}")))
+    }
 
-        // 4. Controllers at their period, on sampled sensors; valve
-        //    commands are held until the next tick.
-        let tick = self.step_index.is_multiple_of(self.control_every);
-        if tick {
-            self.control_tick(t);
-        }
+    /// Phases 5-9 of a step at t.
+    fn finish_step(&mut self, t: f64, tick: bool) -> Result<()> {
+        let dt = self.dt;
 
         // 5. The sample at t, before the hydraulics move on.
         let energy = self.step_index.is_multiple_of(self.energy_every);
@@ -247,7 +326,9 @@ impl Twin {
         Ok(())
     }
 
-    fn control_tick(&mut self, t: f64) {
+    /// The sensors of every joint at t and the piston references, into
+    /// the sample's held values (the controllers' inputs).
+    fn sense(&mut self, t: f64) {
         let p_s = self.circuit.supply_state().pressure_pa;
         for (j, joint) in self.joints.iter().enumerate() {
             let st = self.circuit.actuator_state(j);
@@ -258,18 +339,22 @@ impl Twin {
                 p_s_pa: p_s,
             };
             let meas = self.sensors[j].sample(t, &truth);
-            let reference = piston_reference(&joint.map, &self.ref_now[j]);
-            let cmd = control::sanitize_command(self.controllers[j].update(&meas, &reference));
-            self.circuit.set_command(j, cmd.u_a, cmd.u_b);
             let held = &mut self.sample.joints[j];
             held.measurement = meas;
             held.q_measured_rad = joint
                 .map
                 .joint_angle(meas.position_m + joint.map.retracted_m);
-            held.controller_reference = reference;
-            held.command = cmd;
-            held.telemetry = self.controllers[j].telemetry();
+            held.controller_reference = piston_reference(&joint.map, &self.ref_now[j]);
         }
+    }
+
+    /// Joint `j`'s command (held until the next tick) and telemetry.
+    fn actuate(&mut self, j: usize, cmd: Command, telemetry: Telemetry) {
+        let cmd = control::sanitize_command(cmd);
+        self.circuit.set_command(j, cmd.u_a, cmd.u_b);
+        let held = &mut self.sample.joints[j];
+        held.command = cmd;
+        held.telemetry = telemetry;
     }
 
     /// The sample at t: MuJoCo's state after `mj_step1`, the reference at

@@ -1,0 +1,472 @@
+//! `run` and `compare` from Python: the CLI's step loop with built-in or
+//! Python controllers.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+
+use imstwin::app::{self, RunOptions, RunOutcome, StopFlag};
+use imstwin::control::registry::Setup;
+use imstwin::control::{
+    sanitize_command, Command, JointController, Measurement as RsMeasurement,
+    Reference as RsReference, Telemetry,
+};
+use imstwin::error::Error;
+use imstwin::output::{self, OutputLock};
+use imstwin::scenario::{self, LoadedScenario, JOINTS};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyTuple};
+
+use crate::{
+    check_output, json_to_py, load, telemetry_from_dict, to_py_err, Measurement, Reference,
+};
+
+/// The first Python exception of a run (later ones are dropped), its text
+/// for the metrics, and the flag that stops the run's step loop at its next
+/// step.
+#[derive(Clone)]
+struct Failure {
+    err: Arc<Mutex<Option<(PyErr, String)>>>,
+    stop: StopFlag,
+    controller: String,
+}
+
+impl Failure {
+    fn new(controller: &str) -> Self {
+        Failure {
+            err: Arc::new(Mutex::new(None)),
+            stop: Arc::new(AtomicBool::new(false)),
+            controller: controller.to_string(),
+        }
+    }
+    fn set(&self, py: Python<'_>, e: PyErr, context: &str) {
+        let text = format!(
+            "the Python controller {} raised in {context}: {}",
+            self.controller,
+            exception_text(py, &e)
+        );
+        let mut slot = self.err.lock().unwrap_or_else(|p| p.into_inner());
+        if slot.is_none() {
+            *slot = Some((e, text));
+        }
+        self.stop.store(true, Ordering::Relaxed);
+    }
+    fn take(&self) -> Option<PyErr> {
+        self.err
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .take()
+            .map(|(e, _)| e)
+    }
+    fn message(&self) -> Option<String> {
+        self.err
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .as_ref()
+            .map(|(_, t)| t.clone())
+    }
+    fn failed(&self) -> bool {
+        self.stop.load(Ordering::Relaxed)
+    }
+}
+
+/// `TypeName: message` of a Python exception.
+fn exception_text(py: Python<'_>, e: &PyErr) -> String {
+    let ty = e
+        .get_type(py)
+        .name()
+        .map(|n| n.to_string())
+        .unwrap_or_else(|_| "Exception".into());
+    format!("{ty}: {}", e.value(py))
+}
+
+/// One joint's controller in Python: `obj.tick(joint, measurement,
+/// reference) -> (u_a, u_b)` or `(u_a, u_b, telemetry)` at each control tick.
+struct PyJointController {
+    obj: Py<PyAny>,
+    joint: Py<PyAny>,
+    joint_name: String,
+    failure: Failure,
+    telemetry: Telemetry,
+}
+
+impl PyJointController {
+    fn tick(
+        &self,
+        py: Python<'_>,
+        m: &RsMeasurement,
+        r: &RsReference,
+    ) -> PyResult<(Command, Option<Telemetry>)> {
+        // Ctrl-C in a long run: KeyboardInterrupt ends it like any exception.
+        py.check_signals()?;
+        let out = self.obj.bind(py).call_method1(
+            pyo3::intern!(py, "tick"),
+            (
+                self.joint.bind(py),
+                Py::new(py, Measurement::from(m))?,
+                Py::new(py, Reference::from(r))?,
+            ),
+        )?;
+        if let Ok((u_a, u_b)) = out.extract::<(f64, f64)>() {
+            return Ok((Command { u_a, u_b }, None));
+        }
+        if let Ok((u_a, u_b, d)) = out.extract::<(f64, f64, Bound<'_, PyDict>)>() {
+            let tel = telemetry_from_dict(&d, &self.joint_name)?;
+            return Ok((Command { u_a, u_b }, Some(tel)));
+        }
+        Err(PyValueError::new_err(format!(
+            "tick() of joint {} must return (u_a, u_b), two floats in [-1, 1], or (u_a, u_b, telemetry_dict); it returned {}",
+            self.joint_name,
+            out.repr().map(|s| s.to_string()).unwrap_or_default()
+        )))
+    }
+}
+
+impl JointController for PyJointController {
+    fn update(&mut self, m: &RsMeasurement, r: &RsReference) -> Command {
+        if self.failure.failed() {
+            // The run stops at its next step: valves closed until then.
+            return Command::default();
+        }
+        Python::attach(|py| match self.tick(py, m, r) {
+            Ok((c, tel)) => {
+                if let Some(t) = tel {
+                    self.telemetry = t;
+                }
+                sanitize_command(c)
+            }
+            Err(e) => {
+                let context = format!("tick() of joint {} at t = {} s", self.joint_name, m.t);
+                self.failure.set(py, e, &context);
+                Command::default()
+            }
+        })
+    }
+    fn telemetry(&self) -> Telemetry {
+        self.telemetry
+    }
+    fn funnel_violations(&self) -> u64 {
+        self.telemetry.funnel_violations
+    }
+    fn name(&self) -> &'static str {
+        "python"
+    }
+}
+
+/// `obj.reset(joint, nominal)` for the joint of `s`, then its controller.
+fn reset(
+    py: Python<'_>,
+    obj: &Py<PyAny>,
+    s: &Setup,
+    failure: &Failure,
+) -> Result<Box<dyn JointController>, String> {
+    let call = || -> PyResult<Box<dyn JointController>> {
+        let nominal = nominal_dict(py, s)?;
+        let joint = pyo3::types::PyString::new(py, s.joint).into_any().unbind();
+        obj.bind(py).call_method1(
+            "reset",
+            PyTuple::new(py, [joint.bind(py), nominal.bind(py)])?,
+        )?;
+        Ok(Box::new(PyJointController {
+            obj: obj.clone_ref(py),
+            joint,
+            joint_name: s.joint.to_string(),
+            failure: failure.clone(),
+            telemetry: Telemetry::default(),
+        }))
+    };
+    call().map_err(|e| {
+        let text = e.to_string();
+        failure.set(py, e, &format!("reset() of joint {}", s.joint));
+        format!("reset() raised {text}")
+    })
+}
+
+/// The controller's nominal model of the joint of `s` (`PlantNominal`'s
+/// keys) plus `dt_s`, the control period [s], as a dict.
+pub(crate) fn nominal_dict(py: Python<'_>, s: &Setup) -> PyResult<Py<PyAny>> {
+    let mut nominal =
+        serde_json::to_value(s.nominal).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    nominal["dt_s"] = serde_json::json!(s.dt_s);
+    json_to_py(py, &nominal.to_string())
+}
+
+/// The controller of one run: a built-in name, or a Python object (named).
+enum Ctl {
+    Builtin,
+    Object(Py<PyAny>),
+}
+
+/// Check `controller` (a built-in name or an object with reset and tick)
+/// and load the scenario for it.
+fn prepare(
+    path: Option<PathBuf>,
+    text: Option<String>,
+    name: &str,
+    controller: &Bound<'_, PyAny>,
+    controller_name: &str,
+    overrides: &[String],
+) -> PyResult<(LoadedScenario, Ctl)> {
+    let builtin: Option<String> = controller.extract().ok();
+    let mut loaded = load(path, text, name, overrides, builtin.as_deref()).map_err(to_py_err)?;
+    let ctl = match builtin {
+        Some(_) => Ctl::Builtin,
+        None => {
+            for m in ["reset", "tick"] {
+                if !controller.hasattr(m)? {
+                    return Err(PyValueError::new_err(format!(
+                        "controller: a built-in name ({}) or an object with reset(joint, nominal) and tick(joint, measurement, reference); {} has no {m}()",
+                        scenario::CONTROLLERS.join(", "),
+                        controller.repr()?
+                    )));
+                }
+            }
+            loaded.scenario.controller.kind = controller_name.to_string();
+            Ctl::Object(controller.clone().unbind())
+        }
+    };
+    Ok((loaded, ctl))
+}
+
+/// The outcome of one run and the joint names, or the library's error.
+type Ran = Result<(RunOutcome, Vec<String>), Error>;
+
+/// One run through `app::run_loaded_with`, the GIL released, and the
+/// Python exception of its controller if one raised (then the run stopped
+/// early, its MCAP finished and its metrics marked failed; an exception in
+/// `reset` fails the build: no outcome). A numerical failure is in the
+/// metrics.
+fn run_one(
+    py: Python<'_>,
+    loaded: &LoadedScenario,
+    ctl: &Ctl,
+    out: Option<&Path>,
+    command_line: &str,
+    trace: bool,
+) -> (Ran, Option<PyErr>) {
+    let failure = Failure::new(&loaded.scenario.controller.kind);
+    let stop = failure.stop.clone();
+    let result = py.detach(|| {
+        let model = app::load_model(&loaded.mjcf_path)?;
+        app::check_model(&model, loaded)?;
+        let names: Vec<String> =
+            imstwin::sim::actuated_joints(&model, &loaded.mjcf_path.display().to_string())?
+                .into_iter()
+                .map(|j| j.name)
+                .collect();
+        let opts = RunOptions {
+            mcap: out,
+            progress: false,
+            stop: Some(&stop),
+            command_line: command_line.to_string(),
+            trace,
+            snapshots: true,
+        };
+        let outcome = match ctl {
+            Ctl::Builtin => app::run_loaded(&model, loaded, &opts),
+            Ctl::Object(obj) => {
+                let f = failure.clone();
+                app::run_loaded_with(
+                    &model,
+                    loaded,
+                    &opts,
+                    &mut |s: &Setup| Python::attach(|py| reset(py, obj, s, &f)),
+                    &|| failure.message(),
+                )
+            }
+        }?;
+        Ok::<_, Error>((outcome, names))
+    });
+    (result, failure.take())
+}
+
+/// One run. `controller` is a built-in name (str) or a Python object with
+/// `reset(joint, nominal)` and `tick(joint, measurement, reference)`, then
+/// named `controller_name`. Returns the metrics as JSON text.
+#[pyfunction]
+#[pyo3(signature = (path, text, name, controller, controller_name, overrides, out, command_line, trace=false))]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn run_json(
+    py: Python<'_>,
+    path: Option<PathBuf>,
+    text: Option<String>,
+    name: String,
+    controller: Bound<'_, PyAny>,
+    controller_name: String,
+    overrides: Vec<String>,
+    out: Option<PathBuf>,
+    command_line: String,
+    trace: bool,
+) -> PyResult<String> {
+    let (loaded, ctl) = prepare(path, text, &name, &controller, &controller_name, &overrides)?;
+    if let Some(p) = &out {
+        check_output(p, &loaded, "out")?;
+    }
+    let (ran, raised) = run_one(py, &loaded, &ctl, out.as_deref(), &command_line, trace);
+    // A Python exception first: in reset (the build failed) or in a tick.
+    if let Some(e) = raised {
+        return Err(e);
+    }
+    let (outcome, names) = ran.map_err(to_py_err)?;
+    let mut value = serde_json::json!({ "metrics": outcome.metrics });
+    if let Some(tr) = &outcome.trace {
+        value["trace"] = trace_json(tr, &names);
+    }
+    serde_json::to_string(&value).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+}
+
+/// compare: each controller (`(controller, name)` pairs, built-in names or
+/// Python objects) on the scenario; with `out_dir`, the CLI compare's
+/// files: `NAME.mcap`, `metrics.json` (after every run), `table.md` and the
+/// PNG plots (the CLI's own functions). Returns {name: metrics} as JSON.
+/// Unlike the CLI, a numerical failure of one controller does not stop the
+/// comparison (its metrics carry `failure`); a Python exception does, after
+/// the files of the runs so far are written, and is re-raised.
+#[pyfunction]
+#[pyo3(signature = (path, text, name, controllers, overrides, out_dir, command_line))]
+pub(crate) fn compare_json(
+    py: Python<'_>,
+    path: Option<PathBuf>,
+    text: Option<String>,
+    name: String,
+    controllers: Vec<(Bound<'_, PyAny>, String)>,
+    overrides: Vec<String>,
+    out_dir: Option<PathBuf>,
+    command_line: String,
+) -> PyResult<String> {
+    let names: Vec<&str> = controllers.iter().map(|(_, n)| n.as_str()).collect();
+    if names.is_empty() {
+        return Err(PyValueError::new_err(
+            "--controllers: give at least one controller",
+        ));
+    }
+    for (i, c) in names.iter().enumerate() {
+        if names[..i].contains(c) {
+            return Err(PyValueError::new_err(format!(
+                "--controllers {}: {c} is named twice (each controller runs once and writes {c}.mcap)",
+                names.join(",")
+            )));
+        }
+    }
+    // Every controller and the scenario checked before anything runs.
+    let mut runs = Vec::new();
+    for (c, n) in &controllers {
+        runs.push((
+            n.clone(),
+            prepare(path.clone(), text.clone(), &name, c, n, &overrides)?,
+        ));
+    }
+    let _locks = match &out_dir {
+        Some(dir) => check_compare_outputs(dir, &runs[0].1 .0, &names, &command_line)
+            .map_err(to_py_err)?,
+        None => Vec::new(),
+    };
+    let mut all = BTreeMap::new();
+    let mut traces = Vec::new();
+    let mut raised = None;
+    let trace = out_dir.is_some();
+    for (n, (loaded, ctl)) in &runs {
+        let mcap = out_dir.as_ref().map(|d| d.join(format!("{n}.mcap")));
+        let (ran, py_err) = run_one(py, loaded, ctl, mcap.as_deref(), &command_line, trace);
+        match ran {
+            Ok((outcome, _)) => {
+                all.insert(n.clone(), outcome.metrics);
+                traces.push((n.clone(), outcome.trace.unwrap_or_default()));
+            }
+            Err(e) if py_err.is_none() => return Err(to_py_err(e)),
+            Err(_) => {}
+        }
+        raised = py_err;
+        if let Some(dir) = &out_dir {
+            output::write_json(&dir.join("metrics.json"), &all).map_err(to_py_err)?;
+        }
+        if raised.is_some() {
+            break;
+        }
+    }
+    if let Some(dir) = &out_dir {
+        let table = imstwin::log::report::table_markdown(&all);
+        output::write_atomic(&dir.join("table.md"), table.as_bytes()).map_err(to_py_err)?;
+        if !traces.is_empty() {
+            imstwin::log::report::plots(dir, &traces, &all)
+                .map_err(|e| to_py_err(Error::output(dir, e)))?;
+        }
+    }
+    if let Some(e) = raised {
+        return Err(e);
+    }
+    serde_json::to_string(&all).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+}
+
+/// The CLI compare's checks of its outputs against the inputs, the folder
+/// made and the locks of the files it writes (held until the end).
+fn check_compare_outputs(
+    out_dir: &Path,
+    loaded: &LoadedScenario,
+    names: &[&str],
+    command_line: &str,
+) -> Result<Vec<OutputLock>, Error> {
+    let mut outs: Vec<(String, PathBuf)> = names
+        .iter()
+        .map(|c| {
+            (
+                format!("out_dir's {c}.mcap"),
+                out_dir.join(format!("{c}.mcap")),
+            )
+        })
+        .collect();
+    for f in ["metrics.json", "table.md"] {
+        outs.push((format!("out_dir's {f}"), out_dir.join(f)));
+    }
+    for j in JOINTS {
+        let f = format!("tracking_{j}.png");
+        outs.push((format!("out_dir's {f}"), out_dir.join(f)));
+    }
+    let outputs: Vec<(&str, &Path)> = outs
+        .iter()
+        .map(|(w, p)| (w.as_str(), p.as_path()))
+        .collect();
+    let inputs: [(&str, &Path); 2] = [("scenario", &loaded.path), ("MJCF", &loaded.mjcf_path)];
+    output::check_distinct(&inputs, &outputs)?;
+    let dir = output::canonical(out_dir);
+    for (what, p) in inputs {
+        let c = output::canonical(p);
+        if c.parent() == Some(dir.as_path()) && c.extension().is_some_and(|e| e == "png") {
+            return Err(Error::Usage(format!(
+                "{what} {} is in out_dir {}, where compare writes its plots; choose another folder",
+                p.display(),
+                out_dir.display()
+            )));
+        }
+    }
+    std::fs::create_dir_all(out_dir).map_err(|e| Error::output(out_dir, e))?;
+    outs.iter()
+        .filter(|(_, p)| p.extension().is_some_and(|e| e != "png"))
+        .map(|(_, p)| OutputLock::acquire(p, command_line))
+        .collect()
+}
+
+/// The decimated trace (50 Hz, compare's plots' data) as
+/// `{"t_s", "p_s_mpa", "joints": {name: {...}}}`. NaN (no return pressure)
+/// becomes null in JSON; the Python side turns it back into NaN.
+fn trace_json(tr: &imstwin::log::Trace, names: &[String]) -> serde_json::Value {
+    let mut joints = serde_json::Map::new();
+    for (name, j) in names.iter().zip(&tr.joints) {
+        joints.insert(
+            name.clone(),
+            serde_json::json!({
+                "q_ref_deg": j.q_ref_deg,
+                "q_deg": j.q_deg,
+                "error_mm": j.error_mm,
+                "funnel_upper_mm": j.funnel_upper_mm,
+                "funnel_lower_mm": j.funnel_lower_mm,
+                "p_a_mpa": j.p_a_mpa,
+                "p_b_mpa": j.p_b_mpa,
+                "p_return_mpa": j.p_return_mpa,
+            }),
+        );
+    }
+    serde_json::json!({ "t_s": tr.t, "p_s_mpa": tr.p_s_mpa, "joints": joints })
+}

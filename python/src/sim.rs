@@ -1,0 +1,535 @@
+//! `imstwin.Sim`'s compiled part: one episode of a scenario under an
+//! outside agent. The twin steps in Rust up to each control tick, stops
+//! after its sensors are sampled (`Twin::begin_tick`), hands the
+//! measurements to Python, and finishes the tick's step with the agent's
+//! commands (`Twin::apply_commands`): exactly the built-in controller's
+//! path, with the commands from Python.
+
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use imstwin::app;
+use imstwin::control::registry::Setup;
+use imstwin::control::{Command, JointController, Measurement, Reference, Telemetry};
+use imstwin::error::Error;
+use imstwin::log::Recorder;
+use imstwin::mujoco::Model;
+use imstwin::output::partial_path;
+use imstwin::scenario::LoadedScenario;
+use imstwin::sim::Twin;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::{check_output, json_to_py, load, telemetry_from_dict, to_py_err};
+
+/// The episode runs, ended at the scenario's end, or failed.
+const RUNNING: u8 = 0;
+const TRUNCATED: u8 = 1;
+const FAILED: u8 = 2;
+
+/// Per joint in the observation: the measurement's fields, then the
+/// piston reference's.
+const OBS_FIELDS: [&str; 8] = [
+    "t",
+    "position_m",
+    "p_a_pa",
+    "p_b_pa",
+    "p_s_pa",
+    "ref_position_m",
+    "ref_velocity_m_s",
+    "ref_accel_m_s2",
+];
+/// The privileged state: these first, then `TRUTH_JOINT` per joint.
+const TRUTH_GLOBAL: [&str; 7] = [
+    "t_s",
+    "supply_pressure_pa",
+    "pump_energy_j",
+    "useful_work_j",
+    "throttle_loss_j",
+    "relief_loss_j",
+    "payload_kg",
+];
+const TRUTH_JOINT: [&str; 15] = [
+    "q_rad",
+    "qd_rad_s",
+    "q_ref_rad",
+    "qd_ref_rad_s",
+    "x_m",
+    "v_m_s",
+    "x_ref_m",
+    "v_ref_m_s",
+    "p_a_pa",
+    "p_b_pa",
+    "spool_a",
+    "spool_b",
+    "flow_a_m3_s",
+    "flow_b_m3_s",
+    "force_n",
+];
+
+/// The agent's place among the twin's controllers: never asked for a
+/// command (the Sim applies the agent's), it reports the telemetry the
+/// agent gave last to the metrics.
+struct Agent {
+    last: Arc<Mutex<Telemetry>>,
+}
+
+impl JointController for Agent {
+    fn update(&mut self, _m: &Measurement, _r: &Reference) -> Command {
+        Command::default()
+    }
+    fn telemetry(&self) -> Telemetry {
+        *self.last.lock().unwrap_or_else(|p| p.into_inner())
+    }
+    fn funnel_violations(&self) -> u64 {
+        self.telemetry().funnel_violations
+    }
+    fn name(&self) -> &'static str {
+        "python-agent"
+    }
+}
+
+/// An episode's MCAP: written to NAME.partial, renamed when finished.
+struct Log {
+    recorder: Recorder,
+    partial: PathBuf,
+    dest: PathBuf,
+}
+
+struct Inner {
+    model: Model,
+    loaded: LoadedScenario,
+    agent: String,
+    joints: Vec<String>,
+    steps: u64,
+    twin: Option<Twin>,
+    status: u8,
+    failure: Option<String>,
+    slots: Vec<Arc<Mutex<Telemetry>>>,
+    nominal: Vec<serde_json::Value>,
+    commands: Vec<Command>,
+    telemetry: Vec<Telemetry>,
+    out: Option<String>,
+    log: Option<Log>,
+    episode: u64,
+    wall_s: f64,
+    command_line: String,
+}
+
+/// One scenario under an outside agent, an episode per `reset`.
+#[pyclass(module = "imstwin._core")]
+pub(crate) struct SimCore {
+    inner: Mutex<Inner>,
+}
+
+fn lock(m: &Mutex<Inner>) -> std::sync::MutexGuard<'_, Inner> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// `(status, observation, privileged state)` after a reset or a step.
+type StepOut = (u8, Vec<f64>, Vec<f64>);
+
+impl Inner {
+    fn twin(&mut self) -> PyResult<&mut Twin> {
+        self.twin
+            .as_mut()
+            .ok_or_else(|| PyRuntimeError::new_err("Sim: call reset(seed) before step"))
+    }
+
+    /// Step up to the next control tick (or the scenario's end) and begin
+    /// it: the sensors sampled, the commands awaited.
+    fn advance(&mut self) -> Result<u8, Error> {
+        let steps = self.steps;
+        let Some(twin) = self.twin.as_mut() else {
+            return Ok(FAILED);
+        };
+        while twin.step_index() < steps && !twin.tick_next() {
+            twin.step()?;
+            if let Some(l) = self.log.as_mut() {
+                l.recorder
+                    .record(twin.sample())
+                    .map_err(|e| Error::output(&l.partial, e))?;
+            }
+        }
+        // At the end too: the final observation is the sensors at t = duration.
+        twin.begin_tick()?;
+        Ok(if twin.step_index() >= steps {
+            TRUNCATED
+        } else {
+            RUNNING
+        })
+    }
+
+    /// The end of a step: a numerical failure ends the episode; then the
+    /// MCAP is finished when the episode ended.
+    fn settle(&mut self, r: Result<u8, Error>) -> PyResult<u8> {
+        self.status = match r {
+            Ok(s) => s,
+            Err(e @ Error::Numerical { .. }) | Err(e @ Error::Mujoco(_)) => {
+                self.failure = Some(e.to_string());
+                FAILED
+            }
+            Err(e) => return Err(to_py_err(e)),
+        };
+        if self.status != RUNNING {
+            self.finish_log(false)?;
+        }
+        Ok(self.status)
+    }
+
+    fn metrics(&self) -> PyResult<imstwin::sim::Metrics> {
+        let twin = self
+            .twin
+            .as_ref()
+            .ok_or_else(|| PyRuntimeError::new_err("Sim: no episode yet: call reset(seed)"))?;
+        let mut m = twin.metrics(&self.loaded.stem(), self.wall_s);
+        m.failure = self.failure.clone();
+        Ok(m)
+    }
+
+    /// Finish the episode's MCAP (if any): `interrupted` for an episode
+    /// cut short by a reset or close.
+    fn finish_log(&mut self, interrupted: bool) -> PyResult<()> {
+        let Some(l) = self.log.take() else {
+            return Ok(());
+        };
+        let mut metrics = self.metrics()?;
+        metrics.interrupted = interrupted && self.status == RUNNING;
+        let twin = self.twin()?;
+        let t = twin.time();
+        let mut r = l.recorder;
+        let done = (|| {
+            if metrics.failure.is_none() {
+                r.record(twin.final_sample()?)
+                    .map_err(|e| Error::output(&l.partial, e))?;
+            }
+            r.finish(t, &metrics)
+                .map_err(|e| Error::output(&l.partial, e))?;
+            std::fs::rename(&l.partial, &l.dest).map_err(|e| {
+                Error::output(&l.dest, format!("renaming {} onto it: {e}", l.partial.display()))
+            })
+        })();
+        done.map_err(to_py_err)
+    }
+
+    fn observation(&self) -> StepOut {
+        let mut obs = Vec::with_capacity(self.joints.len() * OBS_FIELDS.len());
+        let mut truth =
+            Vec::with_capacity(TRUTH_GLOBAL.len() + self.joints.len() * TRUTH_JOINT.len());
+        if let Some(twin) = self.twin.as_ref() {
+            let s = twin.sample();
+            for j in &s.joints {
+                let (m, r) = (&j.measurement, &j.controller_reference);
+                obs.extend_from_slice(&[
+                    m.t,
+                    m.position_m,
+                    m.p_a_pa,
+                    m.p_b_pa,
+                    m.p_s_pa,
+                    r.position_m,
+                    r.velocity_m_s,
+                    r.accel_m_s2,
+                ]);
+            }
+            let e = twin.circuit().energy_ledger();
+            truth.extend_from_slice(&[
+                s.t_s,
+                s.supply.pressure_pa,
+                e.pump_j,
+                e.useful_work_j,
+                e.throttle_j,
+                e.relief_j,
+                s.payload_kg,
+            ]);
+            for j in &s.joints {
+                truth.extend_from_slice(&[
+                    j.q_rad,
+                    j.qd_rad_s,
+                    j.q_ref_rad,
+                    j.qd_ref_rad_s,
+                    j.x_m,
+                    j.v_m_s,
+                    j.x_ref.position_m,
+                    j.x_ref.velocity_m_s,
+                    j.p_a_pa,
+                    j.p_b_pa,
+                    j.spool_a,
+                    j.spool_b,
+                    j.flow_a_m3_s,
+                    j.flow_b_m3_s,
+                    j.force_n,
+                ]);
+            }
+        }
+        (self.status, obs, truth)
+    }
+}
+
+#[pymethods]
+impl SimCore {
+    /// The scenario (a path, or TOML text named `<cwd>/NAME.toml`) with
+    /// its overrides; `agent` names the agent in the metrics and logs;
+    /// `out`, an MCAP path per episode (`{episode}` in it numbers them).
+    #[new]
+    #[pyo3(signature = (path, text, name, overrides, agent, out, command_line))]
+    fn new(
+        py: Python<'_>,
+        path: Option<PathBuf>,
+        text: Option<String>,
+        name: String,
+        overrides: Vec<String>,
+        agent: String,
+        out: Option<String>,
+        command_line: String,
+    ) -> PyResult<Self> {
+        let mut loaded = load(path, text, &name, &overrides, None).map_err(to_py_err)?;
+        loaded.scenario.controller.kind = agent.clone();
+        if let Some(o) = &out {
+            check_output(Path::new(o), &loaded, "out")?;
+        }
+        let (model, joints) = py
+            .detach(|| {
+                let model = app::load_model(&loaded.mjcf_path)?;
+                app::check_model(&model, &loaded)?;
+                let joints: Vec<String> = imstwin::sim::actuated_joints(
+                    &model,
+                    &loaded.mjcf_path.display().to_string(),
+                )?
+                .into_iter()
+                .map(|j| j.name)
+                .collect();
+                Ok::<_, Error>((model, joints))
+            })
+            .map_err(to_py_err)?;
+        let sc = &loaded.scenario;
+        let steps = (sc.duration / sc.sim.physics_dt).round() as u64;
+        let n = joints.len();
+        Ok(SimCore {
+            inner: Mutex::new(Inner {
+                model,
+                loaded,
+                agent,
+                joints,
+                steps,
+                twin: None,
+                status: FAILED,
+                failure: None,
+                slots: Vec::new(),
+                nominal: Vec::new(),
+                commands: vec![Command::default(); n],
+                telemetry: vec![Telemetry::default(); n],
+                out,
+                log: None,
+                episode: 0,
+                wall_s: 0.0,
+                command_line,
+            }),
+        })
+    }
+
+    /// A new episode on sensor-noise seed `seed` (None: the scenario's):
+    /// the twin built afresh and stepped to its first control tick.
+    #[pyo3(signature = (seed=None))]
+    fn reset(&self, py: Python<'_>, seed: Option<u64>) -> PyResult<StepOut> {
+        let mut g = lock(&self.inner);
+        let inner = &mut *g;
+        if inner.twin.is_some() {
+            inner.finish_log(true)?;
+        }
+        let mut sc = inner.loaded.scenario.clone();
+        if let Some(s) = seed {
+            sc.seed = s;
+        }
+        let file = inner.loaded.path.display().to_string();
+        let mut slots = Vec::new();
+        let mut nominal = Vec::new();
+        let started = Instant::now();
+        let twin = Twin::with_controllers(&inner.model, &sc, &inner.agent, &file, &mut |s: &Setup| {
+            let mut v = serde_json::to_value(s.nominal).map_err(|e| e.to_string())?;
+            v["dt_s"] = serde_json::json!(s.dt_s);
+            nominal.push(v);
+            let last = Arc::new(Mutex::new(Telemetry::default()));
+            slots.push(last.clone());
+            Ok(Box::new(Agent { last }))
+        })
+        .map_err(|e| to_py_err(app::model_error(&inner.loaded.mjcf_path, e)))?;
+        inner.episode += 1;
+        inner.loaded.scenario.seed = sc.seed;
+        inner.log = match inner.out.clone() {
+            Some(o) => {
+                let dest = PathBuf::from(o.replace("{episode}", &inner.episode.to_string()));
+                let partial = partial_path(&dest);
+                let recorder = Recorder::create(
+                    &partial,
+                    twin.machine_info(),
+                    &inner.loaded,
+                    &inner.agent,
+                    &inner.command_line,
+                )
+                .map_err(|e| to_py_err(Error::output(&partial, e)))?;
+                Some(Log {
+                    recorder,
+                    partial,
+                    dest,
+                })
+            }
+            None => None,
+        };
+        inner.twin = Some(twin);
+        inner.slots = slots;
+        inner.nominal = nominal;
+        inner.failure = None;
+        inner.status = RUNNING;
+        let r = py.detach(|| inner.advance());
+        inner.wall_s = started.elapsed().as_secs_f64();
+        inner.settle(r)?;
+        Ok(inner.observation())
+    }
+
+    /// One control period: the agent's port commands `[u_a, u_b]` per
+    /// joint, flat in joint order (clamped to [-1, 1], non-finite -> 0, as
+    /// every controller's), and optionally a telemetry dict per joint.
+    #[pyo3(signature = (commands, telemetry=None))]
+    fn step(
+        &self,
+        py: Python<'_>,
+        commands: Vec<f64>,
+        telemetry: Option<Vec<Option<Bound<'_, PyDict>>>>,
+    ) -> PyResult<StepOut> {
+        let mut g = lock(&self.inner);
+        let inner = &mut *g;
+        inner.twin()?;
+        let n = inner.joints.len();
+        if inner.status != RUNNING {
+            return Err(PyRuntimeError::new_err(format!(
+                "Sim.step: the episode is over ({}): call reset(seed)",
+                match &inner.failure {
+                    Some(f) => format!("failed: {f}"),
+                    None => "truncated at the scenario's end".into(),
+                }
+            )));
+        }
+        if commands.len() != 2 * n {
+            return Err(PyValueError::new_err(format!(
+                "commands: {} numbers given; allowed: {} ([u_a, u_b] per joint, in the order {}), each in [-1, 1]",
+                commands.len(),
+                2 * n,
+                inner.joints.join(", ")
+            )));
+        }
+        for (j, c) in inner.commands.iter_mut().enumerate() {
+            *c = Command {
+                u_a: commands[2 * j],
+                u_b: commands[2 * j + 1],
+            };
+        }
+        if let Some(tel) = &telemetry {
+            if tel.len() != n {
+                return Err(PyValueError::new_err(format!(
+                    "telemetry: {} entries given; allowed: {n} (a dict or None per joint)",
+                    tel.len()
+                )));
+            }
+            for (j, d) in tel.iter().enumerate() {
+                if let Some(d) = d {
+                    let t = telemetry_from_dict(d, &inner.joints[j])?;
+                    inner.telemetry[j] = t;
+                    *inner.slots[j].lock().unwrap_or_else(|p| p.into_inner()) = t;
+                }
+            }
+        }
+        let started = Instant::now();
+        let r = py.detach(|| -> Result<u8, Error> {
+            let Some(twin) = inner.twin.as_mut() else {
+                return Ok(FAILED);
+            };
+            twin.apply_commands(&inner.commands, &inner.telemetry)?;
+            if let Some(l) = inner.log.as_mut() {
+                l.recorder
+                    .record(twin.sample())
+                    .map_err(|e| Error::output(&l.partial, e))?;
+            }
+            inner.advance()
+        });
+        inner.wall_s += started.elapsed().as_secs_f64();
+        inner.settle(r)?;
+        Ok(inner.observation())
+    }
+
+    /// The episode's metrics so far (the metrics JSON's contract), as JSON.
+    fn metrics_json(&self) -> PyResult<String> {
+        let m = lock(&self.inner).metrics()?;
+        serde_json::to_string(&m).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+    }
+
+    /// Finish the episode's MCAP (marked interrupted if the episode runs).
+    fn close(&self) -> PyResult<()> {
+        let mut g = lock(&self.inner);
+        if g.twin.is_some() {
+            g.finish_log(true)?;
+        }
+        Ok(())
+    }
+
+    /// The actuated joints, in the order of the commands and observations.
+    #[getter]
+    fn joints(&self) -> Vec<String> {
+        lock(&self.inner).joints.clone()
+    }
+    /// The control period [s].
+    #[getter]
+    fn control_dt_s(&self) -> f64 {
+        lock(&self.inner).loaded.scenario.sim.control_dt
+    }
+    /// The physics step [s].
+    #[getter]
+    fn physics_dt_s(&self) -> f64 {
+        lock(&self.inner).loaded.scenario.sim.physics_dt
+    }
+    /// The scenario's duration [s].
+    #[getter]
+    fn duration_s(&self) -> f64 {
+        lock(&self.inner).loaded.scenario.duration
+    }
+    /// Physics steps per episode.
+    #[getter]
+    fn steps(&self) -> u64 {
+        lock(&self.inner).steps
+    }
+    /// The seed of the episode (after a reset) or the scenario's.
+    #[getter]
+    fn seed(&self) -> u64 {
+        lock(&self.inner).loaded.scenario.seed
+    }
+    /// The numerical failure that ended the episode, if one did.
+    #[getter]
+    fn failure(&self) -> Option<String> {
+        lock(&self.inner).failure.clone()
+    }
+    /// The scenario's file (or `<cwd>/NAME.toml` of a dict).
+    #[getter]
+    fn scenario_path(&self) -> String {
+        lock(&self.inner).loaded.path.display().to_string()
+    }
+    /// The controllers' nominal model per joint (as a Python controller's
+    /// `reset` gets it), after a reset.
+    fn nominal(&self, py: Python<'_>) -> PyResult<Vec<Py<PyAny>>> {
+        let g = lock(&self.inner);
+        g.nominal
+            .iter()
+            .map(|v| json_to_py(py, &v.to_string()))
+            .collect()
+    }
+    /// Field names of the observation per joint.
+    #[staticmethod]
+    fn obs_fields() -> Vec<&'static str> {
+        OBS_FIELDS.to_vec()
+    }
+    /// Field names of the privileged state: global, then per joint.
+    #[staticmethod]
+    fn truth_fields() -> (Vec<&'static str>, Vec<&'static str>) {
+        (TRUTH_GLOBAL.to_vec(), TRUTH_JOINT.to_vec())
+    }
+}
