@@ -21,7 +21,15 @@ plus ``dt_s``, the control period [s]). ``tick`` sees exactly what a
 built-in controller sees: the sampled, held, delayed and noisy
 :class:`Measurement` and the piston :class:`Reference`. An exception in
 ``reset`` or ``tick`` ends the run and is raised from :func:`run` with its
-traceback (the MCAP, if any, is finished and marked interrupted).
+traceback (the MCAP, if any, is finished and its metrics marked
+``failure``). ``tick`` may return ``(u_a, u_b, telemetry)`` with a dict of
+telemetry (keys of :func:`telemetry_keys`, e.g. ``velocity_estimate_m_s``,
+``funnel_upper_m``) that the MCAP's ``/control`` channel and the trace carry
+as a built-in controller's.
+
+:class:`Sim` is the step API for an outside agent (observations at each
+control tick, one control period per ``step``); ``imstwin.gym`` has the
+Gymnasium environment ``imstwin/Excavator-v0``.
 """
 
 from __future__ import annotations
@@ -35,13 +43,41 @@ from typing import Any, Mapping, Sequence
 from . import _core
 from ._core import Measurement, Reference
 
-__all__ = ["run", "compare", "load", "controllers", "Measurement", "Reference", "to_toml"]
+__all__ = [
+    "run",
+    "compare",
+    "load",
+    "controllers",
+    "telemetry_keys",
+    "find_shipped",
+    "Measurement",
+    "Reference",
+    "Sim",
+    "to_toml",
+]
 __version__ = _core.__version__
 
 
 def controllers() -> list[str]:
     """The built-in controller names (``controller.kind`` values)."""
     return list(_core.controllers())
+
+
+def telemetry_keys() -> list[str]:
+    """The keys a Python controller's telemetry dict may have (the Rust
+    ``Telemetry``'s fields, SI units in the names; missing keys are 0)."""
+    return list(_core.telemetry_keys())
+
+
+def find_shipped(rel: str) -> Path:
+    """A shipped file (``scenarios/flat-ground.toml``, ``mjcf/scene.xml``)
+    where the CLI looks for it: ``$IMSTWIN_HOME``, then the current folder
+    (ValueError listing the places tried)."""
+    return Path(_core.find_shipped(rel))
+
+
+def _command_line() -> str:
+    return " ".join(["python"] + sys.argv)
 
 
 def _toml_value(v: Any, where: str) -> str:
@@ -160,7 +196,7 @@ def run(
             cname,
             _overrides(overrides),
             None if out is None else os.fspath(out),
-            " ".join(["python"] + sys.argv),
+            _command_line(),
             bool(trace),
         )
     )
@@ -193,25 +229,30 @@ def compare(
     """Run each controller (built-in names and Python objects alike) on the
     same scenario; return ``{name: metrics}``.
 
-    With ``out_dir``: ``NAME.mcap`` per controller, ``metrics.json`` and
-    ``table.md`` as ``imstwin compare`` writes them.
+    With ``out_dir``: the files ``imstwin compare`` writes, by the same Rust
+    functions: ``NAME.mcap`` per controller, ``metrics.json`` (rewritten
+    after every run), ``table.md`` and the PNG plots (``tracking_JOINT.png``
+    and the others of ``imstwin compare``).
+
+    A numerical failure of one controller does not stop the comparison (its
+    metrics carry ``failure``); an exception in a Python controller does:
+    the files of the runs so far (the failed one included) are written,
+    then the exception is raised.
     """
-    names = [_name(c) for c in controllers]
-    if not names:
-        raise ValueError("--controllers: give at least one controller")
-    for i, n in enumerate(names):
-        if n in names[:i]:
-            raise ValueError(
-                f"--controllers {','.join(names)}: {n} is named twice (each controller runs once and writes {n}.mcap)"
-            )
-    if out_dir is not None:
-        Path(out_dir).mkdir(parents=True, exist_ok=True)
-    all_metrics: dict[str, dict] = {}
-    for c, n in zip(controllers, names):
-        out = None if out_dir is None else Path(out_dir) / f"{n}.mcap"
-        all_metrics[n] = run(scenario, c, overrides, out)
-        if out_dir is not None:
-            (Path(out_dir) / "metrics.json").write_text(json.dumps(all_metrics, indent=2) + "\n")
-    if out_dir is not None:
-        (Path(out_dir) / "table.md").write_text(_core.table_markdown(json.dumps(all_metrics)))
-    return all_metrics
+    path, text, name = _scenario(scenario)
+    pairs = [(c, _name(c)) for c in controllers]
+    got = json.loads(
+        _core.compare_json(
+            path,
+            text,
+            name,
+            pairs,
+            _overrides(overrides),
+            None if out_dir is None else os.fspath(out_dir),
+            _command_line(),
+        )
+    )
+    return {n: got[n] for _, n in pairs if n in got}  # in the order given
+
+
+from ._sim import Sim  # noqa: E402  (uses the helpers above)

@@ -284,6 +284,14 @@ fn telemetry_keys() -> Vec<String> {
     k
 }
 
+/// A shipped file (`scenarios/flat-ground.toml`, `mjcf/scene.xml`) as the
+/// CLI finds it: `$IMSTWIN_HOME`, the current folder, ... (ValueError
+/// listing the places tried).
+#[pyfunction]
+fn find_shipped(rel: &str) -> PyResult<PathBuf> {
+    imstwin::app::find_shipped(rel).map_err(to_py_err)
+}
+
 /// The per-controller table (Markdown) compare writes, from
 /// {controller: metrics JSON}.
 #[pyfunction]
@@ -304,6 +312,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(telemetry_keys, m)?)?;
     m.add_function(wrap_pyfunction!(scenario_json, m)?)?;
     m.add_function(wrap_pyfunction!(table_markdown, m)?)?;
+    m.add_function(wrap_pyfunction!(find_shipped, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -126,10 +126,12 @@ def test_exception_in_tick_surfaces_with_its_type_and_traceback(tmp_path):
     # The run stopped at the next step: tick was not called again after the
     # failure (3 joints, 100 Hz, 0.5 s -> 50 ticks each before it, then one).
     assert c.ticks == 3 * 50 + 1
-    # The MCAP was finished (renamed from .partial) and says it was interrupted.
+    # The MCAP was finished (renamed from .partial); its metrics say the run
+    # FAILED (not interrupted: no signal stopped it), naming the exception.
     assert out.exists() and not (tmp_path / "fail.mcap.partial").exists()
     logged = mcap_metrics(out)
-    assert logged["interrupted"] is True and logged["controller"] == "failsat"
+    assert logged["controller"] == "failsat" and logged["interrupted"] is False
+    assert "Boom: at 0.5" in logged["failure"] and "tick() of joint boom" in logged["failure"], logged["failure"]
 
 
 def test_exception_in_reset_surfaces():
@@ -182,3 +184,91 @@ def test_trace_is_the_run_decimated():
         assert 0.0 < worst <= m["joints"][j]["max_abs_deg"] * (1 + 1e-12), j
     # Without trace the result is the metrics alone, the same numbers.
     assert without_wall_clock(imstwin.run(FLAT, "c1", SHORT)) == without_wall_clock(m)
+
+
+def mcap_messages(path, topic):
+    with open(path, "rb") as f:
+        return [json.loads(m.data) for _, _, m in make_reader(f).iter_messages(topics=[topic])]
+
+
+class Reporting:
+    """Valves closed; reports telemetry derived from what it saw."""
+
+    name = "reporting"
+
+    def reset(self, joint, nominal):
+        pass
+
+    def tick(self, joint, m, r):
+        tel = {
+            "velocity_estimate_m_s": 0.25,
+            "funnel_upper_m": 0.002,
+            "funnel_lower_m": -0.003,
+            "mode": -2,
+            "funnel_violations": 7,
+        }
+        return (0.0, 0.0, tel)
+
+
+def test_python_telemetry_lands_in_the_mcap_control_channel(tmp_path):
+    out = tmp_path / "tel.mcap"
+    m, tr = imstwin.run(FLAT, Reporting(), SHORT, out=out, trace=True)
+    msgs = mcap_messages(out, "/control/arm")
+    assert len(msgs) > 100
+    # /control carries mm, mm/s (recorder.rs): the reported values, scaled.
+    assert all(x["funnel_upper_mm"] == 2.0 and x["funnel_lower_mm"] == -3.0 for x in msgs)
+    assert all(x["mode"] == -2.0 and x["funnel_violations"] == 7.0 for x in msgs)
+    # (the tick at t = 0 runs before the first record: every record has it)
+    assert all(x["velocity_estimate_mm_s"] == 250.0 for x in msgs)
+    # The trace and the metrics see it too.
+    assert all(v == 2.0 for v in tr["joints"]["boom"]["funnel_upper_mm"])
+    assert m["joints"]["boom"]["funnel_violations"] == 7
+
+
+def test_bad_telemetry_is_a_value_error_naming_the_key():
+    class Bad(Reporting):
+        def tick(self, joint, m, r):
+            return (0.0, 0.0, {"velocity_m_s": 1.0})
+
+    with pytest.raises(ValueError, match="unknown key 'velocity_m_s'; allowed: .*velocity_estimate_m_s"):
+        imstwin.run(FLAT, Bad(), SHORT)
+
+    class NotFinite(Reporting):
+        def tick(self, joint, m, r):
+            return (0.0, 0.0, {"s1": float("nan")})
+
+    with pytest.raises(ValueError, match="'s1' = nan: a finite float"):
+        imstwin.run(FLAT, NotFinite(), SHORT)
+
+
+PLOTS = ["tracking_boom.png", "tracking_arm.png", "tracking_bucket.png"]
+
+
+def test_compare_writes_the_cli_compare_files_and_plots(cli, tmp_path):
+    """The same files as `imstwin compare`, PNGs included (the CLI's own
+    plot functions), with a Python controller among the built-ins."""
+    ours = tmp_path / "py"
+    imstwin.compare(FLAT, ["c1", Reporting()], SHORT, out_dir=ours)
+    theirs = tmp_path / "cli"
+    args = [str(cli), "compare", str(FLAT), "--controllers", "c1,pid", "--out-dir", str(theirs)]
+    for s in SETS[:2]:
+        args += ["--set", s]
+    subprocess.run(args, check=True, capture_output=True)
+    cli_pngs = sorted(p.name for p in theirs.glob("*.png"))
+    assert set(PLOTS) <= set(cli_pngs)
+    assert sorted(p.name for p in ours.glob("*.png")) == cli_pngs
+    for name in cli_pngs:
+        assert (ours / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+    assert "reporting" in (ours / "table.md").read_text()
+
+
+def test_compare_stops_at_a_python_exception_and_keeps_what_ran(tmp_path):
+    out = tmp_path / "cmp"
+    with pytest.raises(Boom):
+        imstwin.compare(FLAT, ["pid", FailsAt(0.3), "c1"], SHORT, out_dir=out)
+    written = json.loads((out / "metrics.json").read_text())
+    # The failed run is in metrics.json marked failed; c1 after it never ran.
+    assert sorted(written) == ["failsat", "pid"]
+    assert "Boom" in written["failsat"]["failure"] and written["pid"]["failure"] is None
+    assert (out / "failsat.mcap").exists() and not (out / "c1.mcap").exists()
+    assert all((out / p).exists() for p in PLOTS)
