@@ -5,7 +5,10 @@ in [-1, 1]."""
 import os
 from typing import Any, Mapping, Protocol, Sequence
 
+from pathlib import Path
+
 from ._core import Measurement as Measurement, Reference as Reference
+from ._sim import Sim as Sim
 
 __version__: str
 
@@ -18,11 +21,21 @@ class Controller(Protocol):
     def reset(self, joint: str, nominal: dict[str, float]) -> None:
         """Before the run, per joint: the controller's nominal model
         (PlantNominal's keys, SI, plus `dt_s`, the control period [s])."""
-    def tick(self, joint: str, measurement: Measurement, reference: Reference) -> tuple[float, float]:
-        """Per joint and control period: the port commands (u_a, u_b), each in [-1, 1]."""
+    def tick(
+        self, joint: str, measurement: Measurement, reference: Reference
+    ) -> tuple[float, float] | tuple[float, float, dict[str, float | int]]:
+        """Per joint and control period: the port commands (u_a, u_b), each
+        in [-1, 1], optionally with a telemetry dict (keys of
+        telemetry_keys(); it lands in the MCAP's /control channel)."""
 
 def controllers() -> list[str]:
     """The built-in controller names."""
+
+def telemetry_keys() -> list[str]:
+    """The keys a Python controller's telemetry dict may have (SI units in the names)."""
+
+def find_shipped(rel: str) -> Path:
+    """A shipped file ($IMSTWIN_HOME, then the current folder), as the CLI finds it."""
 
 def to_toml(d: Mapping[str, Any]) -> str:
     """A scenario dict as TOML text."""
@@ -51,4 +64,6 @@ def compare(
     out_dir: str | os.PathLike[str] | None = None,
 ) -> dict[str, dict[str, Any]]:
     """Each controller on the same scenario: {name: metrics}; with out_dir,
-    NAME.mcap, metrics.json and table.md."""
+    the CLI compare's files: NAME.mcap, metrics.json, table.md and the PNG
+    plots. A Python controller's exception stops it (files written, then
+    raised)."""

@@ -8,6 +8,8 @@ class Measurement:
     """What the sensors give a controller at a control tick: sampled, held,
     delayed and noisy exactly as a built-in controller sees it."""
 
+    def __init__(self, t: float, position_m: float, p_a_pa: float, p_b_pa: float, p_s_pa: float) -> None: ...
+
     @property
     def t(self) -> float:
         """Time of the tick [s]."""
@@ -26,6 +28,8 @@ class Measurement:
 
 class Reference:
     """The reference of one joint in piston coordinates at a control tick."""
+
+    def __init__(self, position_m: float, velocity_m_s: float, accel_m_s2: float) -> None: ...
 
     @property
     def position_m(self) -> float:
@@ -58,3 +62,63 @@ def controllers() -> list[str]:
 
 def table_markdown(metrics_json: str) -> str:
     """compare's table.md from {controller: metrics} JSON."""
+
+def compare_json(
+    path: str | None,
+    text: str | None,
+    name: str,
+    controllers: list[tuple[Any, str]],
+    overrides: list[str],
+    out_dir: str | None,
+    command_line: str,
+) -> str:
+    """compare: {name: metrics} as JSON text; with out_dir the CLI compare's files."""
+
+def telemetry_keys() -> list[str]:
+    """The telemetry keys a Python controller may report."""
+
+def find_shipped(rel: str) -> str:
+    """A shipped file as the CLI finds it."""
+
+class SimCore:
+    """One scenario under an outside agent (use imstwin.Sim)."""
+
+    def __init__(
+        self,
+        path: str | None,
+        text: str | None,
+        name: str,
+        overrides: list[str],
+        agent: str,
+        out: str | None,
+        command_line: str,
+    ) -> None: ...
+    def reset(self, seed: int | None = None) -> tuple[int, list[float], list[float]]:
+        """(status 0 running / 1 truncated / 2 failed, observation, privileged state)."""
+    def step(
+        self, commands: list[float], telemetry: list[dict[str, float | int] | None] | None = None
+    ) -> tuple[int, list[float], list[float]]:
+        """One control period with [u_a, u_b] per joint, flat."""
+    def metrics_json(self) -> str: ...
+    def close(self) -> None: ...
+    def nominal(self) -> list[dict[str, float]]: ...
+    @staticmethod
+    def obs_fields() -> list[str]: ...
+    @staticmethod
+    def truth_fields() -> tuple[list[str], list[str]]: ...
+    @property
+    def joints(self) -> list[str]: ...
+    @property
+    def control_dt_s(self) -> float: ...
+    @property
+    def physics_dt_s(self) -> float: ...
+    @property
+    def duration_s(self) -> float: ...
+    @property
+    def steps(self) -> int: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def failure(self) -> str | None: ...
+    @property
+    def scenario_path(self) -> str: ...
