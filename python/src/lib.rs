@@ -58,14 +58,19 @@ impl Measurement {
         )
     }
     fn __eq__(&self, other: &Self) -> bool {
-        (self.t, self.position_m, self.p_a_pa, self.p_b_pa, self.p_s_pa)
-            == (
-                other.t,
-                other.position_m,
-                other.p_a_pa,
-                other.p_b_pa,
-                other.p_s_pa,
-            )
+        (
+            self.t,
+            self.position_m,
+            self.p_a_pa,
+            self.p_b_pa,
+            self.p_s_pa,
+        ) == (
+            other.t,
+            other.position_m,
+            other.p_a_pa,
+            other.p_b_pa,
+            other.p_s_pa,
+        )
     }
 }
 

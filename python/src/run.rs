@@ -326,6 +326,7 @@ pub(crate) fn run_json(
 /// the files of the runs so far are written, and is re-raised.
 #[pyfunction]
 #[pyo3(signature = (path, text, name, controllers, overrides, out_dir, command_line))]
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn compare_json(
     py: Python<'_>,
     path: Option<PathBuf>,
@@ -359,8 +360,9 @@ pub(crate) fn compare_json(
         ));
     }
     let _locks = match &out_dir {
-        Some(dir) => check_compare_outputs(dir, &runs[0].1 .0, &names, &command_line)
-            .map_err(to_py_err)?,
+        Some(dir) => {
+            check_compare_outputs(dir, &runs[0].1 .0, &names, &command_line).map_err(to_py_err)?
+        }
         None => Vec::new(),
     };
     let mut all = BTreeMap::new();

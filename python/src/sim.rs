@@ -118,6 +118,16 @@ struct Inner {
     command_line: String,
 }
 
+impl Drop for Inner {
+    /// An episode's MCAP is finished (marked interrupted) when the Sim goes
+    /// away mid-episode, e.g. after an exception in the agent's loop.
+    fn drop(&mut self) {
+        if self.twin.is_some() {
+            let _ = self.finish_log(true);
+        }
+    }
+}
+
 /// One scenario under an outside agent, an episode per `reset`.
 #[pyclass(module = "imstwin._core")]
 pub(crate) struct SimCore {
@@ -208,7 +218,10 @@ impl Inner {
             r.finish(t, &metrics)
                 .map_err(|e| Error::output(&l.partial, e))?;
             std::fs::rename(&l.partial, &l.dest).map_err(|e| {
-                Error::output(&l.dest, format!("renaming {} onto it: {e}", l.partial.display()))
+                Error::output(
+                    &l.dest,
+                    format!("renaming {} onto it: {e}", l.partial.display()),
+                )
             })
         })();
         done.map_err(to_py_err)
@@ -274,6 +287,7 @@ impl SimCore {
     /// `out`, an MCAP path per episode (`{episode}` in it numbers them).
     #[new]
     #[pyo3(signature = (path, text, name, overrides, agent, out, command_line))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         path: Option<PathBuf>,
@@ -293,13 +307,11 @@ impl SimCore {
             .detach(|| {
                 let model = app::load_model(&loaded.mjcf_path)?;
                 app::check_model(&model, &loaded)?;
-                let joints: Vec<String> = imstwin::sim::actuated_joints(
-                    &model,
-                    &loaded.mjcf_path.display().to_string(),
-                )?
-                .into_iter()
-                .map(|j| j.name)
-                .collect();
+                let joints: Vec<String> =
+                    imstwin::sim::actuated_joints(&model, &loaded.mjcf_path.display().to_string())?
+                        .into_iter()
+                        .map(|j| j.name)
+                        .collect();
                 Ok::<_, Error>((model, joints))
             })
             .map_err(to_py_err)?;
@@ -346,15 +358,16 @@ impl SimCore {
         let mut slots = Vec::new();
         let mut nominal = Vec::new();
         let started = Instant::now();
-        let twin = Twin::with_controllers(&inner.model, &sc, &inner.agent, &file, &mut |s: &Setup| {
-            let mut v = serde_json::to_value(s.nominal).map_err(|e| e.to_string())?;
-            v["dt_s"] = serde_json::json!(s.dt_s);
-            nominal.push(v);
-            let last = Arc::new(Mutex::new(Telemetry::default()));
-            slots.push(last.clone());
-            Ok(Box::new(Agent { last }))
-        })
-        .map_err(|e| to_py_err(app::model_error(&inner.loaded.mjcf_path, e)))?;
+        let twin =
+            Twin::with_controllers(&inner.model, &sc, &inner.agent, &file, &mut |s: &Setup| {
+                let mut v = serde_json::to_value(s.nominal).map_err(|e| e.to_string())?;
+                v["dt_s"] = serde_json::json!(s.dt_s);
+                nominal.push(v);
+                let last = Arc::new(Mutex::new(Telemetry::default()));
+                slots.push(last.clone());
+                Ok(Box::new(Agent { last }))
+            })
+            .map_err(|e| to_py_err(app::model_error(&inner.loaded.mjcf_path, e)))?;
         inner.episode += 1;
         inner.loaded.scenario.seed = sc.seed;
         inner.log = match inner.out.clone() {

@@ -177,3 +177,27 @@ def test_sim_mcap_per_episode(tmp_path):
         with open(tmp_path / f"ep{k}.mcap", "rb") as f:
             s1 = [json.loads(m.data)["s1"] for _, _, m in make_reader(f).iter_messages(topics=["/control/boom"])]
         assert s1[-1] == 0.5
+
+
+def test_an_abandoned_episode_leaves_a_finished_mcap(tmp_path):
+    """An exception in the agent's own loop drops the Sim: its episode's
+    MCAP is finished and marked interrupted, not left as .partial."""
+    out = tmp_path / "ep.mcap"
+
+    def agent_loop():
+        sim = imstwin.Sim(FLAT, SHORT, out=out)
+        sim.reset(0)
+        for _ in range(30):
+            sim.step([0.0] * 6)
+        raise KeyError("policy bug")
+
+    with pytest.raises(KeyError):
+        agent_loop()
+    import gc
+
+    gc.collect()
+    assert out.exists() and not (tmp_path / "ep.mcap.partial").exists()
+    with open(out, "rb") as f:
+        att = {a.name: a.data for a in make_reader(f).iter_attachments()}
+    m = json.loads(att["metrics.json"])
+    assert m["interrupted"] is True and math.isclose(m["duration_s"], 0.3, abs_tol=1e-9)
