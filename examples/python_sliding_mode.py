@@ -6,8 +6,10 @@ position error e = x_ref - x [m]; the spool opening is flow feed-forward
 drop) plus a boundary-layer switching term k * sat(s / phi). Both ports are
 driven from that one opening like a 4/3 valve (u_a = u, u_b = -u).
 
-Run:  python3 examples/python_sliding_mode.py [duration_s]
-Prints the MAE per joint [deg] of both controllers, and the real-time factor.
+Run:  python3 examples/python_sliding_mode.py [duration_s] [out_dir]
+Prints the MAE per joint [deg] of both controllers, and the real-time
+factor; with out_dir, writes what `imstwin compare` writes there (c1.mcap,
+smc.mcap, metrics.json, table.md and the PNG plots).
 """
 
 import math
@@ -47,10 +49,11 @@ class SlidingMode:
 
 
 def main():
-    duration = float(sys.argv[1]) if len(sys.argv) > 1 else None
+    duration = float(sys.argv[1]) if len(sys.argv) > 1 and sys.argv[1] != "-" else None
+    out_dir = sys.argv[2] if len(sys.argv) > 2 else None
     overrides = {} if duration is None else {"duration": duration, "snapshots.times": []}
     scenario = ROOT / "scenarios" / "flat-ground.toml"
-    all_m = imstwin.compare(scenario, ["c1", SlidingMode()], overrides)
+    all_m = imstwin.compare(scenario, ["c1", SlidingMode()], overrides, out_dir=out_dir)
     joints = list(all_m["c1"]["joints"])
     print("controller  " + "  ".join(f"{j + ' MAE[deg]':>16}" for j in joints) + "  real time")
     for name, m in all_m.items():
