@@ -63,10 +63,9 @@ def test_same_seed_identical_trajectory_other_seed_differs():
 
 
 def test_seed_is_the_scenario_seed():
-    """reset(seed=s) is the scenario on seed s: closed valves through the
-    env give the metrics of the built-in open-loop controller with no
-    commands... tested here through the Sim's identical path: the env's
-    metrics equal a Sim episode's with the same seed and actions."""
+    """reset(seed=s) is the scenario on seed s: the env's episode equals a
+    Sim episode on seed s with the same actions (every metric, the seed
+    included)."""
     env = ExcavatorEnv(FLAT, ONE_S, dtype=np.float64)
     env.reset(seed=9)
     sim = imstwin.Sim(FLAT, ONE_S, agent="gym")
@@ -78,6 +77,7 @@ def test_seed_is_the_scenario_seed():
         sim.step(a)
         done = term or trunc
     assert sim.done
+    assert env.metrics()["seed"] == 9
     assert without_wall_clock(env.metrics()) == without_wall_clock(sim.metrics())
 
 
