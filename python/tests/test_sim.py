@@ -201,3 +201,31 @@ def test_an_abandoned_episode_leaves_a_finished_mcap(tmp_path):
         att = {a.name: a.data for a in make_reader(f).iter_attachments()}
     m = json.loads(att["metrics.json"])
     assert m["interrupted"] is True and math.isclose(m["duration_s"], 0.3, abs_tol=1e-9)
+
+
+def test_replaying_the_builtin_c1_commands_through_sim_gives_its_run(tmp_path):
+    """The commands C1 gave at each tick (its MCAP's /control/JOINT, logged
+    at the 100 Hz control rate, JSON floats that read back exactly),
+    replayed through Sim on the same seed, give C1's run: every metric but
+    the ones C1's own telemetry makes (funnel counts, saturation time)."""
+    o = dict(SHORT, seed=2)
+    out = tmp_path / "c1.mcap"
+    want = imstwin.run(FLAT, "c1", o, out=out)
+    sim = imstwin.Sim(FLAT, o, agent="c1")
+    cmds = {}
+    with open(out, "rb") as f:
+        for _, ch, m in make_reader(f).iter_messages(topics=[f"/control/{j}" for j in sim.joints]):
+            x = json.loads(m.data)
+            cmds.setdefault(ch.topic.split("/")[-1], {})[round(x["t_s"] / sim.control_dt_s)] = (x["u_a"], x["u_b"])
+    obs, _ = sim.reset(2)
+    k = 0
+    while not sim.done:
+        obs, _ = sim.step({j: cmds[j][k] for j in sim.joints})
+        k += 1
+    got = sim.metrics()
+    for m in (got, want):
+        for jm in m["joints"].values():
+            for key in ("funnel_violations", "saturated_time_s", "saturated_violations"):
+                jm.pop(key)
+    assert want["joints"]["boom"]["mae_deg"] > 0.0
+    assert without_wall_clock(got) == without_wall_clock(want)
