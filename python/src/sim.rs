@@ -28,6 +28,8 @@ use crate::{check_output, json_to_py, load, telemetry_from_dict, to_py_err};
 const RUNNING: u8 = 0;
 const TRUNCATED: u8 = 1;
 const FAILED: u8 = 2;
+/// After `close()`: no more steps.
+const CLOSED: u8 = 3;
 
 /// Per joint in the observation: the measurement's fields, then the
 /// piston reference's.
@@ -134,8 +136,16 @@ pub(crate) struct SimCore {
     inner: Mutex<Inner>,
 }
 
-fn lock(m: &Mutex<Inner>) -> std::sync::MutexGuard<'_, Inner> {
-    m.lock().unwrap_or_else(|p| p.into_inner())
+/// The Sim's state. Never waited for: a thread blocked here would hold the
+/// GIL that the stepping thread needs back (deadlock).
+fn lock(m: &Mutex<Inner>) -> PyResult<std::sync::MutexGuard<'_, Inner>> {
+    match m.try_lock() {
+        Ok(g) => Ok(g),
+        Err(std::sync::TryLockError::Poisoned(p)) => Ok(p.into_inner()),
+        Err(std::sync::TryLockError::WouldBlock) => Err(PyRuntimeError::new_err(
+            "Sim: in use by another thread (a Sim steps one episode from one thread at a time)",
+        )),
+    }
 }
 
 /// `(status, observation, privileged state)` after a reset or a step.
@@ -345,11 +355,14 @@ impl SimCore {
     /// the twin built afresh and stepped to its first control tick.
     #[pyo3(signature = (seed=None))]
     fn reset(&self, py: Python<'_>, seed: Option<u64>) -> PyResult<StepOut> {
-        let mut g = lock(&self.inner);
+        let mut g = lock(&self.inner)?;
         let inner = &mut *g;
         if inner.twin.is_some() {
             inner.finish_log(true)?;
         }
+        // A failed build leaves no episode to step on.
+        inner.twin = None;
+        inner.status = FAILED;
         let mut sc = inner.loaded.scenario.clone();
         if let Some(s) = seed {
             sc.seed = s;
@@ -411,16 +424,17 @@ impl SimCore {
         commands: Vec<f64>,
         telemetry: Option<Vec<Option<Bound<'_, PyDict>>>>,
     ) -> PyResult<StepOut> {
-        let mut g = lock(&self.inner);
+        let mut g = lock(&self.inner)?;
         let inner = &mut *g;
         inner.twin()?;
         let n = inner.joints.len();
         if inner.status != RUNNING {
             return Err(PyRuntimeError::new_err(format!(
                 "Sim.step: the episode is over ({}): call reset(seed)",
-                match &inner.failure {
-                    Some(f) => format!("failed: {f}"),
-                    None => "truncated at the scenario's end".into(),
+                match (&inner.failure, inner.status) {
+                    (Some(f), _) => format!("failed: {f}"),
+                    (None, CLOSED) => "closed".into(),
+                    (None, _) => "truncated at the scenario's end".into(),
                 }
             )));
         }
@@ -473,63 +487,67 @@ impl SimCore {
 
     /// The episode's metrics so far (the metrics JSON's contract), as JSON.
     fn metrics_json(&self) -> PyResult<String> {
-        let m = lock(&self.inner).metrics()?;
+        let m = lock(&self.inner)?.metrics()?;
         serde_json::to_string(&m).map_err(|e| PyRuntimeError::new_err(e.to_string()))
     }
 
-    /// Finish the episode's MCAP (marked interrupted if the episode runs).
+    /// Finish the episode's MCAP (marked interrupted if the episode runs);
+    /// the episode takes no more steps.
     fn close(&self) -> PyResult<()> {
-        let mut g = lock(&self.inner);
+        let mut g = lock(&self.inner)?;
         if g.twin.is_some() {
             g.finish_log(true)?;
+            if g.status == RUNNING {
+                g.status = CLOSED;
+            }
         }
         Ok(())
     }
 
     /// The actuated joints, in the order of the commands and observations.
     #[getter]
-    fn joints(&self) -> Vec<String> {
-        lock(&self.inner).joints.clone()
+    fn joints(&self) -> PyResult<Vec<String>> {
+        Ok(lock(&self.inner)?.joints.clone())
     }
     /// The control period [s].
     #[getter]
-    fn control_dt_s(&self) -> f64 {
-        lock(&self.inner).loaded.scenario.sim.control_dt
+    fn control_dt_s(&self) -> PyResult<f64> {
+        Ok(lock(&self.inner)?.loaded.scenario.sim.control_dt)
     }
     /// The physics step [s].
     #[getter]
-    fn physics_dt_s(&self) -> f64 {
-        lock(&self.inner).loaded.scenario.sim.physics_dt
+    fn physics_dt_s(&self) -> PyResult<f64> {
+        Ok(lock(&self.inner)?.loaded.scenario.sim.physics_dt)
     }
     /// The scenario's duration [s].
     #[getter]
-    fn duration_s(&self) -> f64 {
-        lock(&self.inner).loaded.scenario.duration
+    fn duration_s(&self) -> PyResult<f64> {
+        Ok(lock(&self.inner)?.loaded.scenario.duration)
     }
     /// Physics steps per episode.
     #[getter]
-    fn steps(&self) -> u64 {
-        lock(&self.inner).steps
+    fn steps(&self) -> PyResult<u64> {
+        Ok(lock(&self.inner)?.steps)
     }
     /// The seed of the episode (after a reset) or the scenario's.
     #[getter]
-    fn seed(&self) -> u64 {
-        lock(&self.inner).loaded.scenario.seed
+    fn seed(&self) -> PyResult<u64> {
+        Ok(lock(&self.inner)?.loaded.scenario.seed)
     }
     /// The numerical failure that ended the episode, if one did.
     #[getter]
-    fn failure(&self) -> Option<String> {
-        lock(&self.inner).failure.clone()
+    fn failure(&self) -> PyResult<Option<String>> {
+        Ok(lock(&self.inner)?.failure.clone())
     }
     /// The scenario's file (or `<cwd>/NAME.toml` of a dict).
     #[getter]
-    fn scenario_path(&self) -> String {
-        lock(&self.inner).loaded.path.display().to_string()
+    fn scenario_path(&self) -> PyResult<String> {
+        Ok(lock(&self.inner)?.loaded.path.display().to_string())
     }
     /// The controllers' nominal model per joint (as a Python controller's
     /// `reset` gets it), after a reset.
     fn nominal(&self, py: Python<'_>) -> PyResult<Vec<Py<PyAny>>> {
-        let g = lock(&self.inner);
+        let g = lock(&self.inner)?;
         g.nominal
             .iter()
             .map(|v| json_to_py(py, &v.to_string()))

@@ -229,3 +229,19 @@ def test_replaying_the_builtin_c1_commands_through_sim_gives_its_run(tmp_path):
                 jm.pop(key)
     assert want["joints"]["boom"]["mae_deg"] > 0.0
     assert without_wall_clock(got) == without_wall_clock(want)
+
+
+def test_close_finishes_the_episode(tmp_path):
+    out = tmp_path / "ep.mcap"
+    with imstwin.Sim(FLAT, SHORT, out=out) as sim:
+        sim.reset(0)
+        sim.step([0.0] * 6)
+    with open(out, "rb") as f:
+        att = {a.name: a.data for a in make_reader(f).iter_attachments()}
+    assert json.loads(att["metrics.json"])["interrupted"] is True
+    with pytest.raises(RuntimeError, match="closed"):
+        sim.step([0.0] * 6)
+    # A new episode after close.
+    sim.reset(1)
+    sim.step([0.0] * 6)
+    sim.close()
