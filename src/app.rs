@@ -283,6 +283,14 @@ pub fn run_loaded_with(
         },
         None => None,
     };
+    // The 3-D view and the pictures: cylinders, soil, cut, payload, path.
+    let scene = twin.scene_setup()?;
+    if let (Some(r), Some(p)) = (recorder.as_mut(), &partial) {
+        if let Err(e) = r.set_scene(scene.clone()) {
+            write_error = Some(Error::output(p, e));
+            recorder = None;
+        }
+    }
     let mut shots: Vec<f64> = if opts.snapshots && recorder.is_some() {
         sc.snapshots.times.clone()
     } else {
@@ -341,7 +349,8 @@ pub fn run_loaded_with(
         while next_shot < shots.len() && t + 1e-9 >= shots[next_shot] {
             next_shot += 1;
             if let Some(rend) = renderer.as_ref() {
-                rend.submit(twin.data().pose())?; // render worker: returns at once
+                let overlay = crate::sim::sample::render_overlay(&scene, twin.sample());
+                rend.submit_with(twin.data().pose(), overlay)?; // render worker: returns at once
             }
         }
         if let Some(tr) = trace.as_mut() {
@@ -889,7 +898,8 @@ pub fn snapshot(a: &SnapshotArgs) -> Result<()> {
                 interrupted(twin.time())?;
                 twin.step()?;
             }
-            renderer.render(twin.data_mut(), Some(&a.camera), &glyphs)?
+            let overlay = crate::sim::sample::render_overlay(&twin.scene_setup()?, twin.sample());
+            renderer.render_with(twin.data_mut(), Some(&a.camera), &glyphs, &overlay)?
         }
         (None, _) => {
             let mut data = Data::new(&model)?;

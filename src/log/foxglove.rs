@@ -388,6 +388,18 @@ pub mod precision {
     pub const FRACTION: u32 = 4;
     /// Forces [kN]: 1 N.
     pub const FORCE_KN: u32 = 3;
+    /// Forces [N]: 1 N (100 Pa, the pressure step, on the 0.01 m^2 of a
+    /// 110 mm bore is 1 N).
+    pub const FORCE_N: u32 = 0;
+    /// Dimensionless error surfaces (`s1`): 1e-6 (1 um for C2's metres).
+    pub const SURFACE: u32 = 6;
+    /// Counts and mode codes: whole numbers.
+    pub const COUNT: u32 = 0;
+    /// Positions in the 3-D view [m]: 1 mm (drawn geometry; /tf and
+    /// /joint_states keep full precision).
+    pub const DRAWING_M: u32 = 3;
+    /// Quaternion components and colours in the 3-D view: 1e-4.
+    pub const DRAWING_UNIT: u32 = 4;
     /// Energies [J]: 0.01 J (a dig cycle moves ~1e5 J).
     pub const ENERGY_J: u32 = 2;
     /// Masses [kg]: 1 g.
@@ -499,9 +511,9 @@ pub struct KeyValuePair {
     pub value: String,
 }
 
-/// One entity of a scene (`foxglove.SceneEntity`): only cylinders are drawn
-/// by the twin; the other primitive lists are written empty, as the schema
-/// lists them.
+/// One entity of a scene (`foxglove.SceneEntity`): the twin draws
+/// cylinders, cubes and lines; the other primitive lists are written empty,
+/// as the schema lists them.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct SceneEntity {
     pub timestamp: Timestamp,
@@ -512,10 +524,10 @@ pub struct SceneEntity {
     pub frame_locked: bool,
     pub metadata: Vec<KeyValuePair>,
     pub arrows: Vec<serde_json::Value>,
-    pub cubes: Vec<serde_json::Value>,
+    pub cubes: Vec<CubePrimitive>,
     pub spheres: Vec<serde_json::Value>,
     pub cylinders: Vec<CylinderPrimitive>,
-    pub lines: Vec<serde_json::Value>,
+    pub lines: Vec<LinePrimitive>,
     pub triangles: Vec<serde_json::Value>,
     pub texts: Vec<serde_json::Value>,
     pub models: Vec<serde_json::Value>,
@@ -524,7 +536,7 @@ pub struct SceneEntity {
 /// Entities to add or replace (`foxglove.SceneUpdate`).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct SceneUpdate {
-    pub deletions: Vec<serde_json::Value>,
+    pub deletions: Vec<SceneEntityDeletion>,
     pub entities: Vec<SceneEntity>,
 }
 
@@ -694,6 +706,253 @@ fn z_to(u: [f64; 3]) -> Quaternion {
 impl FoxgloveSchema for SceneUpdate {
     const NAME: &'static str = "foxglove.SceneUpdate";
     const JSON_SCHEMA: &'static str = include_str!("schemas/foxglove.SceneUpdate.json");
+}
+
+/// A box centred on `pose` (`foxglove.CubePrimitive`), `size` its full
+/// edge lengths [m].
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct CubePrimitive {
+    pub pose: Pose,
+    pub size: Vector3,
+    pub color: Color,
+}
+
+/// A polyline (`foxglove.LinePrimitive`); `type` 0 = line strip.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct LinePrimitive {
+    #[serde(rename = "type")]
+    pub kind: u8,
+    pub pose: Pose,
+    /// Line width [m] (or pixels when `scale_invariant`).
+    pub thickness: f64,
+    pub scale_invariant: bool,
+    pub points: Vec<Vector3>,
+    pub color: Color,
+    pub colors: Vec<Color>,
+    pub indices: Vec<u32>,
+}
+
+/// Removes entities (`foxglove.SceneEntityDeletion`): `type` 0 = the one
+/// with `id`, 1 = all.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct SceneEntityDeletion {
+    pub timestamp: Timestamp,
+    #[serde(rename = "type")]
+    pub kind: u8,
+    pub id: String,
+}
+
+/// How deep the soil bed is drawn below the ground [m] and how far it
+/// reaches to each side of the cut band [m] (display only).
+pub const SOIL_BED_DEPTH_M: f64 = 0.6;
+pub const SOIL_BED_HALF_WIDTH_M: f64 = 2.0;
+/// Undisturbed soil and the floor of the cut (darker: freshly cut).
+pub const SOIL_COLOR: Color = Color {
+    r: 0.55,
+    g: 0.42,
+    b: 0.27,
+    a: 1.0,
+};
+pub const CUT_COLOR: Color = Color {
+    r: 0.36,
+    g: 0.25,
+    b: 0.15,
+    a: 1.0,
+};
+/// The payload (loose soil in the bucket) and the reference tip path.
+pub const PAYLOAD_COLOR: Color = Color {
+    r: 0.62,
+    g: 0.47,
+    b: 0.30,
+    a: 1.0,
+};
+pub const PATH_COLOR: Color = Color {
+    r: 0.1,
+    g: 0.8,
+    b: 0.2,
+    a: 1.0,
+};
+
+/// What the 3-D view and the pictures draw of the soil: the ground height,
+/// the cut band (width and centre y) and the profile as runs
+/// `(x_start, x_end, surface_z)` [m] along world x (from
+/// `SoilCut::runs`).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct SoilDrawing {
+    pub ground_z_m: f64,
+    pub band_width_m: f64,
+    pub band_y_m: f64,
+    pub runs: Vec<(f64, f64, f64)>,
+}
+
+impl SoilDrawing {
+    /// The soil bed as boxes [(centre, size, cut?)] in world [m]: two
+    /// flanks at the ground height beside the cut band, and one box per run
+    /// of the band with its top at the run's surface height, all from
+    /// [`SOIL_BED_DEPTH_M`] below the ground. `lift_m` raises every top
+    /// (a renderer with a floor plane at the ground height draws the soil a
+    /// few mm above it, so the two do not fight over the same depth).
+    pub fn boxes(&self, lift_m: f64) -> Vec<([f64; 3], [f64; 3], bool)> {
+        let (Some(first), Some(last)) = (self.runs.first(), self.runs.last()) else {
+            return Vec::new();
+        };
+        let (x0, x1) = (first.0, last.1);
+        let bottom = self.ground_z_m - SOIL_BED_DEPTH_M;
+        let top = self.ground_z_m + lift_m;
+        let half = 0.5 * self.band_width_m;
+        let mut out = Vec::new();
+        for (ya, yb) in [
+            (-SOIL_BED_HALF_WIDTH_M, self.band_y_m - half),
+            (self.band_y_m + half, SOIL_BED_HALF_WIDTH_M),
+        ] {
+            if yb > ya {
+                out.push((
+                    [0.5 * (x0 + x1), 0.5 * (ya + yb), 0.5 * (top + bottom)],
+                    [x1 - x0, yb - ya, top - bottom],
+                    false,
+                ));
+            }
+        }
+        for &(xa, xb, z) in &self.runs {
+            let z_top = if z >= self.ground_z_m { top } else { z };
+            if z_top > bottom {
+                out.push((
+                    [0.5 * (xa + xb), self.band_y_m, 0.5 * (z_top + bottom)],
+                    [xb - xa, self.band_width_m, z_top - bottom],
+                    z < self.ground_z_m,
+                ));
+            }
+        }
+        out
+    }
+}
+
+/// The `/scene` message: the soil bed with the cut (entity `soil`, frame
+/// `world`) and the payload as a box of its volume in the bucket (entity
+/// `payload`, frame `payload`, frame-locked so it moves with the bucket;
+/// deleted when the bucket is empty). `payload_size_m` all zero = empty.
+pub fn work_scene(
+    timestamp: Timestamp,
+    soil: Option<&SoilDrawing>,
+    payload_size_m: [f64; 3],
+) -> SceneUpdate {
+    let mut entities = Vec::new();
+    let mut deletions = Vec::new();
+    if let Some(s) = soil {
+        let cubes = s
+            .boxes(0.0)
+            .into_iter()
+            .map(|(c, size, cut)| CubePrimitive {
+                pose: Pose {
+                    position: c.into(),
+                    orientation: Quaternion::IDENTITY,
+                },
+                size: size.into(),
+                color: if cut { CUT_COLOR } else { SOIL_COLOR },
+            })
+            .collect();
+        entities.push(SceneEntity {
+            timestamp,
+            frame_id: "world".into(),
+            id: "soil".into(),
+            metadata: vec![KeyValuePair {
+                key: "ground_z_m".into(),
+                value: format!("{:.3}", s.ground_z_m),
+            }],
+            cubes,
+            ..SceneEntity::default()
+        });
+    }
+    if payload_size_m.iter().all(|v| *v > 0.0) {
+        entities.push(SceneEntity {
+            timestamp,
+            frame_id: "payload".into(),
+            id: "payload".into(),
+            frame_locked: true,
+            cubes: vec![CubePrimitive {
+                pose: Pose::default(),
+                size: payload_size_m.into(),
+                color: PAYLOAD_COLOR,
+            }],
+            ..SceneEntity::default()
+        });
+    } else {
+        deletions.push(SceneEntityDeletion {
+            timestamp,
+            kind: 0,
+            id: "payload".into(),
+        });
+    }
+    SceneUpdate {
+        deletions,
+        entities,
+    }
+}
+
+/// The `/reference_path` message: the reference bucket-tip path in
+/// `world` as a line strip (entity `reference_tip_path`), drawn once.
+pub fn path_scene(timestamp: Timestamp, points_m: &[[f64; 3]]) -> SceneUpdate {
+    SceneUpdate {
+        deletions: Vec::new(),
+        entities: vec![SceneEntity {
+            timestamp,
+            frame_id: "world".into(),
+            id: "reference_tip_path".into(),
+            lines: vec![LinePrimitive {
+                kind: 0,
+                pose: Pose::default(),
+                thickness: 0.02,
+                scale_invariant: false,
+                points: points_m.iter().map(|&p| p.into()).collect(),
+                color: PATH_COLOR,
+                colors: Vec::new(),
+                indices: Vec::new(),
+            }],
+            ..SceneEntity::default()
+        }],
+    }
+}
+
+/// Round every drawn number of a scene to the display precision:
+/// positions and sizes to [`precision::DRAWING_M`], quaternions and colours
+/// to [`precision::DRAWING_UNIT`].
+pub fn round_scene(scene: &mut SceneUpdate) {
+    let m = |x: &mut f64| *x = round_decimals(*x, precision::DRAWING_M);
+    let u = |x: &mut f64| *x = round_decimals(*x, precision::DRAWING_UNIT);
+    let v3 = |v: &mut Vector3| {
+        m(&mut v.x);
+        m(&mut v.y);
+        m(&mut v.z);
+    };
+    let pose = |p: &mut Pose| {
+        v3(&mut p.position);
+        let q = &mut p.orientation;
+        for c in [&mut q.x, &mut q.y, &mut q.z, &mut q.w] {
+            u(c);
+        }
+    };
+    let color = |c: &mut Color| {
+        for k in [&mut c.r, &mut c.g, &mut c.b, &mut c.a] {
+            u(k);
+        }
+    };
+    for e in &mut scene.entities {
+        for c in &mut e.cylinders {
+            pose(&mut c.pose);
+            v3(&mut c.size);
+            color(&mut c.color);
+        }
+        for c in &mut e.cubes {
+            pose(&mut c.pose);
+            v3(&mut c.size);
+            color(&mut c.color);
+        }
+        for l in &mut e.lines {
+            pose(&mut l.pose);
+            l.points.iter_mut().for_each(v3);
+            color(&mut l.color);
+        }
+    }
 }
 
 // ---------------------------------------------------------------------------

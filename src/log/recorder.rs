@@ -7,100 +7,258 @@
 //! here reads MuJoCo. Every numeric field name carries its unit.
 
 use super::foxglove::{
-    number_object_schema, CompressedImage, FoxgloveSchema, FrameTransform, FrameTransforms, Log,
-    LogLevel, Quaternion, RobotDescription, Timestamp, Vector3,
+    cylinder_scene, number_object_schema, path_scene, precision, round_decimals, round_scene,
+    work_scene, CompressedImage, CylinderDrawing, FoxgloveSchema, FrameTransform,
+    FrameTransforms, Log, LogLevel, Quaternion, RobotDescription, SceneUpdate, SoilDrawing,
+    Timestamp, Vector3,
 };
 use super::mcap_writer::{ChannelId, McapLog};
 use super::urdf::{body_pose_in_parent, urdf_from_bodies};
 use super::LogError;
 use crate::scenario::LoadedScenario;
-use crate::sim::{MachineInfo, Metrics, Sample};
-use serde::{Deserialize, Serialize};
+use crate::sim::disturbance::payload_box_m;
+use crate::sim::{EnergySample, JointSample, MachineInfo, Metrics, Sample, SceneSetup};
+use serde::{Deserialize, Serialize, Serializer};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 const M3S_TO_LPM: f64 = 60_000.0;
 
-/// /control/JOINT: tracking in piston coordinates and joint angle, and
-/// what the controller saw and answered (held from its last tick).
-#[derive(Debug, Clone, Serialize, Deserialize, Default, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct ControlMsg {
-    pub t_s: f64,
-    /// Reference, measured and true piston position, true - reference [mm].
-    pub reference_mm: f64,
-    pub measured_mm: f64,
-    pub truth_mm: f64,
-    pub error_mm: f64,
-    pub funnel_upper_mm: f64,
-    pub funnel_lower_mm: f64,
-    pub velocity_estimate_mm_s: f64,
-    pub velocity_true_mm_s: f64,
-    pub reference_velocity_mm_s: f64,
-    pub pressure_estimate_mpa: f64,
-    pub pressure_target_mpa: f64,
-    pub load_force_estimate_n: f64,
-    /// Valve commands [-1, 1] (dimensionless).
-    pub u_a: f64,
-    pub u_b: f64,
-    pub q_ref_deg: f64,
-    pub q_deg: f64,
-    pub error_deg: f64,
-    /// First error surface (dimensionless for C1, m for C2).
-    pub s1: f64,
-    /// IMS mode code (see `Telemetry::mode`).
-    pub mode: f64,
-    pub return_setpoint_mpa: f64,
-    pub return_pressure_mpa: f64,
-    /// Count so far.
-    pub funnel_violations: f64,
+/// A flat message of numbers, each field written with the decimal places
+/// the signal carries (`Some(d)`, see [`precision`]) or in full (`None`).
+/// Generates the struct (plain `f64` fields, read back with serde), its
+/// `DECIMALS` table, `values()` at full precision and a `Serialize` that
+/// rounds as the table says.
+macro_rules! number_message {
+    (
+        $(#[$meta:meta])*
+        pub struct $name:ident {
+            $( $(#[doc = $doc:literal])* $field:ident : $dec:expr, )*
+        }
+    ) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, Deserialize, Default, PartialEq)]
+        #[serde(deny_unknown_fields)]
+        pub struct $name {
+            $( $(#[doc = $doc])* pub $field: f64, )*
+        }
+
+        impl $name {
+            /// Decimal places each field is written with (`None`: full
+            /// precision), in serialisation order.
+            pub const DECIMALS: &'static [(&'static str, Option<u32>)] =
+                &[ $( (stringify!($field), $dec), )* ];
+
+            /// `(field, value)` at full precision, in serialisation order.
+            pub fn values(&self) -> Vec<(&'static str, f64)> {
+                vec![ $( (stringify!($field), self.$field), )* ]
+            }
+        }
+
+        impl Serialize for $name {
+            fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+                use serde::ser::SerializeStruct;
+                let mut st = serializer.serialize_struct(stringify!($name), Self::DECIMALS.len())?;
+                $( st.serialize_field(stringify!($field), &Written(self.$field, $dec))?; )*
+                st.end()
+            }
+        }
+    };
 }
 
-/// /hydraulics/NAME_cyl: one cylinder and its two port valves.
-#[derive(Debug, Clone, Serialize, Deserialize, Default, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct HydraulicsMsg {
-    pub t_s: f64,
-    pub p_a_mpa: f64,
-    pub p_b_mpa: f64,
-    pub q_a_lpm: f64,
-    pub q_b_lpm: f64,
-    /// Spool positions [-1, 1] (dimensionless).
-    pub spool_a: f64,
-    pub spool_b: f64,
-    /// Pin force, pressure force `A_A p_A - A_B p_B`, friction [N].
-    pub force_n: f64,
-    pub pressure_force_n: f64,
-    pub friction_n: f64,
-    pub position_mm: f64,
-    pub velocity_mm_s: f64,
+/// A number as written: rounded to `Some(d)` decimals or in full; NaN and
+/// infinities as `null`.
+struct Written(f64, Option<u32>);
+
+impl Serialize for Written {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let x = match self.1 {
+            Some(d) => round_decimals(self.0, d),
+            None => self.0,
+        };
+        if x.is_finite() {
+            serializer.serialize_f64(x)
+        } else {
+            serializer.serialize_none()
+        }
+    }
 }
 
-/// /hydraulics/supply.
-#[derive(Debug, Clone, Serialize, Deserialize, Default, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct SupplyMsg {
-    pub t_s: f64,
-    pub p_s_mpa: f64,
-    pub q_pump_lpm: f64,
-    pub q_relief_lpm: f64,
-    pub target_mpa: f64,
-    pub payload_kg: f64,
+const T: Option<u32> = Some(precision::TIME_S);
+const MM: Option<u32> = Some(precision::POSITION_MM);
+const MM_S: Option<u32> = Some(precision::VELOCITY_MM_S);
+const MPA: Option<u32> = Some(precision::PRESSURE_MPA);
+const N: Option<u32> = Some(precision::FORCE_N);
+const FRAC: Option<u32> = Some(precision::FRACTION);
+const DEG: Option<u32> = Some(precision::ANGLE_DEG);
+const LPM: Option<u32> = Some(precision::FLOW_LPM);
+const J: Option<u32> = Some(precision::ENERGY_J);
+const KG: Option<u32> = Some(precision::MASS_KG);
+const COUNT: Option<u32> = Some(precision::COUNT);
+
+number_message! {
+    /// /control/JOINT: tracking in piston coordinates and joint angle, and
+    /// what the controller saw and answered (held from its last tick).
+    pub struct ControlMsg {
+        t_s: T,
+        /// Reference, measured and true piston position, true - reference [mm].
+        reference_mm: MM,
+        measured_mm: MM,
+        truth_mm: MM,
+        error_mm: MM,
+        funnel_upper_mm: MM,
+        funnel_lower_mm: MM,
+        velocity_estimate_mm_s: MM_S,
+        velocity_true_mm_s: MM_S,
+        reference_velocity_mm_s: MM_S,
+        pressure_estimate_mpa: MPA,
+        pressure_target_mpa: MPA,
+        load_force_estimate_n: N,
+        /// Valve commands [-1, 1] (dimensionless).
+        u_a: FRAC,
+        u_b: FRAC,
+        q_ref_deg: DEG,
+        q_deg: DEG,
+        error_deg: DEG,
+        /// First error surface (dimensionless for C1, m for C2).
+        s1: Some(precision::SURFACE),
+        /// IMS mode code (see `Telemetry::mode`).
+        mode: COUNT,
+        return_setpoint_mpa: MPA,
+        return_pressure_mpa: MPA,
+        /// Count so far.
+        funnel_violations: COUNT,
+    }
 }
 
-/// /energy: the hydraulic ledger since the start [J].
-#[derive(Debug, Clone, Serialize, Deserialize, Default, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct EnergyMsg {
-    pub t_s: f64,
-    pub pump_j: f64,
-    pub useful_work_j: f64,
-    pub throttle_loss_j: f64,
-    pub relief_loss_j: f64,
-    pub leakage_loss_j: f64,
-    pub stored_change_j: f64,
-    /// Fraction of the pump energy (dimensionless).
-    pub balance_error: f64,
+number_message! {
+    /// /hydraulics/NAME_cyl: one cylinder and its two port valves.
+    pub struct HydraulicsMsg {
+        t_s: T,
+        p_a_mpa: MPA,
+        p_b_mpa: MPA,
+        q_a_lpm: LPM,
+        q_b_lpm: LPM,
+        /// Spool positions [-1, 1] (dimensionless).
+        spool_a: FRAC,
+        spool_b: FRAC,
+        /// Pin force, pressure force `A_A p_A - A_B p_B`, friction [N].
+        force_n: N,
+        pressure_force_n: N,
+        friction_n: N,
+        position_mm: MM,
+        velocity_mm_s: MM_S,
+    }
+}
+
+number_message! {
+    /// /hydraulics/supply.
+    pub struct SupplyMsg {
+        t_s: T,
+        p_s_mpa: MPA,
+        q_pump_lpm: LPM,
+        q_relief_lpm: LPM,
+        target_mpa: MPA,
+        payload_kg: KG,
+    }
+}
+
+number_message! {
+    /// /energy: the hydraulic ledger since the start [J].
+    pub struct EnergyMsg {
+        t_s: T,
+        pump_j: J,
+        useful_work_j: J,
+        throttle_loss_j: J,
+        relief_loss_j: J,
+        leakage_loss_j: J,
+        stored_change_j: J,
+        /// Fraction of the pump energy (dimensionless), in full: a relative
+        /// error near 0 needs its significant digits, not fixed decimals.
+        balance_error: None,
+    }
+}
+
+impl ControlMsg {
+    /// The message of joint sample `j` at `t` [s].
+    pub fn from_sample(t: f64, j: &JointSample) -> ControlMsg {
+        let tel = &j.telemetry;
+        ControlMsg {
+            t_s: t,
+            reference_mm: j.x_ref.position_m * 1e3,
+            measured_mm: j.measurement.position_m * 1e3,
+            truth_mm: j.x_m * 1e3,
+            error_mm: (j.x_m - j.x_ref.position_m) * 1e3,
+            funnel_upper_mm: tel.funnel_upper_m * 1e3,
+            funnel_lower_mm: tel.funnel_lower_m * 1e3,
+            velocity_estimate_mm_s: tel.velocity_estimate_m_s * 1e3,
+            velocity_true_mm_s: j.v_m_s * 1e3,
+            reference_velocity_mm_s: j.x_ref.velocity_m_s * 1e3,
+            pressure_estimate_mpa: tel.pressure_estimate_pa / 1e6,
+            pressure_target_mpa: tel.pressure_target_pa / 1e6,
+            load_force_estimate_n: tel.load_force_estimate_n,
+            u_a: j.command.u_a,
+            u_b: j.command.u_b,
+            q_ref_deg: j.q_ref_rad.to_degrees(),
+            q_deg: j.q_rad.to_degrees(),
+            error_deg: (j.q_rad - j.q_ref_rad).to_degrees(),
+            s1: tel.s1,
+            mode: tel.mode as f64,
+            return_setpoint_mpa: tel.return_setpoint_pa / 1e6,
+            return_pressure_mpa: tel.return_pressure_pa / 1e6,
+            funnel_violations: tel.funnel_violations as f64,
+        }
+    }
+}
+
+impl HydraulicsMsg {
+    /// The message of joint sample `j`'s cylinder at `t` [s].
+    pub fn from_sample(t: f64, j: &JointSample) -> HydraulicsMsg {
+        HydraulicsMsg {
+            t_s: t,
+            p_a_mpa: j.p_a_pa / 1e6,
+            p_b_mpa: j.p_b_pa / 1e6,
+            q_a_lpm: j.flow_a_m3_s * M3S_TO_LPM,
+            q_b_lpm: j.flow_b_m3_s * M3S_TO_LPM,
+            spool_a: j.spool_a,
+            spool_b: j.spool_b,
+            force_n: j.force_n,
+            pressure_force_n: j.pressure_force_n,
+            friction_n: j.friction_n,
+            position_mm: j.x_m * 1e3,
+            velocity_mm_s: j.v_m_s * 1e3,
+        }
+    }
+}
+
+impl SupplyMsg {
+    /// The supply message of sample `s`.
+    pub fn from_sample(s: &Sample) -> SupplyMsg {
+        SupplyMsg {
+            t_s: s.t_s,
+            p_s_mpa: s.supply.pressure_pa / 1e6,
+            q_pump_lpm: s.supply.pump_flow_m3_s * M3S_TO_LPM,
+            q_relief_lpm: s.supply.relief_flow_m3_s * M3S_TO_LPM,
+            target_mpa: s.supply.target_pa / 1e6,
+            payload_kg: s.payload_kg,
+        }
+    }
+}
+
+impl EnergyMsg {
+    /// The ledger `e` at `t` [s].
+    pub fn from_sample(t: f64, e: &EnergySample) -> EnergyMsg {
+        EnergyMsg {
+            t_s: t,
+            pump_j: e.pump_j,
+            useful_work_j: e.useful_work_j,
+            throttle_loss_j: e.throttle_loss_j,
+            relief_loss_j: e.relief_loss_j,
+            leakage_loss_j: e.leakage_loss_j,
+            stored_change_j: e.stored_change_j,
+            balance_error: e.balance_error,
+        }
+    }
 }
 
 /// ROS std_msgs/Header.
@@ -179,6 +337,23 @@ pub struct Recorder {
     log_period: f64,
     tf_period: f64,
     messages: u64,
+    /// The 3-D scene channels, once [`Recorder::set_scene`] was called.
+    scene: Option<SceneChannels>,
+    next_scene_t: f64,
+}
+
+/// Rate cap of `/scene` [Hz]: written when the soil or the payload changed
+/// by a drawn millimetre, at most this often (the cut and the payload ramp
+/// change them every step; 10 Hz is smooth for a bucket at < 1 m/s).
+pub const SCENE_HZ: f64 = 10.0;
+
+/// `/cylinders`, `/scene` and what they draw.
+struct SceneChannels {
+    cylinders: ChannelId,
+    scene: ChannelId,
+    setup: SceneSetup,
+    /// The last `/scene` written, to write it again only when it changed.
+    last_scene: Option<SceneUpdate>,
 }
 
 impl Recorder {
@@ -348,6 +523,8 @@ impl Recorder {
             log_period: 1.0 / sim.log_hz,
             tf_period: 1.0 / sim.tf_hz,
             messages,
+            scene: None,
+            next_scene_t: 0.0,
         };
         rec.log(
             0.0,
@@ -362,6 +539,68 @@ impl Recorder {
             ),
         )?;
         Ok(rec)
+    }
+
+    /// Start the 3-D view's channels: `/cylinders` (barrel and rod of each
+    /// cylinder between its pins, with every `/tf`), `/scene` (soil bed,
+    /// cut, payload; when they change, at most [`SCENE_HZ`]) and
+    /// `/reference_path` (the reference tip path, once, at t = 0). Call
+    /// before the first [`Recorder::record`].
+    pub fn set_scene(&mut self, setup: SceneSetup) -> Result<(), LogError> {
+        let cylinders = self.mcap.channel(
+            "/cylinders",
+            SceneUpdate::NAME,
+            SceneUpdate::JSON_SCHEMA,
+        )?;
+        let scene = self
+            .mcap
+            .channel("/scene", SceneUpdate::NAME, SceneUpdate::JSON_SCHEMA)?;
+        let path = self.mcap.channel(
+            "/reference_path",
+            SceneUpdate::NAME,
+            SceneUpdate::JSON_SCHEMA,
+        )?;
+        let mut msg = path_scene(Timestamp::from_ns(0), &setup.reference_tip_path_m);
+        round_scene(&mut msg);
+        self.put(path, 0, &msg)?;
+        self.scene = Some(SceneChannels {
+            cylinders,
+            scene,
+            setup,
+            last_scene: None,
+        });
+        Ok(())
+    }
+
+    /// `/scene` at the sample's time, if it changed since the last one.
+    fn write_scene(&mut self, s: &Sample) -> Result<(), LogError> {
+        let Some(sc) = self.scene.as_mut() else {
+            return Ok(());
+        };
+        let timestamp = Timestamp::from_ns(ns(s.t_s));
+        let soil = sc
+            .setup
+            .soil_uncut
+            .as_ref()
+            .map(|uncut| soil_drawing(s.soil_cut.as_ref().unwrap_or(uncut)));
+        let size = payload_box_m(
+            s.payload_kg,
+            sc.setup.soil_density_kg_m3,
+            sc.setup.payload_box_m,
+        );
+        let mut msg = work_scene(timestamp, soil.as_ref(), size);
+        round_scene(&mut msg);
+        let same = sc
+            .last_scene
+            .as_ref()
+            .is_some_and(|last| same_drawing(last, &msg));
+        if same {
+            return Ok(());
+        }
+        let ch = sc.scene;
+        sc.last_scene = Some(msg.clone());
+        self.next_scene_t = s.t_s + 1.0 / SCENE_HZ;
+        self.put(ch, ns(s.t_s), &msg)
     }
 
     /// Write `msg` on `ch` at `t_ns` and count it.
@@ -384,17 +623,10 @@ impl Recorder {
             self.write_signals(s)?;
         }
         if let Some(e) = &s.energy {
-            let msg = EnergyMsg {
-                t_s: t,
-                pump_j: e.pump_j,
-                useful_work_j: e.useful_work_j,
-                throttle_loss_j: e.throttle_loss_j,
-                relief_loss_j: e.relief_loss_j,
-                leakage_loss_j: e.leakage_loss_j,
-                stored_change_j: e.stored_change_j,
-                balance_error: e.balance_error,
-            };
-            self.put(self.ch.energy, ns(t), &msg)?;
+            self.put(self.ch.energy, ns(t), &EnergyMsg::from_sample(t, e))?;
+        }
+        if self.scene.is_some() && t + eps >= self.next_scene_t {
+            self.write_scene(s)?;
         }
         Ok(())
     }
@@ -418,7 +650,31 @@ impl Recorder {
                 )
             })
             .collect();
-        self.put(self.ch.tf, ns(s.t_s), &FrameTransforms { transforms })
+        self.put(self.ch.tf, ns(s.t_s), &FrameTransforms { transforms })?;
+        if let Some(sc) = &self.scene {
+            let drawings: Vec<CylinderDrawing> = sc
+                .setup
+                .cylinders
+                .iter()
+                .zip(&s.joints)
+                .map(|(c, j)| CylinderDrawing {
+                    name: c.name.clone(),
+                    barrel_pin_m: j.barrel_pin_m,
+                    rod_pin_m: j.rod_pin_m,
+                    retracted_m: c.retracted_m,
+                    stroke_m: c.stroke_m,
+                    bore_m: c.bore_m,
+                    rod_m: c.rod_m,
+                    p_a_pa: j.p_a_pa,
+                    p_b_pa: j.p_b_pa,
+                })
+                .collect();
+            let mut msg = cylinder_scene(timestamp, &drawings, sc.setup.p_max_pa);
+            round_scene(&mut msg);
+            let ch = sc.cylinders;
+            self.put(ch, ns(s.t_s), &msg)?;
+        }
+        Ok(())
     }
 
     fn write_signals(&mut self, s: &Sample) -> Result<(), LogError> {
@@ -452,58 +708,10 @@ impl Recorder {
         };
         self.put(self.ch.joint_states, time_ns, &js)?;
         for (k, j) in s.joints.iter().enumerate() {
-            let tel = &j.telemetry;
-            let msg = ControlMsg {
-                t_s: t,
-                reference_mm: j.x_ref.position_m * 1e3,
-                measured_mm: j.measurement.position_m * 1e3,
-                truth_mm: j.x_m * 1e3,
-                error_mm: (j.x_m - j.x_ref.position_m) * 1e3,
-                funnel_upper_mm: tel.funnel_upper_m * 1e3,
-                funnel_lower_mm: tel.funnel_lower_m * 1e3,
-                velocity_estimate_mm_s: tel.velocity_estimate_m_s * 1e3,
-                velocity_true_mm_s: j.v_m_s * 1e3,
-                reference_velocity_mm_s: j.x_ref.velocity_m_s * 1e3,
-                pressure_estimate_mpa: tel.pressure_estimate_pa / 1e6,
-                pressure_target_mpa: tel.pressure_target_pa / 1e6,
-                load_force_estimate_n: tel.load_force_estimate_n,
-                u_a: j.command.u_a,
-                u_b: j.command.u_b,
-                q_ref_deg: j.q_ref_rad.to_degrees(),
-                q_deg: j.q_rad.to_degrees(),
-                error_deg: (j.q_rad - j.q_ref_rad).to_degrees(),
-                s1: tel.s1,
-                mode: tel.mode as f64,
-                return_setpoint_mpa: tel.return_setpoint_pa / 1e6,
-                return_pressure_mpa: tel.return_pressure_pa / 1e6,
-                funnel_violations: tel.funnel_violations as f64,
-            };
-            self.put(self.ch.control[k], time_ns, &msg)?;
-            let msg = HydraulicsMsg {
-                t_s: t,
-                p_a_mpa: j.p_a_pa / 1e6,
-                p_b_mpa: j.p_b_pa / 1e6,
-                q_a_lpm: j.flow_a_m3_s * M3S_TO_LPM,
-                q_b_lpm: j.flow_b_m3_s * M3S_TO_LPM,
-                spool_a: j.spool_a,
-                spool_b: j.spool_b,
-                force_n: j.force_n,
-                pressure_force_n: j.pressure_force_n,
-                friction_n: j.friction_n,
-                position_mm: j.x_m * 1e3,
-                velocity_mm_s: j.v_m_s * 1e3,
-            };
-            self.put(self.ch.hydraulics[k], time_ns, &msg)?;
+            self.put(self.ch.control[k], time_ns, &ControlMsg::from_sample(t, j))?;
+            self.put(self.ch.hydraulics[k], time_ns, &HydraulicsMsg::from_sample(t, j))?;
         }
-        let msg = SupplyMsg {
-            t_s: t,
-            p_s_mpa: s.supply.pressure_pa / 1e6,
-            q_pump_lpm: s.supply.pump_flow_m3_s * M3S_TO_LPM,
-            q_relief_lpm: s.supply.relief_flow_m3_s * M3S_TO_LPM,
-            target_mpa: s.supply.target_pa / 1e6,
-            payload_kg: s.payload_kg,
-        };
-        self.put(self.ch.supply, time_ns, &msg)
+        self.put(self.ch.supply, time_ns, &SupplyMsg::from_sample(s))
     }
 
     /// A snapshot picture (PNG bytes) at time `t`.
@@ -558,6 +766,47 @@ impl Recorder {
         self.mcap.finish()?;
         Ok(path)
     }
+}
+
+/// The soil as the 3-D view draws it.
+pub fn soil_drawing(cut: &crate::sim::disturbance::SoilCut) -> SoilDrawing {
+    SoilDrawing {
+        ground_z_m: cut.ground_z_m,
+        band_width_m: cut.width_m,
+        band_y_m: cut.y_m,
+        runs: merge_runs(
+            cut.runs()
+                .into_iter()
+                .map(|(a, b, z)| (a, b, round_decimals(z, precision::DRAWING_M))),
+        ),
+    }
+}
+
+/// Runs `(x_start, x_end, z)` with neighbours of the same z joined.
+fn merge_runs(runs: impl Iterator<Item = (f64, f64, f64)>) -> Vec<(f64, f64, f64)> {
+    let mut out: Vec<(f64, f64, f64)> = Vec::new();
+    for (a, b, z) in runs {
+        match out.last_mut() {
+            Some(last) if last.2 == z => last.1 = b,
+            _ => out.push((a, b, z)),
+        }
+    }
+    out
+}
+
+/// Two scenes draw the same (timestamps aside).
+fn same_drawing(a: &SceneUpdate, b: &SceneUpdate) -> bool {
+    let strip = |u: &SceneUpdate| {
+        let mut u = u.clone();
+        for e in &mut u.entities {
+            e.timestamp = Timestamp::default();
+        }
+        for d in &mut u.deletions {
+            d.timestamp = Timestamp::default();
+        }
+        u
+    };
+    strip(a) == strip(b)
 }
 
 /// One frame transform.

@@ -34,6 +34,36 @@ pub struct CylinderGlyph {
     pub rod_length: f64,
 }
 
+/// A box drawn into the picture: centre and full edge lengths [m],
+/// axis-aligned in its frame, and its colour.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct OverlayBox {
+    pub center_m: [f64; 3],
+    pub size_m: [f64; 3],
+    pub rgba: [f32; 4],
+}
+
+/// What a picture shows besides the model: the soil bed and its cut
+/// (world boxes), the payload (a box in the frame of the body named
+/// `payload`, moving with the bucket) and the reference tip path (a chain
+/// of capsules through world points). All optional; the default draws
+/// nothing extra.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Overlay {
+    /// Boxes in `world`.
+    pub world_boxes: Vec<OverlayBox>,
+    /// The payload's box in the `payload` body frame.
+    pub payload: Option<OverlayBox>,
+    /// Reference tip path [m] in world, its colour and tube radius [m].
+    pub path_m: Vec<[f64; 3]>,
+    pub path_rgba: [f32; 4],
+    pub path_radius_m: f64,
+}
+
+/// Most capsules the path is drawn with (it is thinned to fit): the
+/// scene's 2000 geoms hold the model, the cylinders, the soil and these.
+pub const MAX_PATH_SEGMENTS: usize = 400;
+
 /// An RGB picture, rows top-down.
 #[derive(Debug, Clone)]
 pub struct Image {
@@ -177,6 +207,19 @@ impl<'m> Renderer<'m> {
         camera: Option<&str>,
         cylinders: &[CylinderGlyph],
     ) -> Result<Image, MjError> {
+        self.render_with(data, camera, cylinders, &Overlay::default())
+    }
+
+    /// As [`Renderer::render`], with the `overlay` drawn too (soil, cut,
+    /// payload, reference path): geoms appended to the scene after
+    /// `mjv_updateScene`, as the cylinders are.
+    pub fn render_with(
+        &mut self,
+        data: &mut Data<'_>,
+        camera: Option<&str>,
+        cylinders: &[CylinderGlyph],
+        overlay: &Overlay,
+    ) -> Result<Image, MjError> {
         // The scene is built from this renderer's model and the data's
         // arrays: refuse a data whose model has other sizes.
         self.model
@@ -208,6 +251,20 @@ impl<'m> Renderer<'m> {
         };
         let mut rgb = vec![0u8; (self.width * self.height * 3) as usize];
         let site_xpos: Vec<[f64; 3]> = data.site_xpos().to_vec();
+        // The payload box's world pose from the payload body's.
+        let payload = match (&overlay.payload, self.model.id(ObjKind::Body, "payload")) {
+            (Some(b), Ok(id)) => {
+                let (p, r) = (data.xpos()[id], quat_to_mat(data.xquat()[id]));
+                let c = b.center_m;
+                let mut w = p;
+                for (i, wi) in w.iter_mut().enumerate() {
+                    *wi += r[3 * i] * c[0] + r[3 * i + 1] * c[1] + r[3 * i + 2] * c[2];
+                }
+                Some((w, r, *b))
+            }
+            _ => None,
+        };
+        let path = thinned(&overlay.path_m, MAX_PATH_SEGMENTS);
         let d = data.as_ptr();
         let (scene, context, option, cam) = (
             &mut *self.scene,
@@ -237,6 +294,23 @@ impl<'m> Renderer<'m> {
                 );
                 for c in cylinders {
                     add_cylinder(scene, &site_xpos[c.barrel_site], &site_xpos[c.rod_site], c);
+                }
+                const IDENTITY: [f64; 9] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+                for b in &overlay.world_boxes {
+                    add_box(scene, b.center_m, IDENTITY, b.size_m, b.rgba);
+                }
+                if let Some((pos, mat, b)) = payload {
+                    add_box(scene, pos, mat, b.size_m, b.rgba);
+                }
+                for w in path.windows(2) {
+                    add_connector(
+                        scene,
+                        ffi::mjGEOM_CAPSULE as i32,
+                        w[0],
+                        w[1],
+                        overlay.path_radius_m,
+                        overlay.path_rgba,
+                    );
                 }
                 ffi::mjr_render(viewport, scene, context);
                 ffi::mjr_readPixels(rgb.as_mut_ptr(), std::ptr::null_mut(), viewport, context);
@@ -316,6 +390,87 @@ unsafe fn add_cylinder(scene: &mut ffi::mjvScene, a: &[f64; 3], b: &[f64; 3], c:
     }
 }
 
+/// Rotation matrix (row-major) of a unit quaternion (w, x, y, z).
+fn quat_to_mat([w, x, y, z]: [f64; 4]) -> [f64; 9] {
+    [
+        1.0 - 2.0 * (y * y + z * z),
+        2.0 * (x * y - w * z),
+        2.0 * (x * z + w * y),
+        2.0 * (x * y + w * z),
+        1.0 - 2.0 * (x * x + z * z),
+        2.0 * (y * z - w * x),
+        2.0 * (x * z - w * y),
+        2.0 * (y * z + w * x),
+        1.0 - 2.0 * (x * x + y * y),
+    ]
+}
+
+/// At most `max_segments + 1` of `points`, evenly spread, first and last kept.
+fn thinned(points: &[[f64; 3]], max_segments: usize) -> Vec<[f64; 3]> {
+    if points.len() <= max_segments + 1 || max_segments == 0 {
+        return points.to_vec();
+    }
+    let n = points.len() - 1;
+    (0..=max_segments)
+        .map(|k| points[k * n / max_segments])
+        .collect()
+}
+
+/// Append a box geom (`size_m` full edge lengths, rotation `mat` row-major)
+/// if the scene has room and the box is not degenerate.
+///
+/// # Safety
+/// `scene` must have been made by `mjv_makeScene`.
+unsafe fn add_box(
+    scene: &mut ffi::mjvScene,
+    pos: [f64; 3],
+    mat: [f64; 9],
+    size_m: [f64; 3],
+    rgba: [f32; 4],
+) {
+    if scene.ngeom >= scene.maxgeom || !size_m.iter().all(|s| *s > 0.0 && s.is_finite()) {
+        return;
+    }
+    let g = scene.geoms.add(scene.ngeom as usize);
+    let half = size_m.map(|s| 0.5 * s);
+    ffi::mjv_initGeom(
+        g,
+        ffi::mjGEOM_BOX as i32,
+        half.as_ptr(),
+        pos.as_ptr(),
+        mat.as_ptr(),
+        rgba.as_ptr(),
+    );
+    (*g).category = ffi::mjCAT_DECOR as i32;
+    scene.ngeom += 1;
+}
+
+/// Append a connector geom (capsule or cylinder) from `a` to `b`.
+///
+/// # Safety
+/// `scene` must have been made by `mjv_makeScene`.
+unsafe fn add_connector(
+    scene: &mut ffi::mjvScene,
+    kind: i32,
+    a: [f64; 3],
+    b: [f64; 3],
+    radius: f64,
+    rgba: [f32; 4],
+) {
+    let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    if scene.ngeom >= scene.maxgeom || (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) < 1e-12 {
+        return;
+    }
+    let g = scene.geoms.add(scene.ngeom as usize);
+    let size = [radius; 3];
+    let pos = [0.0; 3];
+    let mat = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+    ffi::mjv_initGeom(g, kind, size.as_ptr(), pos.as_ptr(), mat.as_ptr(), rgba.as_ptr());
+    ffi::mjv_makeConnector(g, kind, radius, a[0], a[1], a[2], b[0], b[1], b[2]);
+    (*g).category = ffi::mjCAT_DECOR as i32;
+    scene.ngeom += 1;
+}
+
 impl Drop for Renderer<'_> {
     fn drop(&mut self) {
         // SAFETY: made in new(), freed once. mjr_freeContext deletes GL
@@ -378,7 +533,7 @@ pub struct RenderTotals {
 /// its OSMesa context at once (while the simulation starts), then renders
 /// each submitted [`Pose`] in order.
 pub struct RenderWorker {
-    poses: Option<mpsc::Sender<Pose>>,
+    poses: Option<mpsc::Sender<(Pose, Overlay)>>,
     frames: mpsc::Receiver<Frame>,
     handle: Option<std::thread::JoinHandle<f64>>,
     done: Vec<Frame>,
@@ -388,7 +543,7 @@ impl RenderWorker {
     /// Start the worker thread. Errors of the model or the context arrive
     /// as failed frames (so the caller's run goes on and can log them).
     pub fn spawn(spec: RenderSpec) -> Result<RenderWorker, MjError> {
-        let (pose_tx, pose_rx) = mpsc::channel::<Pose>();
+        let (pose_tx, pose_rx) = mpsc::channel::<(Pose, Overlay)>();
         let (frame_tx, frame_rx) = mpsc::channel::<Frame>();
         let handle = std::thread::Builder::new()
             .name("imstwin-render".into())
@@ -404,9 +559,14 @@ impl RenderWorker {
 
     /// Queue a picture of `pose` (returns at once).
     pub fn submit(&self, pose: Pose) -> Result<(), MjError> {
+        self.submit_with(pose, Overlay::default())
+    }
+
+    /// Queue a picture of `pose` with `overlay` drawn (returns at once).
+    pub fn submit_with(&self, pose: Pose, overlay: Overlay) -> Result<(), MjError> {
         self.poses
             .as_ref()
-            .and_then(|tx| tx.send(pose).ok())
+            .and_then(|tx| tx.send((pose, overlay)).ok())
             .ok_or_else(|| MjError::Render("the render thread has stopped".into()))
     }
 
@@ -447,7 +607,11 @@ impl Drop for RenderWorker {
 
 /// The worker thread: load, make the context (current on this thread
 /// only), render each pose; returns the setup time [s].
-fn worker_main(spec: RenderSpec, poses: mpsc::Receiver<Pose>, frames: mpsc::Sender<Frame>) -> f64 {
+fn worker_main(
+    spec: RenderSpec,
+    poses: mpsc::Receiver<(Pose, Overlay)>,
+    frames: mpsc::Sender<Frame>,
+) -> f64 {
     let t0 = Instant::now();
     let model = Model::load(&spec.mjcf);
     let setup = model.as_ref().map_err(clone_err).and_then(|m| {
@@ -457,14 +621,16 @@ fn worker_main(spec: RenderSpec, poses: mpsc::Receiver<Pose>, frames: mpsc::Send
     });
     let setup_s = t0.elapsed().as_secs_f64();
     let mut setup = setup;
-    for pose in poses {
+    for (pose, overlay) in poses {
         let t1 = Instant::now();
         let png = match &mut setup {
             Err(e) => Err(MjError::Render(format!("render worker setup failed: {e}"))),
             Ok((renderer, data)) => data
                 .set_pose(&pose)
                 .and_then(|_| data.forward())
-                .and_then(|_| renderer.render(data, spec.camera.as_deref(), &spec.cylinders))
+                .and_then(|_| {
+                    renderer.render_with(data, spec.camera.as_deref(), &spec.cylinders, &overlay)
+                })
                 .and_then(|img| img.encode_png()),
         };
         let frame = Frame {

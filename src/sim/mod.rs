@@ -33,5 +33,7 @@ pub use kinematics::{CylinderMap, JointIds};
 pub use machine::{actuated_joints, discover_joints, ActuatedJoint, MachineInfo};
 pub use metrics::*;
 pub use reference::Reference;
-pub use sample::{BodyPose, EnergySample, JointSample, Sample, SupplySample};
+pub use sample::{
+    BodyPose, CylinderDims, EnergySample, JointSample, Sample, SceneSetup, SupplySample,
+};
 pub use twin::Twin;

@@ -4,6 +4,7 @@
 //! tick, before the hydraulics advance). Nothing downstream reads MuJoCo or
 //! the twin's internals.
 
+use super::disturbance::SoilCut;
 use crate::control::{Command, Measurement, Reference as PistonRef, Telemetry};
 
 /// Piston speed above which a chamber counts as being emptied [m/s].
@@ -40,6 +41,10 @@ pub struct JointSample {
     pub force_n: f64,
     /// The pin force about the joint, `force_n dL/dq` [N m].
     pub effort_n_m: f64,
+    /// World positions of the cylinder's barrel (cap-end) pin and rod-end
+    /// pin [m] (MuJoCo `site_xpos` of `<cyl>_barrel` / `<cyl>_rod` at t).
+    pub barrel_pin_m: [f64; 3],
+    pub rod_pin_m: [f64; 3],
     /// Return pressure [Pa]: the emptied chamber while the cylinder drives
     /// its load (see [`return_pressure`]); `None` when it does not.
     pub return_pressure_pa: Option<f64>,
@@ -100,6 +105,11 @@ pub struct Sample {
     pub supply: SupplySample,
     /// Payload in the bucket [kg].
     pub payload_kg: f64,
+    /// World position of the bucket tip (site `bucket_tip`) [m].
+    pub tip_m: [f64; 3],
+    /// The cut the bucket has made so far (display state of the soil
+    /// model), `None` without soil.
+    pub soil_cut: Option<SoilCut>,
     /// World pose of every body, indexed by MuJoCo body id (0 = world).
     pub bodies: Vec<BodyPose>,
     /// Whether the controllers ran at this instant.
@@ -107,6 +117,93 @@ pub struct Sample {
     /// The hydraulic ledger, filled at the log rate only (it is not free):
     /// `Some` on the samples where it was evaluated.
     pub energy: Option<EnergySample>,
+}
+
+/// Sizes of one hydraulic cylinder for drawing it (fixed over a run).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CylinderDims {
+    /// `<joint>_cyl`.
+    pub name: String,
+    /// Pin-to-pin length fully retracted [m] and stroke [m] (tendon range).
+    pub retracted_m: f64,
+    pub stroke_m: f64,
+    /// Bore and rod diameters [m].
+    pub bore_m: f64,
+    pub rod_m: f64,
+}
+
+/// What the pictures and the 3-D view draw that does not change over a
+/// run: the cylinders' sizes, the reference tip path, the soil and how the
+/// payload is sized. From [`Twin::scene_setup`](super::Twin::scene_setup).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SceneSetup {
+    /// One per actuated joint, in the machine's order.
+    pub cylinders: Vec<CylinderDims>,
+    /// Chamber pressure at the red end of the cylinders' colour scale [Pa]
+    /// (the highest port relief setting: no chamber goes above it).
+    pub p_max_pa: f64,
+    /// The reference bucket-tip path in world [m], sampled at
+    /// [`REFERENCE_PATH_HZ`] over the run (forward kinematics of the
+    /// reference joint angles).
+    pub reference_tip_path_m: Vec<[f64; 3]>,
+    /// Soil density [kg/m^3] (payload volume = mass / density).
+    pub soil_density_kg_m3: f64,
+    /// Proportions of the payload box (x, y, z in the payload frame) [m].
+    pub payload_box_m: [f64; 3],
+    /// The undisturbed soil (`None` without soil): what is drawn before the
+    /// first step's sample has a cut.
+    pub soil_uncut: Option<SoilCut>,
+}
+
+/// Sampling rate of the reference tip path drawn in the pictures [Hz]:
+/// 20 Hz puts the points ~1-3 cm apart at the dig cycle's 0.2-0.6 m/s tip
+/// speeds.
+pub const REFERENCE_PATH_HZ: f64 = 20.0;
+
+/// Soil tops drawn this much above the ground in the pictures [m]: the
+/// MJCF's floor plane lies at the ground height, and two coplanar surfaces
+/// flicker between each other in the depth buffer.
+pub const SOIL_RENDER_LIFT_M: f64 = 0.003;
+
+/// What a snapshot draws besides the model at sample `s`: the soil bed
+/// with the cut, the payload box, the reference tip path (the same
+/// geometry as the MCAP's `/scene` and `/reference_path`).
+pub fn render_overlay(setup: &SceneSetup, s: &Sample) -> crate::mujoco::render::Overlay {
+    use crate::log::foxglove::{Color, CUT_COLOR, PATH_COLOR, PAYLOAD_COLOR, SOIL_COLOR};
+    use crate::mujoco::render::{Overlay, OverlayBox};
+    let rgba = |c: Color| [c.r as f32, c.g as f32, c.b as f32, c.a as f32];
+    let cut = setup
+        .soil_uncut
+        .as_ref()
+        .and_then(|uncut| s.soil_cut.as_ref().or(Some(uncut)));
+    let world_boxes = match cut {
+        Some(cut) => crate::log::recorder::soil_drawing(cut)
+            .boxes(SOIL_RENDER_LIFT_M)
+            .into_iter()
+            .map(|(center_m, size_m, is_cut)| OverlayBox {
+                center_m,
+                size_m,
+                rgba: rgba(if is_cut { CUT_COLOR } else { SOIL_COLOR }),
+            })
+            .collect(),
+        None => Vec::new(),
+    };
+    let size = super::disturbance::payload_box_m(
+        s.payload_kg,
+        setup.soil_density_kg_m3,
+        setup.payload_box_m,
+    );
+    Overlay {
+        world_boxes,
+        payload: size.iter().all(|v| *v > 0.0).then_some(OverlayBox {
+            center_m: [0.0; 3],
+            size_m: size,
+            rgba: rgba(PAYLOAD_COLOR),
+        }),
+        path_m: setup.reference_tip_path_m.clone(),
+        path_rgba: rgba(PATH_COLOR),
+        path_radius_m: 0.012,
+    }
 }
 
 /// The one definition of return pressure: when the piston moves

@@ -5,14 +5,17 @@
 
 use super::accumulator::MetricsAccumulator;
 use super::bounds;
-use super::disturbance::{payload_inertia, payload_mass, soil_force};
+use super::disturbance::{payload_inertia, payload_mass, soil_force, SoilCut};
 use super::friction::FrictionLinearisation;
 use super::kinematics::{CylinderMap, JointIds};
 use super::ledger::MechLedger;
 use super::machine::{passive_hinges, ActuatedJoint, MachineInfo};
 use super::metrics::*;
 use super::reference::Reference;
-use super::sample::{return_pressure, BodyPose, EnergySample, Sample, SupplySample};
+use super::sample::{
+    return_pressure, BodyPose, CylinderDims, EnergySample, Sample, SceneSetup, SupplySample,
+    REFERENCE_PATH_HZ,
+};
 use crate::control::{
     self, JointController, JointSensors, JointState, Reference as PistonRef, TrueSignals,
 };
@@ -280,6 +283,7 @@ impl Twin {
         s.t_s = t;
         s.control_tick = tick;
         let (qpos, qvel) = (self.data.qpos(), self.data.qvel());
+        let site_xpos = self.data.site_xpos();
         for (j, joint) in self.joints.iter().enumerate() {
             let st = self.circuit.actuator_state(j);
             let (area_a, area_b) = self.circuit.areas_m2(j);
@@ -305,6 +309,8 @@ impl Twin {
             js.force_n = js.pressure_force_n - js.friction_n;
             // four-bar: the joint torque through the chain, F dL/dq.
             js.effort_n_m = js.force_n * joint.map.piston(js.q_rad).1;
+            js.barrel_pin_m = site_xpos[joint.ids.barrel_site];
+            js.rod_pin_m = site_xpos[joint.ids.rod_site];
             (js.return_pressure_pa, js.outlet_pressure_pa) =
                 return_pressure(v, st.p_a_pa, st.p_b_pa, area_a, area_b);
         }
@@ -320,6 +326,13 @@ impl Twin {
             target_pa: sup.target_pa,
         };
         s.payload_kg = self.payload_now_kg;
+        // soil cut: display state, the soil force does not read it.
+        s.tip_m = site_xpos[self.tip_site];
+        if self.scenario.soil.enabled {
+            s.soil_cut
+                .get_or_insert_with(|| SoilCut::new(&self.scenario.soil))
+                .update(s.tip_m);
+        }
         for (b, (p, q)) in s
             .bodies
             .iter_mut()
@@ -342,6 +355,61 @@ impl Twin {
                 balance_error: e.balance_error,
             }
         });
+    }
+
+    /// What the pictures draw that is fixed over the run: cylinder sizes,
+    /// the reference tip path (the reference joint angles through MuJoCo's
+    /// forward kinematics on a scratch copy, at [`REFERENCE_PATH_HZ`]), the
+    /// soil and payload sizing. Reads nothing the run changes.
+    pub fn scene_setup(&self) -> Result<SceneSetup> {
+        let mut cylinders = Vec::new();
+        let mut p_max_pa: f64 = 0.0;
+        for joint in &self.joints {
+            let c = self
+                .scenario
+                .machine
+                .actuator(&joint.name)
+                .map_err(|e| self.numerical(e.to_string()))?
+                .cylinder;
+            p_max_pa = p_max_pa.max(c.port_valves.relief_cracking_pa);
+            cylinders.push(CylinderDims {
+                name: joint.cylinder_name(),
+                retracted_m: joint.map.retracted_m,
+                stroke_m: joint.map.stroke_m,
+                bore_m: c.bore_m,
+                rod_m: c.rod_m,
+            });
+        }
+        let mut scratch = Data::with_private_model(self.data.model())
+            .map_err(|e| self.numerical(format!("MuJoCo: {e}")))?;
+        let n = (self.scenario.duration * REFERENCE_PATH_HZ).ceil() as usize;
+        let mut r = vec![control::JointState::default(); self.joints.len()];
+        let mut path = Vec::with_capacity(n + 1);
+        for k in 0..=n {
+            let t = (k as f64 / REFERENCE_PATH_HZ).min(self.scenario.duration);
+            if self.reference.sample_into(t, &mut r).is_err() {
+                continue;
+            }
+            for (joint, rj) in self.joints.iter().zip(&r) {
+                scratch.qpos_mut()[joint.ids.qpos] = rj.q;
+            }
+            scratch
+                .kinematics()
+                .map_err(|e| self.numerical(format!("MuJoCo: {e}")))?;
+            path.push(scratch.site_xpos()[self.tip_site]);
+        }
+        Ok(SceneSetup {
+            cylinders,
+            p_max_pa,
+            reference_tip_path_m: path,
+            soil_density_kg_m3: self.scenario.soil.density_kg_m3,
+            payload_box_m: PAYLOAD_BOX_M,
+            soil_uncut: self
+                .scenario
+                .soil
+                .enabled
+                .then(|| SoilCut::new(&self.scenario.soil)),
+        })
     }
 
     /// The metrics of the run so far.
