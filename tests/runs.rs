@@ -60,7 +60,7 @@ fn num(v: &serde_json::Value, k: &str) -> f64 {
     v[k].as_f64().unwrap_or_else(|| panic!("field {k} in {v}"))
 }
 
-const TOPICS: [&str; 14] = [
+const TOPICS: [&str; 17] = [
     "/robot_description",
     "/tf",
     "/tf_static",
@@ -75,13 +75,21 @@ const TOPICS: [&str; 14] = [
     "/energy",
     "/snapshot",
     "/log",
+    "/cylinders",
+    "/scene",
+    "/reference_path",
 ];
 
-/// /joint_states, /tf and /control at one log time describe one state: the
-/// joint angles of /joint_states, put into MuJoCo, give the /tf transforms
-/// and the /control piston positions to rounding (1e-9). A record one
-/// physics step behind its timestamp is off by v dt (~1e-5 m, ~1e-5 rad
-/// at the flat-ground speeds).
+/// /joint_states, /tf, /control and /cylinders at one log time describe one
+/// state: the joint angles of /joint_states, put into MuJoCo, give the /tf
+/// transforms to rounding (1e-9), the /control piston positions to their
+/// documented 1 um resolution (docs/mcap.md: half of it, 0.5 um), and the
+/// /cylinders barrel and rod on the pin line, the rod ending at the rod pin
+/// and the barrel starting an eye from the barrel pin, to 1.5 mm (the 3-D
+/// view's 1 mm rounding: 0.87 mm on a position, 0.25 mm on a half length,
+/// 0.1 mm from the 1e-4 quaternion over half a metre). A record one physics
+/// step behind its timestamp is off by v dt (~1e-5 m, ~1e-5 rad at the
+/// flat-ground speeds).
 fn every_value_belongs_to_its_timestamp(r: &Read) {
     use imstwin::mujoco::{Data, Model, ObjKind};
     let model = Model::from_xml(root().join("mjcf/scene.xml")).unwrap();
@@ -126,7 +134,7 @@ fn every_value_belongs_to_its_timestamp(r: &Read) {
                 .map(|(_, v)| v)
                 .unwrap_or_else(|| panic!("/control/{n} at {t} ns"));
             assert!(
-                (num(c, "truth_mm") - x_mm).abs() < 1e-6,
+                (num(c, "truth_mm") - x_mm).abs() <= 0.5e-3 + 1e-9,
                 "/control/{n} truth at {t} ns: {} mm, the joint state gives {x_mm} mm",
                 num(c, "truth_mm")
             );
@@ -161,7 +169,64 @@ fn every_value_belongs_to_its_timestamp(r: &Read) {
             }
         }
     }
+    // /cylinders: the drawn barrel and rod between the pins MuJoCo puts
+    // where /joint_states says.
+    let mut cylinders = 0;
+    for (t, msg) in &r.topics["/cylinders"] {
+        let Some(js) = states.get(t) else { continue };
+        let names = js["name"].as_array().unwrap();
+        for (k, n) in names.iter().enumerate() {
+            let j = model.id(ObjKind::Joint, n.as_str().unwrap()).unwrap();
+            let adr = model.jnt_qposadr()[j] as usize;
+            data.qpos_mut()[adr] = js["position"][k].as_f64().unwrap();
+        }
+        data.kinematics().unwrap();
+        for e in msg["entities"].as_array().unwrap() {
+            let id = e["id"].as_str().unwrap();
+            let barrel_pin =
+                data.site_xpos()[model.id(ObjKind::Site, &format!("{id}_barrel")).unwrap()];
+            let rod_pin = data.site_xpos()[model.id(ObjKind::Site, &format!("{id}_rod")).unwrap()];
+            let tendon = model.id(ObjKind::Tendon, id).unwrap();
+            let eye =
+                imstwin::log::foxglove::CYLINDER_EYE_FRACTION * model.tendon_range()[tendon][0];
+            let parts = e["cylinders"].as_array().unwrap();
+            assert_eq!(parts.len(), 2, "{id}: barrel and rod");
+            let geometry = |c: &serde_json::Value| {
+                let p = &c["pose"]["position"];
+                let q = &c["pose"]["orientation"];
+                let (x, y, z, w) = (num(q, "x"), num(q, "y"), num(q, "z"), num(q, "w"));
+                let axis = [
+                    2.0 * (x * z + w * y),
+                    2.0 * (y * z - w * x),
+                    1.0 - 2.0 * (x * x + y * y),
+                ];
+                (
+                    [num(p, "x"), num(p, "y"), num(p, "z")],
+                    axis,
+                    num(&c["size"], "z"),
+                )
+            };
+            let (bc, ba, bl) = geometry(&parts[0]);
+            let (rc, ra, rl) = geometry(&parts[1]);
+            for i in 0..3 {
+                let barrel_start = bc[i] - 0.5 * bl * ba[i];
+                let rod_end = rc[i] + 0.5 * rl * ra[i];
+                let want_start = barrel_pin[i] + eye * ba[i];
+                assert!(
+                    (barrel_start - want_start).abs() < 1.5e-3,
+                    "/cylinders {id} at {t} ns: barrel starts at {barrel_start} (axis {i}), the pin gives {want_start}"
+                );
+                assert!(
+                    (rod_end - rod_pin[i]).abs() < 1.5e-3,
+                    "/cylinders {id} at {t} ns: rod ends at {rod_end} (axis {i}), the rod pin is at {}",
+                    rod_pin[i]
+                );
+            }
+            cylinders += 1;
+        }
+    }
     assert!(compared > 100, "{compared} transforms compared");
+    assert!(cylinders > 100, "{cylinders} cylinders compared");
     assert!(
         moving > 0.05,
         "the run moves ({moving} rad/s), so a lag would show"

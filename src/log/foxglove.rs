@@ -742,10 +742,44 @@ pub struct SceneEntityDeletion {
     pub id: String,
 }
 
-/// How deep the soil bed is drawn below the ground [m] and how far it
-/// reaches to each side of the cut band [m] (display only).
+/// The soil bed as drawn (display only): its depth below the ground [m],
+/// its extent along world x [m] and to each side of y = 0 [m] -- larger
+/// than the views' field, so it stands in for the floor the pictures hide
+/// to show the cut below it.
 pub const SOIL_BED_DEPTH_M: f64 = 0.6;
-pub const SOIL_BED_HALF_WIDTH_M: f64 = 2.0;
+pub const SOIL_BED_X_M: [f64; 2] = [-8.0, 16.0];
+pub const SOIL_BED_HALF_WIDTH_M: f64 = 10.0;
+/// Thickness of the dark layer drawn on the floor of the cut [m].
+pub const CUT_LAYER_M: f64 = 0.03;
+
+/// What a box of the soil bed is: a flank beside the cut band, the band's
+/// soil (lighter, so that the cut shows as a notch in its cross-section
+/// against the flank behind it), or the floor of the cut (darker).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SoilPart {
+    Flank,
+    Band,
+    CutFloor,
+}
+
+impl SoilPart {
+    pub fn color(self) -> Color {
+        match self {
+            SoilPart::Flank => SOIL_COLOR,
+            SoilPart::Band => BAND_COLOR,
+            SoilPart::CutFloor => CUT_COLOR,
+        }
+    }
+}
+
+/// The band of soil the bucket works in (its cross-section in the pictures).
+pub const BAND_COLOR: Color = Color {
+    r: 0.72,
+    g: 0.58,
+    b: 0.40,
+    a: 1.0,
+};
+
 /// Undisturbed soil and the floor of the cut (darker: freshly cut).
 pub const SOIL_COLOR: Color = Color {
     r: 0.55,
@@ -786,19 +820,19 @@ pub struct SoilDrawing {
 }
 
 impl SoilDrawing {
-    /// The soil bed as boxes [(centre, size, cut?)] in world [m]: two
-    /// flanks at the ground height beside the cut band, and one box per run
-    /// of the band with its top at the run's surface height, all from
-    /// [`SOIL_BED_DEPTH_M`] below the ground. `lift_m` raises every top
-    /// (a renderer with a floor plane at the ground height draws the soil a
-    /// few mm above it, so the two do not fight over the same depth).
-    pub fn boxes(&self, lift_m: f64) -> Vec<([f64; 3], [f64; 3], bool)> {
+    /// The soil bed as boxes `(centre, size, cut?)` in world [m], all
+    /// from [`SOIL_BED_DEPTH_M`] below the ground: two flanks at the ground
+    /// height beside the cut band over [`SOIL_BED_X_M`], the band beyond
+    /// the profile at the ground height, and per run of the band a box up
+    /// to the run's surface height, its top [`CUT_LAYER_M`] a
+    /// [`SoilPart::CutFloor`] where the run is below the ground.
+    pub fn boxes(&self) -> Vec<([f64; 3], [f64; 3], SoilPart)> {
         let (Some(first), Some(last)) = (self.runs.first(), self.runs.last()) else {
             return Vec::new();
         };
-        let (x0, x1) = (first.0, last.1);
+        let [xa, xb] = SOIL_BED_X_M;
         let bottom = self.ground_z_m - SOIL_BED_DEPTH_M;
-        let top = self.ground_z_m + lift_m;
+        let top = self.ground_z_m;
         let half = 0.5 * self.band_width_m;
         let mut out = Vec::new();
         for (ya, yb) in [
@@ -807,20 +841,36 @@ impl SoilDrawing {
         ] {
             if yb > ya {
                 out.push((
-                    [0.5 * (x0 + x1), 0.5 * (ya + yb), 0.5 * (top + bottom)],
-                    [x1 - x0, yb - ya, top - bottom],
-                    false,
+                    [0.5 * (xa + xb), 0.5 * (ya + yb), 0.5 * (top + bottom)],
+                    [xb - xa, yb - ya, top - bottom],
+                    SoilPart::Flank,
                 ));
             }
         }
-        for &(xa, xb, z) in &self.runs {
-            let z_top = if z >= self.ground_z_m { top } else { z };
-            if z_top > bottom {
-                out.push((
-                    [0.5 * (xa + xb), self.band_y_m, 0.5 * (z_top + bottom)],
-                    [xb - xa, self.band_width_m, z_top - bottom],
-                    z < self.ground_z_m,
-                ));
+        let y = self.band_y_m;
+        let w = self.band_width_m;
+        let slab = |x0: f64, x1: f64, z0: f64, z1: f64, part: SoilPart| {
+            (
+                [0.5 * (x0 + x1), y, 0.5 * (z0 + z1)],
+                [x1 - x0, w, z1 - z0],
+                part,
+            )
+        };
+        for (x0, x1) in [(xa, first.0), (last.1, xb)] {
+            if x1 > x0 {
+                out.push(slab(x0, x1, bottom, top, SoilPart::Band));
+            }
+        }
+        for &(x0, x1, z) in &self.runs {
+            let z_top = z.min(top);
+            if z_top >= top {
+                out.push(slab(x0, x1, bottom, top, SoilPart::Band));
+            } else if z_top > bottom {
+                let floor = (z_top - CUT_LAYER_M).max(bottom);
+                if floor > bottom {
+                    out.push(slab(x0, x1, bottom, floor, SoilPart::Band));
+                }
+                out.push(slab(x0, x1, floor, z_top, SoilPart::CutFloor));
             }
         }
         out
@@ -840,15 +890,15 @@ pub fn work_scene(
     let mut deletions = Vec::new();
     if let Some(s) = soil {
         let cubes = s
-            .boxes(0.0)
+            .boxes()
             .into_iter()
-            .map(|(c, size, cut)| CubePrimitive {
+            .map(|(c, size, part)| CubePrimitive {
                 pose: Pose {
                     position: c.into(),
                     orientation: Quaternion::IDENTITY,
                 },
                 size: size.into(),
-                color: if cut { CUT_COLOR } else { SOIL_COLOR },
+                color: part.color(),
             })
             .collect();
         entities.push(SceneEntity {

@@ -8,9 +8,8 @@
 
 use super::foxglove::{
     cylinder_scene, number_object_schema, path_scene, precision, round_decimals, round_scene,
-    work_scene, CompressedImage, CylinderDrawing, FoxgloveSchema, FrameTransform,
-    FrameTransforms, Log, LogLevel, Quaternion, RobotDescription, SceneUpdate, SoilDrawing,
-    Timestamp, Vector3,
+    work_scene, CompressedImage, CylinderDrawing, FoxgloveSchema, FrameTransform, FrameTransforms,
+    Log, LogLevel, Quaternion, RobotDescription, SceneUpdate, SoilDrawing, Timestamp, Vector3,
 };
 use super::mcap_writer::{ChannelId, McapLog};
 use super::urdf::{body_pose_in_parent, urdf_from_bodies};
@@ -547,11 +546,9 @@ impl Recorder {
     /// `/reference_path` (the reference tip path, once, at t = 0). Call
     /// before the first [`Recorder::record`].
     pub fn set_scene(&mut self, setup: SceneSetup) -> Result<(), LogError> {
-        let cylinders = self.mcap.channel(
-            "/cylinders",
-            SceneUpdate::NAME,
-            SceneUpdate::JSON_SCHEMA,
-        )?;
+        let cylinders =
+            self.mcap
+                .channel("/cylinders", SceneUpdate::NAME, SceneUpdate::JSON_SCHEMA)?;
         let scene = self
             .mcap
             .channel("/scene", SceneUpdate::NAME, SceneUpdate::JSON_SCHEMA)?;
@@ -709,7 +706,11 @@ impl Recorder {
         self.put(self.ch.joint_states, time_ns, &js)?;
         for (k, j) in s.joints.iter().enumerate() {
             self.put(self.ch.control[k], time_ns, &ControlMsg::from_sample(t, j))?;
-            self.put(self.ch.hydraulics[k], time_ns, &HydraulicsMsg::from_sample(t, j))?;
+            self.put(
+                self.ch.hydraulics[k],
+                time_ns,
+                &HydraulicsMsg::from_sample(t, j),
+            )?;
         }
         self.put(self.ch.supply, time_ns, &SupplyMsg::from_sample(s))
     }

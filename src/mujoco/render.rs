@@ -41,6 +41,10 @@ pub struct OverlayBox {
     pub center_m: [f64; 3],
     pub size_m: [f64; 3],
     pub rgba: [f32; 4],
+    /// Left out when it lies on the camera's side of the plane
+    /// `y = Overlay::cutaway_y_m` (a cutaway: the soil between the camera
+    /// and the cut would hide the cut).
+    pub cutaway: bool,
 }
 
 /// What a picture shows besides the model: the soil bed and its cut
@@ -52,6 +56,8 @@ pub struct OverlayBox {
 pub struct Overlay {
     /// Boxes in `world`.
     pub world_boxes: Vec<OverlayBox>,
+    /// The cutaway plane's y [m] (the centre of the cut band).
+    pub cutaway_y_m: f64,
     /// The payload's box in the `payload` body frame.
     pub payload: Option<OverlayBox>,
     /// Reference tip path [m] in world, its colour and tube radius [m].
@@ -296,7 +302,17 @@ impl<'m> Renderer<'m> {
                     add_cylinder(scene, &site_xpos[c.barrel_site], &site_xpos[c.rod_site], c);
                 }
                 const IDENTITY: [f64; 9] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+                // The soil bed replaces the floor planes (the cut lies
+                // below the floor, which would hide it).
+                if !overlay.world_boxes.is_empty() {
+                    remove_planes(scene);
+                }
+                // mjv_updateScene put the eye in camera[0] (world, f32).
+                let eye_side = (f64::from(scene.camera[0].pos[1]) - overlay.cutaway_y_m).signum();
                 for b in &overlay.world_boxes {
+                    if b.cutaway && (b.center_m[1] - overlay.cutaway_y_m).signum() == eye_side {
+                        continue;
+                    }
                     add_box(scene, b.center_m, IDENTITY, b.size_m, b.rgba);
                 }
                 if let Some((pos, mat, b)) = payload {
@@ -416,6 +432,25 @@ fn thinned(points: &[[f64; 3]], max_segments: usize) -> Vec<[f64; 3]> {
         .collect()
 }
 
+/// Drop the model's plane geoms from the scene (order of the rest kept).
+///
+/// # Safety
+/// `scene` must have been made by `mjv_makeScene` and updated.
+unsafe fn remove_planes(scene: &mut ffi::mjvScene) {
+    let n = scene.ngeom as usize;
+    let geoms = std::slice::from_raw_parts_mut(scene.geoms, n);
+    let mut kept = 0;
+    for i in 0..n {
+        let is_plane = geoms[i].type_ == ffi::mjGEOM_PLANE as i32
+            && geoms[i].objtype == ffi::mjOBJ_GEOM as i32;
+        if !is_plane {
+            geoms.swap(kept, i);
+            kept += 1;
+        }
+    }
+    scene.ngeom = kept as i32;
+}
+
 /// Append a box geom (`size_m` full edge lengths, rotation `mat` row-major)
 /// if the scene has room and the box is not degenerate.
 ///
@@ -465,7 +500,14 @@ unsafe fn add_connector(
     let size = [radius; 3];
     let pos = [0.0; 3];
     let mat = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
-    ffi::mjv_initGeom(g, kind, size.as_ptr(), pos.as_ptr(), mat.as_ptr(), rgba.as_ptr());
+    ffi::mjv_initGeom(
+        g,
+        kind,
+        size.as_ptr(),
+        pos.as_ptr(),
+        mat.as_ptr(),
+        rgba.as_ptr(),
+    );
     ffi::mjv_makeConnector(g, kind, radius, a[0], a[1], a[2], b[0], b[1], b[2]);
     (*g).category = ffi::mjCAT_DECOR as i32;
     scene.ngeom += 1;

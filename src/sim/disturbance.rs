@@ -156,8 +156,7 @@ impl SoilCut {
 
     /// Surface height at world x [m] (the ground outside the profile).
     pub fn surface_at(&self, x: f64) -> f64 {
-        self.bin(x)
-            .map_or(self.ground_z_m, |k| self.surface_z_m[k])
+        self.bin(x).map_or(self.ground_z_m, |k| self.surface_z_m[k])
     }
 
     /// Deepest point of the cut below the ground [m] (0 uncut).

@@ -160,30 +160,29 @@ pub struct SceneSetup {
 /// speeds.
 pub const REFERENCE_PATH_HZ: f64 = 20.0;
 
-/// Soil tops drawn this much above the ground in the pictures [m]: the
-/// MJCF's floor plane lies at the ground height, and two coplanar surfaces
-/// flicker between each other in the depth buffer.
-pub const SOIL_RENDER_LIFT_M: f64 = 0.003;
-
 /// What a snapshot draws besides the model at sample `s`: the soil bed
 /// with the cut, the payload box, the reference tip path (the same
-/// geometry as the MCAP's `/scene` and `/reference_path`).
+/// geometry as the MCAP's `/scene` and `/reference_path`). With soil, the
+/// renderer leaves the floor plane out (the soil bed takes its place, and
+/// the cut lies below it).
 pub fn render_overlay(setup: &SceneSetup, s: &Sample) -> crate::mujoco::render::Overlay {
-    use crate::log::foxglove::{Color, CUT_COLOR, PATH_COLOR, PAYLOAD_COLOR, SOIL_COLOR};
+    use crate::log::foxglove::{Color, SoilPart, PATH_COLOR, PAYLOAD_COLOR};
     use crate::mujoco::render::{Overlay, OverlayBox};
     let rgba = |c: Color| [c.r as f32, c.g as f32, c.b as f32, c.a as f32];
     let cut = setup
         .soil_uncut
         .as_ref()
         .and_then(|uncut| s.soil_cut.as_ref().or(Some(uncut)));
+    // The flanks beside the cut band are cut away on the camera's side.
     let world_boxes = match cut {
         Some(cut) => crate::log::recorder::soil_drawing(cut)
-            .boxes(SOIL_RENDER_LIFT_M)
+            .boxes()
             .into_iter()
-            .map(|(center_m, size_m, is_cut)| OverlayBox {
+            .map(|(center_m, size_m, part)| OverlayBox {
                 center_m,
                 size_m,
-                rgba: rgba(if is_cut { CUT_COLOR } else { SOIL_COLOR }),
+                rgba: rgba(part.color()),
+                cutaway: part == SoilPart::Flank,
             })
             .collect(),
         None => Vec::new(),
@@ -195,14 +194,16 @@ pub fn render_overlay(setup: &SceneSetup, s: &Sample) -> crate::mujoco::render::
     );
     Overlay {
         world_boxes,
+        cutaway_y_m: cut.map_or(0.0, |c| c.y_m),
         payload: size.iter().all(|v| *v > 0.0).then_some(OverlayBox {
             center_m: [0.0; 3],
             size_m: size,
             rgba: rgba(PAYLOAD_COLOR),
+            cutaway: false,
         }),
         path_m: setup.reference_tip_path_m.clone(),
         path_rgba: rgba(PATH_COLOR),
-        path_radius_m: 0.012,
+        path_radius_m: 0.02,
     }
 }
 
