@@ -202,7 +202,7 @@ pub fn payload_box_m(mass_kg: f64, density_kg_m3: f64, proportions: [f64; 3]) ->
     }
     let volume = mass_kg / density_kg_m3;
     let unit = proportions[0] * proportions[1] * proportions[2];
-    if !(unit > 0.0) {
+    if unit.is_nan() || unit <= 0.0 {
         return [0.0; 3];
     }
     let k = (volume / unit).cbrt();
