@@ -253,8 +253,8 @@ mod tests {
     }
 
     /// The profile is the lowest the tip has been over each bin: a pass
-    /// at 0.2 m depth from x = 4.4 to 3.7 m in 1 mm steps lowers exactly the
-    /// bins it crossed to -0.2 m (the 5 cm bins are 14 in 0.7 m), a later
+    /// at 0.2 m depth from x = 4.42 to 3.72 m in 1 mm steps lowers exactly
+    /// the bins it crossed to -0.2 m (15 bins of 5 cm), a later
     /// shallower pass changes nothing, a jump across the bins fills the
     /// bins between (no gaps), and the volume is depth x length x width.
     #[test]
@@ -268,19 +268,18 @@ mod tests {
         let mut cut = SoilCut::new(&s);
         assert_eq!(cut.max_depth_m(), 0.0);
         // Above the ground: nothing is cut.
-        cut.update([4.5, 0.0, 0.3]);
+        cut.update([4.52, 0.0, 0.3]);
         assert_eq!(cut.max_depth_m(), 0.0);
-        let mut x = 4.4;
-        cut.update([x, 0.0, -0.2]);
-        while x > 3.7 {
-            x -= 0.001;
-            cut.update([x, 0.0, -0.2]);
+        // Down to -0.2 m at x = 4.42 m, then the drag to 3.72 m.
+        for i in 0..=700 {
+            cut.update([4.42 - 0.001 * i as f64, 0.0, -0.2]);
         }
         assert!((cut.surface_at(4.0) + 0.2).abs() < 1e-12);
         assert_eq!(cut.surface_at(4.6), 0.0);
         assert_eq!(cut.surface_at(3.5), 0.0);
         // Bins [3.70, 4.45): 15 bins of 5 cm at 0.2 m, 0.7 m wide (the
-        // descent from 4.5 m to 4.4 m lowered the bin [4.40, 4.45) too).
+        // descent from 4.52 m lowered the bin [4.40, 4.45) on the way, the
+        // drag then to -0.2 m; the bin [4.45, 4.50) stayed above ground).
         let expected = 15.0 * 0.05 * 0.2 * 0.7;
         assert!(
             (cut.volume_m3() - expected).abs() < 1e-9,
