@@ -142,7 +142,7 @@ pub fn load_model(path: &Path) -> Result<Model> {
 
 // lean model: the physics model without visual-only geoms (same bodies,
 // masses and ids; bitwise-identical steps without contact, tests/lean_model.rs).
-// Not for MCAP runs yet: the recorder's URDF reads the twin's model's geoms.
+// MCAP runs step it too ([`run_loaded_on`]: the URDF's geoms from the full model).
 pub fn load_physics_model(path: &Path) -> Result<Model> {
     Model::load_physics(path).map_err(|source| Error::Model {
         file: path.display().to_string(),
@@ -259,18 +259,69 @@ pub fn run_loaded_with(
     opts: &RunOptions,
     factory: &mut crate::sim::ControllerFactory<'_>,
 ) -> Result<RunOutcome> {
+    run_loaded_with_on(model, model, loaded, opts, factory)
+}
+
+// perf: the lean physics model steps, the full one describes the machine.
+/// [`run_loaded`] stepping `physics` (the lean model, [`load_physics_model`])
+/// while the logs' URDF geometry and the pictures come from `full`
+/// ([`load_model`] of the same MJCF): logged and rendered runs get the lean
+/// model's speed with the full model's pictures. The two must have the same
+/// physics ([`Model::check_same_physics`]); the metrics are those of a run
+/// on `full` (tests/speed.rs).
+pub fn run_loaded_on(
+    physics: &Model,
+    full: &Model,
+    loaded: &LoadedScenario,
+    opts: &RunOptions,
+) -> Result<RunOutcome> {
+    let kind = loaded.scenario.controller.kind.clone();
+    run_loaded_with_on(physics, full, loaded, opts, &mut |s| {
+        crate::control::registry::build(&kind, s)
+    })
+}
+
+/// [`run_loaded_on`] with each joint's controller from `factory`.
+pub fn run_loaded_with_on(
+    physics: &Model,
+    full: &Model,
+    loaded: &LoadedScenario,
+    opts: &RunOptions,
+    factory: &mut crate::sim::ControllerFactory<'_>,
+) -> Result<RunOutcome> {
+    let model = full;
+    let same = std::ptr::eq(physics, full);
+    if !same {
+        full.check_same_physics(physics).map_err(|source| Error::Model {
+            file: loaded.mjcf_path.display().to_string(),
+            source,
+        })?;
+    }
     let sc = &loaded.scenario;
     let controller = sc.controller.kind.clone();
     let file = loaded.path.display().to_string();
-    let mut twin = Twin::with_controllers(model, sc, &controller, &file, factory)
+    let mut twin = Twin::with_controllers(physics, sc, &controller, &file, factory)
         .map_err(|e| model_error(&loaded.mjcf_path, e))?;
     // The MCAP is written to NAME.partial and renamed onto NAME once finished.
     let partial = opts.mcap.map(partial_path);
     let mut write_error: Option<Error> = None;
+    // perf: the URDF's geometry from the full model (the lean one lacks the
+    // visual geoms); bodies, joints, limits and masses are the same.
+    let info = match (&partial, same) {
+        (Some(_), false) => {
+            let mut info = twin.machine_info().clone();
+            let bodies = crate::log::urdf::bodies_from_model(full, &Default::default());
+            for (b, f) in info.bodies.iter_mut().zip(bodies) {
+                b.geoms = f.geoms;
+            }
+            Some(info)
+        }
+        _ => None,
+    };
     let mut recorder = match &partial {
         Some(p) => match Recorder::create(
             p,
-            twin.machine_info(),
+            info.as_ref().unwrap_or(twin.machine_info()),
             loaded,
             &controller,
             &opts.command_line,
@@ -505,12 +556,14 @@ pub fn run(a: &RunArgs) -> Result<()> {
     )?;
     let model = load_model(&loaded.mjcf_path)?;
     check_model(&model, &loaded)?;
+    let physics = load_physics_model(&loaded.mjcf_path)?; // perf: lean steps
     let cmd = command_line();
     let _locks = outputs
         .iter()
         .map(|(_, p)| OutputLock::acquire(p, &cmd))
         .collect::<Result<Vec<_>>>()?;
-    let outcome = run_loaded(
+    let outcome = run_loaded_on(
+        &physics,
         &model,
         &loaded,
         &RunOptions {
@@ -698,6 +751,7 @@ pub fn compare(
     }
     let model = load_model(&loaded0.mjcf_path)?;
     check_model(&model, loaded0)?;
+    let physics = load_physics_model(&loaded0.mjcf_path)?; // perf: lean steps
     std::fs::create_dir_all(out_dir).map_err(|e| Error::output(out_dir, e))?;
     let cmd = command_line();
     let _locks = outs
@@ -713,7 +767,8 @@ pub fn compare(
     let mut per_seed = std::collections::BTreeMap::new(); // seeds:
     for (c, loaded) in &runs {
         let mcap = out_dir.join(format!("{c}.mcap"));
-        let outcome = run_loaded(
+        let outcome = run_loaded_on(
+            &physics,
             &model,
             loaded,
             &RunOptions {
@@ -744,7 +799,8 @@ pub fn compare(
         for k in 1..seeds as u64 {
             let mut l = loaded.clone(); // seeds:
             l.scenario.seed = loaded.scenario.seed.wrapping_add(k); // seeds:
-            let o = run_loaded(
+            let o = run_loaded_on(
+                &physics,
                 &model,
                 &l,
                 &RunOptions {

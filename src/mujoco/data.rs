@@ -26,6 +26,8 @@ pub struct Data<'m> {
     scratch: Option<NonNull<ffi::mjData>>,
     poisoned: bool,
     warnings_seen: [i32; ffi::mjNWARNING as usize],
+    /// Contact gating (private models only): see [`ContactGate`].
+    gate: Option<ContactGate>,
 }
 
 // SAFETY: mjData is plain memory owned by this value; it is only touched
@@ -129,6 +131,7 @@ impl<'m> Data<'m> {
             scratch: None,
             poisoned: false,
             warnings_seen: [0; ffi::mjNWARNING as usize],
+            gate: None,
         })
     }
 
@@ -138,12 +141,14 @@ impl<'m> Data<'m> {
         install_handlers();
         let copy = Box::new(model.try_clone()?);
         let ptr = make_data(&copy)?;
+        let gate = ContactGate::new(&copy);
         Ok(Data {
             model: ModelRef::Private(copy),
             ptr,
             scratch: None,
             poisoned: false,
             warnings_seen: [0; ffi::mjNWARNING as usize],
+            gate,
         })
     }
 
@@ -292,14 +297,15 @@ impl<'m> Data<'m> {
     }
 
     fn check_warnings(&mut self) -> Result<(), MjError> {
-        let counts = self.warning_counts();
-        let lastinfo: Vec<i32> = self.raw().warning.iter().map(|w| w.lastinfo).collect();
-        for (i, &number) in counts.iter().enumerate() {
-            if number != self.warnings_seen[i] {
-                self.warnings_seen[i] = number;
+        // Allocation-free on the common path (no new warning): this runs
+        // twice per twin step.
+        for i in 0..ffi::mjNWARNING as usize {
+            let w = self.raw().warning[i];
+            if w.number != self.warnings_seen[i] {
+                self.warnings_seen[i] = w.number;
                 let mut detail = take_warning_messages().join("; ");
                 if detail.is_empty() {
-                    detail = format!("warning info {}", lastinfo[i]);
+                    detail = format!("warning info {}", w.lastinfo);
                 }
                 return Err(MjError::Warning {
                     time: self.time(),
@@ -311,14 +317,54 @@ impl<'m> Data<'m> {
         Ok(())
     }
 
+    /// Run `f` (a MuJoCo call that computes the kinematics at the current
+    /// `qpos`, then collides) with contact gating: when [`ContactGate`]
+    /// proves that no geom pair can come within its contact margin at this
+    /// `qpos`, the contact stage is switched off for this call only (the
+    /// flag is restored at once, so the model is never seen gated). MuJoCo
+    /// then finds the zero contacts it would have found, without its
+    /// broadphase and narrowphase: the step is bit for bit the same.
+    fn call_gated(
+        &mut self,
+        f: unsafe extern "C-unwind" fn(*const ffi::mjModel, *mut ffi::mjData),
+    ) -> Result<(), MjError> {
+        let Some(mut gate) = self.gate.take() else {
+            return self.call(f);
+        };
+        let skip = gate.enabled
+            && self.model().contacts_enabled()
+            && gate.no_contact_possible(self.model(), self.raw());
+        let flag = ffi::mjDSBL_CONTACT as i32;
+        if skip {
+            if let ModelRef::Private(m) = &mut self.model {
+                // SAFETY: the private model is owned by this data and
+                // mutably borrowed; only an option flag changes.
+                unsafe { m.ptr.as_mut() }.opt.disableflags |= flag;
+            }
+        }
+        gate.record_kinematics_qpos(self.qpos());
+        let out = self.call(f);
+        if skip {
+            if let ModelRef::Private(m) = &mut self.model {
+                // SAFETY: as above; the flag goes back to what it was.
+                unsafe { m.ptr.as_mut() }.opt.disableflags &= !flag;
+            }
+            gate.skipped += 1;
+        }
+        gate.calls += 1;
+        gate.valid = out.is_ok();
+        self.gate = Some(gate);
+        out
+    }
+
     /// A full step (`mj_step`).
     pub fn step(&mut self) -> Result<(), MjError> {
-        self.call(ffi::mj_step)
+        self.call_gated(ffi::mj_step)
     }
     /// First half of a step: positions and velocities are computed, forces
     /// may be set before [`Data::step2`].
     pub fn step1(&mut self) -> Result<(), MjError> {
-        self.call(ffi::mj_step1)
+        self.call_gated(ffi::mj_step1)
     }
     /// Second half of a step: forces, accelerations and integration.
     pub fn step2(&mut self) -> Result<(), MjError> {
@@ -326,14 +372,48 @@ impl<'m> Data<'m> {
     }
     /// Forward dynamics without integration (`mj_forward`).
     pub fn forward(&mut self) -> Result<(), MjError> {
-        self.call(ffi::mj_forward)
+        self.snapshot_kinematics_qpos();
+        let out = self.call(ffi::mj_forward);
+        if let Some(g) = self.gate.as_mut() {
+            g.valid = out.is_ok();
+        }
+        out
     }
     /// Kinematics and tendon lengths only: `mj_kinematics`, `mj_comPos`,
     /// `mj_tendon` (cheap; enough for site positions and tendon lengths).
     pub fn kinematics(&mut self) -> Result<(), MjError> {
-        self.call(ffi::mj_kinematics)?;
-        self.call(ffi::mj_comPos)?;
-        self.call(ffi::mj_tendon)
+        self.snapshot_kinematics_qpos();
+        let out = self
+            .call(ffi::mj_kinematics)
+            .and_then(|_| self.call(ffi::mj_comPos))
+            .and_then(|_| self.call(ffi::mj_tendon));
+        if let Some(g) = self.gate.as_mut() {
+            g.valid = out.is_ok();
+        }
+        out
+    }
+
+    fn snapshot_kinematics_qpos(&mut self) {
+        if let Some(mut g) = self.gate.take() {
+            g.record_kinematics_qpos(self.qpos());
+            self.gate = Some(g);
+        }
+    }
+
+    /// Contact gating on or off (on by default for a data with a private
+    /// model; a data on a shared model cannot gate, since gating flips an
+    /// option of the model for the length of one call). Off gives MuJoCo's
+    /// own collision stage every step, which is what the equivalence tests
+    /// compare against.
+    pub fn set_contact_gating(&mut self, on: bool) {
+        if let Some(g) = self.gate.as_mut() {
+            g.enabled = on;
+        }
+    }
+    /// Gated calls so far and how many of them skipped the contact stage
+    /// (None without a gate).
+    pub fn contact_gating_counts(&self) -> Option<(u64, u64)> {
+        self.gate.as_ref().map(|g| (g.calls, g.skipped))
     }
     /// Reset to the model's initial state (qpos0, zero velocity, t = 0);
     /// makes a data poisoned by a MuJoCo error usable again
@@ -341,6 +421,9 @@ impl<'m> Data<'m> {
     pub fn reset(&mut self) {
         // SAFETY: valid model and data.
         unsafe { ffi::mj_resetData(self.model().as_ptr(), self.ptr.as_ptr()) };
+        if let Some(g) = self.gate.as_mut() {
+            g.valid = false; // mj_resetData zeroes the geom poses
+        }
         self.poisoned = false;
         self.warnings_seen = [0; ffi::mjNWARNING as usize];
         take_warning_messages();
@@ -600,5 +683,233 @@ impl<'m> Data<'m> {
     }
     pub(crate) fn as_ptr(&self) -> *mut ffi::mjData {
         self.ptr.as_ptr()
+    }
+}
+
+// ---------------------------------------------------------------------------
+// Contact gating
+
+/// Extra clearance [m] a pair must keep beyond its margins and its motion
+/// bound before the contact stage is skipped: covers rounding between this
+/// bound and MuJoCo's own distance computation (which works in doubles on
+/// the same poses, so errors are ~1e-15 m; 1 mm is many orders above).
+const GATE_CLEARANCE_M: f64 = 1e-3;
+
+/// Proves, before a step, that MuJoCo's collision stage would find no
+/// contact, so that it can be skipped (MuJoCo 2.2.2 runs its broadphase over
+/// every geom each step: with the bucket away from the ground that is about
+/// a tenth of the twin's step for nothing).
+///
+/// The proof: the geom poses of the last kinematics (at `qpos_k`) and a
+/// bound on how far any geom point can have moved since. For hinge joints
+/// every point `p` moves with `|dp/dq_i| = |axis_i x (p - anchor_i)| <=
+/// |p - anchor_i|`; with `S = sum |q_i - q_k,i|` over hinges, `L` the
+/// largest distance from any joint anchor to the geom's centre plus its
+/// bounding radius, and `T = sum |q_i - q_k,i|` over slides, a point moves at
+/// most `delta = (S L + T) / (1 - 2 S)` (the distances to the anchors grow
+/// by at most `2 delta` along the way; valid for `S < 1/4`). Geoms of bodies
+/// welded to the world do not move. A pair's distance has the lower bound
+/// (plane, other): the other's lowest point along the plane normal (exact
+/// support of sphere, capsule, box, cylinder, ellipsoid; the bounding
+/// sphere for a mesh); (other, other): centre distance minus both bounding
+/// radii. The stage is skipped only if every candidate pair keeps
+/// `bound - delta_1 - delta_2 > margin_1 + margin_2 + 1 mm`.
+///
+/// Candidate pairs are those MuJoCo's filter can pass: different bodies and
+/// `(contype_1 & conaffinity_2) | (contype_2 & conaffinity_1) != 0`
+/// (parent-child filtering and `<exclude>` are ignored: more pairs, never
+/// fewer). No gating at all (MuJoCo's stage every step) with explicit
+/// `<pair>`s, mocap bodies, ball or free joints, a height field in a
+/// candidate pair, a plane on a moving body, or a collision mode other than
+/// `all`.
+#[derive(Debug, Clone)]
+struct ContactGate {
+    enabled: bool,
+    /// Geom pairs (g1, g2), g1 a plane if either is.
+    pairs: Vec<(usize, usize)>,
+    /// Geoms in some pair, with whether their body is welded to the world.
+    geoms: Vec<(usize, bool)>,
+    /// Per geom id: index into `geoms` (usize::MAX if in no pair).
+    slot: Vec<usize>,
+    hinges: Vec<(usize, usize)>, // (joint id, qpos address)
+    slides: Vec<usize>,          // qpos addresses
+    qpos_k: Vec<f64>,
+    /// `qpos_k` and the data's geom poses belong together.
+    valid: bool,
+    delta: Vec<f64>,
+    calls: u64,
+    skipped: u64,
+}
+
+impl ContactGate {
+    fn new(model: &Model) -> Option<ContactGate> {
+        let m = model.raw();
+        let ng = model.ngeom();
+        if m.npair > 0 || m.nmocap > 0 || m.opt.collision != ffi::mjCOL_ALL as i32 {
+            return None;
+        }
+        let gtype = slice!(m.geom_type, ng);
+        let contype = slice!(m.geom_contype, ng);
+        let conaff = slice!(m.geom_conaffinity, ng);
+        let gbody = slice!(m.geom_bodyid, ng);
+        let weld = slice!(m.body_weldid, model.nbody());
+        let plane = ffi::mjGEOM_PLANE as i32;
+        let mut pairs = Vec::new();
+        for g1 in 0..ng {
+            for g2 in g1 + 1..ng {
+                if gbody[g1] == gbody[g2]
+                    || (contype[g1] & conaff[g2]) == 0 && (contype[g2] & conaff[g1]) == 0
+                {
+                    continue;
+                }
+                let (t1, t2) = (gtype[g1], gtype[g2]);
+                if t1 == plane && t2 == plane {
+                    continue; // MuJoCo has no plane-plane collision
+                }
+                if t1 == ffi::mjGEOM_HFIELD as i32 || t2 == ffi::mjGEOM_HFIELD as i32 {
+                    return None;
+                }
+                let (a, b) = if t2 == plane { (g2, g1) } else { (g1, g2) };
+                if gtype[a] == plane && weld[gbody[a] as usize] != 0 {
+                    return None; // a moving plane
+                }
+                pairs.push((a, b));
+            }
+        }
+        let mut slot = vec![usize::MAX; ng];
+        let mut geoms = Vec::new();
+        for &(a, b) in &pairs {
+            for g in [a, b] {
+                if slot[g] == usize::MAX {
+                    slot[g] = geoms.len();
+                    geoms.push((g, weld[gbody[g] as usize] == 0));
+                }
+            }
+        }
+        let mut hinges = Vec::new();
+        let mut slides = Vec::new();
+        let jtype = model.jnt_type();
+        let qadr = model.jnt_qposadr();
+        for j in 0..model.njnt() {
+            match jtype[j] as u32 {
+                ffi::mjJNT_HINGE => hinges.push((j, qadr[j] as usize)),
+                ffi::mjJNT_SLIDE => slides.push(qadr[j] as usize),
+                _ => return None,
+            }
+        }
+        Some(ContactGate {
+            enabled: true,
+            delta: vec![0.0; geoms.len()],
+            pairs,
+            geoms,
+            slot,
+            hinges,
+            slides,
+            qpos_k: vec![0.0; model.nq()],
+            valid: false,
+            calls: 0,
+            skipped: 0,
+        })
+    }
+
+    fn record_kinematics_qpos(&mut self, qpos: &[f64]) {
+        self.qpos_k.copy_from_slice(qpos);
+    }
+
+    /// True when no candidate pair can be within its margin at the data's
+    /// current `qpos` (see the type's documentation for the bound).
+    fn no_contact_possible(&mut self, model: &Model, d: &ffi::mjData) -> bool {
+        if !self.valid {
+            return false;
+        }
+        if self.pairs.is_empty() {
+            return true;
+        }
+        let m = model.raw();
+        let (ng, nq, nj) = (model.ngeom(), model.nq(), model.njnt());
+        let qpos = slice!(d.qpos, nq);
+        let (mut s, mut t) = (0.0, 0.0);
+        for &(_, a) in &self.hinges {
+            s += (qpos[a] - self.qpos_k[a]).abs();
+        }
+        for &a in &self.slides {
+            t += (qpos[a] - self.qpos_k[a]).abs();
+        }
+        if !(s < 0.25 && t.is_finite()) {
+            return false;
+        }
+        let xpos = slice!(d.geom_xpos as *const [f64; 3], ng);
+        let xmat = slice!(d.geom_xmat as *const [f64; 9], ng);
+        let anchor = slice!(d.xanchor as *const [f64; 3], nj);
+        let rbound = slice!(m.geom_rbound, ng);
+        let size = slice!(m.geom_size as *const [f64; 3], ng);
+        let gtype = slice!(m.geom_type, ng);
+        let margin = slice!(m.geom_margin, ng);
+        for (k, &(g, fixed)) in self.geoms.iter().enumerate() {
+            self.delta[k] = if fixed || (s == 0.0 && t == 0.0) {
+                0.0
+            } else {
+                let c = xpos[g];
+                let mut l: f64 = 0.0;
+                for &(j, _) in &self.hinges {
+                    l = l.max(dist(&c, &anchor[j]));
+                }
+                (s * (l + rbound[g]) + t) / (1.0 - 2.0 * s)
+            };
+        }
+        for &(a, b) in &self.pairs {
+            let lower = if gtype[a] == ffi::mjGEOM_PLANE as i32 {
+                let r = &xmat[a];
+                let n = [r[2], r[5], r[8]];
+                let c = xpos[b];
+                let h = dot(&n, &sub(&c, &xpos[a]));
+                h - support_along(gtype[b], &size[b], &xmat[b], rbound[b], &n)
+            } else {
+                dist(&xpos[a], &xpos[b]) - rbound[a] - rbound[b]
+            };
+            let need = margin[a]
+                + margin[b]
+                + GATE_CLEARANCE_M
+                + self.delta[self.slot[a]]
+                + self.delta[self.slot[b]];
+            if !(lower > need) {
+                return false;
+            }
+        }
+        true
+    }
+}
+
+fn sub(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    let d = sub(a, b);
+    dot(&d, &d).sqrt()
+}
+
+/// How far geom `g` (type, MuJoCo size, world rotation `xmat`, bounding
+/// radius) reaches from its centre along unit direction `-n`: the support
+/// of its shape (MuJoCo sizes: sphere r; capsule r, half-length; cylinder r,
+/// half-height; box and ellipsoid half-sizes). Axis k of the geom frame in
+/// world is column k of the row-major `xmat`.
+fn support_along(gtype: i32, size: &[f64; 3], xmat: &[f64; 9], rbound: f64, n: &[f64; 3]) -> f64 {
+    let axis_dot = |k: usize| xmat[k] * n[0] + xmat[3 + k] * n[1] + xmat[6 + k] * n[2];
+    match gtype as u32 {
+        ffi::mjGEOM_SPHERE => size[0],
+        ffi::mjGEOM_CAPSULE => size[0] + size[1] * axis_dot(2).abs(),
+        ffi::mjGEOM_CYLINDER => {
+            let c = axis_dot(2);
+            size[0] * (1.0 - c * c).max(0.0).sqrt() + size[1] * c.abs()
+        }
+        ffi::mjGEOM_BOX => (0..3).map(|k| size[k] * axis_dot(k).abs()).sum(),
+        ffi::mjGEOM_ELLIPSOID => (0..3)
+            .map(|k| (size[k] * axis_dot(k)).powi(2))
+            .sum::<f64>()
+            .sqrt(),
+        _ => rbound,
     }
 }
