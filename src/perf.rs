@@ -1,61 +1,110 @@
-//! Speed: `bench`, the full twin against bare `mj_step` of the same model.
+//! Speed: `bench`, the full twin against bare `mj_step` of the same model,
+//! its own share split into hydraulics, control and bookkeeping, logged and
+//! rendered runs, the same at a 2 ms step, and peak memory per phase.
 //! (The sweep is in `sweep.rs`; both build on the run helpers in `app.rs`,
 //! which import neither.)
+//!
+//! How the twin's share is split without timers inside the step (which
+//! would cost more than some of what they time): the run is recorded once
+//! (piston positions and speeds, valve commands) and then
+//! - *hydraulics*: the circuit as it was at t = 0 is replayed over the
+//!   recorded inputs, `Circuit::advance` per step (the same arithmetic on
+//!   the same numbers: the replay must end in the twin's final pressures bit
+//!   for bit, or the bench fails);
+//! - *control*: the twin is run again with controllers that return the
+//!   recorded commands (the same trajectory, bit for bit, checked); the
+//!   difference of the two runs is the controllers' own cost;
+//! - *bookkeeping*: the rest of the step after MuJoCo (the bare step),
+//!   hydraulics and control: sample, metrics, ledgers, friction, sensors,
+//!   reference, bounds.
 
 use crate::app::{
-    find_shipped, load_model, load_physics_model, load_scenario, run_loaded, RunOptions, StopFlag,
+    find_shipped, load_model, load_physics_model, load_scenario, run_loaded_on, RunOptions,
+    StopFlag,
 };
+use crate::control::{Command, JointController, Measurement, Reference as PistonRef, Telemetry};
 use crate::error::{Error, Result};
-use crate::mujoco::Data;
+use crate::mujoco::{Data, Model};
 use crate::output;
-use crate::scenario::JOINTS;
-use crate::sim::{CylinderMap, JointIds};
+use crate::scenario::{LoadedScenario, JOINTS};
+use crate::sim::{CylinderMap, JointIds, Twin};
 use serde::Serialize;
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 use std::time::Instant;
 
-/// What `bench --json` prints.
+/// What `bench --json` prints. Times are the best of `repetitions`.
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchReport {
     pub scenario: String,
     pub simulated_s: f64,
     pub physics_dt: f64,
     pub repetitions: usize,
-    /// Simulated seconds per wall second, full twin, logging off (best of reps).
+    /// Simulated seconds per wall second, full twin on the lean model,
+    /// logging off.
     pub realtime_factor: f64,
     /// Wall time of one full twin step [us].
     pub step_us: f64,
-    /// Wall time of one bare `mj_step` of the same model at the same step [us]
-    /// (the lean physics model the twin steps).
+    /// One bare `mj_step` of the lean physics model the twin steps, holding
+    /// the front still, contact gating on as in the twin [us].
     pub bare_mj_step_us: f64,
-    /// Bare `mj_step` of the full model (visual geoms included) [us].
+    /// The same with contact gating off (MuJoCo's collision stage every
+    /// step) [us].
+    pub bare_mj_step_us_ungated: f64,
+    /// Bare `mj_step` of the full model (visual geoms included), gating
+    /// off: what the twin stepped before the lean model [us].
     pub bare_mj_step_us_full: f64,
-    /// step_us - bare_mj_step_us: the twin's own share (hydraulics, control,
-    /// bookkeeping) [us].
+    /// step_us - bare_mj_step_us: the twin's own share [us] ...
     pub twin_share_us: f64,
-    /// The run with MCAP logging and the scenario's snapshots (the README's
-    /// main command), simulated s per wall s of the step loop; the render
-    /// worker's time is reported apart.
-    pub realtime_factor_rendered: f64,
-    /// Wall time of that whole run, waiting for the last picture included [s].
-    pub rendered_run_wall_s: f64,
+    /// ... of which the hydraulic circuit (replayed `Circuit::advance`) [us],
+    pub hydraulics_us: f64,
+    /// the controllers (the run minus a run replaying their commands) [us],
+    pub control_us: f64,
+    /// and the rest: sample, metrics, ledgers, friction, sensors, reference
+    /// [us].
+    pub bookkeeping_us: f64,
+    /// Share of the twin's steps whose contact stage was skipped (gated).
+    pub contact_stage_skipped: f64,
     /// step_us / bare_mj_step_us.
     pub overhead_ratio: f64,
-    /// The same run with full MCAP logging.
+    /// Full MCAP logging (lean model steps, URDF from the full model).
     pub realtime_factor_logged: f64,
     pub step_us_logged: f64,
     pub mcap_bytes: u64,
-    /// Peak resident memory [MB] (VmHWM) after the runs, before any render.
-    pub peak_rss_mb_no_render: f64,
+    /// The run with MCAP logging and the scenario's snapshots (the README's
+    /// main command): simulated s per wall s of the step loop (the render
+    /// worker's wait is reported apart) ...
+    pub realtime_factor_rendered: f64,
+    /// ... and the wall time of that whole run, waiting for the last
+    /// picture included [s].
+    pub rendered_run_wall_s: f64,
+    /// simulated_s / rendered_run_wall_s.
+    pub realtime_factor_rendered_wall: f64,
+    /// The unlogged twin and the bare lean step at a 2 ms physics step
+    /// (control period and hydraulic sub-step unchanged).
+    pub realtime_factor_2ms: f64,
+    pub step_us_2ms: f64,
+    pub bare_mj_step_us_2ms: f64,
+    pub realtime_factor_logged_2ms: f64,
+    /// Peak resident memory [MB] (VmHWM, reset between phases through
+    /// /proc/self/clear_refs where the kernel allows): unlogged runs, logged
+    /// runs, the rendered run.
+    pub peak_rss_mb_unlogged: f64,
+    pub peak_rss_mb_logged: f64,
+    pub peak_rss_mb_rendered: f64,
+    /// Whether the phases' peaks could be reset (else each is the process's
+    /// peak so far).
+    pub peak_rss_reset: bool,
+    /// The largest peak of the bench [MB]: the process' peak so far.
+    pub peak_rss_mb: f64,
     /// One snapshot PNG: the first (OSMesa/llvmpipe context included) and a
     /// later one [ms].
     pub snapshot_first_ms: f64,
     pub snapshot_ms: f64,
-    /// Peak resident memory of this process [MB] (VmHWM), rendering included
-    /// (llvmpipe's context is ~90 MB, once).
-    pub peak_rss_mb: f64,
     pub machine: String,
+    /// The 1-minute load average before the bench (a busy machine slows
+    /// every figure).
+    pub load_average_1min: f64,
 }
 
 fn peak_rss_mb() -> f64 {
@@ -70,6 +119,18 @@ fn peak_rss_mb() -> f64 {
         })
         .map(|kb| kb / 1024.0)
         .unwrap_or(0.0)
+}
+
+/// Reset the peak resident set size (Linux: "5" into clear_refs).
+fn reset_peak_rss() -> bool {
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
+}
+
+fn load_average() -> f64 {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().and_then(|v| v.parse().ok()))
+        .unwrap_or(f64::NAN)
 }
 
 fn machine() -> String {
@@ -87,11 +148,240 @@ fn machine() -> String {
     format!("{cpu}, {cores} cores")
 }
 
+/// A controller that returns recorded commands, one per call, in order
+/// (the control share's replay).
+struct Replay {
+    commands: std::vec::IntoIter<Command>,
+}
+
+impl JointController for Replay {
+    fn update(&mut self, _m: &Measurement, _r: &PistonRef) -> Command {
+        self.commands.next().unwrap_or(Command { u_a: 0.0, u_b: 0.0 })
+    }
+    fn telemetry(&self) -> Telemetry {
+        Telemetry::default()
+    }
+    fn funnel_violations(&self) -> u64 {
+        0
+    }
+    fn name(&self) -> &'static str {
+        "replay"
+    }
+}
+
+/// What one recorded unlogged run gives the split.
+struct Recording {
+    /// Per step, per joint: piston position, speed [m, m/s].
+    pistons: Vec<(f64, f64)>,
+    /// Per tick step: the step index; per joint the command.
+    ticks: Vec<u64>,
+    commands: Vec<Command>,
+    circuit0: crate::hydraulics::Circuit,
+    final_pressures: Vec<(f64, f64)>,
+    final_qpos: Vec<f64>,
+    gated: (u64, u64),
+}
+
+fn twin_run(
+    twin: &mut Twin,
+    steps: u64,
+    record: bool,
+    stop: &StopFlag,
+) -> Result<(f64, Vec<(f64, f64)>, Vec<u64>, Vec<Command>)> {
+    let n = twin.joints().len();
+    let mut pistons = Vec::with_capacity(if record { steps as usize * n } else { 0 });
+    let mut ticks = Vec::new();
+    let mut commands = Vec::new();
+    let t0 = Instant::now();
+    for k in 0..steps {
+        if k % 4096 == 0 && stop.load(Ordering::Relaxed) {
+            return Err(Error::Stopped(
+                "bench stopped before its figures were complete; nothing printed".into(),
+            ));
+        }
+        twin.step()?;
+        if record {
+            let s = twin.sample();
+            for j in &s.joints {
+                pistons.push((j.x_m, j.v_m_s));
+            }
+            if s.control_tick {
+                ticks.push(k);
+                commands.extend(s.joints.iter().map(|j| j.command));
+            }
+        }
+    }
+    Ok((t0.elapsed().as_secs_f64(), pistons, ticks, commands))
+}
+
+fn record_run(lean: &Model, loaded: &LoadedScenario, steps: u64, stop: &StopFlag) -> Result<Recording> {
+    let sc = &loaded.scenario;
+    let file = loaded.path.display().to_string();
+    let mut twin = Twin::new(lean, sc, &sc.controller.kind, &file)?;
+    let circuit0 = twin.circuit().clone();
+    let (_, pistons, ticks, commands) = twin_run(&mut twin, steps, true, stop)?;
+    let n = twin.joints().len();
+    Ok(Recording {
+        pistons,
+        ticks,
+        commands,
+        circuit0,
+        final_pressures: (0..n)
+            .map(|j| {
+                let s = twin.circuit().actuator_state(j);
+                (s.p_a_pa, s.p_b_pa)
+            })
+            .collect(),
+        final_qpos: twin.data().qpos().to_vec(),
+        gated: twin.data().contact_gating_counts().unwrap_or((0, 0)),
+    })
+}
+
+/// The circuit replayed over the recording; wall time [s].
+fn replay_hydraulics(rec: &Recording, dt: f64, n: usize) -> Result<f64> {
+    let mut c = rec.circuit0.clone();
+    let steps = rec.pistons.len() / n.max(1);
+    let mut x = vec![0.0; n];
+    let mut v = vec![0.0; n];
+    let mut f = vec![0.0; n];
+    let mut tick = 0;
+    let t0 = Instant::now();
+    for k in 0..steps {
+        if tick < rec.ticks.len() && rec.ticks[tick] == k as u64 {
+            for j in 0..n {
+                let cmd = rec.commands[tick * n + j];
+                c.set_command(j, cmd.u_a, cmd.u_b);
+            }
+            tick += 1;
+        }
+        for j in 0..n {
+            (x[j], v[j]) = rec.pistons[k * n + j];
+        }
+        c.advance(dt, &x, &v, &mut f);
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    std::hint::black_box(&f);
+    for (j, &(pa, pb)) in rec.final_pressures.iter().enumerate() {
+        let s = c.actuator_state(j);
+        if s.p_a_pa.to_bits() != pa.to_bits() || s.p_b_pa.to_bits() != pb.to_bits() {
+            return Err(Error::Numerical {
+                time: steps as f64 * dt,
+                message: "bench: the hydraulic replay left other pressures than the run".into(),
+            });
+        }
+    }
+    Ok(wall)
+}
+
+/// The twin with controllers that replay the recorded commands; wall [s].
+fn replay_control(
+    lean: &Model,
+    loaded: &LoadedScenario,
+    rec: &Recording,
+    steps: u64,
+    stop: &StopFlag,
+) -> Result<f64> {
+    let sc = &loaded.scenario;
+    let file = loaded.path.display().to_string();
+    let n = rec.final_pressures.len();
+    let mut factory = |s: &crate::control::registry::Setup| {
+        let j = JOINTS
+            .iter()
+            .position(|&name| name == s.joint)
+            .ok_or_else(|| format!("bench replay: unknown joint {}", s.joint))?;
+        let commands: Vec<Command> = rec.commands.iter().skip(j).step_by(n).copied().collect();
+        Ok(Box::new(Replay {
+            commands: commands.into_iter(),
+        }) as Box<dyn JointController>)
+    };
+    let mut twin = Twin::with_controllers(lean, sc, &sc.controller.kind, &file, &mut factory)?;
+    let (wall, ..) = twin_run(&mut twin, steps, false, stop)?;
+    if twin.data().qpos() != rec.final_qpos.as_slice() {
+        return Err(Error::Numerical {
+            time: twin.time(),
+            message: "bench: the run replaying the commands left the run's trajectory".into(),
+        });
+    }
+    Ok(wall)
+}
+
+/// Bare `mj_step` [us] of `model` at `dt`, holding the front still with
+/// constant gravity-balancing forces so it does the same kind of work.
+fn bare_step_us(model: &Model, dt: f64, steps: u64, reps: usize, gating: bool, stop: &StopFlag) -> Result<f64> {
+    let mut best = f64::INFINITY;
+    for _ in 0..reps {
+        let mut d = Data::with_private_model(model)?;
+        d.private_model_mut()?.set_timestep(dt);
+        d.set_contact_gating(gating);
+        d.forward()?;
+        let ids: Vec<JointIds> = JOINTS
+            .iter()
+            .map(|j| JointIds::find(d.model(), j))
+            .collect::<std::result::Result<_, _>>()?;
+        for id in &ids {
+            // four-bar: the holding force through the chain (the bucket
+            // tendon spans the side link, not the bucket hinge).
+            let f = CylinderMap::build(d.model(), id, 181)?.holding_force_n(&d, id);
+            d.ctrl_mut()[id.actuator] = f;
+        }
+        let t0 = Instant::now();
+        for k in 0..steps {
+            if k % 4096 == 0 && stop.load(Ordering::Relaxed) {
+                return Err(Error::Stopped(
+                    "bench stopped before its figures were complete; nothing printed".into(),
+                ));
+            }
+            d.step()?;
+        }
+        best = best.min(t0.elapsed().as_secs_f64());
+    }
+    Ok(best / steps as f64 * 1e6)
+}
+
+/// Best wall time [s] of `reps` runs through `run_loaded_on`.
+fn timed_runs(
+    lean: &Model,
+    full: &Model,
+    loaded: &LoadedScenario,
+    opts: &RunOptions,
+    reps: usize,
+) -> Result<(f64, f64)> {
+    let mut best = f64::INFINITY;
+    let mut loop_rtf = 0.0f64;
+    for _ in 0..reps {
+        let t0 = Instant::now();
+        let out = run_loaded_on(lean, full, loaded, opts);
+        let out = match out {
+            Ok(o) => o,
+            Err(e) => {
+                if let Some(p) = opts.mcap {
+                    let _ = std::fs::remove_file(p);
+                }
+                return Err(e);
+            }
+        };
+        if let Some(e) = out.stopped.or(out.write_error) {
+            if let Some(p) = opts.mcap {
+                let _ = std::fs::remove_file(p);
+                let _ = std::fs::remove_file(output::partial_path(p));
+            }
+            return Err(e);
+        }
+        best = best.min(t0.elapsed().as_secs_f64());
+        loop_rtf = loop_rtf.max(out.metrics.realtime_factor);
+    }
+    Ok((best, loop_rtf))
+}
+
 pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag) -> Result<()> {
     let path = match scenario {
         Some(p) => p,
         None => find_shipped("scenarios/flat-ground.toml")?,
     };
+    if reps == 0 {
+        return Err(Error::Usage("--reps 0: allowed range is [1, ...)".into()));
+    }
+    let load_average_1min = load_average();
     // SIGINT/SIGTERM end the bench between (and inside) its measurements;
     // nothing is printed for an unfinished bench.
     let check_stop = || -> Result<()> {
@@ -104,13 +394,12 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
         }
     };
     let loaded = load_scenario(&path, &[], None)?;
-    let model = load_model(&loaded.mjcf_path)?;
-    let lean = load_physics_model(&loaded.mjcf_path)?; // lean model
+    let full = load_model(&loaded.mjcf_path)?;
+    let lean = load_physics_model(&loaded.mjcf_path)?;
+    crate::app::check_model(&full, &loaded)?;
     let sc = &loaded.scenario;
-    let steps = (sc.duration / sc.sim.physics_dt).round() as u64;
-    if reps == 0 {
-        return Err(Error::Usage("--reps 0: allowed range is [1, ...)".into()));
-    }
+    let dt = sc.sim.physics_dt;
+    let steps = (sc.duration / dt).round() as u64;
     let quiet = |mcap| RunOptions {
         mcap,
         progress: false,
@@ -119,106 +408,86 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
         trace: false,
         snapshots: false,
     };
+    let peak_rss_reset = reset_peak_rss();
 
-    // Full twin, logging off.
+    // The twin, logging off (plain runs; the recorded run below fills its
+    // vectors inside the loop, so it is not the one reported).
     let mut best = f64::INFINITY;
     for _ in 0..reps {
-        let t0 = Instant::now();
         check_stop()?;
-        let out = run_loaded(&lean, &loaded, &quiet(None))?; // lean model
-        check_stop()?;
-        if let Some(e) = out.stopped {
-            return Err(e);
-        }
-        best = best.min(t0.elapsed().as_secs_f64());
+        let file = loaded.path.display().to_string();
+        let mut twin = Twin::new(&lean, sc, &sc.controller.kind, &file)?;
+        let (wall, ..) = twin_run(&mut twin, steps, false, &stop)?;
+        best = best.min(wall);
     }
     let step_us = best / steps as f64 * 1e6;
-
-    // Bare mj_step of the same model and step, holding the arm with
-    // constant gravity-balancing forces so it does the same kind of work.
-    // lean model: both models, bare.
-    let bare_us_of = |model: &crate::mujoco::Model| -> Result<f64> {
-        let mut bare_best = f64::INFINITY;
-        for _ in 0..reps {
-            let mut d = Data::with_private_model(model)?;
-            {
-                let pm = d.private_model_mut()?;
-                pm.set_timestep(sc.sim.physics_dt);
-            }
-            d.forward()?;
-            let ids: Vec<JointIds> = JOINTS
-                .iter()
-                .map(|j| JointIds::find(d.model(), j))
-                .collect::<std::result::Result<_, _>>()?;
-            for id in &ids {
-                // four-bar: the holding force through the chain (the bucket
-                // tendon spans the side link, not the bucket hinge).
-                let f = CylinderMap::build(d.model(), id, 181)?.holding_force_n(&d, id);
-                d.ctrl_mut()[id.actuator] = f;
-            }
-            check_stop()?;
-            let t0 = Instant::now();
-            for k in 0..steps {
-                if k % 4096 == 0 {
-                    check_stop()?;
-                }
-                d.step()?;
-            }
-            bare_best = bare_best.min(t0.elapsed().as_secs_f64());
-        }
-        Ok(bare_best / steps as f64 * 1e6)
-    };
-    let bare_us = bare_us_of(&lean)?;
-    let bare_us_full = bare_us_of(&model)?;
-
-    // With full MCAP logging (every channel; the snapshots are timed apart,
-    // since a render costs the same whatever the run's length).
-    let tmp = std::env::temp_dir().join(format!("imstwin-bench-{}.mcap", std::process::id()));
-    let mut logged_best = f64::INFINITY;
+    check_stop()?;
+    let rec = record_run(&lean, &loaded, steps, &stop)?;
+    let n = rec.final_pressures.len();
+    let mut hyd_best = f64::INFINITY;
+    let mut replay_best = f64::INFINITY;
     for _ in 0..reps {
-        let t0 = Instant::now();
         check_stop()?;
-        let out = run_loaded(&model, &loaded, &quiet(Some(&tmp)));
-        let out = match out {
-            Ok(o) => o,
-            Err(e) => {
-                let _ = std::fs::remove_file(&tmp);
-                return Err(e);
-            }
-        };
-        if let Some(e) = out.stopped.or(out.write_error) {
-            let _ = std::fs::remove_file(&tmp);
-            let _ = std::fs::remove_file(output::partial_path(&tmp));
-            check_stop()?;
-            return Err(e);
-        }
-        logged_best = logged_best.min(t0.elapsed().as_secs_f64());
+        hyd_best = hyd_best.min(replay_hydraulics(&rec, dt, n)?);
+        replay_best = replay_best.min(replay_control(&lean, &loaded, &rec, steps, &stop)?);
     }
+    let hydraulics_us = hyd_best / steps as f64 * 1e6;
+    let control_us = ((best - replay_best) / steps as f64 * 1e6).max(0.0);
+    let contact_stage_skipped = if rec.gated.0 > 0 {
+        rec.gated.1 as f64 / rec.gated.0 as f64
+    } else {
+        0.0
+    };
+
+    let bare_us = bare_step_us(&lean, dt, steps, reps, true, &stop)?;
+    let bare_us_ungated = bare_step_us(&lean, dt, steps, reps, false, &stop)?;
+    let bare_us_full = bare_step_us(&full, dt, steps, reps, false, &stop)?;
+    let peak_rss_mb_unlogged = peak_rss_mb();
+
+    // Full MCAP logging (every channel; the snapshots are timed apart).
+    reset_peak_rss();
+    let tmp = std::env::temp_dir().join(format!("imstwin-bench-{}.mcap", std::process::id()));
+    let (logged_best, _) = timed_runs(&lean, &full, &loaded, &quiet(Some(&tmp)), reps)?;
     let mcap_bytes = std::fs::metadata(&tmp).map(|m| m.len()).unwrap_or(0);
     let _ = std::fs::remove_file(&tmp);
-    let peak_rss_mb_no_render = peak_rss_mb();
+    let peak_rss_mb_logged = peak_rss_mb();
 
-    // render worker: the README's main command (MCAP and snapshots), once.
-    let (realtime_factor_rendered, rendered_run_wall_s) = {
-        let t0 = Instant::now();
+    // The same at a 2 ms physics step.
+    check_stop()?;
+    let loaded2 = load_scenario(&path, &["sim.physics_dt=0.002".to_string()], None)?;
+    let steps2 = (loaded2.scenario.duration / 0.002).round() as u64;
+    let mut best2 = f64::INFINITY;
+    for _ in 0..reps {
+        check_stop()?;
+        let file = loaded2.path.display().to_string();
+        let mut twin = Twin::new(&lean, &loaded2.scenario, &sc.controller.kind, &file)?;
+        let (wall, ..) = twin_run(&mut twin, steps2, false, &stop)?;
+        best2 = best2.min(wall);
+    }
+    let bare_us_2ms = bare_step_us(&lean, 0.002, steps2, reps, true, &stop)?;
+    let (logged2_best, _) = timed_runs(&lean, &full, &loaded2, &quiet(Some(&tmp)), reps)?;
+    let _ = std::fs::remove_file(&tmp);
+
+    // The README's main command (MCAP and snapshots), once.
+    check_stop()?;
+    reset_peak_rss();
+    let (rendered_run_wall_s, realtime_factor_rendered) = {
         let mut opts = quiet(Some(&tmp));
         opts.snapshots = true;
-        let out = run_loaded(&model, &loaded, &opts)?;
+        let r = timed_runs(&lean, &full, &loaded, &opts, 1);
         let _ = std::fs::remove_file(&tmp);
-        if let Some(e) = out.stopped {
-            return Err(e);
-        }
-        (out.metrics.realtime_factor, t0.elapsed().as_secs_f64())
+        r?
     };
+    let peak_rss_mb_rendered = peak_rss_mb();
 
     check_stop()?;
     // One snapshot: the first (context creation included) and the next.
     let (snapshot_first_ms, snapshot_ms) = {
-        let glyphs = crate::app::cylinder_glyphs(&model, sc)?;
+        let glyphs = crate::app::cylinder_glyphs(&full, sc)?;
         let t0 = Instant::now();
         let mut r =
-            crate::mujoco::render::Renderer::new(&model, sc.snapshots.width, sc.snapshots.height)?;
-        let mut d = Data::new(&model)?;
+            crate::mujoco::render::Renderer::new(&full, sc.snapshots.width, sc.snapshots.height)?;
+        let mut d = Data::new(&full)?;
         d.forward()?;
         r.render(&mut d, Some(&sc.snapshots.camera), &glyphs)?
             .encode_png()?;
@@ -229,27 +498,45 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
         (first, t1.elapsed().as_secs_f64() * 1e3)
     };
 
+    let twin_share_us = step_us - bare_us;
     let report = BenchReport {
         scenario: path.display().to_string(),
         simulated_s: sc.duration,
-        physics_dt: sc.sim.physics_dt,
+        physics_dt: dt,
         repetitions: reps,
         realtime_factor: sc.duration / best,
         step_us,
         bare_mj_step_us: bare_us,
+        bare_mj_step_us_ungated: bare_us_ungated,
         bare_mj_step_us_full: bare_us_full,
-        twin_share_us: step_us - bare_us,
-        realtime_factor_rendered,
-        rendered_run_wall_s,
+        twin_share_us,
+        hydraulics_us,
+        control_us,
+        bookkeeping_us: twin_share_us - hydraulics_us - control_us,
+        contact_stage_skipped,
         overhead_ratio: step_us / bare_us,
         realtime_factor_logged: sc.duration / logged_best,
         step_us_logged: logged_best / steps as f64 * 1e6,
         mcap_bytes,
-        peak_rss_mb_no_render,
+        realtime_factor_rendered,
+        rendered_run_wall_s,
+        realtime_factor_rendered_wall: sc.duration / rendered_run_wall_s,
+        realtime_factor_2ms: loaded2.scenario.duration / best2,
+        step_us_2ms: best2 / steps2 as f64 * 1e6,
+        bare_mj_step_us_2ms: bare_us_2ms,
+        realtime_factor_logged_2ms: loaded2.scenario.duration / logged2_best,
+        peak_rss_mb_unlogged,
+        peak_rss_mb_logged,
+        peak_rss_mb_rendered,
+        peak_rss_reset,
+        peak_rss_mb: peak_rss_mb_unlogged
+            .max(peak_rss_mb_logged)
+            .max(peak_rss_mb_rendered)
+            .max(peak_rss_mb()),
         snapshot_first_ms,
         snapshot_ms,
-        peak_rss_mb: peak_rss_mb(),
         machine: machine(),
+        load_average_1min,
     };
     check_stop()?;
     if json {
@@ -259,21 +546,29 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
         ))?;
     } else {
         output::print(&format!(
-            "{}: {:.0}x real time ({:.2} us/step), bare mj_step {:.2} us/step (full model {:.2}), \
-             overhead ratio {:.2}, logged {:.0}x real time, with snapshots {:.0}x ({:.2} s wall), \
-             peak RSS {:.1} MB ({:.1} MB before rendering) ({})\n",
+            "{}: {:.0}x real time ({:.2} us/step: bare lean mj_step {:.2} (ungated {:.2}, full model {:.2}), \
+             hydraulics {:.2}, control {:.2}, bookkeeping {:.2}), logged {:.0}x, with snapshots {:.0}x \
+             ({:.2} s wall); at 2 ms: {:.0}x ({:.0}x logged); peak RSS {:.1} MB unlogged, {:.1} logged, \
+             {:.1} rendered ({}, load {:.2})\n",
             report.scenario,
             report.realtime_factor,
             report.step_us,
             report.bare_mj_step_us,
+            report.bare_mj_step_us_ungated,
             report.bare_mj_step_us_full,
-            report.overhead_ratio,
+            report.hydraulics_us,
+            report.control_us,
+            report.bookkeeping_us,
             report.realtime_factor_logged,
             report.realtime_factor_rendered,
             report.rendered_run_wall_s,
-            report.peak_rss_mb,
-            report.peak_rss_mb_no_render,
-            report.machine
+            report.realtime_factor_2ms,
+            report.realtime_factor_logged_2ms,
+            report.peak_rss_mb_unlogged,
+            report.peak_rss_mb_logged,
+            report.peak_rss_mb_rendered,
+            report.machine,
+            report.load_average_1min,
         ))?;
     }
     Ok(())

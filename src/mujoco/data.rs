@@ -850,11 +850,12 @@ impl ContactGate {
                 0.0
             } else {
                 let c = xpos[g];
-                let mut l: f64 = 0.0;
+                let mut l2: f64 = 0.0;
                 for &(j, _) in &self.hinges {
-                    l = l.max(dist(&c, &anchor[j]));
+                    let d = sub(&c, &anchor[j]);
+                    l2 = l2.max(dot(&d, &d));
                 }
-                (s * (l + rbound[g]) + t) / (1.0 - 2.0 * s)
+                (s * (l2.sqrt() + rbound[g]) + t) / (1.0 - 2.0 * s)
             };
         }
         for &(a, b) in &self.pairs {
