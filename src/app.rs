@@ -281,6 +281,19 @@ pub fn run_loaded_on(
     })
 }
 
+/// The twin's [`MachineInfo`](crate::sim::MachineInfo) with the geometry of
+/// the URDF from `full` (the twin may step the lean model, which lacks the
+/// visual geoms); bodies, joints, limits and masses stay the twin's, which
+/// are `full`'s when the two have the same physics.
+pub fn machine_info_for_logs(twin: &Twin, full: &Model) -> crate::sim::MachineInfo {
+    let mut info = twin.machine_info().clone();
+    let bodies = crate::log::urdf::bodies_from_model(full, &Default::default());
+    for (b, f) in info.bodies.iter_mut().zip(bodies) {
+        b.geoms = f.geoms;
+    }
+    info
+}
+
 /// [`run_loaded_on`] with each joint's controller from `factory`.
 pub fn run_loaded_with_on(
     physics: &Model,
@@ -308,14 +321,7 @@ pub fn run_loaded_with_on(
     // perf: the URDF's geometry from the full model (the lean one lacks the
     // visual geoms); bodies, joints, limits and masses are the same.
     let info = match (&partial, same) {
-        (Some(_), false) => {
-            let mut info = twin.machine_info().clone();
-            let bodies = crate::log::urdf::bodies_from_model(full, &Default::default());
-            for (b, f) in info.bodies.iter_mut().zip(bodies) {
-                b.geoms = f.geoms;
-            }
-            Some(info)
-        }
+        (Some(_), false) => Some(machine_info_for_logs(&twin, full)),
         _ => None,
     };
     let mut recorder = match &partial {
