@@ -1,8 +1,9 @@
 //! Hot parts of the step loop, timed in isolation (`cargo bench`): one
 //! hydraulic `advance` of the three-cylinder circuit over a 1 ms physics
 //! step, one C1 controller tick, and bare `mj_step` of the full model, the
-//! lean physics model (`Model::load_physics`) and the lean model with
-//! contacts off, each holding the front still at home. Prints ns per call;
+//! lean physics model (`Model::load_physics`), the lean model with its
+//! contact stage gated (skipped when no pair can touch, as the twin runs it)
+//! and with contacts off, each holding the front still at home. Prints ns per call;
 //! the full-twin figures come from `imstwin bench`.
 
 use imstwin::control::{
@@ -81,13 +82,26 @@ fn main() {
     let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/mjcf/scene.xml");
     let full = Model::load(scene).expect("full model");
     let lean = Model::load_physics(scene).expect("lean model");
-    for (name, model, contacts) in [
-        ("mujoco: bare mj_step, full model", &full, true),
-        ("mujoco: bare mj_step, lean model", &lean, true),
-        ("mujoco: bare mj_step, lean, contacts off", &lean, false),
+    for (name, model, contacts, gating) in [
+        ("mujoco: bare mj_step, full model", &full, true, false),
+        ("mujoco: bare mj_step, lean model", &lean, true, false),
+        (
+            "mujoco: bare mj_step, lean, gated contacts",
+            &lean,
+            true,
+            true,
+        ),
+        (
+            "mujoco: bare mj_step, lean, contacts off",
+            &lean,
+            false,
+            false,
+        ),
     ] {
         let mut d = Data::with_private_model(model).expect("data");
         d.set_contacts_enabled(contacts).expect("private model");
+        // Contact gating (on by default for a private model) off unless asked.
+        d.set_contact_gating(gating);
         d.forward().expect("forward");
         // Gravity-balancing cylinder forces: the same work as a twin holding.
         for j in ["boom", "arm", "bucket"] {

@@ -305,10 +305,11 @@ pub fn run_loaded_with_on(
     let model = full;
     let same = std::ptr::eq(physics, full);
     if !same {
-        full.check_same_physics(physics).map_err(|source| Error::Model {
-            file: loaded.mjcf_path.display().to_string(),
-            source,
-        })?;
+        full.check_same_physics(physics)
+            .map_err(|source| Error::Model {
+                file: loaded.mjcf_path.display().to_string(),
+                source,
+            })?;
     }
     let sc = &loaded.scenario;
     let controller = sc.controller.kind.clone();

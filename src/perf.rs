@@ -156,7 +156,9 @@ struct Replay {
 
 impl JointController for Replay {
     fn update(&mut self, _m: &Measurement, _r: &PistonRef) -> Command {
-        self.commands.next().unwrap_or(Command { u_a: 0.0, u_b: 0.0 })
+        self.commands
+            .next()
+            .unwrap_or(Command { u_a: 0.0, u_b: 0.0 })
     }
     fn telemetry(&self) -> Telemetry {
         Telemetry::default()
@@ -182,12 +184,11 @@ struct Recording {
     gated: (u64, u64),
 }
 
-fn twin_run(
-    twin: &mut Twin,
-    steps: u64,
-    record: bool,
-    stop: &StopFlag,
-) -> Result<(f64, Vec<(f64, f64)>, Vec<u64>, Vec<Command>)> {
+/// Wall time [s], then (if recorded) per step and joint the piston
+/// position and speed, the tick steps, and per tick and joint the command.
+type RunTrace = (f64, Vec<(f64, f64)>, Vec<u64>, Vec<Command>);
+
+fn twin_run(twin: &mut Twin, steps: u64, record: bool, stop: &StopFlag) -> Result<RunTrace> {
     let n = twin.joints().len();
     let mut pistons = Vec::with_capacity(if record { steps as usize * n } else { 0 });
     let mut ticks = Vec::new();
@@ -214,7 +215,12 @@ fn twin_run(
     Ok((t0.elapsed().as_secs_f64(), pistons, ticks, commands))
 }
 
-fn record_run(lean: &Model, loaded: &LoadedScenario, steps: u64, stop: &StopFlag) -> Result<Recording> {
+fn record_run(
+    lean: &Model,
+    loaded: &LoadedScenario,
+    steps: u64,
+    stop: &StopFlag,
+) -> Result<Recording> {
     let sc = &loaded.scenario;
     let file = loaded.path.display().to_string();
     let mut twin = Twin::new(lean, sc, &sc.controller.kind, &file)?;
@@ -307,7 +313,14 @@ fn replay_control(
 
 /// Bare `mj_step` [us] of `model` at `dt`, holding the front still with
 /// constant gravity-balancing forces so it does the same kind of work.
-fn bare_step_us(model: &Model, dt: f64, steps: u64, reps: usize, gating: bool, stop: &StopFlag) -> Result<f64> {
+fn bare_step_us(
+    model: &Model,
+    dt: f64,
+    steps: u64,
+    reps: usize,
+    gating: bool,
+    stop: &StopFlag,
+) -> Result<f64> {
     let mut best = f64::INFINITY;
     for _ in 0..reps {
         let mut d = Data::with_private_model(model)?;

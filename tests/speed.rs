@@ -58,7 +58,11 @@ fn gated_pair(extra_n: [f64; 3], steps: usize) -> (bool, usize, (u64, u64)) {
         let same = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
         bitwise &= same(on.qpos(), off.qpos()) && same(on.qvel(), off.qvel());
     }
-    assert_eq!(off.contact_gating_counts().unwrap().1, 0, "gating off skips nothing");
+    assert_eq!(
+        off.contact_gating_counts().unwrap().1,
+        0,
+        "gating off skips nothing"
+    );
     (bitwise, contacts, on.contact_gating_counts().unwrap())
 }
 
@@ -70,7 +74,10 @@ fn contact_gating_is_bitwise_mujoco_with_and_without_contact() {
     eprintln!("down: {contacts} contacts at most, {skipped} of {calls} contact stages skipped");
     assert!(contacts > 0, "this motion must touch the floor");
     assert!(bitwise, "gated and ungated steps differ");
-    assert!(skipped > 0, "the bucket starts clear of the floor: some stages are skipped");
+    assert!(
+        skipped > 0,
+        "the bucket starts clear of the floor: some stages are skipped"
+    );
     assert!(skipped < calls, "in contact the stage must run");
     // Boom pushed up 3 kN: clear of the floor throughout (holding_ctrl ran
     // mj_forward, so even the first stage has poses to bound from).
@@ -78,7 +85,10 @@ fn contact_gating_is_bitwise_mujoco_with_and_without_contact() {
     eprintln!("up: {contacts} contacts, {skipped} of {calls} skipped");
     assert_eq!(contacts, 0);
     assert!(bitwise);
-    assert_eq!(skipped, calls, "nothing near the floor: every stage skipped");
+    assert_eq!(
+        skipped, calls,
+        "nothing near the floor: every stage skipped"
+    );
 }
 
 #[test]
@@ -94,7 +104,10 @@ fn a_shared_model_is_never_gated() {
     p.forward().unwrap();
     p.step().unwrap();
     assert_eq!(p.contact_gating_counts(), Some((1, 1)));
-    assert!(p.model().contacts_enabled(), "the gate restores the flag at once");
+    assert!(
+        p.model().contacts_enabled(),
+        "the gate restores the flag at once"
+    );
 }
 
 fn shipped_scenarios() -> Vec<PathBuf> {
@@ -137,7 +150,10 @@ fn shipped_scenarios_give_the_same_metrics_gated_and_ungated() {
     for path in shipped_scenarios() {
         let (gated, (calls, skipped)) = twin_metrics(&lean, &path, true);
         let (ungated, _) = twin_metrics(&lean, &path, false);
-        eprintln!("{}: {skipped} of {calls} contact stages skipped", path.display());
+        eprintln!(
+            "{}: {skipped} of {calls} contact stages skipped",
+            path.display()
+        );
         assert_eq!(gated, ungated, "{}: metrics differ", path.display());
     }
 }
@@ -157,7 +173,8 @@ fn logged_runs_on_the_lean_model_describe_the_full_machine() {
     let file = loaded.path.display().to_string();
     let on_full = Twin::new(&full, sc, &sc.controller.kind, &file).unwrap();
     let on_lean = Twin::new(&lean, sc, &sc.controller.kind, &file).unwrap();
-    let geoms = |i: &imstwin::sim::MachineInfo| i.bodies.iter().map(|b| b.geoms.len()).sum::<usize>();
+    let geoms =
+        |i: &imstwin::sim::MachineInfo| i.bodies.iter().map(|b| b.geoms.len()).sum::<usize>();
     assert!(
         geoms(on_lean.machine_info()) < geoms(on_full.machine_info()),
         "the lean model lacks the visual geoms"

@@ -299,8 +299,8 @@ impl<'m> Data<'m> {
     fn check_warnings(&mut self) -> Result<(), MjError> {
         // Allocation-free on the common path (no new warning): this runs
         // twice per twin step.
-        for i in 0..ffi::mjNWARNING as usize {
-            let w = self.raw().warning[i];
+        let warnings = self.raw().warning;
+        for (i, w) in warnings.iter().enumerate() {
             if w.number != self.warnings_seen[i] {
                 self.warnings_seen[i] = w.number;
                 let mut detail = take_warning_messages().join("; ");
@@ -873,7 +873,8 @@ impl ContactGate {
                 + GATE_CLEARANCE_M
                 + self.delta[self.slot[a]]
                 + self.delta[self.slot[b]];
-            if !(lower > need) {
+            // NaN (a broken pose) also refuses.
+            if lower.partial_cmp(&need) != Some(std::cmp::Ordering::Greater) {
                 return false;
             }
         }
