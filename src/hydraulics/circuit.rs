@@ -119,6 +119,8 @@ struct Actuator {
     // Per-advance inputs.
     x_start: f64,
     v: f64,
+    /// `friction.stribeck_factor(v)` for this advance (v is constant in it).
+    stribeck_factor: f64,
     // Per sub-step scratch: volumes, block solve.
     vol1: [f64; 2],
     dvol: [f64; 2],
@@ -160,6 +162,7 @@ impl Actuator {
             x_m: 0.0,
             x_start: 0.0,
             v: 0.0,
+            stribeck_factor: 1.0,
             vol1: [0.0; 2],
             dvol: [0.0; 2],
             yb: [0.0; 2],
@@ -574,6 +577,7 @@ impl Circuit {
         for (i, a) in self.actuators.iter_mut().enumerate() {
             a.x_start = positions_m[i];
             a.v = velocities_m_s[i];
+            a.stribeck_factor = a.friction.stribeck_factor(a.v);
             a.force_sum = 0.0;
             let w = a.valve.hysteresis_fraction;
             for port in &mut a.ports {
@@ -847,7 +851,8 @@ impl Circuit {
                 port.p = p_new;
             }
             let (pa, pb) = (a.ports[0].p, a.ports[1].p);
-            let g = a.friction.stribeck_level(a.v, pa, pb);
+            // perf: g = F_c(p) * factor(v), the factor once per advance.
+            let g = a.friction.coulomb_level(pa, pb) * a.stribeck_factor;
             a.fric.advance(&a.friction, a.v, h, g);
             let friction = a.fric.force_n;
             e.friction_j += friction * a.v * h;

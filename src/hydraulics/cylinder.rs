@@ -111,8 +111,15 @@ impl FrictionParams {
     /// Stribeck level `g(v)` \[N\] (> 0 unless every level is zero).
     #[inline]
     pub fn stribeck_level(&self, v: f64, p_a: f64, p_b: f64) -> f64 {
+        self.coulomb_level(p_a, p_b) * self.stribeck_factor(v)
+    }
+
+    /// `g(v) / F_c = 1 + (r_brk - 1) exp(-(v/v_s)^2)` (depends on `v` only:
+    /// the circuit evaluates it once per advance, where `v` is constant).
+    #[inline]
+    pub fn stribeck_factor(&self, v: f64) -> f64 {
         let r = v / self.stribeck_velocity_m_s;
-        self.coulomb_level(p_a, p_b) * (1.0 + (self.breakaway_ratio - 1.0) * (-r * r).exp())
+        1.0 + (self.breakaway_ratio - 1.0) * (-r * r).exp()
     }
 
     /// Steady-sliding friction `sign(v) g(v) + b v` \[N\] (the LuGre model's
