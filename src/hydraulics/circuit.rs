@@ -123,6 +123,8 @@ struct Actuator {
     /// Piston speed the chambers are displaced with over the step \[m/s\]
     /// (the held speed, or the coupling's prediction, see `advance_with`).
     v_disp: f64,
+    /// `friction.stribeck_factor(v)` for this advance (v is constant in it).
+    stribeck_factor: f64,
     // Per sub-step scratch: volumes, block solve.
     vol1: [f64; 2],
     dvol: [f64; 2],
@@ -165,6 +167,7 @@ impl Actuator {
             x_start: 0.0,
             v: 0.0,
             v_disp: 0.0,
+            stribeck_factor: 1.0,
             vol1: [0.0; 2],
             dvol: [0.0; 2],
             yb: [0.0; 2],
@@ -600,6 +603,7 @@ impl Circuit {
             a.x_start = positions_m[i];
             a.v = velocities_m_s[i];
             a.v_disp = displacement_m_s[i];
+            a.stribeck_factor = a.friction.stribeck_factor(a.v);
             a.force_sum = 0.0;
             let w = a.valve.hysteresis_fraction;
             for port in &mut a.ports {
@@ -873,7 +877,8 @@ impl Circuit {
                 port.p = p_new;
             }
             let (pa, pb) = (a.ports[0].p, a.ports[1].p);
-            let g = a.friction.stribeck_level(a.v, pa, pb);
+            // perf: g = F_c(p) * factor(v), the factor once per advance.
+            let g = a.friction.coulomb_level(pa, pb) * a.stribeck_factor;
             a.fric.advance(&a.friction, a.v, h, g);
             let friction = a.fric.force_n;
             e.friction_j += friction * a.v * h;
