@@ -266,7 +266,7 @@ pub fn run_loaded_with(
     factory: &mut crate::sim::ControllerFactory<'_>,
     controller_failure: &dyn Fn() -> Option<String>,
 ) -> Result<RunOutcome> {
-    run_loaded_with_on(model, model, loaded, opts, factory)
+    run_loaded_with_on(model, model, loaded, opts, factory, controller_failure)
 }
 
 // perf: the lean physics model steps, the full one describes the machine.
@@ -283,9 +283,14 @@ pub fn run_loaded_on(
     opts: &RunOptions,
 ) -> Result<RunOutcome> {
     let kind = loaded.scenario.controller.kind.clone();
-    run_loaded_with_on(physics, full, loaded, opts, &mut |s| {
-        crate::control::registry::build(&kind, s)
-    })
+    run_loaded_with_on(
+        physics,
+        full,
+        loaded,
+        opts,
+        &mut |s| crate::control::registry::build(&kind, s),
+        &|| None,
+    )
 }
 
 /// The twin's [`MachineInfo`](crate::sim::MachineInfo) with the geometry of
@@ -301,13 +306,15 @@ pub fn machine_info_for_logs(twin: &Twin, full: &Model) -> crate::sim::MachineIn
     info
 }
 
-/// [`run_loaded_on`] with each joint's controller from `factory`.
+/// [`run_loaded_on`] with each joint's controller from `factory`, and
+/// `controller_failure` as in [`run_loaded_with`].
 pub fn run_loaded_with_on(
     physics: &Model,
     full: &Model,
     loaded: &LoadedScenario,
     opts: &RunOptions,
     factory: &mut crate::sim::ControllerFactory<'_>,
+    controller_failure: &dyn Fn() -> Option<String>,
 ) -> Result<RunOutcome> {
     let model = full;
     let same = std::ptr::eq(physics, full);
