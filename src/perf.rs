@@ -8,7 +8,7 @@
 //! would cost more than some of what they time): the run is recorded once
 //! (piston positions and speeds, valve commands) and then
 //! - *hydraulics*: the circuit as it was at t = 0 is replayed over the
-//!   recorded inputs, `Circuit::advance` per step (the same arithmetic on
+//!   recorded inputs, `Circuit::advance_with` per step (the same arithmetic on
 //!   the same numbers: the replay must end in the twin's final pressures bit
 //!   for bit, or the bench fails);
 //! - *control*: the twin is run again with controllers that return the
@@ -182,6 +182,8 @@ struct Recording {
     final_pressures: Vec<(f64, f64)>,
     final_qpos: Vec<f64>,
     gated: (u64, u64),
+    /// The scenario's coupling (the replay displaces the chambers as the run did).
+    coupling: crate::scenario::Coupling,
 }
 
 /// Wall time [s], then (if recorded) per step and joint the piston
@@ -240,6 +242,7 @@ fn record_run(
             .collect(),
         final_qpos: twin.data().qpos().to_vec(),
         gated: twin.data().contact_gating_counts().unwrap_or((0, 0)),
+        coupling: sc.sim.coupling,
     })
 }
 
@@ -249,6 +252,7 @@ fn replay_hydraulics(rec: &Recording, dt: f64, n: usize) -> Result<f64> {
     let steps = rec.pistons.len() / n.max(1);
     let mut x = vec![0.0; n];
     let mut v = vec![0.0; n];
+    let mut v_disp = vec![0.0; n];
     let mut f = vec![0.0; n];
     let mut tick = 0;
     let t0 = Instant::now();
@@ -261,9 +265,11 @@ fn replay_hydraulics(rec: &Recording, dt: f64, n: usize) -> Result<f64> {
             tick += 1;
         }
         for j in 0..n {
+            let prev = (k > 0).then(|| rec.pistons[(k - 1) * n + j].1);
             (x[j], v[j]) = rec.pistons[k * n + j];
+            v_disp[j] = rec.coupling.displacement_m_s(v[j], prev);
         }
-        c.advance(dt, &x, &v, &mut f);
+        c.advance_with(dt, &x, &v, &v_disp, &mut f);
     }
     let wall = t0.elapsed().as_secs_f64();
     std::hint::black_box(&f);

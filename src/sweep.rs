@@ -4,7 +4,7 @@
 //! exactly the unsharded sweep's lines and summary.
 
 use crate::app::{
-    check_model, command_line, load_model, load_scenario, run_loaded, RunOptions, StopFlag,
+    check_model, command_line, load_physics_model, load_scenario, run_loaded, RunOptions, StopFlag,
 };
 use crate::error::{Error, Result};
 use crate::output::{self, check_distinct, partial_path, AtomicFile, OutputLock};
@@ -376,7 +376,9 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
         &[("scenario", &loaded.path), ("MJCF", &loaded.mjcf_path)],
         &[("--out", &a.out), ("its summary", &summary_out)],
     )?;
-    let model = load_model(&loaded.mjcf_path)?;
+    // The lean physics model (no MCAP, no pictures in a sweep): the same
+    // metrics as the full model, tests/speed.rs.
+    let model = load_physics_model(&loaded.mjcf_path)?;
     let mut no_shots = loaded.clone();
     no_shots.scenario.snapshots.times.clear();
     check_model(&model, &no_shots)?;

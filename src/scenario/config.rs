@@ -279,6 +279,18 @@ pub enum Coupling {
     Held,
 }
 
+impl Coupling {
+    /// The speed the chambers are displaced with over a step [m/s], from
+    /// this step's piston speed `v` and the previous step's (`None` on the
+    /// first step, which holds `v`).
+    pub fn displacement_m_s(self, v: f64, v_prev: Option<f64>) -> f64 {
+        match (self, v_prev) {
+            (Coupling::Predicted, Some(prev)) => 2.0 * v - prev,
+            _ => v,
+        }
+    }
+}
+
 impl Default for SimConfig {
     fn default() -> Self {
         SimConfig {

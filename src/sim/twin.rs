@@ -23,7 +23,7 @@ use crate::control::{
 use crate::error::{Error, Result};
 use crate::hydraulics::Circuit;
 use crate::mujoco::Data;
-use crate::scenario::{Coupling, Scenario};
+use crate::scenario::Scenario;
 use std::collections::BTreeMap;
 
 /// Payload box of soil [m] (the heaped load of a 0.25 m^3 bucket) for its
@@ -318,12 +318,10 @@ impl Twin {
     /// middle) or `v_n` (`Held`); then `v_n` becomes the previous speed.
     fn predict_displacement(&mut self) {
         let first = self.step_index == 0;
+        let coupling = self.scenario.sim.coupling;
         for j in 0..self.v_p.len() {
             let (v, prev) = (self.v_p[j], self.v_p_prev[j]);
-            self.v_disp[j] = match self.scenario.sim.coupling {
-                Coupling::Predicted if !first => 2.0 * v - prev,
-                _ => v,
-            };
+            self.v_disp[j] = coupling.displacement_m_s(v, (!first).then_some(prev));
             self.v_p_prev[j] = v;
         }
     }
