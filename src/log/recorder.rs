@@ -114,8 +114,8 @@ number_message! {
         pressure_target_mpa: MPA,
         load_force_estimate_n: N,
         /// Valve commands [-1, 1] (dimensionless).
-        u_a: FRAC,
-        u_b: FRAC,
+        u_a: None, // the plant's input: full, so that a log replays bit for bit
+        u_b: None,
         q_ref_deg: DEG,
         q_deg: DEG,
         error_deg: DEG,
