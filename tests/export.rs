@@ -13,20 +13,8 @@ use std::process::Command;
 
 #[test]
 fn export_tables_read_back_in_pandas_with_the_mcap_values() {
-    let dir = common::temp_dir("export");
-    let mcap = dir.join("run.mcap");
-    let (code, _, err) = common::run_cli(&[
-        "run",
-        common::scenario("flat-ground.toml").to_str().unwrap(),
-        "--out",
-        mcap.to_str().unwrap(),
-        "--quiet",
-        "--set",
-        "duration=2",
-        "--set",
-        "snapshots.times=[1.0]",
-    ]);
-    assert_eq!(code, 0, "run failed: {err}");
+    let mcap = common::run_to_mcap("export", "flat-ground.toml", "2", "[1.0]");
+    let dir = mcap.parent().unwrap().to_path_buf();
     let pq = dir.join("parquet");
     let csv = dir.join("csv");
     for (format, out) in [("parquet", &pq), ("csv", &csv)] {

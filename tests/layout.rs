@@ -114,20 +114,7 @@ fn same_unit(a: &str, b: &str) -> bool {
 
 #[test]
 fn layout_paths_exist_in_a_fresh_mcap_with_the_documented_units() {
-    let dir = common::temp_dir("layout");
-    let mcap = dir.join("run.mcap");
-    let (code, _, err) = common::run_cli(&[
-        "run",
-        common::scenario("flat-ground.toml").to_str().unwrap(),
-        "--out",
-        mcap.to_str().unwrap(),
-        "--quiet",
-        "--set",
-        "duration=2",
-        "--set",
-        "snapshots.times=[1.0]",
-    ]);
-    assert_eq!(code, 0, "run failed: {err}");
+    let mcap = common::run_to_mcap("layout", "flat-ground.toml", "2", "[1.0]");
     let messages = first_messages(&mcap);
     let docs = documented_units();
     let layout: Value = serde_json::from_str(

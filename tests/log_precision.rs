@@ -223,20 +223,7 @@ fn logged_values_round_trip_within_the_documented_resolution() {
 #[test]
 fn a_fresh_mcap_carries_no_digits_beyond_the_documented_resolution() {
     let docs = documented_resolutions();
-    let dir = common::temp_dir("precision");
-    let mcap = dir.join("p.mcap");
-    let (code, _, err) = common::run_cli(&[
-        "run",
-        common::scenario("flat-ground.toml").to_str().unwrap(),
-        "--out",
-        mcap.to_str().unwrap(),
-        "--quiet",
-        "--set",
-        "duration=1",
-        "--set",
-        "snapshots.times=[]",
-    ]);
-    assert_eq!(code, 0, "{err}");
+    let mcap = common::run_to_mcap("precision", "flat-ground.toml", "1", "[]");
     let bytes = std::fs::read(&mcap).unwrap();
     let mut checked = 0;
     let mut problems = Vec::new();

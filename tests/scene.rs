@@ -90,20 +90,7 @@ fn num(v: &serde_json::Value, k: &str) -> f64 {
 /// the 3-D channels are `foxglove.SceneUpdate`.
 #[test]
 fn the_mcap_draws_the_cut_the_payload_and_the_reference_path() {
-    let dir = common::temp_dir("scene");
-    let mcap = dir.join("dig.mcap");
-    let (code, _, err) = common::run_cli(&[
-        "run",
-        common::scenario("dig-cycle.toml").to_str().unwrap(),
-        "--out",
-        mcap.to_str().unwrap(),
-        "--quiet",
-        "--set",
-        "duration=9.5",
-        "--set",
-        "snapshots.times=[]",
-    ]);
-    assert_eq!(code, 0, "{err}");
+    let mcap = common::run_to_mcap("scene", "dig-cycle.toml", "9.5", "[]");
     let bytes = std::fs::read(&mcap).unwrap();
     let mut scene = Vec::new();
     let mut path = Vec::new();

@@ -79,3 +79,24 @@ pub fn run_metrics(name: &str, set: &[&str], controller: Option<&str>) -> imstwi
     assert!(out.stopped.is_none(), "{name}: {:?}", out.stopped);
     out.metrics
 }
+
+/// `imstwin run SCENARIO --out DIR/FILE --quiet` with `duration` [s] and
+/// the snapshot `times` (TOML array text, e.g. "[]" or "[1.0]"); asserts a
+/// clean exit and returns the MCAP's path.
+pub fn run_to_mcap(tag: &str, name: &str, duration: &str, times: &str) -> PathBuf {
+    let dir = temp_dir(tag);
+    let mcap = dir.join(format!("{tag}.mcap"));
+    let (code, _, err) = run_cli(&[
+        "run",
+        scenario(name).to_str().unwrap(),
+        "--out",
+        mcap.to_str().unwrap(),
+        "--quiet",
+        "--set",
+        &format!("duration={duration}"),
+        "--set",
+        &format!("snapshots.times={times}"),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    mcap
+}
