@@ -69,6 +69,8 @@ pub struct Overlay {
 /// Most capsules the path is drawn with (it is thinned to fit): the
 /// scene's 2000 geoms hold the model, the cylinders, the soil and these.
 pub const MAX_PATH_SEGMENTS: usize = 400;
+/// Width of the reference path's lines in the snapshots [px].
+const PATH_LINE_WIDTH_PX: f64 = 3.0;
 
 /// An RGB picture, rows top-down.
 #[derive(Debug, Clone)]
@@ -318,13 +320,16 @@ impl<'m> Renderer<'m> {
                 if let Some((pos, mat, b)) = payload {
                     add_box(scene, pos, mat, b.size_m, b.rgba);
                 }
+                // The path as GL lines (width in pixels), not capsules:
+                // 400 capsules cost llvmpipe ~60 MB of binned triangles at
+                // the 1280x960x2 offscreen buffer (263 against 169 MB peak).
                 for w in path.windows(2) {
                     add_connector(
                         scene,
-                        ffi::mjGEOM_CAPSULE as i32,
+                        ffi::mjGEOM_LINE as i32,
                         w[0],
                         w[1],
-                        overlay.path_radius_m,
+                        PATH_LINE_WIDTH_PX,
                         overlay.path_rgba,
                     );
                 }
