@@ -469,7 +469,7 @@ fn a_payload_at_the_start_is_in_the_initial_equilibrium() {
 /// initial state, not booked as brought in). Under the PID: this tests the
 /// ledger's booking; C1 rings with this payload on the load-sensing pump
 /// (arm MAE 0.69 deg, 0.78 kJ of kinetic energy left at the end: the pump's
-/// set point follows the measured chamber, docs/reproduction.md "Open"),
+/// flow is shared 3 s of 12, docs/reproduction.md "Open"),
 /// which moves its ledger to 1.1e-3 by the step's own first-order work
 /// booking, not by the payload's.
 #[test]
