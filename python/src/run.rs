@@ -233,7 +233,7 @@ fn prepare(
 /// The outcome of one run and the joint names, or the library's error.
 type Ran = Result<(RunOutcome, Vec<String>), Error>;
 
-/// One run through `app::run_loaded_with`, the GIL released, and the
+/// One run through `app::run_loaded_with_on` (lean model stepping), the GIL released, and the
 /// Python exception of its controller if one raised (then the run stopped
 /// early, its MCAP finished and its metrics marked failed; an exception in
 /// `reset` fails the build: no outcome). A numerical failure is in the
@@ -249,8 +249,11 @@ fn run_one(
     let failure = Failure::new(&loaded.scenario.controller.kind);
     let stop = failure.stop.clone();
     let result = py.detach(|| {
+        // The full model describes the machine (URDF, pictures); the lean one
+        // steps (the CLI's way: the same metrics, bit for bit, tests/speed.rs).
         let model = app::load_model(&loaded.mjcf_path)?;
         app::check_model(&model, loaded)?;
+        let lean = app::load_physics_model(&loaded.mjcf_path)?;
         let names: Vec<String> =
             imstwin::sim::actuated_joints(&model, &loaded.mjcf_path.display().to_string())?
                 .into_iter()
@@ -265,10 +268,11 @@ fn run_one(
             snapshots: true,
         };
         let outcome = match ctl {
-            Ctl::Builtin => app::run_loaded(&model, loaded, &opts),
+            Ctl::Builtin => app::run_loaded_on(&lean, &model, loaded, &opts),
             Ctl::Object(obj) => {
                 let f = failure.clone();
-                app::run_loaded_with(
+                app::run_loaded_with_on(
+                    &lean,
                     &model,
                     loaded,
                     &opts,
