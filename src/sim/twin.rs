@@ -222,12 +222,8 @@ impl Twin {
         self.circuit
             .advance_with(dt, &self.x_p, &self.v_p, &self.v_disp, &mut self.force);
         for (j, joint) in self.joints.iter().enumerate() {
-            // perf: the name is formatted only for the message (not per step).
-            let st = self.circuit.actuator_state(j);
-            if bounds::check_actuator("", &st).is_err() {
-                bounds::check_actuator(&joint.cylinder_name(), &st)
-                    .map_err(|m| self.numerical(m))?;
-            }
+            bounds::check_actuator(|| joint.cylinder_name(), &self.circuit.actuator_state(j))
+                .map_err(|m| self.numerical(m))?;
         }
         bounds::check_supply(&self.circuit.supply_state()).map_err(|m| self.numerical(m))?;
 
