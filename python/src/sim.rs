@@ -101,7 +101,11 @@ struct Log {
 }
 
 struct Inner {
+    /// The full model: the URDF's geometry in the episode logs.
     model: Model,
+    /// The lean model of the same MJCF the twin steps (no visual geoms),
+    /// as `imstwin run` does: same physics, metrics bit for bit.
+    physics: Model,
     loaded: LoadedScenario,
     agent: String,
     joints: Vec<String>,
@@ -313,16 +317,17 @@ impl SimCore {
         if let Some(o) = &out {
             check_output(Path::new(o), &loaded, "out")?;
         }
-        let (model, joints) = py
+        let (model, physics, joints) = py
             .detach(|| {
                 let model = app::load_model(&loaded.mjcf_path)?;
                 app::check_model(&model, &loaded)?;
+                let physics = app::load_physics_model(&loaded.mjcf_path)?;
                 let joints: Vec<String> =
                     imstwin::sim::actuated_joints(&model, &loaded.mjcf_path.display().to_string())?
                         .into_iter()
                         .map(|j| j.name)
                         .collect();
-                Ok::<_, Error>((model, joints))
+                Ok::<_, Error>((model, physics, joints))
             })
             .map_err(to_py_err)?;
         let sc = &loaded.scenario;
@@ -331,6 +336,7 @@ impl SimCore {
         Ok(SimCore {
             inner: Mutex::new(Inner {
                 model,
+                physics,
                 loaded,
                 agent,
                 joints,
@@ -372,7 +378,7 @@ impl SimCore {
         let mut nominal = Vec::new();
         let started = Instant::now();
         let twin =
-            Twin::with_controllers(&inner.model, &sc, &inner.agent, &file, &mut |s: &Setup| {
+            Twin::with_controllers(&inner.physics, &sc, &inner.agent, &file, &mut |s: &Setup| {
                 let mut v = serde_json::to_value(s.nominal).map_err(|e| e.to_string())?;
                 v["dt_s"] = serde_json::json!(s.dt_s);
                 nominal.push(v);
@@ -387,9 +393,10 @@ impl SimCore {
             Some(o) => {
                 let dest = PathBuf::from(o.replace("{episode}", &inner.episode.to_string()));
                 let partial = partial_path(&dest);
+                let info = app::machine_info_for_logs(&twin, &inner.model);
                 let recorder = Recorder::create(
                     &partial,
-                    twin.machine_info(),
+                    &info,
                     &inner.loaded,
                     &inner.agent,
                     &inner.command_line,
