@@ -40,6 +40,15 @@ pub enum LogError {
         message: String,
     },
 
+    /// The MCAP writer thread stopped without an error of its own (it
+    /// panicked), or a write was asked after an earlier one had failed.
+    #[error("{path}: MCAP writer thread: {message}")]
+    WriterThread { path: PathBuf, message: String },
+
+    /// `IMSTWIN_MCAP_WRITER` holds a value other than `thread` or `inline`.
+    #[error("IMSTWIN_MCAP_WRITER={value}: allowed: thread (the default), inline")]
+    WriterMode { value: String },
+
     /// The kinematic tree cannot be turned into a URDF.
     #[error("URDF for robot '{robot}': {detail}")]
     Urdf { robot: String, detail: String },

@@ -10,6 +10,7 @@ pub mod foxglove;
 mod mcap_writer;
 pub mod plot;
 pub mod urdf;
+mod writer_thread;
 
 pub use error::LogError;
 pub use mcap_writer::{ChannelId, McapLog, McapSink, CHUNK_SIZE_BYTES, METADATA_NAME};
@@ -19,5 +20,5 @@ pub mod report;
 pub mod trace;
 
 pub use foxglove::LogLevel;
-pub use recorder::Recorder;
+pub use recorder::{Recorder, WriteMode};
 pub use trace::Trace;

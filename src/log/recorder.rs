@@ -11,11 +11,12 @@ use super::foxglove::{
     work_scene, CompressedImage, CylinderDrawing, FoxgloveSchema, FrameTransform, FrameTransforms,
     Log, LogLevel, Quaternion, RobotDescription, SceneUpdate, SoilDrawing, Timestamp, Vector3,
 };
-use super::mcap_writer::{ChannelId, McapLog};
+use super::mcap_writer::{ChannelId, McapLog, McapSink};
 use super::urdf::{body_pose_in_parent, urdf_from_bodies};
+use super::writer_thread::{Serve, WriterThread};
 use super::LogError;
 use crate::scenario::LoadedScenario;
-use crate::sim::disturbance::payload_box_m;
+use crate::sim::disturbance::{payload_box_m, SoilCut};
 use crate::sim::{EnergySample, JointSample, MachineInfo, Metrics, Sample, SceneSetup};
 use serde::{Deserialize, Serialize, Serializer};
 use std::collections::BTreeMap;
@@ -321,24 +322,70 @@ fn number_channel<T: Serialize + Default>(
     mcap.channel(topic, schema, &number_object_schema(schema, &f))
 }
 
-/// Writes one run's MCAP as it goes.
+/// Where a [`Recorder`]'s messages are built, serialized, compressed and
+/// written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum WriteMode {
+    /// On a writer thread that owns the MCAP (the default): the caller's
+    /// loop only decides what is due at each sample and, when something is,
+    /// copies the sample's numbers into a recycled buffer and queues it.
+    #[default]
+    Thread,
+    /// On the caller's thread, at each call (the file is the same: the
+    /// same code writes the same records in the same order).
+    Inline,
+}
+
+impl WriteMode {
+    /// The mode [`Recorder::create`] uses: `IMSTWIN_MCAP_WRITER` = `thread`
+    /// (or unset) or `inline` (to measure one against the other).
+    pub fn from_env() -> Result<WriteMode, LogError> {
+        match std::env::var("IMSTWIN_MCAP_WRITER") {
+            Err(_) => Ok(WriteMode::Thread),
+            Ok(v) if v.is_empty() || v == "thread" => Ok(WriteMode::Thread),
+            Ok(v) if v == "inline" => Ok(WriteMode::Inline),
+            Ok(value) => Err(LogError::WriterMode { value }),
+        }
+    }
+}
+
+/// Commands in flight between a [`Recorder`] and its writer thread at
+/// most (each a sample of a few kB, a log line or a snapshot). About 2.5 s
+/// of simulated time at the default rates: room for a chunk's compression
+/// (a few ms) without holding the step loop back; a disk slower than the
+/// log does (back-pressure), and memory stays bounded.
+pub const WRITER_QUEUE: usize = 256;
+
+/// Writes one run's MCAP as it goes: the caller's side decides what is due
+/// (log, tf and scene rates); a [`Writer`] builds, serializes and writes the
+/// messages, on its own thread ([`WriteMode::Thread`], the default) or
+/// inline.
+///
+/// Errors: a write that fails on the writer thread is returned (the same
+/// [`LogError`], naming the file and what was written) by the next call,
+/// and every call after it fails; what was written before stays readable.
+/// Dropping a recorder (e.g. while a panic unwinds the step loop) applies
+/// what is queued, finishes the file as far as it can (errors unchecked)
+/// and joins the thread.
 pub struct Recorder {
-    mcap: McapLog,
+    backend: Backend,
     path: PathBuf,
-    ch: Channels,
-    joint_names: Vec<String>,
-    body_names: Vec<String>,
-    body_parents: Vec<usize>,
-    /// Bodies with a joint of their own (the others are on /tf_static).
-    moving_bodies: Vec<usize>,
     next_log_t: f64,
     next_tf_t: f64,
     log_period: f64,
     tf_period: f64,
-    messages: u64,
-    /// The 3-D scene channels, once [`Recorder::set_scene`] was called.
-    scene: Option<SceneChannels>,
+    /// The `/scene` decision (made on the caller's side: when the next one
+    /// is due depends on whether the last one changed).
+    scene: Option<LoopScene>,
     next_scene_t: f64,
+    /// The text of the first error returned: every later call fails.
+    failed: Option<String>,
+}
+
+enum Backend {
+    Inline(Box<Writer>),
+    Thread(WriterThread<Writer>),
+    Finished,
 }
 
 /// Rate cap of `/scene` [Hz]: written when the soil or the payload changed
@@ -346,18 +393,137 @@ pub struct Recorder {
 /// change them every step; 10 Hz is smooth for a bucket at < 1 m/s).
 pub const SCENE_HZ: f64 = 10.0;
 
-/// `/cylinders`, `/scene` and what they draw.
-struct SceneChannels {
-    cylinders: ChannelId,
-    scene: ChannelId,
+/// What decides whether `/scene` is written.
+struct LoopScene {
     setup: SceneSetup,
     /// The last `/scene` written, to write it again only when it changed.
     last_scene: Option<SceneUpdate>,
+    /// Soil cut and payload of the last `/scene` built (written or found
+    /// the same as `last_scene`): the same inputs draw the same scene, so
+    /// it is not built again.
+    last_inputs: Option<(Option<SoilCut>, f64)>,
+}
+
+/// The messages and the MCAP of a run: everything that builds, serializes
+/// and writes, on whichever thread [`Recorder`] runs it.
+struct Writer {
+    mcap: McapLog,
+    ch: Channels,
+    joint_names: Vec<String>,
+    body_names: Vec<String>,
+    body_parents: Vec<usize>,
+    /// Bodies with a joint of their own (the others are on /tf_static).
+    moving_bodies: Vec<usize>,
+    messages: u64,
+    /// The 3-D scene channels, once the scene was set.
+    scene: Option<WriterScene>,
+}
+
+/// `/cylinders`, `/scene` and what they draw.
+struct WriterScene {
+    cylinders: ChannelId,
+    scene: ChannelId,
+    setup: SceneSetup,
+}
+
+/// What is due at one sample.
+struct Due {
+    tf: bool,
+    signals: bool,
+    /// A changed `/scene`, built on the caller's side.
+    scene: Option<Box<SceneUpdate>>,
+}
+
+/// One call of the recorder, for the writer.
+enum Command {
+    Record {
+        sample: Box<Sample>,
+        due: Due,
+    },
+    SetScene(Box<SceneSetup>),
+    Log {
+        t: f64,
+        level: LogLevel,
+        message: String,
+    },
+    Snapshot {
+        t: f64,
+        png: Vec<u8>,
+    },
+    Attach {
+        name: String,
+        media_type: &'static str,
+        data: Vec<u8>,
+        log_time_ns: u64,
+        create_time_ns: u64,
+    },
+}
+
+/// Copy what the writer reads of `s` into `dst`, reusing its buffers (no
+/// allocation once they have grown). The soil cut is left out: `/scene` is
+/// built on the caller's side.
+fn copy_for_writer(dst: &mut Sample, s: &Sample) {
+    // Destructured without `..`: a new field of `Sample` must be decided
+    // on here.
+    let Sample {
+        t_s,
+        joints,
+        passive_q_rad,
+        passive_qd_rad_s,
+        supply,
+        payload_kg,
+        tip_m,
+        soil_cut: _,
+        bodies,
+        control_tick,
+        energy,
+    } = s;
+    dst.t_s = *t_s;
+    dst.joints.clone_from(joints);
+    dst.passive_q_rad.clone_from(passive_q_rad);
+    dst.passive_qd_rad_s.clone_from(passive_qd_rad_s);
+    dst.supply = *supply;
+    dst.payload_kg = *payload_kg;
+    dst.tip_m = *tip_m;
+    dst.soil_cut = None;
+    dst.bodies.clone_from(bodies);
+    dst.control_tick = *control_tick;
+    dst.energy = *energy;
+}
+
+/// The metadata record of a run's MCAP.
+fn run_metadata(
+    machine: &MachineInfo,
+    loaded: &LoadedScenario,
+    controller: &str,
+    command_line: &str,
+) -> BTreeMap<String, String> {
+    let mut meta = BTreeMap::new();
+    meta.insert(
+        "imstwin_version".into(),
+        env!("CARGO_PKG_VERSION").to_string(),
+    );
+    meta.insert("scenario".into(), loaded.path.display().to_string());
+    meta.insert("controller".into(), controller.to_string());
+    meta.insert("seed".into(), loaded.scenario.seed.to_string());
+    meta.insert("command_line".into(), command_line.to_string());
+    meta.insert("overrides".into(), loaded.overrides.join(" "));
+    meta.insert(
+        "mujoco_version".into(),
+        super::foxglove::mujoco_version_text(machine.mujoco_version),
+    );
+    meta.insert("git_revision".into(), super::foxglove::git_revision());
+    meta.insert(
+        "wall_clock_start_utc".into(),
+        super::foxglove::utc_rfc3339(std::time::SystemTime::now()),
+    );
+    meta
 }
 
 impl Recorder {
     /// Create the file, write metadata, attachments, the robot description
-    /// and the static transforms.
+    /// and the static transforms; then hand the file to a writer thread
+    /// (or not: `IMSTWIN_MCAP_WRITER=inline`, see [`WriteMode::from_env`]).
     pub fn create(
         path: &Path,
         machine: &MachineInfo,
@@ -365,26 +531,48 @@ impl Recorder {
         controller: &str,
         command_line: &str,
     ) -> Result<Recorder, LogError> {
-        let mut meta = BTreeMap::new();
-        meta.insert(
-            "imstwin_version".into(),
-            env!("CARGO_PKG_VERSION").to_string(),
-        );
-        meta.insert("scenario".into(), loaded.path.display().to_string());
-        meta.insert("controller".into(), controller.to_string());
-        meta.insert("seed".into(), loaded.scenario.seed.to_string());
-        meta.insert("command_line".into(), command_line.to_string());
-        meta.insert("overrides".into(), loaded.overrides.join(" "));
-        meta.insert(
-            "mujoco_version".into(),
-            super::foxglove::mujoco_version_text(machine.mujoco_version),
-        );
-        meta.insert("git_revision".into(), super::foxglove::git_revision());
-        meta.insert(
-            "wall_clock_start_utc".into(),
-            super::foxglove::utc_rfc3339(std::time::SystemTime::now()),
-        );
-        let mut mcap = McapLog::create(path, &meta)?;
+        let mode = WriteMode::from_env()?;
+        Self::create_with(path, machine, loaded, controller, command_line, mode)
+    }
+
+    /// As [`Recorder::create`], writing as `mode` says.
+    pub fn create_with(
+        path: &Path,
+        machine: &MachineInfo,
+        loaded: &LoadedScenario,
+        controller: &str,
+        command_line: &str,
+        mode: WriteMode,
+    ) -> Result<Recorder, LogError> {
+        let meta = run_metadata(machine, loaded, controller, command_line);
+        let mcap = McapLog::create(path, &meta)?;
+        Self::start(mcap, path, machine, loaded, controller, mode)
+    }
+
+    /// As [`Recorder::create_with`], into any sink; `path` only names it in
+    /// errors (fault-injection tests).
+    pub fn with_sink(
+        sink: Box<dyn McapSink>,
+        path: &Path,
+        machine: &MachineInfo,
+        loaded: &LoadedScenario,
+        controller: &str,
+        command_line: &str,
+        mode: WriteMode,
+    ) -> Result<Recorder, LogError> {
+        let meta = run_metadata(machine, loaded, controller, command_line);
+        let mcap = McapLog::with_sink(sink, path, &meta)?;
+        Self::start(mcap, path, machine, loaded, controller, mode)
+    }
+
+    fn start(
+        mut mcap: McapLog,
+        path: &Path,
+        machine: &MachineInfo,
+        loaded: &LoadedScenario,
+        controller: &str,
+        mode: WriteMode,
+    ) -> Result<Recorder, LogError> {
         let mut messages = 0;
 
         // What the run was made of.
@@ -492,9 +680,8 @@ impl Recorder {
         let log = mcap.channel("/log", "foxglove.Log", Log::JSON_SCHEMA)?;
 
         let sim = &loaded.scenario.sim;
-        let mut rec = Recorder {
+        let mut writer = Writer {
             mcap,
-            path: path.to_path_buf(),
             ch: Channels {
                 tf,
                 joint_states,
@@ -517,15 +704,10 @@ impl Recorder {
             moving_bodies: (1..bodies.len())
                 .filter(|&b| !machine.body_fixed[b])
                 .collect(),
-            next_log_t: 0.0,
-            next_tf_t: 0.0,
-            log_period: 1.0 / sim.log_hz,
-            tf_period: 1.0 / sim.tf_hz,
             messages,
             scene: None,
-            next_scene_t: 0.0,
         };
-        rec.log(
+        writer.log(
             0.0,
             LogLevel::Info,
             &format!(
@@ -537,7 +719,80 @@ impl Recorder {
                 sim.control_dt
             ),
         )?;
-        Ok(rec)
+        let backend = match mode {
+            WriteMode::Inline => Backend::Inline(Box::new(writer)),
+            WriteMode::Thread => Backend::Thread(WriterThread::spawn(
+                writer,
+                WRITER_QUEUE,
+                "imstwin-mcap",
+                path.to_path_buf(),
+            )?),
+        };
+        Ok(Recorder {
+            backend,
+            path: path.to_path_buf(),
+            next_log_t: 0.0,
+            next_tf_t: 0.0,
+            log_period: 1.0 / sim.log_hz,
+            tf_period: 1.0 / sim.tf_hz,
+            scene: None,
+            next_scene_t: 0.0,
+            failed: None,
+        })
+    }
+
+    /// How this recorder writes.
+    pub fn mode(&self) -> Option<WriteMode> {
+        match self.backend {
+            Backend::Inline(_) => Some(WriteMode::Inline),
+            Backend::Thread(_) => Some(WriteMode::Thread),
+            Backend::Finished => None,
+        }
+    }
+
+    /// Fails if an earlier call failed or the writer thread has.
+    fn check(&mut self) -> Result<(), LogError> {
+        if let Some(first) = &self.failed {
+            return Err(LogError::WriterThread {
+                path: self.path.clone(),
+                message: format!("not written: an earlier write failed ({first})"),
+            });
+        }
+        if let Backend::Thread(th) = &self.backend {
+            if th.failed() {
+                let e = th.take_error().unwrap_or_else(|| LogError::WriterThread {
+                    path: self.path.clone(),
+                    message: "failed".into(),
+                });
+                self.failed = Some(e.to_string());
+                return Err(e);
+            }
+        }
+        Ok(())
+    }
+
+    /// Remember the first error.
+    fn note(&mut self, r: Result<(), LogError>) -> Result<(), LogError> {
+        if let Err(e) = &r {
+            if self.failed.is_none() {
+                self.failed = Some(e.to_string());
+            }
+        }
+        r
+    }
+
+    /// Apply `cmd` inline or queue it for the writer thread.
+    fn dispatch(&mut self, cmd: Command) -> Result<(), LogError> {
+        self.check()?;
+        let r = match &mut self.backend {
+            Backend::Inline(w) => w.apply(cmd, &mut |_| {}),
+            Backend::Thread(th) => th.send(cmd),
+            Backend::Finished => Err(LogError::WriterThread {
+                path: self.path.clone(),
+                message: "the log was already finished".into(),
+            }),
+        };
+        self.note(r)
     }
 
     /// Start the 3-D view's channels: `/cylinders` (barrel and rod of each
@@ -546,6 +801,167 @@ impl Recorder {
     /// `/reference_path` (the reference tip path, once, at t = 0). Call
     /// before the first [`Recorder::record`].
     pub fn set_scene(&mut self, setup: SceneSetup) -> Result<(), LogError> {
+        self.dispatch(Command::SetScene(Box::new(setup.clone())))?;
+        self.scene = Some(LoopScene {
+            setup,
+            last_scene: None,
+            last_inputs: None,
+        });
+        Ok(())
+    }
+
+    /// `/scene` at the sample's time if it is due and changed since the
+    /// last one written (then the next is due [`SCENE_HZ`] later).
+    fn scene_due(&mut self, s: &Sample) -> Option<SceneUpdate> {
+        let sc = self.scene.as_mut()?;
+        if s.t_s + 1e-9 < self.next_scene_t {
+            return None;
+        }
+        if let Some((cut, kg)) = &sc.last_inputs {
+            if *kg == s.payload_kg && *cut == s.soil_cut {
+                return None;
+            }
+        }
+        let timestamp = Timestamp::from_ns(ns(s.t_s));
+        let soil = sc
+            .setup
+            .soil_uncut
+            .as_ref()
+            .map(|uncut| soil_drawing(s.soil_cut.as_ref().unwrap_or(uncut)));
+        let size = payload_box_m(
+            s.payload_kg,
+            sc.setup.soil_density_kg_m3,
+            sc.setup.payload_box_m,
+        );
+        let mut msg = work_scene(timestamp, soil.as_ref(), size);
+        round_scene(&mut msg);
+        match &mut sc.last_inputs {
+            Some((cut, kg)) => {
+                cut.clone_from(&s.soil_cut);
+                *kg = s.payload_kg;
+            }
+            None => sc.last_inputs = Some((s.soil_cut.clone(), s.payload_kg)),
+        }
+        let same = sc
+            .last_scene
+            .as_ref()
+            .is_some_and(|last| same_drawing(last, &msg));
+        if same {
+            return None;
+        }
+        sc.last_scene = Some(msg.clone());
+        self.next_scene_t = s.t_s + 1.0 / SCENE_HZ;
+        Some(msg)
+    }
+
+    /// Log what is due at the sample's time. On the writer thread's side
+    /// only when something is due: a copy of the sample's numbers.
+    pub fn record(&mut self, s: &Sample) -> Result<(), LogError> {
+        let t = s.t_s;
+        let eps = 1e-9;
+        let tf = t + eps >= self.next_tf_t;
+        if tf {
+            self.next_tf_t += self.tf_period;
+        }
+        let signals = t + eps >= self.next_log_t;
+        if signals {
+            self.next_log_t += self.log_period;
+        }
+        let scene = self.scene_due(s);
+        self.check()?;
+        if !(tf || signals || s.energy.is_some() || scene.is_some()) {
+            return Ok(());
+        }
+        let due = Due {
+            tf,
+            signals,
+            scene: scene.map(Box::new),
+        };
+        let r = match &mut self.backend {
+            Backend::Inline(w) => w.record(s, &due),
+            Backend::Thread(th) => {
+                let mut sample = th.spare().unwrap_or_default();
+                copy_for_writer(&mut sample, s);
+                th.send(Command::Record { sample, due })
+            }
+            Backend::Finished => Err(LogError::WriterThread {
+                path: self.path.clone(),
+                message: "the log was already finished".into(),
+            }),
+        };
+        self.note(r)
+    }
+
+    /// A snapshot picture (PNG bytes) at time `t`.
+    pub fn snapshot(&mut self, t: f64, png: Vec<u8>) -> Result<(), LogError> {
+        self.dispatch(Command::Snapshot { t, png })
+    }
+
+    /// A line on /log.
+    pub fn log(&mut self, t: f64, level: LogLevel, message: &str) -> Result<(), LogError> {
+        self.dispatch(Command::Log {
+            t,
+            level,
+            message: message.to_string(),
+        })
+    }
+
+    /// Messages written so far (on the writer thread: as far as it got).
+    pub fn messages(&self) -> u64 {
+        match &self.backend {
+            Backend::Inline(w) => w.messages,
+            Backend::Thread(th) => th.written(),
+            Backend::Finished => 0,
+        }
+    }
+
+    /// Write the summary (metrics attached, a closing /log line) and
+    /// finish the file, checking every step (on the writer thread: after
+    /// everything queued; the thread is joined).
+    pub fn finish(mut self, t: f64, metrics: &Metrics) -> Result<PathBuf, LogError> {
+        let level = if metrics.failure.is_some() {
+            LogLevel::Error
+        } else if metrics.interrupted {
+            LogLevel::Warning
+        } else {
+            LogLevel::Info
+        };
+        let what = match (&metrics.failure, metrics.interrupted) {
+            (Some(f), _) => format!("run FAILED at t = {t:.3} s: {f}"),
+            (None, true) => format!("run INTERRUPTED at t = {t:.3} s"),
+            (None, false) => format!("run complete at t = {t:.3} s"),
+        };
+        self.log(t, level, &what)?;
+        let json = serde_json::to_vec_pretty(metrics).unwrap_or_default();
+        self.dispatch(Command::Attach {
+            name: "metrics.json".into(),
+            media_type: "application/json",
+            data: json,
+            log_time_ns: ns(t),
+            create_time_ns: super::foxglove::unix_ns(std::time::SystemTime::now()),
+        })?;
+        let r = match std::mem::replace(&mut self.backend, Backend::Finished) {
+            Backend::Inline(w) => w.finish(),
+            Backend::Thread(th) => th.finish(),
+            Backend::Finished => Err(LogError::WriterThread {
+                path: self.path.clone(),
+                message: "the log was already finished".into(),
+            }),
+        };
+        self.note(r)?;
+        Ok(self.path.clone())
+    }
+}
+
+impl Writer {
+    /// Write `msg` on `ch` at `t_ns` and count it.
+    fn put<T: Serialize>(&mut self, ch: ChannelId, t_ns: u64, msg: &T) -> Result<(), LogError> {
+        self.mcap.write(ch, t_ns, msg)?;
+        self.messages += 1;
+        Ok(())
+    }
+
+    fn set_scene(&mut self, setup: SceneSetup) -> Result<(), LogError> {
         let cylinders =
             self.mcap
                 .channel("/cylinders", SceneUpdate::NAME, SceneUpdate::JSON_SCHEMA)?;
@@ -560,70 +976,29 @@ impl Recorder {
         let mut msg = path_scene(Timestamp::from_ns(0), &setup.reference_tip_path_m);
         round_scene(&mut msg);
         self.put(path, 0, &msg)?;
-        self.scene = Some(SceneChannels {
+        self.scene = Some(WriterScene {
             cylinders,
             scene,
             setup,
-            last_scene: None,
         });
         Ok(())
     }
 
-    /// `/scene` at the sample's time, if it changed since the last one.
-    fn write_scene(&mut self, s: &Sample) -> Result<(), LogError> {
-        let Some(sc) = self.scene.as_mut() else {
-            return Ok(());
-        };
-        let timestamp = Timestamp::from_ns(ns(s.t_s));
-        let soil = sc
-            .setup
-            .soil_uncut
-            .as_ref()
-            .map(|uncut| soil_drawing(s.soil_cut.as_ref().unwrap_or(uncut)));
-        let size = payload_box_m(
-            s.payload_kg,
-            sc.setup.soil_density_kg_m3,
-            sc.setup.payload_box_m,
-        );
-        let mut msg = work_scene(timestamp, soil.as_ref(), size);
-        round_scene(&mut msg);
-        let same = sc
-            .last_scene
-            .as_ref()
-            .is_some_and(|last| same_drawing(last, &msg));
-        if same {
-            return Ok(());
-        }
-        let ch = sc.scene;
-        sc.last_scene = Some(msg.clone());
-        self.next_scene_t = s.t_s + 1.0 / SCENE_HZ;
-        self.put(ch, ns(s.t_s), &msg)
-    }
-
-    /// Write `msg` on `ch` at `t_ns` and count it.
-    fn put<T: Serialize>(&mut self, ch: ChannelId, t_ns: u64, msg: &T) -> Result<(), LogError> {
-        self.mcap.write(ch, t_ns, msg)?;
-        self.messages += 1;
-        Ok(())
-    }
-
-    /// Log what is due at the sample's time.
-    pub fn record(&mut self, s: &Sample) -> Result<(), LogError> {
-        let t = s.t_s;
-        let eps = 1e-9;
-        if t + eps >= self.next_tf_t {
-            self.next_tf_t += self.tf_period;
+    /// What is due at `s`, in the order: /tf (and /cylinders), the signals,
+    /// /energy, /scene.
+    fn record(&mut self, s: &Sample, due: &Due) -> Result<(), LogError> {
+        if due.tf {
             self.write_tf(s)?;
         }
-        if t + eps >= self.next_log_t {
-            self.next_log_t += self.log_period;
+        if due.signals {
             self.write_signals(s)?;
         }
         if let Some(e) = &s.energy {
-            self.put(self.ch.energy, ns(t), &EnergyMsg::from_sample(t, e))?;
+            self.put(self.ch.energy, ns(s.t_s), &EnergyMsg::from_sample(s.t_s, e))?;
         }
-        if self.scene.is_some() && t + eps >= self.next_scene_t {
-            self.write_scene(s)?;
+        if let (Some(msg), Some(sc)) = (&due.scene, &self.scene) {
+            let ch = sc.scene;
+            self.put(ch, ns(s.t_s), &**msg)?;
         }
         Ok(())
     }
@@ -715,15 +1090,14 @@ impl Recorder {
         self.put(self.ch.supply, time_ns, &SupplyMsg::from_sample(s))
     }
 
-    /// A snapshot picture (PNG bytes) at time `t`.
-    pub fn snapshot(&mut self, t: f64, png: Vec<u8>) -> Result<(), LogError> {
+    /// A snapshot picture and its /log line.
+    fn snapshot(&mut self, t: f64, png: Vec<u8>) -> Result<(), LogError> {
         let msg = CompressedImage::png(Timestamp::from_ns(ns(t)), "overview", png);
         self.put(self.ch.snapshot, ns(t), &msg)?;
         self.log(t, LogLevel::Info, &format!("snapshot at t = {t:.3} s"))
     }
 
-    /// A line on /log.
-    pub fn log(&mut self, t: f64, level: LogLevel, message: &str) -> Result<(), LogError> {
+    fn log(&mut self, t: f64, level: LogLevel, message: &str) -> Result<(), LogError> {
         let msg = Log {
             timestamp: Timestamp::from_ns(ns(t)),
             level,
@@ -734,38 +1108,40 @@ impl Recorder {
         };
         self.put(self.ch.log, ns(t), &msg)
     }
+}
 
-    pub fn messages(&self) -> u64 {
-        self.messages
+impl Serve for Writer {
+    type Command = Command;
+    type Spare = Box<Sample>;
+
+    fn apply(&mut self, cmd: Command, spare: &mut dyn FnMut(Box<Sample>)) -> Result<(), LogError> {
+        match cmd {
+            Command::Record { sample, due } => {
+                let r = self.record(&sample, &due);
+                spare(sample);
+                r
+            }
+            Command::SetScene(setup) => self.set_scene(*setup),
+            Command::Log { t, level, message } => self.log(t, level, &message),
+            Command::Snapshot { t, png } => self.snapshot(t, png),
+            Command::Attach {
+                name,
+                media_type,
+                data,
+                log_time_ns,
+                create_time_ns,
+            } => self
+                .mcap
+                .attach(&name, media_type, &data, log_time_ns, create_time_ns),
+        }
     }
 
-    /// Write the summary (metrics attached, a closing /log line) and
-    /// finish the file, checking every step.
-    pub fn finish(mut self, t: f64, metrics: &Metrics) -> Result<PathBuf, LogError> {
-        let level = if metrics.failure.is_some() {
-            LogLevel::Error
-        } else if metrics.interrupted {
-            LogLevel::Warning
-        } else {
-            LogLevel::Info
-        };
-        let what = match (&metrics.failure, metrics.interrupted) {
-            (Some(f), _) => format!("run FAILED at t = {t:.3} s: {f}"),
-            (None, true) => format!("run INTERRUPTED at t = {t:.3} s"),
-            (None, false) => format!("run complete at t = {t:.3} s"),
-        };
-        self.log(t, level, &what)?;
-        let json = serde_json::to_vec_pretty(metrics).unwrap_or_default();
-        self.mcap.attach(
-            "metrics.json",
-            "application/json",
-            &json,
-            ns(t),
-            super::foxglove::unix_ns(std::time::SystemTime::now()),
-        )?;
-        let path = self.path.clone();
-        self.mcap.finish()?;
-        Ok(path)
+    fn finish(self) -> Result<(), LogError> {
+        self.mcap.finish()
+    }
+
+    fn written(&self) -> u64 {
+        self.messages
     }
 }
 
