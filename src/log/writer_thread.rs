@@ -14,7 +14,7 @@ use super::LogError;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError};
 use std::sync::{mpsc, Arc, Mutex};
 use std::thread::JoinHandle;
 
@@ -107,10 +107,7 @@ impl<S: Serve> WriterThread<S> {
 
     /// A used buffer handed back by the thread, if one is waiting.
     pub fn spare(&self) -> Option<S::Spare> {
-        match self.spares.try_recv() {
-            Ok(b) => Some(b),
-            Err(TryRecvError::Empty | TryRecvError::Disconnected) => None,
-        }
+        self.spares.try_recv().ok()
     }
 
     /// Whether the thread has failed (one atomic load).
