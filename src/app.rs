@@ -445,8 +445,15 @@ pub fn run_loaded_with_on(
     if matches!(stopped, None | Some(Error::Interrupted { .. })) {
         if let Ok(last) = twin.final_sample() {
             if let Some(r) = recorder.as_mut() {
-                r.record(last)
-                    .map_err(|e| Error::output(opts.mcap.unwrap_or(Path::new("")), e))?;
+                // A write that failed on the writer thread may surface here
+                // (or below): as in the loop, the run goes on without the log.
+                if let Err(e) = r.record(last) {
+                    write_error = Some(Error::output(
+                        partial.as_deref().unwrap_or(Path::new("")),
+                        e,
+                    ));
+                    recorder = None;
+                }
             }
             if let Some(tr) = trace.as_mut() {
                 tr.record(last);
@@ -465,21 +472,33 @@ pub fn run_loaded_with_on(
                 "snapshots: {} rendered off the step loop in {:.3} s (+{:.3} s context setup)",
                 totals.frames, totals.render_s, totals.setup_s
             );
-            rec.log(t, crate::log::LogLevel::Info, &note)
-                .map_err(|e| Error::output(opts.mcap.unwrap_or(Path::new("")), e))?;
+            if let Err(e) = rec.log(t, crate::log::LogLevel::Info, &note) {
+                write_error = Some(Error::output(
+                    partial.as_deref().unwrap_or(Path::new("")),
+                    e,
+                ));
+                recorder = None;
+            }
         }
     }
     if let Some(rec) = recorder.as_mut() {
         for f in frames {
-            match f.png {
+            let written = match f.png {
                 Ok(png) => rec.snapshot(f.time, png),
                 Err(e) => rec.log(
                     f.time,
                     crate::log::LogLevel::Warning,
                     &format!("snapshot failed: {e}"),
                 ),
+            };
+            if let Err(e) = written {
+                write_error = Some(Error::output(
+                    partial.as_deref().unwrap_or(Path::new("")),
+                    e,
+                ));
+                recorder = None;
+                break;
             }
-            .map_err(|e| Error::output(opts.mcap.unwrap_or(Path::new("")), e))?;
         }
     }
     let mut metrics = twin.metrics(&loaded.stem(), wall);

@@ -449,3 +449,11 @@ fn the_writer_mode_setting_is_checked() {
     assert_eq!(written[0], written[1]);
     assert_eq!(written[1], written[2]);
 }
+
+/// The Python Sim keeps a recorder in its state behind a mutex: it must
+/// stay `Send` with its thread.
+#[test]
+fn a_recorder_can_move_between_threads() {
+    fn send<T: Send>() {}
+    send::<Recorder>();
+}
