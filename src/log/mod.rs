@@ -4,6 +4,14 @@
 //!
 //! Pure Rust: nothing here talks to MuJoCo; the sim copies what it needs
 //! (body poses, joint signals) into these plain types.
+//!
+//! A run's [`Recorder`] writes on a writer thread by default
+//! ([`WriteMode::Thread`]): the step loop decides what is due at each
+//! sample and queues a copy of the sample's numbers (recycled buffers,
+//! a bounded queue of [`recorder::WRITER_QUEUE`] commands); the thread owns
+//! the [`McapLog`] and builds, serializes, compresses and writes. The file
+//! is the one the inline mode ([`WriteMode::Inline`],
+//! `IMSTWIN_MCAP_WRITER=inline`) writes, record for record.
 
 mod error;
 pub mod foxglove;
