@@ -67,9 +67,21 @@ pub struct BenchReport {
     pub contact_stage_skipped: f64,
     /// step_us / bare_mj_step_us.
     pub overhead_ratio: f64,
-    /// Full MCAP logging (lean model steps, URDF from the full model).
+    /// Full MCAP logging (lean model steps, URDF from the full model),
+    /// the MCAP written on its writer thread (the default): wall clock of
+    /// the whole run, creating and finishing the file included.
     pub realtime_factor_logged: f64,
     pub step_us_logged: f64,
+    /// The same logged runs, simulated s per CPU s of the step loop's own
+    /// thread (what logging costs the one core the loop runs on; mean over
+    /// the repetitions, where the wall-clock figures take the best) ...
+    pub realtime_factor_logged_loop_cpu: f64,
+    /// ... and per CPU s of the whole process (writer thread included;
+    /// `/proc/self/stat` counts 10 ms ticks: null when no tick was counted).
+    pub realtime_factor_logged_process_cpu: f64,
+    /// The same with the MCAP written inline on the step loop's thread
+    /// (`IMSTWIN_MCAP_WRITER=inline`): what the writer thread buys.
+    pub realtime_factor_logged_inline: f64,
     pub mcap_bytes: u64,
     /// The run with MCAP logging and the scenario's snapshots (the README's
     /// main command): simulated s per wall s of the step loop (the render
@@ -105,6 +117,52 @@ pub struct BenchReport {
     /// The 1-minute load average before the bench (a busy machine slows
     /// every figure).
     pub load_average_1min: f64,
+}
+
+/// CPU time this thread has run [s] (`/proc/thread-self/schedstat`, ns).
+fn thread_cpu_s() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|t| t.split_whitespace().next()?.parse::<f64>().ok())
+        .map_or(f64::NAN, |ns| ns * 1e-9)
+}
+
+/// CPU time of the whole process, every thread, user + system [s]
+/// (`/proc/self/stat`, clock ticks of 1/100 s).
+fn process_cpu_s() -> f64 {
+    let Ok(t) = std::fs::read_to_string("/proc/self/stat") else {
+        return f64::NAN;
+    };
+    // Fields after the command name in parentheses: utime and stime are
+    // fields 14 and 15, i.e. 12 and 13 after ")".
+    let rest = t.rsplit_once(')').map_or("", |(_, r)| r);
+    let f: Vec<f64> = rest
+        .split_whitespace()
+        .skip(11)
+        .take(2)
+        .filter_map(|x| x.parse().ok())
+        .collect();
+    if f.len() == 2 {
+        (f[0] + f[1]) / 100.0
+    } else {
+        f64::NAN
+    }
+}
+
+/// Runs `f` with `IMSTWIN_MCAP_WRITER` set to `mode`, then restores the
+/// variable. The bench is single-threaded between its measurements (every
+/// writer thread of an earlier run has been joined), so no thread reads
+/// the environment while it changes.
+fn with_writer_mode<T>(mode: &str, f: impl FnOnce() -> T) -> T {
+    const VAR: &str = "IMSTWIN_MCAP_WRITER";
+    let before = std::env::var_os(VAR);
+    std::env::set_var(VAR, mode);
+    let out = f();
+    match before {
+        Some(v) => std::env::set_var(VAR, v),
+        None => std::env::remove_var(VAR),
+    }
+    out
 }
 
 fn peak_rss_mb() -> f64 {
@@ -466,10 +524,20 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
     // Full MCAP logging (every channel; the snapshots are timed apart).
     reset_peak_rss();
     let tmp = std::env::temp_dir().join(format!("imstwin-bench-{}.mcap", std::process::id()));
-    let (logged_best, _) = timed_runs(&lean, &full, &loaded, &quiet(Some(&tmp)), reps)?;
+    let (loop_cpu0, process_cpu0) = (thread_cpu_s(), process_cpu_s());
+    let (logged_best, _) = with_writer_mode("thread", || {
+        timed_runs(&lean, &full, &loaded, &quiet(Some(&tmp)), reps)
+    })?;
+    let loop_cpu = (thread_cpu_s() - loop_cpu0) / reps as f64;
+    let process_cpu = (process_cpu_s() - process_cpu0) / reps as f64;
     let mcap_bytes = std::fs::metadata(&tmp).map(|m| m.len()).unwrap_or(0);
     let _ = std::fs::remove_file(&tmp);
     let peak_rss_mb_logged = peak_rss_mb();
+    check_stop()?;
+    let (logged_inline_best, _) = with_writer_mode("inline", || {
+        timed_runs(&lean, &full, &loaded, &quiet(Some(&tmp)), reps)
+    })?;
+    let _ = std::fs::remove_file(&tmp);
 
     // The same at a 2 ms physics step.
     check_stop()?;
@@ -484,7 +552,9 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
         best2 = best2.min(wall);
     }
     let bare_us_2ms = bare_step_us(&lean, 0.002, steps2, reps, true, &stop)?;
-    let (logged2_best, _) = timed_runs(&lean, &full, &loaded2, &quiet(Some(&tmp)), reps)?;
+    let (logged2_best, _) = with_writer_mode("thread", || {
+        timed_runs(&lean, &full, &loaded2, &quiet(Some(&tmp)), reps)
+    })?;
     let _ = std::fs::remove_file(&tmp);
 
     // The README's main command (MCAP and snapshots), once.
@@ -536,6 +606,14 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
         overhead_ratio: step_us / bare_us,
         realtime_factor_logged: sc.duration / logged_best,
         step_us_logged: logged_best / steps as f64 * 1e6,
+        realtime_factor_logged_loop_cpu: sc.duration / loop_cpu,
+        // Ticks of 10 ms: a bench too short to count one reports null.
+        realtime_factor_logged_process_cpu: if process_cpu > 0.0 {
+            sc.duration / process_cpu
+        } else {
+            f64::NAN
+        },
+        realtime_factor_logged_inline: sc.duration / logged_inline_best,
         mcap_bytes,
         realtime_factor_rendered,
         rendered_run_wall_s,
@@ -566,7 +644,8 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
     } else {
         output::print(&format!(
             "{}: {:.0}x real time ({:.2} us/step: bare lean mj_step {:.2} (ungated {:.2}, full model {:.2}), \
-             hydraulics {:.2}, control {:.2}, bookkeeping {:.2}), logged {:.0}x, with snapshots {:.0}x \
+             hydraulics {:.2}, control {:.2}, bookkeeping {:.2}), logged {:.0}x (loop thread's CPU {:.0}x, \
+             process CPU {:.0}x; inline writer {:.0}x), with snapshots {:.0}x \
              ({:.2} s wall); at 2 ms: {:.0}x ({:.0}x logged); peak RSS {:.1} MB unlogged, {:.1} logged, \
              {:.1} rendered ({}, load {:.2})\n",
             report.scenario,
@@ -579,6 +658,9 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
             report.control_us,
             report.bookkeeping_us,
             report.realtime_factor_logged,
+            report.realtime_factor_logged_loop_cpu,
+            report.realtime_factor_logged_process_cpu,
+            report.realtime_factor_logged_inline,
             report.realtime_factor_rendered,
             report.rendered_run_wall_s,
             report.realtime_factor_2ms,

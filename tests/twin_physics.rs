@@ -313,6 +313,8 @@ fn bench_reports_every_field() {
         "bare_mj_step_us",
         "overhead_ratio",
         "realtime_factor_logged",
+        "realtime_factor_logged_loop_cpu",
+        "realtime_factor_logged_inline",
         "peak_rss_mb",
     ] {
         let x = v[k].as_f64().unwrap_or_else(|| panic!("{k} in {out}"));
