@@ -9,7 +9,10 @@
 use std::env;
 use std::path::{Path, PathBuf};
 
-const PACKAGES: &str = "apt-get install -y libmujoco-dev libosmesa6-dev libclang-dev";
+// libosmesa6 (the runtime library, loaded when a picture is made) is not
+// needed to build; the README's command installs libosmesa6-dev, which
+// brings it.
+const PACKAGES: &str = "apt-get install -y libmujoco-dev libclang-dev";
 
 fn fail(msg: &str) -> ! {
     eprintln!("\nerror: {msg}\n  on Debian: {PACKAGES}\n");
@@ -80,13 +83,11 @@ fn main() {
     let include = include_dir();
     let dirs = lib_dirs();
     let mujoco_dir = find_lib(&dirs, "mujoco", "libmujoco-dev");
-    let osmesa_dir = find_lib(&dirs, "OSMesa", "libosmesa6-dev");
     println!("cargo:rustc-link-search=native={}", mujoco_dir.display());
-    if osmesa_dir != mujoco_dir {
-        println!("cargo:rustc-link-search=native={}", osmesa_dir.display());
-    }
     println!("cargo:rustc-link-lib=dylib=mujoco");
-    println!("cargo:rustc-link-lib=dylib=OSMesa");
+    // OSMesa is not linked: src/mujoco/ffi.rs loads libOSMesa.so.8 with
+    // dlopen when the first picture is made (linking it maps and relocates
+    // LLVM in every process, ~42 MB RSS). Nothing of it is needed to build.
 
     // The headers include each other as <mujoco/...> in newer versions and
     // "..." in 2.2.2; give clang both the folder and its parent.

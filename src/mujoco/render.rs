@@ -123,6 +123,7 @@ pub struct Renderer<'m> {
     model: &'m Model,
     width: u32,
     height: u32,
+    gl: &'static ffi::OsMesa,
     ctx: ffi::OSMesaContext,
     // OSMesa's default framebuffer; MuJoCo draws into its own FBO.
     _buffer: Vec<u8>,
@@ -143,20 +144,22 @@ impl<'m> Renderer<'m> {
                  (<visual><global offwidth offheight> in the MJCF)"
             )));
         }
+        // Loaded on the first renderer of the process (not at start).
+        let gl = ffi::osmesa().map_err(MjError::Render)?;
         let mut buffer = vec![0u8; (width * height * 4) as usize];
         // SAFETY: plain OSMesa calls; the buffer outlives the context (both
         // owned by self, the context destroyed first in Drop).
-        let ctx = unsafe {
-            ffi::OSMesaCreateContextExt(ffi::OSMESA_RGBA, 24, 8, 0, std::ptr::null_mut())
-        };
+        let ctx =
+            unsafe { (gl.CreateContextExt)(ffi::OSMESA_RGBA, 24, 8, 0, std::ptr::null_mut()) };
         if ctx.is_null() {
-            return Err(MjError::Render(
-                "OSMesaCreateContextExt failed (is libosmesa6 installed?)".into(),
-            ));
+            return Err(MjError::Render(format!(
+                "OSMesaCreateContextExt failed ({} is loaded but made no context)",
+                ffi::OSMESA_LIBRARY
+            )));
         }
         // SAFETY: valid context and buffer of width*height RGBA bytes.
         let ok = unsafe {
-            ffi::OSMesaMakeCurrent(
+            (gl.MakeCurrent)(
                 ctx,
                 buffer.as_mut_ptr().cast(),
                 ffi::GL_UNSIGNED_BYTE,
@@ -166,7 +169,7 @@ impl<'m> Renderer<'m> {
         };
         if ok == 0 {
             // SAFETY: context made above.
-            unsafe { ffi::OSMesaDestroyContext(ctx) };
+            unsafe { (gl.DestroyContext)(ctx) };
             return Err(MjError::Render("OSMesaMakeCurrent failed".into()));
         }
         let mut scene: Box<ffi::mjvScene> = Box::default();
@@ -190,6 +193,7 @@ impl<'m> Renderer<'m> {
             model,
             width,
             height,
+            gl,
             ctx,
             _buffer: buffer,
             scene,
@@ -284,7 +288,7 @@ impl<'m> Renderer<'m> {
             // SAFETY: the context is current on this thread; structs were
             // made for this model; rgb holds width*height*3 bytes.
             unsafe {
-                ffi::OSMesaMakeCurrent(
+                (self.gl.MakeCurrent)(
                     self.ctx,
                     self._buffer.as_mut_ptr().cast(),
                     ffi::GL_UNSIGNED_BYTE,
@@ -526,7 +530,7 @@ impl Drop for Renderer<'_> {
         // made current since); then the scene (plain memory), then the
         // context itself.
         unsafe {
-            ffi::OSMesaMakeCurrent(
+            (self.gl.MakeCurrent)(
                 self.ctx,
                 self._buffer.as_mut_ptr().cast(),
                 ffi::GL_UNSIGNED_BYTE,
@@ -535,7 +539,7 @@ impl Drop for Renderer<'_> {
             );
             ffi::mjr_freeContext(&mut *self.context);
             ffi::mjv_freeScene(&mut *self.scene);
-            ffi::OSMesaDestroyContext(self.ctx);
+            (self.gl.DestroyContext)(self.ctx);
         }
     }
 }
