@@ -56,7 +56,12 @@ fn child_process_entry() {
 /// Run `child_process_entry` in a child doing `what`; its output lines.
 fn child(what: &str) -> String {
     let o = Command::new(std::env::current_exe().unwrap())
-        .args(["--exact", "child_process_entry", "--nocapture", "--test-threads=1"])
+        .args([
+            "--exact",
+            "child_process_entry",
+            "--nocapture",
+            "--test-threads=1",
+        ])
         .env(CHILD_ENV, what)
         .env_remove("IMSTWIN_OSMESA_LIBRARY")
         .output()
@@ -98,8 +103,14 @@ fn a_process_that_renders_maps_osmesa_and_llvm_from_its_first_picture_on() {
     let before = line(&out, "BEFORE-RENDER ");
     let after = line(&out, "AFTER-RENDER ");
     for lib in GL_LIBS {
-        assert!(!before.contains(lib), "{lib} mapped before the render: {before}");
-        assert!(after.contains(lib), "{lib} not mapped after a render: {after}");
+        assert!(
+            !before.contains(lib),
+            "{lib} mapped before the render: {before}"
+        );
+        assert!(
+            after.contains(lib),
+            "{lib} not mapped after a render: {after}"
+        );
     }
 }
 
@@ -146,7 +157,13 @@ fn a_run_with_snapshots_and_no_osmesa_still_writes_its_log_and_metrics() {
     let o = common::imstwin()
         .arg("run")
         .arg(common::scenario("flat-ground.toml"))
-        .args(["--set", "duration=1", "--set", "snapshots.times=[0.5]", "--out"])
+        .args([
+            "--set",
+            "duration=1",
+            "--set",
+            "snapshots.times=[0.5]",
+            "--out",
+        ])
         .arg(&mcap)
         .arg("--metrics")
         .arg(&json)
@@ -160,5 +177,8 @@ fn a_run_with_snapshots_and_no_osmesa_still_writes_its_log_and_metrics() {
         serde_json::from_slice(&std::fs::read(&json).unwrap()).expect("metrics JSON");
     assert!(metrics.is_object());
     let bytes = std::fs::read(&mcap).unwrap();
-    assert!(bytes.ends_with(b"\x89MCAP0\r\n"), "the MCAP was not finished");
+    assert!(
+        bytes.ends_with(b"\x89MCAP0\r\n"),
+        "the MCAP was not finished"
+    );
 }

@@ -69,6 +69,9 @@ pub struct Overlay {
 /// Most capsules the path is drawn with (it is thinned to fit): the
 /// scene's 2000 geoms hold the model, the cylinders, the soil and these.
 pub const MAX_PATH_SEGMENTS: usize = 400;
+/// Side of OSMesa's own framebuffer [px]: nothing is drawn into it (MuJoCo
+/// renders into its offscreen buffer), so it is as small as it can be.
+const WINDOW_PX: i32 = 1;
 /// Width of the reference path's lines in the snapshots [px].
 const PATH_LINE_WIDTH_PX: f64 = 3.0;
 
@@ -125,7 +128,8 @@ pub struct Renderer<'m> {
     height: u32,
     gl: &'static ffi::OsMesa,
     ctx: ffi::OSMesaContext,
-    // OSMesa's default framebuffer; MuJoCo draws into its own FBO.
+    // OSMesa's default framebuffer (WINDOW_PX square); MuJoCo draws into
+    // its own offscreen framebuffer.
     _buffer: Vec<u8>,
     scene: Box<ffi::mjvScene>,
     context: Box<ffi::mjrContext>,
@@ -146,7 +150,7 @@ impl<'m> Renderer<'m> {
         }
         // Loaded on the first renderer of the process (not at start).
         let gl = ffi::osmesa().map_err(MjError::Render)?;
-        let mut buffer = vec![0u8; (width * height * 4) as usize];
+        let mut buffer = vec![0u8; (WINDOW_PX * WINDOW_PX * 4) as usize];
         // SAFETY: plain OSMesa calls; the buffer outlives the context (both
         // owned by self, the context destroyed first in Drop).
         let ctx =
@@ -157,14 +161,14 @@ impl<'m> Renderer<'m> {
                 ffi::OSMESA_LIBRARY
             )));
         }
-        // SAFETY: valid context and buffer of width*height RGBA bytes.
+        // SAFETY: valid context and buffer of WINDOW_PX^2 RGBA bytes.
         let ok = unsafe {
             (gl.MakeCurrent)(
                 ctx,
                 buffer.as_mut_ptr().cast(),
                 ffi::GL_UNSIGNED_BYTE,
-                width as i32,
-                height as i32,
+                WINDOW_PX,
+                WINDOW_PX,
             )
         };
         if ok == 0 {
@@ -185,7 +189,17 @@ impl<'m> Renderer<'m> {
                 ffi::mjv_defaultOption(&mut *option);
                 ffi::mjv_defaultCamera(&mut *camera);
                 ffi::mjv_makeScene(model.as_ptr(), &mut *scene, 2000);
-                ffi::mjr_makeContext(model.as_ptr(), &mut *context, ffi::mjFONTSCALE_150 as i32);
+                // MuJoCo sizes its offscreen buffer from the model's
+                // offwidth/offheight; llvmpipe's memory grows with it (and
+                // with offsamples), so the buffer is made the picture's
+                // size: a bitwise copy of the mjModel struct (arrays
+                // shared, read only by mjr_makeContext, never freed) with
+                // that size. The model's offwidth/offheight stay the
+                // largest picture allowed.
+                let mut sized: ffi::mjModel = std::ptr::read(model.as_ptr());
+                sized.vis.global.offwidth = width as i32;
+                sized.vis.global.offheight = height as i32;
+                ffi::mjr_makeContext(&sized, &mut *context, ffi::mjFONTSCALE_150 as i32);
                 ffi::mjr_setBuffer(ffi::mjFB_OFFSCREEN as i32, &mut *context);
             }
         });
@@ -292,8 +306,8 @@ impl<'m> Renderer<'m> {
                     self.ctx,
                     self._buffer.as_mut_ptr().cast(),
                     ffi::GL_UNSIGNED_BYTE,
-                    self.width as i32,
-                    self.height as i32,
+                    WINDOW_PX,
+                    WINDOW_PX,
                 );
                 ffi::mjv_updateScene(
                     m,
@@ -534,8 +548,8 @@ impl Drop for Renderer<'_> {
                 self.ctx,
                 self._buffer.as_mut_ptr().cast(),
                 ffi::GL_UNSIGNED_BYTE,
-                self.width as i32,
-                self.height as i32,
+                WINDOW_PX,
+                WINDOW_PX,
             );
             ffi::mjr_freeContext(&mut *self.context);
             ffi::mjv_freeScene(&mut *self.scene);
