@@ -290,7 +290,10 @@ impl<'m> Renderer<'m> {
             }
             _ => None,
         };
-        let path = thinned(&overlay.path_m, MAX_PATH_SEGMENTS);
+        let path = thinned(
+            &simplified(&overlay.path_m, PATH_TOLERANCE_M),
+            MAX_PATH_SEGMENTS,
+        );
         let d = data.as_ptr();
         let (scene, context, option, cam) = (
             &mut *self.scene,
@@ -442,6 +445,59 @@ fn quat_to_mat([w, x, y, z]: [f64; 4]) -> [f64; 9] {
         2.0 * (y * z + w * x),
         1.0 - 2.0 * (x * x + y * y),
     ]
+}
+
+/// How far the drawn reference path may leave the sampled one [m]: under a
+/// pixel of the largest picture (1280 px over the overview camera's ~10 m
+/// at the machine: ~8 mm a pixel).
+const PATH_TOLERANCE_M: f64 = 0.002;
+
+/// `points` with every point dropped that lies within `tol_m` of the chord
+/// between the points kept around it (Douglas-Peucker): first and last
+/// kept, no point of the input farther than `tol_m` from the result. Each
+/// segment is a geom, and llvmpipe stores every geom's draw and state for
+/// the frame (~25 KB each): a straight stretch of the path needs one.
+fn simplified(points: &[[f64; 3]], tol_m: f64) -> Vec<[f64; 3]> {
+    if points.len() <= 2 {
+        return points.to_vec();
+    }
+    let mut keep = vec![false; points.len()];
+    keep[0] = true;
+    keep[points.len() - 1] = true;
+    let mut spans = vec![(0, points.len() - 1)];
+    while let Some((a, b)) = spans.pop() {
+        let (mut far, mut far_d) = (a, 0.0);
+        for (i, p) in points.iter().enumerate().take(b).skip(a + 1) {
+            let d = distance_to_segment(*p, points[a], points[b]);
+            if d > far_d {
+                (far, far_d) = (i, d);
+            }
+        }
+        if far_d > tol_m {
+            keep[far] = true;
+            spans.push((a, far));
+            spans.push((far, b));
+        }
+    }
+    points
+        .iter()
+        .zip(keep)
+        .filter_map(|(p, k)| k.then_some(*p))
+        .collect()
+}
+
+/// Distance from `p` to the segment `a`-`b` [m].
+fn distance_to_segment(p: [f64; 3], a: [f64; 3], b: [f64; 3]) -> f64 {
+    let ab = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    let ap = [p[0] - a[0], p[1] - a[1], p[2] - a[2]];
+    let len2 = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2];
+    let t = if len2 > 0.0 {
+        ((ap[0] * ab[0] + ap[1] * ab[1] + ap[2] * ab[2]) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let d = [ap[0] - t * ab[0], ap[1] - t * ab[1], ap[2] - t * ab[2]];
+    (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
 }
 
 /// At most `max_segments + 1` of `points`, evenly spread, first and last kept.
@@ -712,4 +768,36 @@ fn worker_main(
 
 fn clone_err(e: &MjError) -> MjError {
     MjError::Render(e.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_simplified_path_stays_within_tolerance_and_drops_straight_stretches() {
+        // A straight run of 500 points, then a quarter circle of 500.
+        let mut pts: Vec<[f64; 3]> = (0..500).map(|i| [i as f64 * 0.002, 0.0, 1.0]).collect();
+        let (cx, r) = (pts[499][0], 0.5);
+        pts.extend((1..=500).map(|i| {
+            let a = i as f64 / 500.0 * std::f64::consts::FRAC_PI_2;
+            [cx + r * a.sin(), 0.0, 1.0 + r - r * a.cos()]
+        }));
+        let tol = 0.002;
+        let s = simplified(&pts, tol);
+        assert_eq!(s.first(), pts.first());
+        assert_eq!(s.last(), pts.last());
+        // The straight run is one segment; the arc needs a handful.
+        let straight = s.iter().filter(|p| p[2] == 1.0).count();
+        assert!(straight <= 2, "{straight} points kept on the straight run");
+        assert!(s.len() > 5 && s.len() < 40, "{} points kept", s.len());
+        // No input point farther than tol from the drawn polyline.
+        for p in &pts {
+            let d = s
+                .windows(2)
+                .map(|w| distance_to_segment(*p, w[0], w[1]))
+                .fold(f64::INFINITY, f64::min);
+            assert!(d <= tol + 1e-12, "{p:?} is {d} m off the simplified path");
+        }
+    }
 }
