@@ -6,6 +6,11 @@
   <visual>
     <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>
     <rgba haze="0.15 0.25 0.35 1"/>
+    <!-- offwidth/offheight: the largest picture allowed; the renderer makes its offscreen
+         buffer the size of the picture asked for (llvmpipe's memory grows with it).
+         offsamples: antialiasing. llvmpipe (OSMesa) does 4x for any value above 0 (1, 2 and 4
+         give the same picture); 0 turns it off: jagged edges on the boom, rods and path lines,
+         about 7 MB less peak memory at 640x480. -->
     <global azimuth="90" elevation="-12" offwidth="1280" offheight="960"/>
     <quality offsamples="2" shadowsize="1024"/>
   </visual>
