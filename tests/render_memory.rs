@@ -38,7 +38,7 @@ fn child_process_entry() {
     let Ok(what) = std::env::var(CHILD_ENV) else {
         return;
     };
-    let model = Model::load(&common::root().join("mjcf/scene.xml")).expect("load the scene");
+    let model = Model::load(common::root().join("mjcf/scene.xml")).expect("load the scene");
     let mut data = Data::new(&model).expect("data");
     for _ in 0..200 {
         data.step().expect("step");
