@@ -10,7 +10,7 @@
 
 mod common;
 
-use imstwin::mujoco::render::Renderer;
+use imstwin::mujoco::render::{RenderSpec, RenderWorker, Renderer};
 use imstwin::mujoco::{Data, Model};
 use std::process::Command;
 
@@ -31,6 +31,16 @@ fn mapped_libraries() -> Vec<String> {
     libs
 }
 
+/// A field of /proc/self/status [kB].
+fn status_kb(field: &str) -> u64 {
+    let status = std::fs::read_to_string("/proc/self/status").expect("read /proc/self/status");
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix(field)?.strip_prefix(':'))
+        .and_then(|v| v.split_whitespace().next()?.parse().ok())
+        .unwrap_or_else(|| panic!("no {field} in /proc/self/status"))
+}
+
 /// Not a test of its own: the child's work when `RENDER_MAPS_CHILD` is set
 /// (the parent tests below start it); without it, returns at once.
 #[test]
@@ -44,6 +54,21 @@ fn child_process_entry() {
         data.step().expect("step");
     }
     println!("BEFORE-RENDER {}", mapped_libraries().join(" "));
+    if what == "worker" {
+        let worker = RenderWorker::spawn(RenderSpec {
+            mjcf: common::root().join("mjcf/scene.xml"),
+            width: 640,
+            height: 480,
+            camera: Some("overview".into()),
+            cylinders: Vec::new(),
+        })
+        .expect("spawn the render worker");
+        data.forward().expect("forward");
+        worker.submit(data.pose()).expect("submit");
+        let (frames, _) = worker.finish().expect("finish");
+        assert!(frames.len() == 1 && frames[0].png.is_ok(), "{frames:?}");
+        println!("RSS-KB {} {}", status_kb("VmHWM"), status_kb("VmRSS"));
+    }
     if what == "render" {
         let mut r = Renderer::new(&model, 64, 48).expect("render context");
         data.forward().expect("forward");
@@ -180,5 +205,24 @@ fn a_run_with_snapshots_and_no_osmesa_still_writes_its_log_and_metrics() {
     assert!(
         bytes.ends_with(b"\x89MCAP0\r\n"),
         "the MCAP was not finished"
+    );
+}
+
+#[test]
+fn the_render_worker_gives_its_memory_back_when_its_queue_is_done() {
+    // One 640x480 picture on the worker, then the peak and the resident
+    // set once `finish` returned: llvmpipe's context, buffers and JIT
+    // scratch are freed and trimmed, so most of what the render added is
+    // gone (LLVM's and OSMesa's code pages stay mapped, ~65 MB). Here
+    // (Mesa 22.3): 129 MB peak, 82 MB after with the trim, 109 MB without.
+    let out = child("worker");
+    let kb: Vec<u64> = line(&out, "RSS-KB ")
+        .split_whitespace()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let (peak, now) = (kb[0], kb[1]);
+    assert!(
+        peak >= now + 33_000,
+        "peak {peak} kB, {now} kB after the worker finished: the render's memory was kept"
     );
 }

@@ -139,3 +139,20 @@ fn load_osmesa() -> Result<OsMesa, String> {
         })
     }
 }
+
+/// Give the pages of freed heap memory back to the system (glibc's
+/// `malloc_trim`, every arena): after the last picture, llvmpipe's freed
+/// buffers and JIT scratch would otherwise stay resident in the render
+/// thread's arena. A no-op elsewhere than glibc.
+pub fn release_freed_heap() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        extern "C" {
+            fn malloc_trim(pad: usize) -> c_int;
+        }
+        // SAFETY: glibc's malloc_trim takes no pointers; safe at any time.
+        unsafe {
+            malloc_trim(0);
+        }
+    }
+}

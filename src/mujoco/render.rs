@@ -763,6 +763,11 @@ fn worker_main(
             break;
         }
     }
+    // The queue is closed: free the GL context now (not when the caller
+    // gets round to it) and give the freed pages back to the system.
+    drop(setup);
+    drop(model);
+    ffi::release_freed_heap();
     setup_s
 }
 
