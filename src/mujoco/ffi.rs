@@ -107,7 +107,7 @@ fn load_osmesa() -> Result<OsMesa, String> {
     let handle = unsafe { dlopen(cname.as_ptr(), RTLD_NOW | RTLD_GLOBAL) };
     if handle.is_null() {
         return Err(format!(
-            "cannot load {name}{origin}: {}; {advice}",
+            "cannot load {name}{origin} to make a render context: {}; {advice}",
             last_dl_error()
         ));
     }

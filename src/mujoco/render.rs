@@ -1,9 +1,19 @@
 //! Headless rendering through OSMesa: no display, no X, no GPU.
 //!
-//! An OSMesa context is made current on a caller-owned RGBA buffer, MuJoCo
-//! renders into its own offscreen framebuffer (`mjFB_OFFSCREEN`, sized by the
-//! model's `<visual><global offwidth offheight>`), and `mjr_readPixels`
-//! copies the picture out (rows bottom-up, flipped here).
+//! OSMesa is loaded (`dlopen`) by the first renderer of the process, not
+//! linked (`ffi::osmesa`): a process that never renders maps neither it nor
+//! LLVM. An OSMesa context is made current on a caller-owned 1x1 RGBA
+//! buffer, MuJoCo renders into its own offscreen framebuffer
+//! (`mjFB_OFFSCREEN`) made the picture's size (the model's `<visual><global
+//! offwidth offheight>` is the largest allowed; llvmpipe's memory grows with
+//! the buffer and with `<quality offsamples>`), and `mjr_readPixels` copies
+//! the picture out (rows bottom-up, flipped here).
+//!
+//! Memory (Mesa 22.3 llvmpipe, 640x480, 4x MSAA): a renderer costs ~110 MB
+//! of peak RSS, about 65 MB of it LLVM's and OSMesa's code pages (clean,
+//! file-backed) and the rest llvmpipe's context, buffers and JIT'd shaders.
+//! Every scene geom is a draw llvmpipe keeps state for (~25 KB), so the
+//! reference path is simplified before it is drawn.
 //!
 //! The hydraulic cylinders are spatial tendons in the model; the renderer
 //! draws each as a barrel (from the barrel pin) and a rod (from the rod pin)
