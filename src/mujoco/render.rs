@@ -1,9 +1,19 @@
 //! Headless rendering through OSMesa: no display, no X, no GPU.
 //!
-//! An OSMesa context is made current on a caller-owned RGBA buffer, MuJoCo
-//! renders into its own offscreen framebuffer (`mjFB_OFFSCREEN`, sized by the
-//! model's `<visual><global offwidth offheight>`), and `mjr_readPixels`
-//! copies the picture out (rows bottom-up, flipped here).
+//! OSMesa is loaded (`dlopen`) by the first renderer of the process, not
+//! linked (`ffi::osmesa`): a process that never renders maps neither it nor
+//! LLVM. An OSMesa context is made current on a caller-owned 1x1 RGBA
+//! buffer, MuJoCo renders into its own offscreen framebuffer
+//! (`mjFB_OFFSCREEN`) made the picture's size (the model's `<visual><global
+//! offwidth offheight>` is the largest allowed; llvmpipe's memory grows with
+//! the buffer and with `<quality offsamples>`), and `mjr_readPixels` copies
+//! the picture out (rows bottom-up, flipped here).
+//!
+//! Memory (Mesa 22.3 llvmpipe, 640x480, 4x MSAA): a renderer costs ~110 MB
+//! of peak RSS, about 65 MB of it LLVM's and OSMesa's code pages (clean,
+//! file-backed) and the rest llvmpipe's context, buffers and JIT'd shaders.
+//! Every scene geom is a draw llvmpipe keeps state for (~25 KB), so the
+//! reference path is simplified before it is drawn.
 //!
 //! The hydraulic cylinders are spatial tendons in the model; the renderer
 //! draws each as a barrel (from the barrel pin) and a rod (from the rod pin)
@@ -69,6 +79,9 @@ pub struct Overlay {
 /// Most capsules the path is drawn with (it is thinned to fit): the
 /// scene's 2000 geoms hold the model, the cylinders, the soil and these.
 pub const MAX_PATH_SEGMENTS: usize = 400;
+/// Side of OSMesa's own framebuffer [px]: nothing is drawn into it (MuJoCo
+/// renders into its offscreen buffer), so it is as small as it can be.
+const WINDOW_PX: i32 = 1;
 /// Width of the reference path's lines in the snapshots [px].
 const PATH_LINE_WIDTH_PX: f64 = 3.0;
 
@@ -123,8 +136,10 @@ pub struct Renderer<'m> {
     model: &'m Model,
     width: u32,
     height: u32,
+    gl: &'static ffi::OsMesa,
     ctx: ffi::OSMesaContext,
-    // OSMesa's default framebuffer; MuJoCo draws into its own FBO.
+    // OSMesa's default framebuffer (WINDOW_PX square); MuJoCo draws into
+    // its own offscreen framebuffer.
     _buffer: Vec<u8>,
     scene: Box<ffi::mjvScene>,
     context: Box<ffi::mjrContext>,
@@ -143,30 +158,32 @@ impl<'m> Renderer<'m> {
                  (<visual><global offwidth offheight> in the MJCF)"
             )));
         }
-        let mut buffer = vec![0u8; (width * height * 4) as usize];
+        // Loaded on the first renderer of the process (not at start).
+        let gl = ffi::osmesa().map_err(MjError::Render)?;
+        let mut buffer = vec![0u8; (WINDOW_PX * WINDOW_PX * 4) as usize];
         // SAFETY: plain OSMesa calls; the buffer outlives the context (both
         // owned by self, the context destroyed first in Drop).
-        let ctx = unsafe {
-            ffi::OSMesaCreateContextExt(ffi::OSMESA_RGBA, 24, 8, 0, std::ptr::null_mut())
-        };
+        let ctx =
+            unsafe { (gl.CreateContextExt)(ffi::OSMESA_RGBA, 24, 8, 0, std::ptr::null_mut()) };
         if ctx.is_null() {
-            return Err(MjError::Render(
-                "OSMesaCreateContextExt failed (is libosmesa6 installed?)".into(),
-            ));
+            return Err(MjError::Render(format!(
+                "OSMesaCreateContextExt failed ({} is loaded but made no context)",
+                ffi::OSMESA_LIBRARY
+            )));
         }
-        // SAFETY: valid context and buffer of width*height RGBA bytes.
+        // SAFETY: valid context and buffer of WINDOW_PX^2 RGBA bytes.
         let ok = unsafe {
-            ffi::OSMesaMakeCurrent(
+            (gl.MakeCurrent)(
                 ctx,
                 buffer.as_mut_ptr().cast(),
                 ffi::GL_UNSIGNED_BYTE,
-                width as i32,
-                height as i32,
+                WINDOW_PX,
+                WINDOW_PX,
             )
         };
         if ok == 0 {
             // SAFETY: context made above.
-            unsafe { ffi::OSMesaDestroyContext(ctx) };
+            unsafe { (gl.DestroyContext)(ctx) };
             return Err(MjError::Render("OSMesaMakeCurrent failed".into()));
         }
         let mut scene: Box<ffi::mjvScene> = Box::default();
@@ -182,7 +199,17 @@ impl<'m> Renderer<'m> {
                 ffi::mjv_defaultOption(&mut *option);
                 ffi::mjv_defaultCamera(&mut *camera);
                 ffi::mjv_makeScene(model.as_ptr(), &mut *scene, 2000);
-                ffi::mjr_makeContext(model.as_ptr(), &mut *context, ffi::mjFONTSCALE_150 as i32);
+                // MuJoCo sizes its offscreen buffer from the model's
+                // offwidth/offheight; llvmpipe's memory grows with it (and
+                // with offsamples), so the buffer is made the picture's
+                // size: a bitwise copy of the mjModel struct (arrays
+                // shared, read only by mjr_makeContext, never freed) with
+                // that size. The model's offwidth/offheight stay the
+                // largest picture allowed.
+                let mut sized: ffi::mjModel = std::ptr::read(model.as_ptr());
+                sized.vis.global.offwidth = width as i32;
+                sized.vis.global.offheight = height as i32;
+                ffi::mjr_makeContext(&sized, &mut *context, ffi::mjFONTSCALE_150 as i32);
                 ffi::mjr_setBuffer(ffi::mjFB_OFFSCREEN as i32, &mut *context);
             }
         });
@@ -190,6 +217,7 @@ impl<'m> Renderer<'m> {
             model,
             width,
             height,
+            gl,
             ctx,
             _buffer: buffer,
             scene,
@@ -272,7 +300,10 @@ impl<'m> Renderer<'m> {
             }
             _ => None,
         };
-        let path = thinned(&overlay.path_m, MAX_PATH_SEGMENTS);
+        let path = thinned(
+            &simplified(&overlay.path_m, PATH_TOLERANCE_M),
+            MAX_PATH_SEGMENTS,
+        );
         let d = data.as_ptr();
         let (scene, context, option, cam) = (
             &mut *self.scene,
@@ -284,12 +315,12 @@ impl<'m> Renderer<'m> {
             // SAFETY: the context is current on this thread; structs were
             // made for this model; rgb holds width*height*3 bytes.
             unsafe {
-                ffi::OSMesaMakeCurrent(
+                (self.gl.MakeCurrent)(
                     self.ctx,
                     self._buffer.as_mut_ptr().cast(),
                     ffi::GL_UNSIGNED_BYTE,
-                    self.width as i32,
-                    self.height as i32,
+                    WINDOW_PX,
+                    WINDOW_PX,
                 );
                 ffi::mjv_updateScene(
                     m,
@@ -426,6 +457,59 @@ fn quat_to_mat([w, x, y, z]: [f64; 4]) -> [f64; 9] {
     ]
 }
 
+/// How far the drawn reference path may leave the sampled one [m]: under a
+/// pixel of the largest picture (1280 px over the overview camera's ~10 m
+/// at the machine: ~8 mm a pixel).
+const PATH_TOLERANCE_M: f64 = 0.002;
+
+/// `points` with every point dropped that lies within `tol_m` of the chord
+/// between the points kept around it (Douglas-Peucker): first and last
+/// kept, no point of the input farther than `tol_m` from the result. Each
+/// segment is a geom, and llvmpipe stores every geom's draw and state for
+/// the frame (~25 KB each): a straight stretch of the path needs one.
+fn simplified(points: &[[f64; 3]], tol_m: f64) -> Vec<[f64; 3]> {
+    if points.len() <= 2 {
+        return points.to_vec();
+    }
+    let mut keep = vec![false; points.len()];
+    keep[0] = true;
+    keep[points.len() - 1] = true;
+    let mut spans = vec![(0, points.len() - 1)];
+    while let Some((a, b)) = spans.pop() {
+        let (mut far, mut far_d) = (a, 0.0);
+        for (i, p) in points.iter().enumerate().take(b).skip(a + 1) {
+            let d = distance_to_segment(*p, points[a], points[b]);
+            if d > far_d {
+                (far, far_d) = (i, d);
+            }
+        }
+        if far_d > tol_m {
+            keep[far] = true;
+            spans.push((a, far));
+            spans.push((far, b));
+        }
+    }
+    points
+        .iter()
+        .zip(keep)
+        .filter_map(|(p, k)| k.then_some(*p))
+        .collect()
+}
+
+/// Distance from `p` to the segment `a`-`b` [m].
+fn distance_to_segment(p: [f64; 3], a: [f64; 3], b: [f64; 3]) -> f64 {
+    let ab = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    let ap = [p[0] - a[0], p[1] - a[1], p[2] - a[2]];
+    let len2 = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2];
+    let t = if len2 > 0.0 {
+        ((ap[0] * ab[0] + ap[1] * ab[1] + ap[2] * ab[2]) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let d = [ap[0] - t * ab[0], ap[1] - t * ab[1], ap[2] - t * ab[2]];
+    (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+}
+
 /// At most `max_segments + 1` of `points`, evenly spread, first and last kept.
 fn thinned(points: &[[f64; 3]], max_segments: usize) -> Vec<[f64; 3]> {
     if points.len() <= max_segments + 1 || max_segments == 0 {
@@ -526,16 +610,16 @@ impl Drop for Renderer<'_> {
         // made current since); then the scene (plain memory), then the
         // context itself.
         unsafe {
-            ffi::OSMesaMakeCurrent(
+            (self.gl.MakeCurrent)(
                 self.ctx,
                 self._buffer.as_mut_ptr().cast(),
                 ffi::GL_UNSIGNED_BYTE,
-                self.width as i32,
-                self.height as i32,
+                WINDOW_PX,
+                WINDOW_PX,
             );
             ffi::mjr_freeContext(&mut *self.context);
             ffi::mjv_freeScene(&mut *self.scene);
-            ffi::OSMesaDestroyContext(self.ctx);
+            (self.gl.DestroyContext)(self.ctx);
         }
     }
 }
@@ -689,9 +773,46 @@ fn worker_main(
             break;
         }
     }
+    // The queue is closed: free the GL context now (not when the caller
+    // gets round to it) and give the freed pages back to the system.
+    drop(setup);
+    drop(model);
+    ffi::release_freed_heap();
     setup_s
 }
 
 fn clone_err(e: &MjError) -> MjError {
     MjError::Render(e.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_simplified_path_stays_within_tolerance_and_drops_straight_stretches() {
+        // A straight run of 500 points, then a quarter circle of 500.
+        let mut pts: Vec<[f64; 3]> = (0..500).map(|i| [i as f64 * 0.002, 0.0, 1.0]).collect();
+        let (cx, r) = (pts[499][0], 0.5);
+        pts.extend((1..=500).map(|i| {
+            let a = i as f64 / 500.0 * std::f64::consts::FRAC_PI_2;
+            [cx + r * a.sin(), 0.0, 1.0 + r - r * a.cos()]
+        }));
+        let tol = 0.002;
+        let s = simplified(&pts, tol);
+        assert_eq!(s.first(), pts.first());
+        assert_eq!(s.last(), pts.last());
+        // The straight run is one segment; the arc needs a handful.
+        let straight = s.iter().filter(|p| p[2] == 1.0).count();
+        assert!(straight <= 2, "{straight} points kept on the straight run");
+        assert!(s.len() > 5 && s.len() < 40, "{} points kept", s.len());
+        // No input point farther than tol from the drawn polyline.
+        for p in &pts {
+            let d = s
+                .windows(2)
+                .map(|w| distance_to_segment(*p, w[0], w[1]))
+                .fold(f64::INFINITY, f64::min);
+            assert!(d <= tol + 1e-12, "{p:?} is {d} m off the simplified path");
+        }
+    }
 }
