@@ -481,6 +481,19 @@ pub fn run_loaded_with_on(
             }
         }
     }
+    // A picture that could not be made is said on stderr too (the run and
+    // its other outputs stand): once, with how many failed.
+    let failed: Vec<String> = frames
+        .iter()
+        .filter_map(|f| f.png.as_ref().err().map(|e| e.to_string()))
+        .collect();
+    if let Some(first) = failed.first() {
+        eprintln!(
+            "warning: {} of {} snapshots failed (the run's other outputs are complete): {first}",
+            failed.len(),
+            frames.len()
+        );
+    }
     if let Some(rec) = recorder.as_mut() {
         for f in frames {
             let written = match f.png {

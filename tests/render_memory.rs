@@ -197,6 +197,11 @@ fn a_run_with_snapshots_and_no_osmesa_still_writes_its_log_and_metrics() {
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
+    // The lost picture is said on stderr, with the reason.
+    assert!(
+        err.contains("warning: 1 of 1 snapshots failed") && err.contains("libOSMesa-absent.so.8"),
+        "{err}"
+    );
     // Both finished: the metrics parse, the MCAP ends with its magic.
     let metrics: serde_json::Value =
         serde_json::from_slice(&std::fs::read(&json).unwrap()).expect("metrics JSON");
