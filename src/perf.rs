@@ -67,6 +67,10 @@ pub struct BenchReport {
     pub contact_stage_skipped: f64,
     /// step_us / bare_mj_step_us.
     pub overhead_ratio: f64,
+    /// A whole run without logging through the same path as the logged
+    /// ones (`run_loaded_on`: twin built, run, metrics; best wall clock):
+    /// the baseline the logged figures compare with.
+    pub realtime_factor_unlogged_run: f64,
     /// Full MCAP logging (lean model steps, URDF from the full model),
     /// the MCAP written on its writer thread (the default): wall clock of
     /// the whole run, creating and finishing the file included.
@@ -521,7 +525,10 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
     let bare_us_full = bare_step_us(&full, dt, steps, reps, false, &stop)?;
     let peak_rss_mb_unlogged = peak_rss_mb();
 
-    // Full MCAP logging (every channel; the snapshots are timed apart).
+    // A whole unlogged run, then full MCAP logging (every channel; the
+    // snapshots are timed apart).
+    let (unlogged_run_best, _) = timed_runs(&lean, &full, &loaded, &quiet(None), reps)?;
+    check_stop()?;
     reset_peak_rss();
     let tmp = std::env::temp_dir().join(format!("imstwin-bench-{}.mcap", std::process::id()));
     let (loop_cpu0, process_cpu0) = (thread_cpu_s(), process_cpu_s());
@@ -604,6 +611,7 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
         bookkeeping_us: twin_share_us - hydraulics_us - control_us,
         contact_stage_skipped,
         overhead_ratio: step_us / bare_us,
+        realtime_factor_unlogged_run: sc.duration / unlogged_run_best,
         realtime_factor_logged: sc.duration / logged_best,
         step_us_logged: logged_best / steps as f64 * 1e6,
         realtime_factor_logged_loop_cpu: sc.duration / loop_cpu,

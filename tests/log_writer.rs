@@ -9,7 +9,7 @@ mod common;
 
 use imstwin::app::{load_model, load_scenario};
 use imstwin::log::foxglove::{round_scene, work_scene, SceneUpdate, Timestamp};
-use imstwin::log::recorder::{soil_drawing, SCENE_HZ, WRITER_QUEUE};
+use imstwin::log::recorder::{soil_drawing, SCENE_HZ, WRITER_BATCH, WRITER_QUEUE};
 use imstwin::log::{LogLevel, McapSink, Recorder, WriteMode};
 use imstwin::mujoco::Model;
 use imstwin::scenario::LoadedScenario;
@@ -342,9 +342,11 @@ fn a_full_disk_on_the_writer_thread_is_the_inline_error_soon_after() {
         );
         assert_eq!(thread.1, inline.1, "the same error");
         // At least one command per 10 samples (100 Hz signals at 1 ms): the
-        // thread is at most the queue and the command it works on behind.
+        // thread is at most the queue, the batch it works on and the batch
+        // pending on the sender's side behind.
         assert!(
-            inline.0 <= thread.0 && thread.0 <= inline.0 + (WRITER_QUEUE + 2) * 10,
+            inline.0 <= thread.0
+                && thread.0 <= inline.0 + (WRITER_QUEUE + 2 * WRITER_BATCH + 2) * 10,
             "inline at {}, thread at {}",
             inline.0,
             thread.0

@@ -314,6 +314,7 @@ fn bench_reports_every_field() {
         "overhead_ratio",
         "realtime_factor_logged",
         "realtime_factor_logged_loop_cpu",
+        "realtime_factor_unlogged_run",
         "realtime_factor_logged_inline",
         "peak_rss_mb",
     ] {

@@ -356,6 +356,11 @@ impl WriteMode {
 /// log does (back-pressure), and memory stays bounded.
 pub const WRITER_QUEUE: usize = 256;
 
+/// Commands handed to the writer thread together (one wake of the thread
+/// per batch instead of per command; `writer_thread.rs`): 16 is 0.16 s of
+/// simulated time at 100 Hz, well under a chunk.
+pub const WRITER_BATCH: usize = 16;
+
 /// Writes one run's MCAP as it goes: the caller's side decides what is due
 /// (log, tf and scene rates); a [`Writer`] builds, serializes and writes the
 /// messages, on its own thread ([`WriteMode::Thread`], the default) or
@@ -724,6 +729,7 @@ impl Recorder {
             WriteMode::Thread => Backend::Thread(WriterThread::spawn(
                 writer,
                 WRITER_QUEUE,
+                WRITER_BATCH,
                 "imstwin-mcap",
                 path.to_path_buf(),
             )?),

@@ -3,6 +3,13 @@
 //! disk holds the sender back), with a second channel that hands used
 //! buffers back for reuse so that the sending loop does not allocate.
 //!
+//! Commands cross in batches of `batch`: each send to a thread that sleeps
+//! in `recv` is a `futex` wake (on this VM a few microseconds of the
+//! sender's time and an IPI; a logged 12 s run made ~1,950 futex calls
+//! with one command per message), so the sender keeps up to `batch`
+//! commands and hands them over together. [`WriterThread::finish`] and
+//! dropping the sender hand over what is pending first.
+//!
 //! Errors: the first error of [`Serve::apply`] (or a panic on the thread)
 //! is kept in a shared slot and flagged at once; the thread then stops
 //! applying commands, drops the receiver (so a blocked sender wakes) and
@@ -44,7 +51,7 @@ struct Shared {
 }
 
 enum Message<C> {
-    Command(C),
+    Commands(Vec<C>),
     Finish,
 }
 
@@ -56,6 +63,9 @@ pub(crate) struct WriterThread<S: Serve> {
     shared: Arc<Shared>,
     handle: Option<JoinHandle<()>>,
     path: PathBuf,
+    /// Commands not yet handed over (at most `batch`).
+    pending: Vec<S::Command>,
+    batch: usize,
 }
 
 /// The text of a panic's payload.
@@ -71,14 +81,18 @@ fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
 
 impl<S: Serve> WriterThread<S> {
     /// Move `state` onto a new thread named `name`, with room for
-    /// `capacity` commands in flight. `path` names the output in errors.
+    /// `capacity` commands in flight, handed over `batch` at a time (so
+    /// at most `capacity + batch` are queued and pending). `path` names the
+    /// output in errors.
     pub fn spawn(
         state: S,
         capacity: usize,
+        batch: usize,
         name: &str,
         path: PathBuf,
     ) -> Result<WriterThread<S>, LogError> {
-        let (tx, rx) = mpsc::sync_channel::<Message<S::Command>>(capacity);
+        let batch = batch.clamp(1, capacity.max(1));
+        let (tx, rx) = mpsc::sync_channel::<Message<S::Command>>((capacity / batch).max(1));
         // One more than can be in flight: handing a buffer back never blocks.
         let (spare_tx, spares) = mpsc::sync_channel::<S::Spare>(capacity + 2);
         let shared = Arc::new(Shared {
@@ -102,6 +116,8 @@ impl<S: Serve> WriterThread<S> {
             shared,
             handle: Some(handle),
             path,
+            pending: Vec::with_capacity(batch),
+            batch,
         })
     }
 
@@ -125,13 +141,30 @@ impl<S: Serve> WriterThread<S> {
             .take()
     }
 
-    /// Queue `cmd` (waits while the queue is full). Fails when the thread
-    /// has stopped: its error, or a [`LogError::WriterThread`].
+    /// Queue `cmd`: kept until `batch` are pending, then handed over (which
+    /// waits while the queue is full). Fails when the thread has stopped:
+    /// its error, or a [`LogError::WriterThread`].
     pub fn send(&mut self, cmd: S::Command) -> Result<(), LogError> {
+        if self.tx.is_none() {
+            return Err(self.gone("the thread was already finished"));
+        }
+        self.pending.push(cmd);
+        if self.pending.len() >= self.batch {
+            self.hand_over()?;
+        }
+        Ok(())
+    }
+
+    /// Hand the pending commands to the thread.
+    fn hand_over(&mut self) -> Result<(), LogError> {
+        if self.pending.is_empty() {
+            return Ok(());
+        }
         let Some(tx) = self.tx.as_ref() else {
             return Err(self.gone("the thread was already finished"));
         };
-        if tx.send(Message::Command(cmd)).is_err() {
+        let cmds = std::mem::replace(&mut self.pending, Vec::with_capacity(self.batch));
+        if tx.send(Message::Commands(cmds)).is_err() {
             // The thread dropped its receiver: it stopped. Its outcome is in
             // the shared slot once it has ended.
             self.join();
@@ -150,6 +183,8 @@ impl<S: Serve> WriterThread<S> {
     /// Apply what is queued, finish the output on the thread, join it and
     /// return its outcome.
     pub fn finish(mut self) -> Result<(), LogError> {
+        // A failed hand-over leaves its error in the shared slot (or tx gone).
+        let _ = self.hand_over();
         let sent = match self.tx.take() {
             Some(tx) => tx.send(Message::Finish).is_ok(),
             None => false,
@@ -183,6 +218,7 @@ impl<S: Serve> Drop for WriterThread<S> {
     /// state (an MCAP is finished, errors unchecked, as on the caller's
     /// thread); wait for it.
     fn drop(&mut self) {
+        let _ = self.hand_over();
         self.join();
     }
 }
@@ -205,8 +241,10 @@ fn run<S: Serve>(
         };
         for msg in rx.iter() {
             match msg {
-                Message::Command(cmd) => {
-                    state.apply(cmd, &mut give_back)?;
+                Message::Commands(cmds) => {
+                    for cmd in cmds {
+                        state.apply(cmd, &mut give_back)?;
+                    }
                     shared.written.store(state.written(), Ordering::Relaxed);
                 }
                 Message::Finish => return Ok(true),
