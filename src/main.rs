@@ -156,7 +156,34 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let stop = app::install_signal_handlers();
-    let result = match cli.command {
+    // The environment's settings are input too: refused before any work.
+    let result = if let Err(e) = imstwin::log::WriteMode::from_env() {
+        Err(imstwin::Error::Usage(e.to_string()))
+    } else {
+        command(cli, stop)
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // eprint ignores a closed or full stderr: the exit code still tells.
+            let mut text = format!("imstwin: error: {e}\n");
+            let mut source = std::error::Error::source(&e);
+            while let Some(s) = source {
+                let cause = s.to_string();
+                if !e.to_string().contains(&cause) {
+                    text += &format!("  caused by: {cause}\n");
+                }
+                source = s.source();
+            }
+            output::eprint(&text);
+            ExitCode::from(e.exit_code() as u8)
+        }
+    }
+}
+
+/// Run the command line's command.
+fn command(cli: Cli, stop: app::StopFlag) -> Result<(), imstwin::Error> {
+    match cli.command {
         Command::Run {
             scenario,
             controller,
@@ -239,23 +266,6 @@ fn main() -> ExitCode {
                     println!("{}", f.display());
                 }
             })
-        }
-    };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            // eprint ignores a closed or full stderr: the exit code still tells.
-            let mut text = format!("imstwin: error: {e}\n");
-            let mut source = std::error::Error::source(&e);
-            while let Some(s) = source {
-                let cause = s.to_string();
-                if !e.to_string().contains(&cause) {
-                    text += &format!("  caused by: {cause}\n");
-                }
-                source = s.source();
-            }
-            output::eprint(&text);
-            ExitCode::from(e.exit_code() as u8)
         }
     }
 }

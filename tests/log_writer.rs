@@ -424,7 +424,8 @@ fn the_writer_mode_setting_is_checked() {
     let dir = common::temp_dir("writer-env");
     let sc = common::scenario("flat-ground.toml");
     let mut written = Vec::new();
-    for (value, code) in [("inline", 0), ("thread", 0), ("", 0), ("threads", 1)] {
+    // A bad value is bad input: exit 2 before any work (no summary, no file).
+    for (value, code) in [("inline", 0), ("thread", 0), ("", 0), ("threads", 2)] {
         let out = dir.join(format!("run-{value}.mcap"));
         let o = common::imstwin()
             .env("IMSTWIN_MCAP_WRITER", value)
@@ -442,6 +443,7 @@ fn the_writer_mode_setting_is_checked() {
                 err.contains("IMSTWIN_MCAP_WRITER=threads") && err.contains("inline"),
                 "{err}"
             );
+            assert!(o.stdout.is_empty(), "the run went ahead");
             assert!(!out.exists());
         }
     }
