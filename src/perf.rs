@@ -117,6 +117,14 @@ pub struct BenchReport {
     /// later one [ms].
     pub snapshot_first_ms: f64,
     pub snapshot_ms: f64,
+    /// The bare lean gated step measured again at the bench's start and at
+    /// its end [us], and the spread of the three (start, middle, end):
+    /// max / min - 1. Nothing of ours changes between them, so a spread
+    /// above [`HOST_DRIFT_WARN`] means the host under the machine was not
+    /// quiet and the figures are not comparable with each other.
+    pub bare_mj_step_us_start: f64,
+    pub bare_mj_step_us_end: f64,
+    pub host_drift: f64,
     pub machine: String,
     /// The 1-minute load average before the bench (a busy machine slows
     /// every figure).
@@ -168,6 +176,9 @@ fn with_writer_mode<T>(mode: &str, f: impl FnOnce() -> T) -> T {
     }
     out
 }
+
+/// Spread of the bare step over the bench above which it warns.
+pub const HOST_DRIFT_WARN: f64 = 0.10;
 
 fn peak_rss_mb() -> f64 {
     std::fs::read_to_string("/proc/self/status")
@@ -490,6 +501,8 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
         snapshots: false,
     };
     let peak_rss_reset = reset_peak_rss();
+    // The host check: the bare step now, again in the middle and at the end.
+    let bare_us_start = bare_step_us(&lean, dt, steps, reps, true, &stop)?;
 
     // The twin, logging off (plain runs; the recorded run below fills its
     // vectors inside the loop, so it is not the one reported).
@@ -594,6 +607,12 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
         (first, t1.elapsed().as_secs_f64() * 1e3)
     };
 
+    check_stop()?;
+    let bare_us_end = bare_step_us(&lean, dt, steps, reps, true, &stop)?;
+    let bares = [bare_us_start, bare_us, bare_us_end];
+    let host_drift = bares.iter().cloned().fold(f64::MIN, f64::max)
+        / bares.iter().cloned().fold(f64::MAX, f64::min)
+        - 1.0;
     let twin_share_us = step_us - bare_us;
     let report = BenchReport {
         scenario: path.display().to_string(),
@@ -640,10 +659,24 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
             .max(peak_rss_mb()),
         snapshot_first_ms,
         snapshot_ms,
+        bare_mj_step_us_start: bare_us_start,
+        bare_mj_step_us_end: bare_us_end,
+        host_drift,
         machine: machine(),
         load_average_1min,
     };
     check_stop()?;
+    if report.host_drift > HOST_DRIFT_WARN {
+        output::eprint(&format!(
+            "warning: the bare mj_step moved by {:.0} % during the bench ({:.2} / {:.2} / {:.2} us at \
+             its start, middle and end): the host was not quiet, these figures are not comparable; \
+             run it again\n",
+            report.host_drift * 100.0,
+            bare_us_start,
+            bare_us,
+            bare_us_end
+        ));
+    }
     if json {
         output::print(&format!(
             "{}\n",

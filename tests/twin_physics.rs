@@ -315,12 +315,37 @@ fn bench_reports_every_field() {
         "realtime_factor_logged",
         "realtime_factor_logged_loop_cpu",
         "realtime_factor_unlogged_run",
+        "bare_mj_step_us_start",
+        "bare_mj_step_us_end",
         "realtime_factor_logged_inline",
         "peak_rss_mb",
     ] {
         let x = v[k].as_f64().unwrap_or_else(|| panic!("{k} in {out}"));
         assert!(x.is_finite() && x > 0.0, "{k} = {x}");
     }
+    // The host check is the spread of the three bare steps, and warns
+    // when it is large.
+    let b: Vec<f64> = [
+        "bare_mj_step_us_start",
+        "bare_mj_step_us",
+        "bare_mj_step_us_end",
+    ]
+    .iter()
+    .map(|k| v[k].as_f64().unwrap())
+    .collect();
+    let spread = b.iter().cloned().fold(f64::MIN, f64::max)
+        / b.iter().cloned().fold(f64::MAX, f64::min)
+        - 1.0;
+    let drift = v["host_drift"].as_f64().unwrap();
+    assert!(
+        (drift - spread).abs() < 1e-12,
+        "host_drift {drift}, spread {spread}"
+    );
+    assert_eq!(
+        err.contains("the host was not quiet"),
+        drift > imstwin::perf::HOST_DRIFT_WARN,
+        "{err}"
+    );
 }
 
 /// The twin of a shipped scenario with overrides, built in-process.
