@@ -414,12 +414,7 @@ pub fn run_loaded_with_on(
         let t = twin.time();
         if let Some(r) = recorder.as_mut() {
             if let Err(e) = r.record(twin.sample()) {
-                // Finish the run without the log; the metrics say why.
-                write_error = Some(Error::output(
-                    partial.as_deref().unwrap_or(Path::new("")),
-                    e,
-                ));
-                recorder = None;
+                drop_log(&mut recorder, &mut write_error, partial.as_deref(), e);
             }
         }
         while next_shot < shots.len() && t + 1e-9 >= shots[next_shot] {
@@ -448,11 +443,7 @@ pub fn run_loaded_with_on(
                 // A write that failed on the writer thread may surface here
                 // (or below): as in the loop, the run goes on without the log.
                 if let Err(e) = r.record(last) {
-                    write_error = Some(Error::output(
-                        partial.as_deref().unwrap_or(Path::new("")),
-                        e,
-                    ));
-                    recorder = None;
+                    drop_log(&mut recorder, &mut write_error, partial.as_deref(), e);
                 }
             }
             if let Some(tr) = trace.as_mut() {
@@ -473,11 +464,7 @@ pub fn run_loaded_with_on(
                 totals.frames, totals.render_s, totals.setup_s
             );
             if let Err(e) = rec.log(t, crate::log::LogLevel::Info, &note) {
-                write_error = Some(Error::output(
-                    partial.as_deref().unwrap_or(Path::new("")),
-                    e,
-                ));
-                recorder = None;
+                drop_log(&mut recorder, &mut write_error, partial.as_deref(), e);
             }
         }
     }
@@ -488,11 +475,11 @@ pub fn run_loaded_with_on(
         .filter_map(|f| f.png.as_ref().err().map(|e| e.to_string()))
         .collect();
     if let Some(first) = failed.first() {
-        eprintln!(
-            "warning: {} of {} snapshots failed (the run's other outputs are complete): {first}",
+        output::eprint(&format!(
+            "warning: {} of {} snapshots failed (the run's other outputs are complete): {first}\n",
             failed.len(),
             frames.len()
-        );
+        ));
     }
     if let Some(rec) = recorder.as_mut() {
         for f in frames {
@@ -505,11 +492,7 @@ pub fn run_loaded_with_on(
                 ),
             };
             if let Err(e) = written {
-                write_error = Some(Error::output(
-                    partial.as_deref().unwrap_or(Path::new("")),
-                    e,
-                ));
-                recorder = None;
+                drop_log(&mut recorder, &mut write_error, partial.as_deref(), e);
                 break;
             }
         }
@@ -1051,4 +1034,17 @@ pub fn check(scenario: &Path, set: &[String]) -> Result<()> {
         "{}: ok ({} s, controller {})\n",
         file, loaded.scenario.duration, loaded.scenario.controller.kind
     ))
+}
+
+/// A log write that failed during a run: the run finishes without its log
+/// (the recorder dropped, which finishes what it can of the file) and the
+/// metrics say why.
+fn drop_log(
+    recorder: &mut Option<Recorder>,
+    write_error: &mut Option<Error>,
+    partial: Option<&Path>,
+    e: crate::log::LogError,
+) {
+    *write_error = Some(Error::output(partial.unwrap_or(Path::new("")), e));
+    *recorder = None;
 }

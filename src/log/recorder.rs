@@ -747,6 +747,14 @@ impl Recorder {
         })
     }
 
+    /// The error of a call after [`Recorder::finish`].
+    fn already_finished(&self) -> LogError {
+        LogError::WriterThread {
+            path: self.path.clone(),
+            message: "the log was already finished".into(),
+        }
+    }
+
     /// How this recorder writes.
     pub fn mode(&self) -> Option<WriteMode> {
         match self.backend {
@@ -793,10 +801,7 @@ impl Recorder {
         let r = match &mut self.backend {
             Backend::Inline(w) => w.apply(cmd, &mut |_| {}),
             Backend::Thread(th) => th.send(cmd),
-            Backend::Finished => Err(LogError::WriterThread {
-                path: self.path.clone(),
-                message: "the log was already finished".into(),
-            }),
+            Backend::Finished => Err(self.already_finished()),
         };
         self.note(r)
     }
@@ -890,10 +895,7 @@ impl Recorder {
                 copy_for_writer(&mut sample, s);
                 th.send(Command::Record { sample, due })
             }
-            Backend::Finished => Err(LogError::WriterThread {
-                path: self.path.clone(),
-                message: "the log was already finished".into(),
-            }),
+            Backend::Finished => Err(self.already_finished()),
         };
         self.note(r)
     }
@@ -949,10 +951,7 @@ impl Recorder {
         let r = match std::mem::replace(&mut self.backend, Backend::Finished) {
             Backend::Inline(w) => w.finish(),
             Backend::Thread(th) => th.finish(),
-            Backend::Finished => Err(LogError::WriterThread {
-                path: self.path.clone(),
-                message: "the log was already finished".into(),
-            }),
+            Backend::Finished => Err(self.already_finished()),
         };
         self.note(r)?;
         Ok(self.path.clone())

@@ -498,16 +498,18 @@ fn simplified(points: &[[f64; 3]], tol_m: f64) -> Vec<[f64; 3]> {
 
 /// Distance from `p` to the segment `a`-`b` [m].
 fn distance_to_segment(p: [f64; 3], a: [f64; 3], b: [f64; 3]) -> f64 {
-    let ab = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-    let ap = [p[0] - a[0], p[1] - a[1], p[2] - a[2]];
-    let len2 = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2];
+    use nalgebra::Vector3;
+    let (ab, ap) = (
+        Vector3::from(b) - Vector3::from(a),
+        Vector3::from(p) - Vector3::from(a),
+    );
+    let len2 = ab.norm_squared();
     let t = if len2 > 0.0 {
-        ((ap[0] * ab[0] + ap[1] * ab[1] + ap[2] * ab[2]) / len2).clamp(0.0, 1.0)
+        (ap.dot(&ab) / len2).clamp(0.0, 1.0)
     } else {
         0.0
     };
-    let d = [ap[0] - t * ab[0], ap[1] - t * ab[1], ap[2] - t * ab[2]];
-    (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+    (ap - ab * t).norm()
 }
 
 /// At most `max_segments + 1` of `points`, evenly spread, first and last kept.
