@@ -732,7 +732,12 @@ fn long_noisy_run_stays_finite_and_on_track() {
         JointProfile::MinimumJerk,
     )
     .unwrap();
-    for variant in [Variant::C1, Variant::C2Matched, Variant::C2] {
+    for variant in [
+        Variant::C1,
+        Variant::C2Matched,
+        Variant::C2,
+        Variant::C2Literal,
+    ] {
         let mut c = C1Controller::new(&params, &nom, DT, variant).unwrap();
         let mut pid = PidController::new(&PidParams::default(), &nom, DT).unwrap();
         let mut rig = HydRig::new(&cfg);
@@ -777,7 +782,7 @@ fn long_noisy_run_stays_finite_and_on_track() {
         );
         // The literal C2's loop is r0 (~640 1/m here) times weaker in step 1:
         // it tracks, but only to about a millimetre (measured 0.95 mm).
-        let bound = if variant == Variant::C2 {
+        let bound = if variant == Variant::C2Literal {
             2.0e-3
         } else {
             0.2e-3
@@ -1241,7 +1246,7 @@ fn literal_and_matched_c2_differ_by_r0_in_step_1_and_the_fuzzy_drive() {
         position_m: 0.15,
         ..Reference::default()
     };
-    let mut lit = C1Controller::new(&p, &nom, DT, Variant::C2).unwrap();
+    let mut lit = C1Controller::new(&p, &nom, DT, Variant::C2Literal).unwrap();
     let mut mat = C1Controller::new(&p, &nom, DT, Variant::C2Matched).unwrap();
     for k in 0..5 {
         let m = meas(k as f64 * DT, 0.153);
@@ -1260,8 +1265,70 @@ fn literal_and_matched_c2_differ_by_r0_in_step_1_and_the_fuzzy_drive() {
         // Matched: near zero error the feedback is C1's linear c1 e.
         assert!(rel(b.feedback_m_s, p.c1 * 0.003) < 1e-12);
     }
-    assert_eq!(lit.name(), "c2");
+    assert_eq!(lit.name(), "c2-literal");
     assert_eq!(mat.name(), "c2-matched");
+}
+
+#[test]
+fn paper_c2_closes_step_1_on_the_plain_error_with_the_constant_gain_c1() {
+    // The paper's C2 is C1 with the prescribed-performance transformation
+    // taken out: s1 = e [m] and step 1 on it with no funnel-dependent
+    // normaliser, so its position gain is c1 + X^2/eps (the robust term's
+    // slope, its smooth sign being 0.2 m wide on metres) at every time. The
+    // literal reading keeps C1's 1/r0(t): its gain falls with the funnel,
+    // from c1 / r0(0) to c1 / r0(inf) (0.49 and 0.005 1/s on the paper's
+    // funnel, F from 1 m to 0.01 m).
+    let nom = HydRig::nominal(&HydRigConfig::default());
+    let p = C1Params {
+        ppc_error_source: ErrorSource::Measured,
+        l0_m: AutoOr::Value(1.0),
+        l_inf_m: 0.01,
+        fuzzy_enabled: false,
+        ..C1Params::default()
+    };
+    let r = Reference {
+        position_m: 0.15,
+        ..Reference::default()
+    };
+    let e = 0.5e-3;
+    let gain = p.c1 + p.robust_gain * p.robust_gain / p.smooth_eps;
+    for t_probe in [0.0f64, 12.0] {
+        let mut paper = C1Controller::new(&p, &nom, DT, Variant::C2).unwrap();
+        let mut lit = C1Controller::new(&p, &nom, DT, Variant::C2Literal).unwrap();
+        // Start at rest on the reference, then the probe error at t_probe.
+        for m in [meas(0.0, 0.15), meas(t_probe.max(DT), 0.15 + e)] {
+            paper.update(&m, &r);
+            lit.update(&m, &r);
+        }
+        let (a, b) = (paper.step1(), lit.step1());
+        assert_eq!(a.normaliser_per_m, 1.0);
+        assert_eq!(a.barrier_gain, 1.0);
+        let rho = |s1: f64| {
+            s1 * p.robust_gain.powi(2)
+                / (s1 * s1 * p.robust_gain.powi(2) + p.smooth_eps.powi(2)).sqrt()
+        };
+        assert!((a.feedback_m_s - p.c1 * e).abs() < 1e-15, "{a:?}");
+        assert!((a.robust_m_s - rho(e)).abs() < 1e-15, "{a:?}");
+        // (the smooth sign is linear to 3e-6 at 0.5 mm of a 0.2 m width)
+        assert!(((a.feedback_m_s + a.robust_m_s) / e - gain).abs() < 1e-5 * gain);
+        assert!((a.velocity_feedback_m_s + p.c1 * e + rho(e)).abs() < 1e-12);
+        // The literal C2: the same s1 under 1/r0(t).
+        let f =
+            (p.l0_m.resolve(|| 0.0) - p.l_inf_m) * (-p.kappa * t_probe.max(DT)).exp() + p.l_inf_m;
+        let r0 = (1.0 / p.delta_lo + 1.0 / p.delta_hi) / (2.0 * f);
+        assert!((b.normaliser_per_m - r0).abs() < 1e-9 * r0);
+        assert!((b.feedback_m_s - p.c1 * e / r0).abs() < 1e-12);
+    }
+    assert_eq!(
+        C1Controller::named("c2", &p, &nom, DT).unwrap().name(),
+        "c2"
+    );
+    assert_eq!(
+        C1Controller::named("c2-literal", &p, &nom, DT)
+            .unwrap()
+            .name(),
+        "c2-literal"
+    );
 }
 
 #[test]

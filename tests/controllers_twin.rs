@@ -227,3 +227,46 @@ fn c1_no_worse_than_matched_c2_on_a_saturating_path_near_the_stroke_ends() {
         );
     }
 }
+
+/// The paper's C2 (C1 without the prescribed-performance transformation:
+/// step 1 on the plain error, no funnel-dependent normaliser) is a working
+/// closed loop on files written without any `[controller]` table: true MAE
+/// under 0.5 deg on every joint (the bar; the paper's rig ran its C2
+/// at 0.11 / 0.15 deg). `tests/data/c2-user/` holds three such files (joint
+/// swings at a 20 ms period, a payload from t = 0 under twice the noise,
+/// 40 s in hard soil), written from docs/scenarios.md and never tuned on.
+/// The literal reading (C1's 1/r0(t) kept) leaves that bar on each of them:
+/// its position gain decays with the funnel to c1 / r0(inf) ~ 0.005 1/s.
+#[test]
+fn paper_c2_is_a_working_loop_on_user_files_and_the_literal_reading_is_not() {
+    for file in [
+        "../tests/data/c2-user/joint-swing-20ms.toml",
+        "../tests/data/c2-user/payload-noise-tip.toml",
+        "../tests/data/c2-user/long-hard-soil.toml",
+        "paper/flat-ground.toml",
+    ] {
+        let c2 = run_metrics(file, &[], Some("c2"));
+        let lit = run_metrics(file, &[], Some("c2-literal"));
+        let worst = |m: &Metrics| {
+            JOINTS
+                .iter()
+                .map(|j| m.joints[*j].mae_deg)
+                .fold(0.0, f64::max)
+        };
+        println!(
+            "{file}: worst joint true MAE c2 {:.3} deg, c2-literal {:.3} deg",
+            worst(&c2),
+            worst(&lit)
+        );
+        for j in JOINTS {
+            assert!(
+                c2.joints[j].mae_deg < 0.5,
+                "{file} {j}: c2 true MAE {:.3} deg",
+                c2.joints[j].mae_deg
+            );
+        }
+        if !file.starts_with("paper/") {
+            assert!(worst(&lit) > 0.5, "{file}: c2-literal {:.3}", worst(&lit));
+        }
+    }
+}

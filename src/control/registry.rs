@@ -44,6 +44,10 @@ pub const REGISTRY: &[Entry] = &[
         build: |s| c1_variant("c2", s),
     },
     Entry {
+        name: "c2-literal",
+        build: |s| c1_variant("c2-literal", s),
+    },
+    Entry {
         name: "c2-matched",
         build: |s| c1_variant("c2-matched", s),
     },

@@ -92,12 +92,14 @@ pub struct C1Controller {
     err_lpf: LowPass,
 }
 
-/// The first surface as built: C1's funnel, the identity (literal C2) or the
+/// The first surface as built: C1's funnel, the plain error (the paper's
+/// C2), the plain error under C1's normaliser `1/r0` (literal C2) or the
 /// funnel's linearisation `r0 e` (matched C2).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Surface {
     Ppc,
-    Identity,
+    Plain,
+    Literal,
     Linear,
 }
 
@@ -108,17 +110,21 @@ pub struct Step1 {
     pub error_m: f64,
     /// First surface s1 [-] (C1, matched C2) or [m] (literal C2).
     pub s1: f64,
-    /// The step-1 normaliser r0 = r(e = 0, t) of C1's funnel [1/m].
+    /// The transform's slope at zero error r0 = r(e = 0, t) of C1's funnel [1/m].
     pub r0_per_m: f64,
+    /// Step 1's normaliser: the feedback is `(c1 s1 g + W^T phi + rho) /
+    /// normaliser` [1/m]: r0 for C1 and the literal and matched C2, 1 for
+    /// the paper's C2 (s1 in metres, no funnel).
+    pub normaliser_per_m: f64,
     /// Barrier gain g = r/r0 as used (1 without the funnel) [-].
     pub barrier_gain: f64,
-    /// Feedback term `c1 s1 g / r0` [m/s].
+    /// Feedback term `c1 s1 g / normaliser` [m/s].
     pub feedback_m_s: f64,
-    /// Fuzzy output `W^T phi / r0` [m/s].
+    /// Fuzzy output `W^T phi / normaliser` [m/s].
     pub fuzzy_m_s: f64,
     /// Drive of the fuzzy adaptation (`s1` times the drive clip) [unit of s1].
     pub fuzzy_drive: f64,
-    /// Robust term over r0 [m/s].
+    /// Robust term over the normaliser [m/s].
     pub robust_m_s: f64,
     /// Velocity feedback v_fb before the limits [m/s].
     pub velocity_feedback_m_s: f64,
@@ -175,7 +181,8 @@ impl C1Controller {
         )?;
         let kf = KFilter::new(params.observer_poles, OBS_H, params.observer_substeps);
         let surface = match (variant, params.transform) {
-            (Variant::C2, _) | (Variant::C1, Transform::Identity) => Surface::Identity,
+            (Variant::C2, _) | (Variant::C1, Transform::Identity) => Surface::Plain,
+            (Variant::C2Literal, _) => Surface::Literal,
             (Variant::C2Matched, _) => Surface::Linear,
             (Variant::C1, Transform::Ppc) => Surface::Ppc,
         };

@@ -73,8 +73,10 @@ pub struct C1Params {
     /// `s1 = r0 e_y`, the literal C2 `s1 = e_y` in metres) [m].
     pub c2_error_scale_m: f64,
     /// First-surface transform: "ppc" (the funnel's G, C1) or "identity"
-    /// (`s1 = e_y` in piston metres, barrier gain 1, no `e F'/F` term: the
-    /// paper's C2 read literally). Variant `c2` forces "identity".
+    /// (the prescribed-performance transformation taken out: `s1 = e_y` in
+    /// piston metres, step 1 on the plain error with no funnel-dependent
+    /// normaliser, no `e F'/F` term: the paper's C2). Variant `c2` forces
+    /// "identity".
     pub transform: Transform,
     /// Return-pressure controller of the low chamber (default true). false: the
     /// low chamber's valve is held fully open to tank (`u = -1`) whenever that
@@ -421,9 +423,16 @@ pub enum ErrorSource {
 pub enum Variant {
     /// With the transform of `C1Params::transform` (PPC by default).
     C1,
-    /// The paper's C2 read literally: C1's code path with the identity
-    /// transform, `s1 = e_y` [m], every constant unchanged.
+    /// The paper's C2: C1's design with the prescribed-performance
+    /// transformation taken out, `s1 = e_y` [m] and step 1 on the plain
+    /// error, `v_fb = -(c1 e_y + W^T phi + rho(e_y))`: no funnel, no
+    /// funnel-dependent normaliser, every gain of the C1 table.
     C2,
+    /// The paper's C2 read literally against the twin's step 1: `s1 = e_y`
+    /// [m] but C1's normaliser `1/r0(t)` kept, so its position gain is
+    /// `c1 / r0(t)` (0.49 1/s at t = 0 on the paper's funnel, 0.005 1/s once
+    /// F has decayed): the ablation of that normaliser.
+    C2Literal,
     /// The gain-matched C2 (barrier ablation): `s1 = r0 e_y`, the PPC
     /// transform's linearisation at zero error, barrier gain 1.
     C2Matched,
@@ -431,7 +440,14 @@ pub enum Variant {
 
 impl Variant {
     /// Controller names built on `C1Controller`.
-    pub const NAMES: [&'static str; 5] = ["c1", "c2", "c2-matched", "c1-no-rp", "c1-no-fls"];
+    pub const NAMES: [&'static str; 6] = [
+        "c1",
+        "c2",
+        "c2-literal",
+        "c2-matched",
+        "c1-no-rp",
+        "c1-no-fls",
+    ];
 
     /// The variant and the parameters a controller name stands for, from the
     /// C1 table `base`; None for a name that is not one of [`Variant::NAMES`].
@@ -440,6 +456,7 @@ impl Variant {
         let v = match name {
             "c1" => Variant::C1,
             "c2" => Variant::C2,
+            "c2-literal" => Variant::C2Literal,
             "c2-matched" => Variant::C2Matched,
             "c1-no-rp" => {
                 p.return_pressure_control = false;
@@ -462,7 +479,8 @@ pub enum Transform {
     /// The funnel's G (prescribed performance).
     #[default]
     Ppc,
-    /// `s1 = e_y` [m], `r = 1`, no barrier.
+    /// `s1 = e_y` [m], `r = 1`, no barrier and no funnel-dependent
+    /// normaliser (the paper's C2).
     Identity,
 }
 

@@ -205,8 +205,9 @@ impl C1Controller {
                 ppc.f_dot_over_f,
                 ppc.e_used,
             ),
-            // The paper's C2 read literally: s1 = y~ [m], no transform gain.
-            Surface::Identity => (e_m, r0_mm, 0.0, e_m),
+            // The paper's C2 (s1 = y~ [m], no transform) and its literal
+            // reading (the same s1 under C1's normaliser 1/r0).
+            Surface::Plain | Surface::Literal => (e_m, r0_mm, 0.0, e_m),
             // Gain-matched C2: the transform's linear part only.
             Surface::Linear => (r0_per_m * e_m, r0_mm, 0.0, e_m),
         };
@@ -215,7 +216,14 @@ impl C1Controller {
         } else {
             p.delta_lo
         };
-        let z_fuzzy = p.fuzzy_input_scale * e_used_m / (delta_side * f_base);
+        // The fuzzy input maps the funnel's edge to +-scale; without a funnel
+        // (the paper's C2) its steady width delta l_inf, a constant.
+        let z_width = if self.surface == Surface::Plain {
+            p.l_inf_m
+        } else {
+            f_base
+        };
+        let z_fuzzy = p.fuzzy_input_scale * e_used_m / (delta_side * z_width);
         let wphi = if p.fuzzy_enabled {
             self.fuzzy.output(z_fuzzy)
         } else {
@@ -241,7 +249,14 @@ impl C1Controller {
             Some(g_slow) => r0_per_m * e_used_m + gain * g_slow - r0_per_m * e_slow,
             None => s1 * gain,
         };
-        let v_fb_raw = e_used_m * MM * fdot_f - (p.c1 * s1_fb + wphi + robust) / r0_mm;
+        // Step 1's normaliser [1/mm]: C1's r0 (so that C1 and the matched C2
+        // share their linear gain c1); for the paper's C2 none (s1 in metres).
+        let norm_mm = if self.surface == Surface::Plain {
+            1.0 / MM
+        } else {
+            r0_mm
+        };
+        let v_fb_raw = e_used_m * MM * fdot_f - (p.c1 * s1_fb + wphi + robust) / norm_mm;
         let v_fb = v_fb_raw
             .clamp(
                 -p.feedback_velocity_limit_m_s * MM,
@@ -306,11 +321,12 @@ impl C1Controller {
             error_m: e_m,
             s1,
             r0_per_m,
+            normaliser_per_m: norm_mm * MM,
             barrier_gain: gain,
-            feedback_m_s: p.c1 * s1_fb / r0_mm / MM,
-            fuzzy_m_s: wphi / r0_mm / MM,
+            feedback_m_s: p.c1 * s1_fb / norm_mm / MM,
+            fuzzy_m_s: wphi / norm_mm / MM,
             fuzzy_drive: s1 * drive_scale,
-            robust_m_s: robust / r0_mm / MM,
+            robust_m_s: robust / norm_mm / MM,
             velocity_feedback_m_s: v_fb_raw / MM,
             frozen,
         };
@@ -493,6 +509,7 @@ impl JointController for C1Controller {
         match self.variant {
             Variant::C1 => "c1",
             Variant::C2 => "c2",
+            Variant::C2Literal => "c2-literal",
             Variant::C2Matched => "c2-matched",
         }
     }
