@@ -686,12 +686,12 @@ pub fn summary_table(m: &Metrics) -> String {
         "{} / {}: {:.2} s simulated in {:.2} s wall ({:.0}x real time)\n",
         m.scenario, m.controller, m.duration_s, m.wall_s, m.realtime_factor
     );
-    s += "joint    MAE[deg]  STD[deg]  ITAE[deg s]  max[deg]  funnel viol.  return p[MPa]  peak p[MPa]\n";
+    s += "joint    MAE[deg]  STD[deg]  ITAE[deg s]  max[deg]  funnel viol.  return p[MPa]  rod p[MPa]  peak p[MPa]\n";
     for j in JOINTS {
         let jm = &m.joints[j];
         let am = &m.actuators[&format!("{j}_cyl")];
         s += &format!(
-            "{:<8} {:>8.4}  {:>8.4}  {:>11.3}  {:>8.4}  {:>12}  {:>13.3}  {:>11.2}\n",
+            "{:<8} {:>8.4}  {:>8.4}  {:>11.3}  {:>8.4}  {:>12}  {:>13.3}  {:>10.3}  {:>11.2}\n",
             j,
             jm.mae_deg,
             jm.std_deg,
@@ -699,6 +699,7 @@ pub fn summary_table(m: &Metrics) -> String {
             jm.max_abs_deg,
             jm.funnel_violations,
             am.avg_return_pressure_mpa,
+            am.avg_rod_pressure_mpa,
             am.peak_pressure_mpa
         );
     }
@@ -878,9 +879,17 @@ pub fn compare(
             break; // seeds:
         }
     }
-    let mut table = crate::log::report::table_markdown(&all);
+    // The return-pressure set points the C1 family was given (Table 2's inputs).
+    let setpoints: crate::log::report::Setpoints = JOINTS
+        .iter()
+        .filter_map(|j| {
+            let p = loaded0.scenario.controller.c1.joint(j).ok()?;
+            Some((j.to_string(), p.return_pressure.setpoint_pa / 1e6))
+        })
+        .collect();
+    let mut table = crate::log::report::table_markdown_with(&all, Some(&setpoints));
     if seeds > 1 {
-        table += &crate::log::report::seeds_markdown(&per_seed); // seeds:
+        table += &crate::log::report::seeds_markdown(&per_seed, Some(&setpoints)); // seeds:
         write_json(
             &out_dir.join("seeds.json"),
             &crate::log::report::seeds_json(&per_seed),

@@ -1434,25 +1434,55 @@ fn saturation_keeps_c1_finite_inside_a_relaxed_funnel_and_no_worse_than_matched_
     );
     assert_eq!(tel.numeric_resets, 0);
     // The observer's error (what the funnel constrains) inside the funnel as
-    // relaxed, at every tick; the relaxed funnel wider than the nominal F(t).
+    // relaxed, `delta (F + R)`, at every tick: the barrier never acts on an
+    // error beyond its edge. The violations are counted against the
+    // prescribed F(t) itself (the telemetry's edges, before any relaxation):
+    // recount them here from the error and those edges, tick by tick.
     let f = c1.funnel();
-    let mut relaxed = 0;
+    let p_ = &p;
+    let (mut outside_prescribed, mut relaxed_ticks, mut max_r) = (0u64, 0u64, 0.0f64);
     for k in &log {
         assert!(k.tel.all_finite(), "t = {}", k.t);
         let e = k.tel.position_estimate_m - k.r.position_m;
+        let r = k.tel.funnel_relaxation_m;
         assert!(
-            e > k.tel.funnel_lower_m && e < k.tel.funnel_upper_m,
-            "t = {}: error {e} outside [{}, {}]",
+            (k.tel.funnel_upper_m - f.upper(k.t)).abs() < 1e-12,
+            "t = {}: reported edge {} is not the prescribed {}",
             k.t,
-            k.tel.funnel_lower_m,
-            k.tel.funnel_upper_m
+            k.tel.funnel_upper_m,
+            f.upper(k.t)
         );
-        if k.tel.funnel_upper_m > 1.001 * f.upper(k.t) {
-            relaxed += 1;
+        let (lo, hi) = (
+            k.tel.funnel_lower_m - p_.delta_lo * r,
+            k.tel.funnel_upper_m + p_.delta_hi * r,
+        );
+        assert!(
+            e > lo && e < hi,
+            "t = {}: error {e} outside the relaxed [{lo}, {hi}]",
+            k.t
+        );
+        if e >= k.tel.funnel_upper_m || e <= k.tel.funnel_lower_m {
+            outside_prescribed += 1;
         }
+        if r > 0.0 {
+            relaxed_ticks += 1;
+        }
+        max_r = max_r.max(r);
     }
-    assert!(relaxed > 0, "the funnel was never relaxed");
-    assert_eq!(tel.funnel_violations, 0);
+    println!(
+        "fast path: {outside_prescribed} ticks outside F(t), relaxed {:.2} s, largest relaxation {:.1} mm",
+        tel.relaxed_time_s,
+        tel.max_funnel_relaxation_m * 1e3
+    );
+    assert!(relaxed_ticks > 0, "the funnel was never relaxed");
+    // The saturated error leaves the prescribed funnel: counted, every tick.
+    assert!(outside_prescribed > 10);
+    assert_eq!(tel.funnel_violations, outside_prescribed);
+    assert!(tel.saturated_violations > 0 && tel.saturated_violations <= tel.funnel_violations);
+    // Nothing outside the relaxed funnel, and the relaxation reported apart.
+    assert_eq!(tel.relaxed_funnel_violations, 0);
+    assert!((tel.relaxed_time_s - relaxed_ticks as f64 * DT).abs() < 1e-9);
+    assert_eq!(tel.max_funnel_relaxation_m, max_r);
     // Without the handling the saturated error runs out of the fixed funnel.
     let mut raw = C1Controller::c1(
         &C1Params {

@@ -204,11 +204,29 @@ fn c1_stays_in_its_funnels_and_beats_pid_with_low_return_pressure() {
 fn c1_no_worse_than_matched_c2_on_a_saturating_path_near_the_stroke_ends() {
     let mut ratio = [0.0f64; 3];
     let mut saturated_s = 0.0f64;
+    let (mut honest, mut relaxed, mut relaxed_s) = (0u64, 0u64, 0.0f64);
     for seed in 1..=3 {
         let seed_set = format!("seed={seed}");
         let c1 = run_metrics("saturation.toml", &[&seed_set], Some("c1"));
         let c2 = run_metrics("saturation.toml", &[&seed_set], Some("c2-matched"));
         saturated_s += c1.energy.supply_saturated_s / 3.0;
+        for j in JOINTS {
+            let m = &c1.joints[j];
+            println!(
+                "seed {seed} {j}: violations {} against F(t) ({} saturated, {} true error), {} outside the relaxed funnel, relaxed {:.2} s, largest R {:.0} mm",
+                m.funnel_violations,
+                m.saturated_violations,
+                m.true_funnel_violations,
+                m.relaxed_funnel_violations,
+                m.relaxed_time_s,
+                m.max_funnel_relaxation_mm
+            );
+            assert!(m.relaxed_funnel_violations <= m.funnel_violations);
+            assert!(m.saturated_violations <= m.funnel_violations);
+            honest += m.funnel_violations;
+            relaxed += m.relaxed_funnel_violations;
+            relaxed_s += m.relaxed_time_s;
+        }
         for (k, j) in JOINTS.iter().enumerate() {
             ratio[k] += c1.joints[*j].mae_deg / c2.joints[*j].mae_deg / 3.0;
             println!(
@@ -219,6 +237,15 @@ fn c1_no_worse_than_matched_c2_on_a_saturating_path_near_the_stroke_ends() {
     }
     // The path saturates: the pump's flow is shared for seconds, not ticks.
     assert!(saturated_s > 2.0, "pump saturated only {saturated_s} s");
+    // The saturated error leaves the prescribed F(t): the count is taken
+    // against F(t) before the relaxation, so it sees those ticks, far more
+    // of them than the relaxed funnel the barrier used (which the relaxation
+    // keeps the error inside by construction).
+    assert!(relaxed_s > 1.0, "the funnel was relaxed only {relaxed_s} s");
+    assert!(
+        honest > 10 * relaxed.max(1),
+        "violations against F(t) {honest}, outside the relaxed funnel {relaxed}"
+    );
     for (k, j) in JOINTS.iter().enumerate() {
         assert!(
             ratio[k] <= 1.02,

@@ -256,10 +256,15 @@ pub struct Telemetry {
     /// force input: gravity, soil, friction, mass error; kinematic observer: the
     /// whole m_eq x2'). 0 for PID and open loop.
     pub load_force_estimate_n: f64,
-    /// Upper funnel edge `+delta_hi*F(t)` on e_y [m] (C2/PID: reported, not enforced).
+    /// Upper funnel edge `+delta_hi*F(t)` on e_y [m], the prescribed F(t)
+    /// before any relaxation (C1; 0 for the controllers without a funnel).
     pub funnel_upper_m: f64,
     /// Lower funnel edge `-delta_lo*F(t)` on e_y [m] (negative).
     pub funnel_lower_m: f64,
+    /// Relaxation R added to F(t) while the loop is saturated [m] (C1): the
+    /// barrier uses the edges `delta (F + R)`; 0 when not relaxed.
+    #[serde(default)]
+    pub funnel_relaxation_m: f64,
     /// First error surface (C1: transformed error, dimensionless; C2: e_y [m]).
     pub s1: f64,
     /// IMS mode: +1 extend, A drives; -1 retract, B drives; +2 extend overrunning
@@ -292,12 +297,24 @@ pub struct Telemetry {
     pub blend: f64,
     /// Times a non-finite internal value forced a re-initialisation.
     pub numeric_resets: u64,
-    /// Funnel violations so far.
+    /// Funnel violations so far: control ticks with the error (the
+    /// controller's, `ppc_error_source`) at or beyond the prescribed F(t)'s
+    /// edges, before any relaxation.
     pub funnel_violations: u64,
     /// saturation: time so far with the load chamber's valve or the supply saturated [s] (C1/C2).
     pub saturated_time_s: f64,
     /// saturation: funnel violations counted while saturated (included in `funnel_violations`).
     pub saturated_violations: u64,
+    /// Ticks with the error outside the funnel as relaxed, the one the
+    /// barrier acted on (<= `funnel_violations`; C1).
+    #[serde(default)]
+    pub relaxed_funnel_violations: u64,
+    /// Time so far with the funnel relaxed (R > 0) [s] (C1).
+    #[serde(default)]
+    pub relaxed_time_s: f64,
+    /// Largest relaxation R so far [m] (C1).
+    #[serde(default)]
+    pub max_funnel_relaxation_m: f64,
 }
 
 impl Telemetry {
@@ -310,6 +327,9 @@ impl Telemetry {
             self.load_force_estimate_n,
             self.funnel_upper_m,
             self.funnel_lower_m,
+            self.funnel_relaxation_m,
+            self.relaxed_time_s,
+            self.max_funnel_relaxation_m,
             self.s1,
             self.return_setpoint_pa,
             self.return_pressure_pa,

@@ -126,8 +126,12 @@ number_message! {
         mode: COUNT,
         return_setpoint_mpa: MPA,
         return_pressure_mpa: MPA,
-        /// Count so far.
+        /// Count so far (against the prescribed F(t), before any relaxation).
         funnel_violations: COUNT,
+        /// Relaxation R added to F(t) now [mm] (the barrier's edges are
+        /// delta (F + R)), and the time so far with R > 0 [s].
+        funnel_relaxation_mm: MM,
+        relaxed_time_s: T,
     }
 }
 
@@ -207,6 +211,8 @@ impl ControlMsg {
             return_setpoint_mpa: tel.return_setpoint_pa / 1e6,
             return_pressure_mpa: tel.return_pressure_pa / 1e6,
             funnel_violations: tel.funnel_violations as f64,
+            funnel_relaxation_mm: tel.funnel_relaxation_m * 1e3,
+            relaxed_time_s: tel.relaxed_time_s,
         }
     }
 }

@@ -10,9 +10,32 @@ use std::collections::BTreeMap;
 use std::fmt::Write;
 use std::path::Path;
 
+/// The return-pressure set points the C1-family controllers were given, per
+/// joint [MPa]: inputs of the run (`controller.c1.<joint>.return_pressure.setpoint_pa`),
+/// printed beside Table 2 so that a pressure held at its own set point is
+/// not read as a result.
+pub type Setpoints = BTreeMap<String, f64>;
+
 /// The paper's Table 1 (tracking) and Table 2 (return pressure) for each
 /// controller, then the energy ledger.
 pub fn table_markdown(all: &BTreeMap<String, Metrics>) -> String {
+    table_markdown_with(all, None)
+}
+
+/// C1-family controller names (the ones that take `controller.c1` and its
+/// return-pressure set points).
+fn takes_c1_table(c: &str) -> bool {
+    c.starts_with("c1") || c.starts_with("c2")
+}
+
+/// Where a set point comes from, for the tables.
+pub const SETPOINT_NOTE: &str = "Set points are inputs: `controller.c1.<joint>.return_pressure.setpoint_pa` (default 0.15 MPa; the shipped files give the arm 0.10 MPa), both copied from the paper's Table 2 results, so C1 reaching them is C1 tracking its own set point, not a reproduced figure. The paper's Table 2 is the rod chamber over the whole cycle (`avg_rod_pressure_mpa`); the emptied chamber while the cylinder drives its load is `avg_return_pressure_mpa`.";
+
+/// [`table_markdown`] with the set points given to the C1-family controllers.
+pub fn table_markdown_with(
+    all: &BTreeMap<String, Metrics>,
+    setpoints: Option<&Setpoints>,
+) -> String {
     let mut s = String::new();
     let scenario = all
         .values()
@@ -22,36 +45,44 @@ pub fn table_markdown(all: &BTreeMap<String, Metrics>) -> String {
     let _ = writeln!(s, "# {scenario}: controller comparison\n");
     let _ = writeln!(s, "Tracking from the true joint angles (the twin knows them); measured = what the controller saw.\n");
     let _ = writeln!(s, "## Table 1: tracking\n");
+    let _ = writeln!(s, "Funnel violations are control ticks with the controller's error outside the prescribed F(t), before any relaxation; the true error against the same edges beside them; then the relaxation C1 applied while saturated (time, largest R added to F, ticks outside the relaxed funnel).\n");
     let _ = writeln!(
         s,
-        "| joint | controller | MAE [deg] | STD [deg] | ITAE [deg s] | max [deg] | funnel violations | measured MAE [deg] |"
+        "| joint | controller | MAE [deg] | STD [deg] | ITAE [deg s] | max [deg] | funnel violations | true-error violations | relaxed [s] / largest [mm] / outside relaxed | measured MAE [deg] |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
     for j in JOINTS {
         for (c, m) in all {
             let jm = &m.joints[j];
             let _ = writeln!(
                 s,
-                "| {j} | {c} | {:.4} | {:.4} | {:.3} | {:.4} | {} | {:.4} |",
+                "| {j} | {c} | {:.4} | {:.4} | {:.3} | {:.4} | {} | {} | {:.2} / {:.1} / {} | {:.4} |",
                 jm.mae_deg,
                 jm.std_deg,
                 jm.itae_deg_s,
                 jm.max_abs_deg,
                 jm.funnel_violations,
+                jm.true_funnel_violations,
+                jm.relaxed_time_s,
+                jm.max_funnel_relaxation_mm,
+                jm.relaxed_funnel_violations,
                 jm.measured_mae_deg
             );
         }
     }
     let _ = writeln!(s, "\n## Table 2: average return pressure\n");
-    let _ = writeln!(s, "| actuator | controller | avg return pressure [MPa] | peak pressure [MPa] | return-edge throttle loss [kJ] |");
-    let _ = writeln!(s, "|---|---|---|---|---|");
+    let _ = writeln!(s, "{SETPOINT_NOTE}\n");
+    let _ = writeln!(s, "| actuator | controller | set point [MPa] (input) | rod chamber, whole cycle [MPa] | return chamber while driving [MPa] | peak pressure [MPa] | return-edge throttle loss [kJ] |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|");
     for j in JOINTS {
         let a = format!("{j}_cyl");
         for (c, m) in all {
             let am = &m.actuators[&a];
             let _ = writeln!(
                 s,
-                "| {a} | {c} | {:.3} | {:.2} | {:.2} |",
+                "| {a} | {c} | {} | {:.3} | {:.3} | {:.2} | {:.2} |",
+                setpoint_cell(setpoints, c, j),
+                am.avg_rod_pressure_mpa,
                 am.avg_return_pressure_mpa,
                 am.peak_pressure_mpa,
                 am.return_throttle_loss_j / 1e3
@@ -82,6 +113,15 @@ pub fn table_markdown(all: &BTreeMap<String, Metrics>) -> String {
         );
     }
     s
+}
+
+/// The set point cell of controller `c` for `joint`: the input it was given
+/// (C1 family, not `c1-no-rp`, which holds its return valve open), "-" otherwise.
+fn setpoint_cell(setpoints: Option<&Setpoints>, c: &str, joint: &str) -> String {
+    match setpoints.and_then(|sp| sp.get(joint)) {
+        Some(v) if takes_c1_table(c) && c != "c1-no-rp" => format!("{v:.2}"),
+        _ => "-".into(),
+    }
 }
 
 /// Tracking per joint, error against the funnel, chamber and return
@@ -297,7 +337,10 @@ fn path_kind(scenario: &str) -> &'static str {
 /// `compare --seeds N`: per metric the mean with its 95 % t-interval over the
 /// seeds, the paper's values beside them, and the paired differences of every
 /// controller against the first one given (`c1` if present).
-pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
+pub fn seeds_markdown(
+    per_seed: &BTreeMap<String, Vec<Metrics>>,
+    setpoints: Option<&Setpoints>,
+) -> String {
     use crate::stats::{paired_difference, paired_improvement_pct, Interval};
     let mut s = String::new();
     let Some(first) = per_seed.values().next().and_then(|v| v.first()) else {
@@ -413,17 +456,22 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
         s,
         "\n### Table 2 with intervals: average return pressure [MPa] ({kind} path)\n"
     );
+    let _ = writeln!(s, "{SETPOINT_NOTE}\n");
     let _ = writeln!(
         s,
-        "| actuator | controller | avg return pressure | paper (C1 / without pressure control) |"
+        "| actuator | controller | set point (input) | rod chamber, whole cycle | return chamber while driving | paper (C1 / without pressure control) |"
     );
-    let _ = writeln!(s, "|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
     for j in JOINTS {
         let a = format!("{j}_cyl");
         for (c, runs) in per_seed {
             let x: Vec<f64> = runs
                 .iter()
                 .map(|m| m.actuators[&a].avg_return_pressure_mpa)
+                .collect();
+            let rod: Vec<f64> = runs
+                .iter()
+                .map(|m| m.actuators[&a].avg_rod_pressure_mpa)
                 .collect();
             let paper = PAPER_TABLE2
                 .iter()
@@ -434,7 +482,39 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
                     _ => String::new(),
                 })
                 .unwrap_or_default();
-            let _ = writeln!(s, "| {a} | {c} | {} | {paper} |", Interval::of(&x).fmt(3));
+            let _ = writeln!(
+                s,
+                "| {a} | {c} | {} | {} | {} | {paper} |",
+                setpoint_cell(setpoints, c, j),
+                Interval::of(&rod).fmt(3),
+                Interval::of(&x).fmt(3)
+            );
+        }
+    }
+    // The funnel: violations against the prescribed F(t), the relaxation apart.
+    let _ = writeln!(
+        s,
+        "\n### Funnel: violations against the prescribed F(t) and the relaxation\n"
+    );
+    let _ = writeln!(s, "Violations: control ticks with the controller's error outside `[-delta_lo F(t), delta_hi F(t)]`, before any relaxation (per run, mean ± interval); true: the twin's error against the same edges; relaxed: what C1's barrier used while saturated, `F + R`.\n");
+    let _ = writeln!(s, "| joint | controller | violations | of which saturated | true-error violations | outside the relaxed funnel | relaxed time [s] | largest relaxation R [mm] |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+    for j in JOINTS {
+        for (c, runs) in per_seed {
+            let col = |f: &dyn Fn(&crate::sim::JointMetrics) -> f64, d: usize| {
+                let x: Vec<f64> = runs.iter().map(|m| f(&m.joints[j])).collect();
+                Interval::of(&x).fmt(d)
+            };
+            let _ = writeln!(
+                s,
+                "| {j} | {c} | {} | {} | {} | {} | {} | {} |",
+                col(&|m| m.funnel_violations as f64, 1),
+                col(&|m| m.saturated_violations as f64, 1),
+                col(&|m| m.true_funnel_violations as f64, 1),
+                col(&|m| m.relaxed_funnel_violations as f64, 1),
+                col(&|m| m.relaxed_time_s, 2),
+                col(&|m| m.max_funnel_relaxation_mm, 1)
+            );
         }
     }
     let _ = writeln!(s, "\n### Energy [kJ] and saturation\n");

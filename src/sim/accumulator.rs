@@ -15,8 +15,10 @@ struct JointAcc {
     err_mm: ErrorStats,
     ret_pressure_pa: Mean,
     outlet_pressure_pa: Mean,
+    rod_pressure_pa: Mean,
     peak_pa: f64,
     min_abs_pa: f64,
+    true_funnel_violations: u64,
 }
 
 impl Default for JointAcc {
@@ -27,8 +29,10 @@ impl Default for JointAcc {
             err_mm: ErrorStats::default(),
             ret_pressure_pa: Mean::default(),
             outlet_pressure_pa: Mean::default(),
+            rod_pressure_pa: Mean::default(),
             peak_pa: f64::NEG_INFINITY,
             min_abs_pa: f64::INFINITY,
+            true_funnel_violations: 0,
         }
     }
 }
@@ -63,7 +67,15 @@ impl MetricsAccumulator {
                     (j.q_measured_rad - j.q_ref_rad).to_degrees(),
                     self.control_dt,
                 );
+                // The true error against the prescribed funnel the controller
+                // reported at this tick (its edges are 0 without a funnel).
+                let (lo, hi) = (j.telemetry.funnel_lower_m, j.telemetry.funnel_upper_m);
+                let e = j.x_m - j.x_ref.position_m;
+                if hi > lo && (e >= hi || e <= lo) {
+                    a.true_funnel_violations += 1;
+                }
             }
+            a.rod_pressure_pa.add(j.p_b_pa);
             if let Some(p) = j.return_pressure_pa {
                 a.ret_pressure_pa.add(p);
             }
@@ -93,6 +105,10 @@ impl MetricsAccumulator {
             mae_mm: a.err_mm.mae(),
             std_abs_deg: a.err_true_deg.std_abs(),
             measured_std_abs_deg: a.err_meas_deg.std_abs(),
+            relaxed_funnel_violations: telemetry.relaxed_funnel_violations,
+            relaxed_time_s: telemetry.relaxed_time_s,
+            max_funnel_relaxation_mm: telemetry.max_funnel_relaxation_m * 1e3,
+            true_funnel_violations: a.true_funnel_violations,
         }
     }
 
@@ -102,6 +118,7 @@ impl MetricsAccumulator {
         ActuatorMetrics {
             avg_return_pressure_mpa: a.ret_pressure_pa.get() / 1e6,
             avg_outlet_pressure_mpa: a.outlet_pressure_pa.get() / 1e6,
+            avg_rod_pressure_mpa: a.rod_pressure_pa.get() / 1e6,
             peak_pressure_mpa: finite_or_zero(a.peak_pa) / 1e6,
             min_abs_pressure_mpa: finite_or_zero(a.min_abs_pa) / 1e6,
             throttle_loss_j: e.throttle_j(),

@@ -123,15 +123,35 @@ pub struct JointMetrics {
     pub std_abs_deg: f64,
     #[serde(default)]
     pub measured_std_abs_deg: f64,
+    /// C1: control ticks with the error outside the funnel as relaxed, the
+    /// one its barrier acted on (`funnel_violations` counts against the
+    /// prescribed F(t) before any relaxation).
+    #[serde(default)]
+    pub relaxed_funnel_violations: u64,
+    /// C1: time with the funnel relaxed [s] and the largest relaxation R
+    /// added to F(t) [mm of piston travel].
+    #[serde(default)]
+    pub relaxed_time_s: f64,
+    #[serde(default)]
+    pub max_funnel_relaxation_mm: f64,
+    /// Control ticks at which the true piston error (the twin's, not the
+    /// controller's) lay outside the prescribed funnel `[-delta_lo F(t),
+    /// delta_hi F(t)]`; 0 for controllers without a funnel.
+    #[serde(default)]
+    pub true_funnel_violations: u64,
 }
 
 /// One cylinder's pressures and energy.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct ActuatorMetrics {
     /// Mean gauge pressure of the chamber being emptied while the cylinder
-    /// drives its load (|v| > 2 mm/s and pressure force along v): the
-    /// paper's "average return pressure" [MPa].
+    /// drives its load (|v| > 2 mm/s and pressure force along v) [MPa].
     pub avg_return_pressure_mpa: f64,
+    /// Mean gauge pressure of the rod chamber (B) over the whole run, every
+    /// physics step [MPa]: the paper's Table 2 ("the rod cavity pressure
+    /// ... in the whole operation cycle").
+    #[serde(default)]
+    pub avg_rod_pressure_mpa: f64,
     /// Mean gauge pressure of the chamber being emptied whenever the piston
     /// moves, overrunning phases included (there it holds the load) [MPa].
     pub avg_outlet_pressure_mpa: f64,

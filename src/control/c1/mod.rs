@@ -87,6 +87,11 @@ pub struct C1Controller {
     relax_m: f64,
     saturated_time_s: f64,
     saturated_violations: u64,
+    /// Ticks with the error outside the funnel as relaxed (the one the barrier used).
+    relaxed_violations: u64,
+    /// Time with the funnel relaxed [s] and the largest relaxation [m].
+    relaxed_time_s: f64,
+    max_relax_m: f64,
     step1: Step1,
     /// Low-pass of the error for the barrier's nonlinear part [m].
     err_lpf: LowPass,
@@ -101,6 +106,17 @@ pub(crate) enum Surface {
     Plain,
     Literal,
     Linear,
+}
+
+/// The run's counts that survive a numeric reset.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Counts {
+    pub violations: u64,
+    pub saturated_time_s: f64,
+    pub saturated_violations: u64,
+    pub relaxed_violations: u64,
+    pub relaxed_time_s: f64,
+    pub max_relax_m: f64,
 }
 
 /// Step 1 of the last tick, term by term (for tests and the docs).
@@ -269,6 +285,9 @@ impl C1Controller {
             relax_m: 0.0,
             saturated_time_s: 0.0,
             saturated_violations: 0,
+            relaxed_violations: 0,
+            relaxed_time_s: 0.0,
+            max_relax_m: 0.0,
             step1: Step1::default(),
             err_lpf: LowPass::new(params.ppc_gain_filter_hz),
         })
@@ -518,6 +537,26 @@ impl C1Controller {
             kf.h = h;
             kf.reset_to(Vector3::new(x[0], x[1], p_new));
         }
+    }
+
+    pub(crate) fn counts(&self) -> Counts {
+        Counts {
+            violations: self.violations,
+            saturated_time_s: self.saturated_time_s,
+            saturated_violations: self.saturated_violations,
+            relaxed_violations: self.relaxed_violations,
+            relaxed_time_s: self.relaxed_time_s,
+            max_relax_m: self.max_relax_m,
+        }
+    }
+
+    pub(crate) fn restore_counts(&mut self, c: Counts) {
+        self.violations = c.violations;
+        self.saturated_time_s = c.saturated_time_s;
+        self.saturated_violations = c.saturated_violations;
+        self.relaxed_violations = c.relaxed_violations;
+        self.relaxed_time_s = c.relaxed_time_s;
+        self.max_relax_m = c.max_relax_m;
     }
 
     fn states_finite(&self) -> bool {

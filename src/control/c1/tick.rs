@@ -139,6 +139,17 @@ impl C1Controller {
         let frozen = p.saturation_handling && self.saturated_prev;
         let f_base = self.funnel.value(t_rel);
         let delta_e = if e_m >= 0.0 { p.delta_hi } else { p.delta_lo };
+        // The violation count: the error against the prescribed F(t) itself,
+        // before any relaxation (a relaxed funnel is the controller's way of
+        // living with an error it cannot shrink, not a wider promise).
+        if self.surface == Surface::Ppc
+            && (!e_m.is_finite() || e_m >= p.delta_hi * f_base || e_m <= -p.delta_lo * f_base)
+        {
+            self.violations += 1;
+            if self.saturated_prev {
+                self.saturated_violations += 1;
+            }
+        }
         let relax_rate = if frozen && self.surface == Surface::Ppc {
             let need = p.l0_auto_margin * e_m.abs() / delta_e - f_base;
             self.relax_m = self.relax_m.max(need).max(0.0);
@@ -153,17 +164,13 @@ impl C1Controller {
             (self.relax_m - before) / dt
         };
         let mut f_eff = f_base + self.relax_m;
-        // An error at or beyond the edge that the loop did not cause to grow
-        // (noise wider than a tight funnel): counted, then the funnel is relaxed
-        // the same way, so the barrier never acts on an error it cannot shrink.
-        if p.saturation_handling
-            && self.surface == Surface::Ppc
-            && (e_m >= p.delta_hi * f_eff || e_m <= -p.delta_lo * f_eff)
-        {
-            self.violations += 1;
-            if self.saturated_prev {
-                self.saturated_violations += 1;
-            }
+        // The error at or beyond the edge of the funnel as the controller
+        // uses it (relaxed): counted apart (`relaxed_violations`); outside
+        // saturation (noise wider than a tight funnel) the funnel is then
+        // relaxed the same way, so the barrier never acts on an error it
+        // cannot shrink.
+        let outside_used = e_m >= p.delta_hi * f_eff || e_m <= -p.delta_lo * f_eff;
+        if p.saturation_handling && self.surface == Surface::Ppc && outside_used {
             let need = p.l0_auto_margin * e_m.abs() / delta_e - f_base;
             self.relax_m = self.relax_m.max(need);
             f_eff = f_base + self.relax_m;
@@ -171,11 +178,12 @@ impl C1Controller {
         let ppc = self
             .funnel
             .transform_at(e_m, f_eff, self.funnel.rate(t_rel) + relax_rate);
-        if ppc.violated && self.surface == Surface::Ppc {
-            self.violations += 1;
-            if self.saturated_prev {
-                self.saturated_violations += 1;
-            }
+        if self.surface == Surface::Ppc && (outside_used || ppc.violated) {
+            self.relaxed_violations += 1;
+        }
+        if self.relax_m > 0.0 {
+            self.relaxed_time_s += dt;
+            self.max_relax_m = self.max_relax_m.max(self.relax_m);
         }
         // r0 = r at e_y = 0 of the unrelaxed funnel: the linear gain of the
         // transform, and the normaliser of step 1, so that C1 and the matched
@@ -433,8 +441,9 @@ impl C1Controller {
             pressure_estimate_pa: p_c / MPA,
             pressure_target_pa: a3bar / MPA,
             load_force_estimate_n: x_hat[2] / MM * n.mass_eq_kg,
-            funnel_upper_m: p.delta_hi * f_eff,
-            funnel_lower_m: -p.delta_lo * f_eff,
+            funnel_upper_m: p.delta_hi * f_base,
+            funnel_lower_m: -p.delta_lo * f_base,
+            funnel_relaxation_m: self.relax_m,
             s1,
             mode: self.modes.mode(),
             return_setpoint_pa: p_d,
@@ -455,6 +464,9 @@ impl C1Controller {
             funnel_violations: self.violations,
             saturated_time_s: self.saturated_time_s,
             saturated_violations: self.saturated_violations,
+            relaxed_funnel_violations: self.relaxed_violations,
+            relaxed_time_s: self.relaxed_time_s,
+            max_funnel_relaxation_m: self.max_relax_m,
         };
         self.t_prev = m.t;
         self.y_prev_mm = y_mm;
@@ -472,23 +484,23 @@ impl JointController for C1Controller {
         {
             // Never let a non-finite value out: restart from this measurement, valves closed.
             self.numeric_resets += 1;
-            let violations = self.violations;
+            let counts = self.counts();
             let resets = self.numeric_resets;
-            let (sat_t, sat_v) = (self.saturated_time_s, self.saturated_violations);
             if let Ok(fresh) = C1Controller::new(&self.params, &self.nominal, self.dt, self.variant)
             {
                 *self = fresh;
             }
-            self.violations = violations;
+            self.restore_counts(counts);
             self.numeric_resets = resets;
-            self.saturated_time_s = sat_t;
-            self.saturated_violations = sat_v;
             cmd = Command::default();
             self.tel = Telemetry {
                 numeric_resets: resets,
-                funnel_violations: violations,
-                saturated_time_s: sat_t,
-                saturated_violations: sat_v,
+                funnel_violations: counts.violations,
+                saturated_time_s: counts.saturated_time_s,
+                saturated_violations: counts.saturated_violations,
+                relaxed_funnel_violations: counts.relaxed_violations,
+                relaxed_time_s: counts.relaxed_time_s,
+                max_funnel_relaxation_m: counts.max_relax_m,
                 ..Telemetry::default()
             };
         }
