@@ -297,3 +297,49 @@ fn paper_c2_is_a_working_loop_on_user_files_and_the_literal_reading_is_not() {
         }
     }
 }
+
+/// Table 2 as the paper defines it: the rod chamber's mean pressure over the
+/// whole cycle (`avg_rod_pressure_mpa`), every physics step, moving or not,
+/// driving or overrunning. Recomputed here from the twin's own per-step
+/// samples (the state each step leaves, as the metrics count it); on the
+/// paper's flat ground the arm's rod chamber carries the load whenever the
+/// arm pulls in, so the whole-cycle figure is several times the
+/// driving-phase return pressure (`avg_return_pressure_mpa`), and a metric
+/// that swapped one for the other fails here.
+#[test]
+fn table_2_is_the_rod_chamber_over_the_whole_cycle() {
+    let loaded = load_scenario(
+        &scenario("paper/flat-ground.toml"),
+        &["duration=6.0".to_string(), "snapshots.times=[]".to_string()],
+        Some("c1"),
+    )
+    .unwrap();
+    let model = load_model(&loaded.mjcf_path).unwrap();
+    let mut twin = Twin::new(&model, &loaded.scenario, "c1", "flat-ground").unwrap();
+    let mut sum = [0.0f64; 3];
+    let mut n = 0.0;
+    while twin.time() < loaded.scenario.duration - 1e-9 {
+        twin.step().unwrap();
+        let s = twin.sample();
+        for (j, js) in s.joints.iter().enumerate() {
+            sum[j] += js.p_b_pa;
+        }
+        n += 1.0;
+    }
+    let m = twin.metrics("flat-ground", 1.0);
+    for (j, name) in JOINTS.iter().enumerate() {
+        let a = &m.actuators[&format!("{name}_cyl")];
+        let mean = sum[j] / n / 1e6;
+        println!(
+            "{name}: rod chamber whole cycle {mean:.4} MPa (metric {:.4}), return chamber while driving {:.4} MPa",
+            a.avg_rod_pressure_mpa, a.avg_return_pressure_mpa
+        );
+        assert!(
+            (a.avg_rod_pressure_mpa - mean).abs() < 1e-9 * mean.abs().max(1e-3),
+            "{name}: metric {} against the samples' mean {mean}",
+            a.avg_rod_pressure_mpa
+        );
+    }
+    let arm = &m.actuators["arm_cyl"];
+    assert!(arm.avg_rod_pressure_mpa > 2.0 * arm.avg_return_pressure_mpa);
+}
