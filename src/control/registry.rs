@@ -60,6 +60,10 @@ pub const REGISTRY: &[Entry] = &[
         build: |s| c1_variant("c1-no-fls", s),
     },
     Entry {
+        name: "c1-output",
+        build: |s| c1_variant("c1-output", s),
+    },
+    Entry {
         name: "pid",
         build: |s| {
             boxed(PidController::new(

@@ -17,6 +17,7 @@
 //! construction and helpers), `tick.rs` (one control tick along its numbered
 //! steps, and the `JointController` impl).
 
+mod output;
 mod params;
 mod tick;
 
@@ -95,6 +96,9 @@ pub struct C1Controller {
     step1: Step1,
     /// Low-pass of the error for the barrier's nonlinear part [m].
     err_lpf: LowPass,
+    /// Position-only C1: restart alpha3's DSC filter at the next sub-step
+    /// (after a load-chamber swap).
+    out_reset3: bool,
 }
 
 /// The first surface as built: C1's funnel, the plain error (the paper's
@@ -204,15 +208,22 @@ impl C1Controller {
         };
         // The paper's observer: A0 must be Hurwitz for both load chambers
         // (s^3 + k1 s^2 + k2 s + h k3, Routh: k1 k2 > h k3), and the RK4 sub-steps stable.
-        let paper_kf = if params.observer == ObserverKind::Paper {
+        let paper_kf = if params.observer != ObserverKind::Measured {
             let mut first = None;
             for load in [Chamber::A, Chamber::B] {
                 let (k, h) = Self::paper_gains(params, nominal, load);
                 lyapunov_certificate(&a0_matrix(&k, h)).map_err(|detail| {
                     ControlError::ObserverUnstable {
                         detail: format!(
-                            "observer = \"paper\", load chamber {load:?}: h = {h:.4} m/s^2/MPa, \
-                             k = {k:?}: {detail}"
+                            "observer = \"{}\", load chamber {load:?}: h = {h:.4} m/s^2/MPa, \
+                             k = {k:?} (Routh: k1 k2 = {:.4e} must exceed h k3 = {:.4e}): {detail}",
+                            if params.observer == ObserverKind::Paper {
+                                "paper"
+                            } else {
+                                "paper_output"
+                            },
+                            k[0] * k[1],
+                            h * k[2]
                         ),
                     }
                 })?;
@@ -239,6 +250,26 @@ impl C1Controller {
                     (kmax * dt_control / 1.5).ceil()
                 ),
             )?;
+            if params.observer == ObserverKind::PaperOutput {
+                // The filters and the law run in explicit sub-steps inside the
+                // tick: each must be resolved, the filter's fastest gain k1
+                // and the last surface's decay rate c3 + |h|/2.
+                let h_max = [Chamber::A, Chamber::B]
+                    .iter()
+                    .map(|l| Self::paper_gains(params, nominal, *l).1.abs())
+                    .fold(0.0, f64::max);
+                let rate = kmax.max(params.c3 + 0.5 * h_max);
+                check(
+                    C1Params::PREFIX,
+                    "observer_substeps",
+                    params.observer_substeps as f64,
+                    rate * dt_control / (params.observer_substeps as f64) <= 0.5,
+                    &format!(
+                        ">= {:.0} for observer = \"paper_output\" (max(k1, c3 + |h|/2) * dt / substeps <= 0.5)",
+                        (rate * dt_control / 0.5).ceil()
+                    ),
+                )?;
+            }
             Some(kf)
         } else {
             None
@@ -290,6 +321,7 @@ impl C1Controller {
             max_relax_m: 0.0,
             step1: Step1::default(),
             err_lpf: LowPass::new(params.ppc_gain_filter_hz),
+            out_reset3: false,
         })
     }
 
@@ -495,7 +527,10 @@ impl C1Controller {
     }
 
     /// Start the paper observer at rest on the measured position, the load
-    /// chamber at its measured pressure `p_c` [Pa] (the first sample only).
+    /// chamber at its measured pressure `p_c` [Pa] (the first sample only);
+    /// the position-only C1 at the pressure its own model rests at, the
+    /// known forces balanced (`h x3 + f2 = 0`, the low chamber at its set
+    /// point): no transducer.
     fn init_paper_observer(&mut self, y_m: f64, p_a: f64) {
         let load = self.modes.load;
         let (k, h) = Self::paper_gains(&self.params, &self.nominal, load);
@@ -504,10 +539,15 @@ impl C1Controller {
         } else {
             self.lp_b.get()
         };
+        let x3 = if self.params.observer == ObserverKind::PaperOutput {
+            -self.output_known_accel(self.low_target()).0 / h
+        } else {
+            p_c * MPA
+        };
         if let Some(kf) = self.paper_kf.as_mut() {
             kf.k = k;
             kf.h = h;
-            kf.reset_to(Vector3::new(y_m, 0.0, p_c * MPA));
+            kf.reset_to(Vector3::new(y_m, 0.0, x3));
         }
     }
 
@@ -531,12 +571,22 @@ impl C1Controller {
         // Paper observer: x3 now means the other chamber; restart it on that
         // chamber's transducer (the return-pressure loop's), position and velocity kept.
         let (k, h) = Self::paper_gains(&self.params, &self.nominal, self.modes.load);
+        // Position-only C1: the new load chamber was the low one, held at its
+        // set point; the filter states the surfaces use (lambda) and omega
+        // are kept, xi takes the rest, so x_hat stays continuous.
+        let output = self.params.observer == ObserverKind::PaperOutput;
+        let p_was_low = self.tel.return_setpoint_pa * MPA;
         if let Some(kf) = self.paper_kf.as_mut() {
             let x = kf.estimate();
             kf.k = k;
             kf.h = h;
-            kf.reset_to(Vector3::new(x[0], x[1], p_new));
+            if output {
+                kf.xi = Vector3::new(x[0], x[1], p_was_low) - kf.lambda - kf.omega;
+            } else {
+                kf.reset_to(Vector3::new(x[0], x[1], p_new));
+            }
         }
+        self.out_reset3 = output;
     }
 
     pub(crate) fn counts(&self) -> Counts {

@@ -87,11 +87,15 @@ pub struct C1Params {
     /// Fuzzy compensation W^T phi (default true). false: no fuzzy term and no
     /// adaptation. Variant `c1-no-fls`.
     pub fuzzy_enabled: bool,
-    /// Observer: "measured" (today's: K-filter on x1, x2 and the unknown load d,
-    /// the measured pressure force as known input, step 3 on the measured
-    /// pressure) or "paper" (position-only K-filter with the load-chamber
-    /// pressure as its third state, gains `paper_observer_gains`, step 3 on
-    /// the estimate).
+    /// Observer: "measured" (the default: K-filter on x1, x2 and the unknown
+    /// load d, the measured pressure force as known input, step 3 on the
+    /// measured pressure), "paper" (K-filter with the load-chamber pressure
+    /// as its third state, gains `paper_observer_gains`, step 3 on the
+    /// estimate, the surfaces still on the estimates) or "paper_output" (the
+    /// paper's position-only C1: the K-filters from the measured position
+    /// alone, the backstepping surfaces on the filter states, the control
+    /// driving the last filter state, sub-stepped `observer_substeps` times
+    /// per tick; variant `c1-output` with the paper's gains).
     pub observer: ObserverKind,
     /// Gains k1, k2, k3 of the paper's observer, in x1 [m], x2 [m/s],
     /// x3 [MPa], h = A_in/m [m/s^2 per MPa] (paper: 101, 9501, 2.2e5).
@@ -440,13 +444,14 @@ pub enum Variant {
 
 impl Variant {
     /// Controller names built on `C1Controller`.
-    pub const NAMES: [&'static str; 6] = [
+    pub const NAMES: [&'static str; 7] = [
         "c1",
         "c2",
         "c2-literal",
         "c2-matched",
         "c1-no-rp",
         "c1-no-fls",
+        "c1-output",
     ];
 
     /// The variant and the parameters a controller name stands for, from the
@@ -464,6 +469,21 @@ impl Variant {
             }
             "c1-no-fls" => {
                 p.fuzzy_enabled = false;
+                Variant::C1
+            }
+            // The paper's position-only C1 with its Section 5 gains: c1 = c2
+            // = 1, c3 = 1000, tau2 = 0.05 s, its tau3 = 1500 read as a rate
+            // (1/tau3 = 1500 1/s), the filters and the law sub-stepped at
+            // 0.1 ms (10 ms tick) so that the c3 loop on the filter state is
+            // resolved. Every other key from the C1 table.
+            "c1-output" => {
+                p.observer = ObserverKind::PaperOutput;
+                p.c1 = 1.0;
+                p.c2 = 1.0;
+                p.c3 = 1000.0;
+                p.tau2_s = 0.05;
+                p.tau3_s = 1.0 / 1500.0;
+                p.observer_substeps = p.observer_substeps.max(100);
                 Variant::C1
             }
             _ => return None,
@@ -491,8 +511,12 @@ pub enum ObserverKind {
     /// x1, x2 and the unknown load d; measured load-chamber pressure.
     #[default]
     Measured,
-    /// Position only; x3 = the load-chamber pressure (the paper's).
+    /// Position only; x3 = the load-chamber pressure (the paper's filter),
+    /// the surfaces on the estimates.
     Paper,
+    /// The paper's position-only C1 throughout: surfaces on the filter
+    /// states, the control into the last filter state.
+    PaperOutput,
 }
 
 /// Which velocity the flow terms of the two ports use.
