@@ -44,6 +44,10 @@ pub const REGISTRY: &[Entry] = &[
         build: |s| c1_variant("c2", s),
     },
     Entry {
+        name: "c2-literal",
+        build: |s| c1_variant("c2-literal", s),
+    },
+    Entry {
         name: "c2-matched",
         build: |s| c1_variant("c2-matched", s),
     },
@@ -54,6 +58,10 @@ pub const REGISTRY: &[Entry] = &[
     Entry {
         name: "c1-no-fls",
         build: |s| c1_variant("c1-no-fls", s),
+    },
+    Entry {
+        name: "c1-output",
+        build: |s| c1_variant("c1-output", s),
     },
     Entry {
         name: "pid",

@@ -73,8 +73,10 @@ pub struct C1Params {
     /// `s1 = r0 e_y`, the literal C2 `s1 = e_y` in metres) [m].
     pub c2_error_scale_m: f64,
     /// First-surface transform: "ppc" (the funnel's G, C1) or "identity"
-    /// (`s1 = e_y` in piston metres, barrier gain 1, no `e F'/F` term: the
-    /// paper's C2 read literally). Variant `c2` forces "identity".
+    /// (the prescribed-performance transformation taken out: `s1 = e_y` in
+    /// piston metres, step 1 on the plain error with no funnel-dependent
+    /// normaliser, no `e F'/F` term: the paper's C2). Variant `c2` forces
+    /// "identity".
     pub transform: Transform,
     /// Return-pressure controller of the low chamber (default true). false: the
     /// low chamber's valve is held fully open to tank (`u = -1`) whenever that
@@ -85,11 +87,15 @@ pub struct C1Params {
     /// Fuzzy compensation W^T phi (default true). false: no fuzzy term and no
     /// adaptation. Variant `c1-no-fls`.
     pub fuzzy_enabled: bool,
-    /// Observer: "measured" (today's: K-filter on x1, x2 and the unknown load d,
-    /// the measured pressure force as known input, step 3 on the measured
-    /// pressure) or "paper" (position-only K-filter with the load-chamber
-    /// pressure as its third state, gains `paper_observer_gains`, step 3 on
-    /// the estimate).
+    /// Observer: "measured" (the default: K-filter on x1, x2 and the unknown
+    /// load d, the measured pressure force as known input, step 3 on the
+    /// measured pressure), "paper" (K-filter with the load-chamber pressure
+    /// as its third state, gains `paper_observer_gains`, step 3 on the
+    /// estimate, the surfaces still on the estimates) or "paper_output" (the
+    /// paper's position-only C1: the K-filters from the measured position
+    /// alone, the backstepping surfaces on the filter states, the control
+    /// driving the last filter state, sub-stepped `observer_substeps` times
+    /// per tick; variant `c1-output` with the paper's gains).
     pub observer: ObserverKind,
     /// Gains k1, k2, k3 of the paper's observer, in x1 [m], x2 [m/s],
     /// x3 [MPa], h = A_in/m [m/s^2 per MPa] (paper: 101, 9501, 2.2e5).
@@ -421,9 +427,16 @@ pub enum ErrorSource {
 pub enum Variant {
     /// With the transform of `C1Params::transform` (PPC by default).
     C1,
-    /// The paper's C2 read literally: C1's code path with the identity
-    /// transform, `s1 = e_y` [m], every constant unchanged.
+    /// The paper's C2: C1's design with the prescribed-performance
+    /// transformation taken out, `s1 = e_y` [m] and step 1 on the plain
+    /// error, `v_fb = -(c1 e_y + W^T phi + rho(e_y))`: no funnel, no
+    /// funnel-dependent normaliser, every gain of the C1 table.
     C2,
+    /// The paper's C2 read literally against the twin's step 1: `s1 = e_y`
+    /// [m] but C1's normaliser `1/r0(t)` kept, so its position gain is
+    /// `c1 / r0(t)` (0.49 1/s at t = 0 on the paper's funnel, 0.005 1/s once
+    /// F has decayed): the ablation of that normaliser.
+    C2Literal,
     /// The gain-matched C2 (barrier ablation): `s1 = r0 e_y`, the PPC
     /// transform's linearisation at zero error, barrier gain 1.
     C2Matched,
@@ -431,7 +444,15 @@ pub enum Variant {
 
 impl Variant {
     /// Controller names built on `C1Controller`.
-    pub const NAMES: [&'static str; 5] = ["c1", "c2", "c2-matched", "c1-no-rp", "c1-no-fls"];
+    pub const NAMES: [&'static str; 7] = [
+        "c1",
+        "c2",
+        "c2-literal",
+        "c2-matched",
+        "c1-no-rp",
+        "c1-no-fls",
+        "c1-output",
+    ];
 
     /// The variant and the parameters a controller name stands for, from the
     /// C1 table `base`; None for a name that is not one of [`Variant::NAMES`].
@@ -440,6 +461,7 @@ impl Variant {
         let v = match name {
             "c1" => Variant::C1,
             "c2" => Variant::C2,
+            "c2-literal" => Variant::C2Literal,
             "c2-matched" => Variant::C2Matched,
             "c1-no-rp" => {
                 p.return_pressure_control = false;
@@ -447,6 +469,21 @@ impl Variant {
             }
             "c1-no-fls" => {
                 p.fuzzy_enabled = false;
+                Variant::C1
+            }
+            // The paper's position-only C1 with its Section 5 gains: c1 = c2
+            // = 1, c3 = 1000, tau2 = 0.05 s, its tau3 = 1500 read as a rate
+            // (1/tau3 = 1500 1/s), the filters and the law sub-stepped at
+            // 0.1 ms (10 ms tick) so that the c3 loop on the filter state is
+            // resolved. Every other key from the C1 table.
+            "c1-output" => {
+                p.observer = ObserverKind::PaperOutput;
+                p.c1 = 1.0;
+                p.c2 = 1.0;
+                p.c3 = 1000.0;
+                p.tau2_s = 0.05;
+                p.tau3_s = 1.0 / 1500.0;
+                p.observer_substeps = p.observer_substeps.max(100);
                 Variant::C1
             }
             _ => return None,
@@ -462,7 +499,8 @@ pub enum Transform {
     /// The funnel's G (prescribed performance).
     #[default]
     Ppc,
-    /// `s1 = e_y` [m], `r = 1`, no barrier.
+    /// `s1 = e_y` [m], `r = 1`, no barrier and no funnel-dependent
+    /// normaliser (the paper's C2).
     Identity,
 }
 
@@ -473,8 +511,12 @@ pub enum ObserverKind {
     /// x1, x2 and the unknown load d; measured load-chamber pressure.
     #[default]
     Measured,
-    /// Position only; x3 = the load-chamber pressure (the paper's).
+    /// Position only; x3 = the load-chamber pressure (the paper's filter),
+    /// the surfaces on the estimates.
     Paper,
+    /// The paper's position-only C1 throughout: surfaces on the filter
+    /// states, the control into the last filter state.
+    PaperOutput,
 }
 
 /// Which velocity the flow terms of the two ports use.
