@@ -51,6 +51,25 @@ pub struct PlantNominal {
     pub air_fraction: f64,
     /// Polytropic index n of the air [-] (1..2, typical 1.4).
     pub polytropic_index: f64,
+    /// Spool damping ratio [-] (with `spool_bandwidth_hz`: the spool's lag
+    /// `2 zeta / w_n` that the flow lead of C1 makes up for; typical 0.7).
+    pub spool_damping: f64,
+    /// Laminar-transition pressure `p_cr` of the valves' orifice law
+    /// `Q = kv u dp / (dp^2 + p_cr^2)^(1/4)` [Pa] (0 = the plain square root).
+    pub valve_transition_pressure_pa: f64,
+    /// Spool overlap (lap) per control edge, fraction of the stroke [-]
+    /// (0 = a zero-lap valve).
+    pub valve_overlap_fraction: f64,
+    /// Overlap compensation of the valve electronics, the jump of the spool
+    /// set point at any non-zero command [-] (<= the overlap).
+    pub valve_overlap_compensation: f64,
+    /// Command range over which the electronics ramp that jump in [-].
+    pub valve_compensation_ramp: f64,
+    /// Standard deviation of the position sensor's noise [m] (0 = unknown
+    /// or none).
+    pub position_noise_sigma_m: f64,
+    /// Standard deviation of the pressure transducers' noise [Pa].
+    pub pressure_noise_sigma_pa: f64,
 }
 
 /// Atmospheric pressure [Pa abs]; gauge zero.
@@ -77,6 +96,13 @@ impl Default for PlantNominal {
             load_force_n: 0.0,
             air_fraction: 0.0,
             polytropic_index: 1.4,
+            spool_damping: 0.7,
+            valve_transition_pressure_pa: 1.0e5,
+            valve_overlap_fraction: 0.0,
+            valve_overlap_compensation: 0.0,
+            valve_compensation_ramp: 0.01,
+            position_noise_sigma_m: 0.0,
+            pressure_noise_sigma_pa: 0.0,
         }
     }
 }
@@ -89,6 +115,24 @@ impl PlantNominal {
     /// Chamber B volume at piston position `x_p` [m^3].
     pub fn volume_b_m3(&self, x_p: f64) -> f64 {
         self.dead_volume_b_m3 + self.area_b_m2 * (self.stroke_m - x_p.clamp(0.0, self.stroke_m))
+    }
+
+    /// The residual command dead band of the valve [-]: the part of the
+    /// command that opens no edge after the electronics' jump over the lap,
+    /// `(d - c)/(1 - c)` for a lap `d` and a jump `c` (the 4WREE's 0.10 and
+    /// 0.08: 0.0217; 0 for a zero-lap or fully compensated valve).
+    pub fn command_deadband(&self) -> f64 {
+        let (d, c) = (self.valve_overlap_fraction, self.valve_overlap_compensation);
+        if !(d > c) || !(c < 1.0) {
+            return 0.0;
+        }
+        (d - c) / (1.0 - c)
+    }
+
+    /// The spool's small-signal lag `2 zeta / w_n` [s] (second-order spool
+    /// at `spool_bandwidth_hz`, damping `spool_damping`).
+    pub fn spool_lag_s(&self) -> f64 {
+        2.0 * self.spool_damping / (2.0 * std::f64::consts::PI * self.spool_bandwidth_hz)
     }
 
     /// Effective bulk modulus the controller assumes at gauge pressure `p` [Pa].
@@ -204,6 +248,56 @@ impl PlantNominal {
             self.polytropic_index,
             (1.0..=2.0).contains(&self.polytropic_index),
             "in [1, 2]",
+        )?;
+        check(
+            prefix,
+            "spool_damping",
+            self.spool_damping,
+            self.spool_damping > 0.0 && self.spool_damping.is_finite(),
+            "> 0",
+        )?;
+        check(
+            prefix,
+            "valve_transition_pressure_pa",
+            self.valve_transition_pressure_pa,
+            (0.0..5.0e6).contains(&self.valve_transition_pressure_pa),
+            "in [0, 5e6)",
+        )?;
+        check(
+            prefix,
+            "valve_overlap_fraction",
+            self.valve_overlap_fraction,
+            (0.0..0.5).contains(&self.valve_overlap_fraction),
+            "in [0, 0.5)",
+        )?;
+        check(
+            prefix,
+            "valve_overlap_compensation",
+            self.valve_overlap_compensation,
+            self.valve_overlap_compensation >= 0.0
+                && self.valve_overlap_compensation <= self.valve_overlap_fraction,
+            "in [0, valve_overlap_fraction]",
+        )?;
+        check(
+            prefix,
+            "valve_compensation_ramp",
+            self.valve_compensation_ramp,
+            self.valve_compensation_ramp > 0.0 && self.valve_compensation_ramp <= 0.1,
+            "in (0, 0.1]",
+        )?;
+        check(
+            prefix,
+            "position_noise_sigma_m",
+            self.position_noise_sigma_m,
+            (0.0..1.0).contains(&self.position_noise_sigma_m),
+            "in [0, 1)",
+        )?;
+        check(
+            prefix,
+            "pressure_noise_sigma_pa",
+            self.pressure_noise_sigma_pa,
+            (0.0..1.0e8).contains(&self.pressure_noise_sigma_pa),
+            "in [0, 1e8)",
         )?;
         Ok(())
     }

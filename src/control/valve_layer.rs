@@ -20,6 +20,12 @@ use super::error::check;
 use super::ConfigError;
 
 /// Valve-layer settings (key `controller.c1.valve`).
+///
+/// The tuning of the layer is in the file; the facts of the valve it inverts
+/// (the orifice law's transition pressure, the residual dead band from the
+/// spool's lap and the electronics' jump, the ramp of that jump) are not
+/// file keys: [`ValveLayerParams::with_valve_of`] takes them from the
+/// controller's nominal model (`[controller.nominal.<joint>]`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ValveLayerParams {
@@ -29,20 +35,26 @@ pub struct ValveLayerParams {
     pub flow_blend_m3_s: f64,
     /// Cut-off of the low-pass on measured pressures used by the inversion [Hz] (typical 30).
     pub pressure_filter_hz: f64,
-    /// Laminar-transition pressure p_cr of the valve's orifice law [Pa] (data sheet;
-    /// the twin's valves: 1e5). 0 = pure square-root law.
+    /// Laminar-transition pressure p_cr of the valve's orifice law [Pa]
+    /// (fact: `PlantNominal::valve_transition_pressure_pa`). 0 = pure
+    /// square-root law.
+    #[serde(skip)]
     pub transition_pressure_pa: f64,
     /// Residual command dead band of the valve the controller believes in
     /// [-], in [0, 0.5): the part of the command that opens no edge after
     /// the valve electronics' own overlap compensation, `(d - c)/(1 - c)`
-    /// for a spool lap `d` and an OBE jump `c` (the 4WREE's nominal 0.10
-    /// and 0.08: 0.0217, docs/controllers.md, "Valve dead band"). The layer
+    /// for a spool lap `d` and an OBE jump `c` (fact:
+    /// `PlantNominal::command_deadband`; the 4WREE's nominal 0.10 and 0.08
+    /// give 0.0217, docs/controllers.md, "Valve dead band"). The layer
     /// adds it back (`u -> sign(u)(b + (1 - b)|u|)`, ramped in over
     /// `deadband_ramp`), so that the opening is linear in the flow command
-    /// again. Default 0: a zero-lap valve (the ideal plant).
+    /// again.
+    #[serde(skip)]
     pub command_deadband: f64,
     /// Command range over which the dead-band jump is ramped in [-], in
-    /// (0, 0.1] (typical 0.01, the OBE's own ramp: a continuous map).
+    /// (0, 0.1] (fact: the electronics' own ramp,
+    /// `PlantNominal::valve_compensation_ramp`).
+    #[serde(skip)]
     pub deadband_ramp: f64,
 }
 
@@ -60,6 +72,18 @@ impl Default for ValveLayerParams {
 }
 
 impl ValveLayerParams {
+    /// These settings with the facts of the valve taken from the
+    /// controller's nominal model: its orifice law's transition pressure,
+    /// its residual dead band and the ramp of its electronics' jump.
+    pub fn with_valve_of(&self, n: &super::PlantNominal) -> ValveLayerParams {
+        ValveLayerParams {
+            transition_pressure_pa: n.valve_transition_pressure_pa,
+            command_deadband: n.command_deadband(),
+            deadband_ramp: n.valve_compensation_ramp,
+            ..self.clone()
+        }
+    }
+
     pub fn validate_at(&self, p: &str) -> Result<(), ConfigError> {
         check(
             p,

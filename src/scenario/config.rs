@@ -605,6 +605,7 @@ impl Scenario {
             &m.fluid,
             m.tank_pressure_pa,
             &self.supply,
+            &self.sensors,
             &m.joints,
         );
     }

@@ -21,12 +21,14 @@ pub const MACHINE_KEYS: [&str; 5] = [
 ];
 
 /// Keys of `[controller.nominal]` that are not joints.
-pub const NOMINAL_KEYS: [&str; 5] = [
+pub const NOMINAL_KEYS: [&str; 7] = [
     "bulk_modulus_pa",
     "air_fraction",
     "polytropic_index",
     "tank_pressure_pa",
     "supply_pressure_pa",
+    "position_noise_sigma_m",
+    "pressure_noise_sigma_pa",
 ];
 
 /// A type that is kept per joint, with its table's key and the defaults

@@ -289,6 +289,26 @@ fn refuse(user: &toml::Table, file: &str) -> Result<(), ScenarioError> {
                 .into(),
         ));
     }
+    // Facts of the valve are the nominal model's, not the C1 table's.
+    if let Some(c1) = tree::table(user, &["controller", "c1"]) {
+        for (name, jt) in c1 {
+            let Some(valve) = jt.as_table().and_then(|j| tree::table(j, &["valve"])) else {
+                continue;
+            };
+            for (key, from) in FACT_KEYS_OF_THE_VALVE_LAYER {
+                if valve.contains_key(*key) {
+                    return Err(err(
+                        format!("controller.c1.{name}.valve.{key}"),
+                        format!(
+                            "a fact of the valve, not a gain: it follows from \
+                             [controller.nominal.{name}] {from} (default: the machine's valve); \
+                             remove this key"
+                        ),
+                    ));
+                }
+            }
+        }
+    }
     // Joint tables: shared keys aside, every entry is a joint and must be
     // a table; a joint without defaults must be complete.
     let maps: [(&[&str], &[&str], Option<toml::Table>); 5] = [
@@ -369,6 +389,17 @@ fn refuse(user: &toml::Table, file: &str) -> Result<(), ScenarioError> {
     }
     Ok(())
 }
+
+/// The valve layer's facts and the `[controller.nominal.<joint>]` keys
+/// they follow from.
+const FACT_KEYS_OF_THE_VALVE_LAYER: &[(&str, &str)] = &[
+    (
+        "command_deadband",
+        "overlap_fraction and overlap_compensation, (lap - jump)/(1 - jump)",
+    ),
+    ("transition_pressure_pa", "transition_pressure_pa"),
+    ("deadband_ramp", "compensation_ramp"),
+];
 
 /// Every key of a type's table (from a value of it).
 fn type_leaves<T: serde::Serialize>(v: &T) -> Option<toml::Table> {

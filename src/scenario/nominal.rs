@@ -9,6 +9,7 @@
 
 use super::joints::{JointParams, NOMINAL_KEYS};
 use super::{ActuatorConfig, Check, ScenarioError};
+use crate::control::{NoiseShape, SensorParams};
 use crate::hydraulics::{Fluid, FluidParams, SupplyParams, ValveParams};
 use serde::de::{MapAccess, Visitor};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
@@ -40,6 +41,16 @@ pub struct NominalJoint {
     pub rated_pressure_drop_pa: f64,
     /// Spool natural frequency [Hz].
     pub spool_frequency_hz: f64,
+    /// Spool damping ratio [-].
+    pub spool_damping: f64,
+    /// Laminar-transition pressure of the valves' orifice law [Pa].
+    pub transition_pressure_pa: f64,
+    /// Spool overlap (lap) per control edge, fraction of the stroke [-].
+    pub overlap_fraction: f64,
+    /// The valve electronics' jump over the lap [-] (<= `overlap_fraction`).
+    pub overlap_compensation: f64,
+    /// Command range of the electronics' ramp into that jump [-].
+    pub compensation_ramp: f64,
     /// Viscous friction [N s/m].
     pub viscous_n_s_per_m: f64,
     /// Coulomb preload [N].
@@ -71,6 +82,11 @@ impl NominalJoint {
             rated_flow_b_lpm: f64::NAN,
             rated_pressure_drop_pa: f64::NAN,
             spool_frequency_hz: f64::NAN,
+            spool_damping: f64::NAN,
+            transition_pressure_pa: f64::NAN,
+            overlap_fraction: f64::NAN,
+            overlap_compensation: f64::NAN,
+            compensation_ramp: f64::NAN,
             viscous_n_s_per_m: f64::NAN,
             coulomb_n: f64::NAN,
             coulomb_per_pa: f64::NAN,
@@ -94,6 +110,11 @@ impl NominalJoint {
             rated_flow_b_lpm: v.rated_flow_lpm,
             rated_pressure_drop_pa: v.rated_pressure_drop_pa,
             spool_frequency_hz: v.spool_frequency_hz,
+            spool_damping: v.spool_damping,
+            transition_pressure_pa: v.transition_pressure_pa,
+            overlap_fraction: v.overlap_fraction,
+            overlap_compensation: v.overlap_compensation,
+            compensation_ramp: v.compensation_ramp,
             viscous_n_s_per_m: c.friction.viscous_n_s_per_m,
             coulomb_n: c.friction.coulomb_n,
             coulomb_per_pa: c.friction.coulomb_per_pa,
@@ -192,6 +213,31 @@ impl NominalJoint {
             self.spool_frequency_hz,
             1.0e4,
         );
+        c.positive(&format!("{p}.spool_damping"), self.spool_damping, 100.0);
+        c.non_negative(
+            &format!("{p}.transition_pressure_pa"),
+            self.transition_pressure_pa,
+            5.0e6,
+        );
+        c.range(
+            &format!("{p}.overlap_fraction"),
+            self.overlap_fraction,
+            0.0,
+            0.499,
+        );
+        if self.overlap_fraction.is_finite() {
+            c.range(
+                &format!("{p}.overlap_compensation"),
+                self.overlap_compensation,
+                0.0,
+                self.overlap_fraction,
+            );
+        }
+        c.positive(
+            &format!("{p}.compensation_ramp"),
+            self.compensation_ramp,
+            0.1,
+        );
         c.non_negative(
             &format!("{p}.viscous_n_s_per_m"),
             self.viscous_n_s_per_m,
@@ -232,6 +278,10 @@ pub struct NominalShared {
     pub tank_pressure_pa: f64,
     /// Supply pressure [Pa gauge].
     pub supply_pressure_pa: f64,
+    /// Standard deviation of the position sensors' noise [m].
+    pub position_noise_sigma_m: f64,
+    /// Standard deviation of the pressure transducers' noise [Pa].
+    pub pressure_noise_sigma_pa: f64,
 }
 
 /// `[controller.nominal]`: shared keys and one `[controller.nominal.<joint>]`
@@ -253,6 +303,13 @@ pub struct NominalConfig {
     /// constant source's pressure, or the pump's set point, else its
     /// cut-off).
     pub supply_pressure_pa: Option<f64>,
+    /// Standard deviation of the position noise the controllers assume [m]
+    /// (default: `[sensors]`, its band over 3 for `gaussian3_sigma`, over
+    /// sqrt 3 for `uniform`).
+    pub position_noise_sigma_m: Option<f64>,
+    /// Standard deviation of the pressure noise the controllers assume [Pa]
+    /// (default: from `[sensors]` as the position's).
+    pub pressure_noise_sigma_pa: Option<f64>,
     /// Per joint.
     pub joints: BTreeMap<String, NominalJoint>,
 }
@@ -290,6 +347,8 @@ impl NominalConfig {
             polytropic_index: get("polytropic_index", self.polytropic_index)?,
             tank_pressure_pa: get("tank_pressure_pa", self.tank_pressure_pa)?,
             supply_pressure_pa: get("supply_pressure_pa", self.supply_pressure_pa)?,
+            position_noise_sigma_m: get("position_noise_sigma_m", self.position_noise_sigma_m)?,
+            pressure_noise_sigma_pa: get("pressure_noise_sigma_pa", self.pressure_noise_sigma_pa)?,
         })
     }
 
@@ -299,6 +358,7 @@ impl NominalConfig {
         fluid: &FluidParams,
         tank_pressure_pa: f64,
         supply: &SupplyParams,
+        sensors: &SensorParams,
         actuators: &BTreeMap<String, ActuatorConfig>,
     ) {
         if self.bulk_modulus_pa.is_none() {
@@ -316,6 +376,14 @@ impl NominalConfig {
         self.tank_pressure_pa.get_or_insert(tank_pressure_pa);
         self.supply_pressure_pa
             .get_or_insert(nominal_supply_pa(supply));
+        let sigma = |band: f64| match sensors.noise_shape {
+            NoiseShape::Gaussian3Sigma => band / 3.0,
+            NoiseShape::Uniform => band / 3.0_f64.sqrt(),
+        };
+        self.position_noise_sigma_m
+            .get_or_insert(sigma(sensors.position_noise_m));
+        self.pressure_noise_sigma_pa
+            .get_or_insert(sigma(sensors.pressure_noise_pa));
         for (name, a) in actuators {
             self.joints
                 .entry(name.clone())
@@ -350,6 +418,20 @@ impl NominalConfig {
             1.0e5,
             1.0e8,
         );
+        opt(
+            c,
+            "position_noise_sigma_m",
+            self.position_noise_sigma_m,
+            0.0,
+            0.1,
+        );
+        opt(
+            c,
+            "pressure_noise_sigma_pa",
+            self.pressure_noise_sigma_pa,
+            0.0,
+            1.0e7,
+        );
         for (name, j) in &self.joints {
             j.validate_at(c, &format!("{p}.{name}"));
         }
@@ -366,6 +448,8 @@ impl Serialize for NominalConfig {
             ("polytropic_index", self.polytropic_index),
             ("tank_pressure_pa", self.tank_pressure_pa),
             ("supply_pressure_pa", self.supply_pressure_pa),
+            ("position_noise_sigma_m", self.position_noise_sigma_m),
+            ("pressure_noise_sigma_pa", self.pressure_noise_sigma_pa),
         ] {
             if let Some(v) = v {
                 m.serialize_entry(k, &v)?;
@@ -399,6 +483,8 @@ impl<'de> Deserialize<'de> for NominalConfig {
                         "polytropic_index" => &mut n.polytropic_index,
                         "tank_pressure_pa" => &mut n.tank_pressure_pa,
                         "supply_pressure_pa" => &mut n.supply_pressure_pa,
+                        "position_noise_sigma_m" => &mut n.position_noise_sigma_m,
+                        "pressure_noise_sigma_pa" => &mut n.pressure_noise_sigma_pa,
                         _ => {
                             let j: NominalJoint = map.next_value()?;
                             n.joints.insert(k, j);

@@ -321,6 +321,13 @@ pub fn nominal_for_joint(
         load_force_n: 0.0,
         air_fraction: ns.air_fraction,
         polytropic_index: ns.polytropic_index,
+        spool_damping: nj.spool_damping,
+        valve_transition_pressure_pa: nj.transition_pressure_pa,
+        valve_overlap_fraction: nj.overlap_fraction,
+        valve_overlap_compensation: nj.overlap_compensation,
+        valve_compensation_ramp: nj.compensation_ramp,
+        position_noise_sigma_m: ns.position_noise_sigma_m,
+        pressure_noise_sigma_pa: ns.pressure_noise_sigma_pa,
     })
 }
 

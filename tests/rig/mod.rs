@@ -130,6 +130,12 @@ impl HydRig {
             load_force_n: 0.0,
             air_fraction: cfg.circuit.fluid.air_fraction,
             polytropic_index: cfg.circuit.fluid.polytropic_index,
+            spool_damping: a.valve.spool_damping,
+            valve_transition_pressure_pa: a.valve.transition_pressure_pa,
+            valve_overlap_fraction: a.valve.overlap_fraction,
+            valve_overlap_compensation: a.valve.overlap_compensation,
+            valve_compensation_ramp: a.valve.compensation_ramp,
+            ..PlantNominal::default()
         }
     }
 }

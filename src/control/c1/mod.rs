@@ -137,6 +137,8 @@ impl C1Controller {
     ) -> Result<Self, ControlError> {
         params.validate()?;
         super::interface::check_plant_and_period(nominal, dt_control)?;
+        // The facts of the machine in the gains come from the nominal model.
+        let params = &params.with_nominal(nominal, dt_control);
         // RK4 stability of the observer sub-steps.
         let pmax = params
             .observer_poles
@@ -395,7 +397,7 @@ impl C1Controller {
     fn known_accel(&self) -> f64 {
         let n = &self.nominal;
         let (pa, pb, _) = self.filtered();
-        self.params.force_input_weight * MM * (n.area_a_m2 * pa - n.area_b_m2 * pb) / n.mass_eq_kg
+        self.params.force_weight() * MM * (n.area_a_m2 * pa - n.area_b_m2 * pb) / n.mass_eq_kg
             + MM * n.load_force_n / n.mass_eq_kg
     }
 

@@ -8,7 +8,7 @@ use super::super::ims_mode::ImsModeParams;
 use super::super::ppc::Funnel;
 use super::super::return_pressure::ReturnPressureParams;
 use super::super::valve_layer::ValveLayerParams;
-use super::super::ConfigError;
+use super::super::{ConfigError, PlantNominal};
 
 /// C1/C2 gains (key `controller.c1`; C2 uses the same table).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -123,13 +123,18 @@ pub struct C1Params {
     /// `x2' = w F_meas / m + f2 + d` [-] in [0, 1]: 1 = the measured force is known and
     /// d is the load (gravity, soil, friction) over m; 0 = a kinematic observer, d the
     /// whole acceleration. Step 2 asks `F_d = (1 - w) F_meas + m (x2_d' - f2 - d)`.
-    /// Small reflected masses (bucket) and abrupt loads (soil) want 0: there a kN of
-    /// force error is tens of m/s^2 of observer transient (typical 1 boom, 0 bucket).
-    pub force_input_weight: f64,
-    /// Lead of the ports' velocity flow term [s]: `a (alpha2_bar + lead alpha2_bar')`,
-    /// for the spool's lag (`~2 zeta / w_n` = 9 ms at 25 Hz, 0.7) and the half
-    /// sample of the hold (typical 0.014; 0 = off).
-    pub flow_lead_s: f64,
+    /// "auto" (default): 1 where the transducers' noise, as acceleration
+    /// `sigma_p sqrt(A_A^2 + A_B^2) / m`, is below what the kinematic observer
+    /// makes of the position noise, `sigma_x |pole|^2` (the slowest observer
+    /// pole), else 0 (from the nominal model and its sensors,
+    /// [`C1Params::auto_force_input_weight`]): the boom and arm get 1, the
+    /// bucket (small reflected mass) 0.
+    pub force_input_weight: AutoOr<f64>,
+    /// Lead of the ports' velocity flow term [s]: `a (alpha2_bar + lead alpha2_bar')`.
+    /// "auto" (default): the spool's lag `2 zeta / w_n` of the nominal valve
+    /// (8.9 ms at 25 Hz, 0.7) plus half a control period (the hold):
+    /// 13.9 ms at 10 ms. 0 = off.
+    pub flow_lead_s: AutoOr<f64>,
     pub return_pressure: ReturnPressureParams,
     pub valve: ValveLayerParams,
     pub ims: ImsModeParams,
@@ -176,8 +181,8 @@ impl Default for C1Params {
             ppc_gain_filter_hz: 5.0,
             ppc_error_source: ErrorSource::Observer,
             flow_velocity: FlowVelocity::Desired,
-            flow_lead_s: 0.015,
-            force_input_weight: 1.0,
+            flow_lead_s: AutoOr::Auto,
+            force_input_weight: AutoOr::Auto,
             return_pressure: ReturnPressureParams::default(),
             valve: ValveLayerParams::default(),
             ims: ImsModeParams::default(),
@@ -350,20 +355,24 @@ impl C1Params {
             self.saturation_relax_tau_s > 0.0 && self.saturation_relax_tau_s < 100.0,
             "in (0, 100)",
         )?;
-        check(
-            p,
-            "force_input_weight",
-            self.force_input_weight,
-            (0.0..=1.0).contains(&self.force_input_weight),
-            "in [0, 1]",
-        )?;
-        check(
-            p,
-            "flow_lead_s",
-            self.flow_lead_s,
-            (0.0..0.1).contains(&self.flow_lead_s),
-            "in [0, 0.1)",
-        )?;
+        if let AutoOr::Value(w) = self.force_input_weight {
+            check(
+                p,
+                "force_input_weight",
+                w,
+                (0.0..=1.0).contains(&w),
+                "\"auto\" or in [0, 1]",
+            )?;
+        }
+        if let AutoOr::Value(l) = self.flow_lead_s {
+            check(
+                p,
+                "flow_lead_s",
+                l,
+                (0.0..0.1).contains(&l),
+                "\"auto\" or in [0, 0.1)",
+            )?;
+        }
         check(
             p,
             "ppc_gain_cap",
@@ -383,6 +392,52 @@ impl C1Params {
         self.valve.validate_at(&format!("{p}.valve"))?;
         self.ims.validate_at(&format!("{p}.ims"))?;
         Ok(())
+    }
+
+    /// These gains for a controller on the plant `n` believes in, at the
+    /// control period `dt_s`: the facts of the valve in the valve layer
+    /// ([`ValveLayerParams::with_valve_of`]) and every "auto" that follows
+    /// from the nominal model resolved (`flow_lead_s`, `force_input_weight`).
+    /// `C1Controller::new` runs on this.
+    pub fn with_nominal(&self, n: &PlantNominal, dt_s: f64) -> C1Params {
+        let mut p = self.clone();
+        p.valve = self.valve.with_valve_of(n);
+        p.flow_lead_s = AutoOr::Value(self.flow_lead_s.resolve(|| n.spool_lag_s() + 0.5 * dt_s));
+        p.force_input_weight = AutoOr::Value(
+            self.force_input_weight
+                .resolve(|| self.auto_force_input_weight(n)),
+        );
+        p
+    }
+
+    /// The automatic `force_input_weight`: 1 when the measured pressure
+    /// force, divided by the nominal mass, is a less noisy acceleration
+    /// than the kinematic observer's (`sigma_x |pole|^2` at its slowest
+    /// pole), else 0. Without sensor noise in the nominal model: 1.
+    pub fn auto_force_input_weight(&self, n: &PlantNominal) -> f64 {
+        let force_noise = n.pressure_noise_sigma_pa
+            * (n.area_a_m2 * n.area_a_m2 + n.area_b_m2 * n.area_b_m2).sqrt()
+            / n.mass_eq_kg;
+        let pole = self
+            .observer_poles
+            .iter()
+            .fold(f64::INFINITY, |a, p| a.min(p.abs()));
+        let kinematic_noise = n.position_noise_sigma_m * pole * pole;
+        if force_noise > kinematic_noise && force_noise > 0.0 {
+            0.0
+        } else {
+            1.0
+        }
+    }
+
+    /// The flow lead [s] (resolved by [`C1Params::with_nominal`]; 0 before).
+    pub fn flow_lead(&self) -> f64 {
+        self.flow_lead_s.value().unwrap_or(0.0)
+    }
+
+    /// The force input weight [-] (resolved by [`C1Params::with_nominal`]; 1 before).
+    pub fn force_weight(&self) -> f64 {
+        self.force_input_weight.value().unwrap_or(1.0)
     }
 
     /// The funnel for an initial error `e0` [m] (resolves `l0_m = "auto"`).

@@ -266,7 +266,7 @@ impl C1Controller {
         let w_force = if paper_x.is_some() {
             0.0
         } else {
-            1.0 - p.force_input_weight
+            1.0 - p.force_weight()
         };
         let f_d = w_force * f_meas + n.mass_eq_kg * (acc_d - f2_lin * x_hat[1] - x_hat[2]) / MM
             - n.load_force_n;
@@ -317,7 +317,7 @@ impl C1Controller {
 
         // 8. Valve layer of the load chamber: p_c' = beta/V (Q - a_c x2).
         let x2_flow = match p.flow_velocity {
-            FlowVelocity::Desired => a2bar + p.flow_lead_s * a2bar_dot,
+            FlowVelocity::Desired => a2bar + p.flow_lead() * a2bar_dot,
             FlowVelocity::Estimate => x_hat[1],
         } / MM;
         let q_c = load.signed_area(&n) * x2_flow + v_c * (v / MPA) / beta_c;
@@ -349,7 +349,7 @@ impl C1Controller {
         let raise_prev = self.raise_lpf.get();
         let raise = self.raise_lpf.step(self.raised_low_setpoint(), dt);
         // Drop the return edge needs for the reference's flow at the planned opening.
-        let q_ref = low.signed_area(&n) * (yd_dot + p.flow_lead_s * yd_ddot);
+        let q_ref = low.signed_area(&n) * (yd_dot + p.flow_lead() * yd_ddot);
         let p_flow_target = if q_ref < 0.0 && p.return_pressure.flow_opening < 1.0 {
             n.tank_pressure_pa
                 + p.valve
