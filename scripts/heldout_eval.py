@@ -16,7 +16,7 @@ then C1's flat-ground MAE over ten as-built machines against the exact
 datasheet machine (`machine.build = "datasheet"`).
 
 Usage: scripts/heldout_eval.py [--seeds N] [--jobs J] [--bin PATH]
-       [--files a.toml,b.toml] [--machines N] [--skip-machines]
+       [--files a.toml,b.toml] [--machines N] [--skip-machines] [--skip-files]
 Exit code 1 when a criterion fails, so the script can gate a change.
 """
 
@@ -184,6 +184,7 @@ def main():
     ap.add_argument("--controllers", default="c1,pid,c2,c2-matched")
     ap.add_argument("--machines", type=int, default=10)
     ap.add_argument("--skip-machines", action="store_true")
+    ap.add_argument("--skip-files", action="store_true")
     a = ap.parse_args()
     files = ([os.path.join(HELDOUT, f) if not os.path.isabs(f) and not os.path.exists(f) else f
               for f in a.files.split(",")] if a.files else
@@ -191,7 +192,7 @@ def main():
     controllers = a.controllers.split(",")
     ok = True
     print(f"## Held-out evaluation ({a.seeds} seeds, 95 % t-intervals)\n")
-    for f in files:
+    for f in ([] if a.skip_files else files):
         good, text = evaluate_file(a.bin, a.jobs, f, a.seeds, controllers)
         ok &= good
         print(text, flush=True)

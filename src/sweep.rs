@@ -47,13 +47,14 @@ pub struct SweepArgs {
     pub stop: StopFlag,
 }
 
-/// The parameters drawn for one sweep run.
+/// The parameters drawn for one sweep run beyond its machine. The machine
+/// itself is drawn from the run's seed by `[machine] build = "as-built"`
+/// within `[machine.tolerances]` (each run another machine; recorded in the
+/// line's `metrics.machine`); `build = "datasheet"` sweeps the datasheet
+/// machine.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Draw {
     pub payload_kg: f64,
-    pub bulk_modulus_scale: f64,
-    pub friction_scale: f64,
-    pub valve_gain_scale: f64,
     pub noise_scale: f64,
 }
 
@@ -77,7 +78,11 @@ pub fn run_seed(seed: u64, index: usize) -> u64 {
     z ^ (z >> 31)
 }
 
-/// Draw run `index`'s parameters and apply them to a copy of the scenario.
+/// Draw run `index`'s parameters and apply them to a copy of the scenario:
+/// its seed (and with it the as-built machine and the sensor noise), the
+/// payload and the noise scale. The controllers' model
+/// (`[controller.nominal]`) was frozen from the datasheet values when the
+/// scenario was loaded and does not move.
 pub fn draw(base: &Scenario, index: usize) -> (Scenario, u64, Draw) {
     let seed = run_seed(base.seed, index);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -91,24 +96,12 @@ pub fn draw(base: &Scenario, index: usize) -> (Scenario, u64, Draw) {
     };
     let d = Draw {
         payload_kg: uniform(w.payload_kg[0], w.payload_kg[1]),
-        bulk_modulus_scale: uniform(1.0 - w.bulk_modulus_rel, 1.0 + w.bulk_modulus_rel),
-        friction_scale: uniform(1.0 - w.friction_rel, 1.0 + w.friction_rel),
-        valve_gain_scale: uniform(1.0 - w.valve_gain_rel, 1.0 + w.valve_gain_rel),
         noise_scale: uniform(w.noise_scale[0], w.noise_scale[1]),
     };
     let mut s = base.clone();
     s.seed = seed;
     if w.payload_kg[1] > 0.0 {
         s.payload.mass_kg = d.payload_kg;
-    }
-    s.machine.fluid.oil_bulk_modulus_pa *= d.bulk_modulus_scale;
-    // The plant only: the controllers' model ([controller.nominal]) was
-    // frozen from the unperturbed scenario when it was loaded.
-    for a in s.machine.joints.values_mut() {
-        a.cylinder.friction.viscous_n_s_per_m *= d.friction_scale;
-        a.cylinder.friction.coulomb_n *= d.friction_scale;
-        a.cylinder.friction.coulomb_per_pa *= d.friction_scale;
-        a.valve.rated_flow_lpm *= d.valve_gain_scale;
     }
     s.sensors.position_noise_m *= d.noise_scale;
     s.sensors.pressure_noise_pa *= d.noise_scale;

@@ -20,7 +20,22 @@ fn metrics(controller: &str) -> Metrics {
 fn k_filter_estimates_converge_on_the_simulated_plant() {
     let loaded = load_scenario(&scenario("flat-ground.toml"), &[], Some("c1")).unwrap();
     let model = load_model(&loaded.mjcf_path).unwrap();
-    let mut twin = Twin::new(&model, &loaded.scenario, "c1", "flat-ground.toml").unwrap();
+    // The force input weight each joint's C1 resolved from its nominal model
+    // ("auto": 1 for the boom and arm, 0 for the bucket).
+    let mut weights = Vec::new();
+    let mut twin = Twin::with_controllers(
+        &model,
+        &loaded.scenario,
+        "c1",
+        "flat-ground.toml",
+        &mut |s| {
+            let p = s.config.c1.joint(s.joint).map_err(|e| e.to_string())?;
+            weights.push(p.with_nominal(s.nominal, s.dt_s).force_weight());
+            imstwin::control::registry::build("c1", s)
+        },
+    )
+    .unwrap();
+    assert_eq!(weights, [1.0, 1.0, 0.0], "automatic force input weights");
     // Control ticks by the step index: the twin runs its controllers at the
     // steps k with k % (control_dt / physics_dt) == 0.
     let every = (loaded.scenario.sim.control_dt / loaded.scenario.sim.physics_dt).round() as u64;
@@ -58,14 +73,7 @@ fn k_filter_estimates_converge_on_the_simulated_plant() {
             // balances the true pressure force (m x'' and b v are ~1 % of it on
             // this path); with w = 0 (bucket) the whole acceleration, ~0.
             let f_press = s.pressure_force_n;
-            let w = loaded
-                .scenario
-                .controller
-                .c1
-                .joint(JOINTS[j])
-                .unwrap()
-                .force_input_weight;
-            let expect = -w * f_press;
+            let expect = -weights[j] * f_press;
             win[j].0 += s.telemetry.load_force_estimate_n - expect;
             win[j].1 += f_press;
             win_fr[j] += s.friction_n;

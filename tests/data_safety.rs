@@ -369,7 +369,7 @@ const SWEEP_SET: [&str; 6] = [
     "--set",
     "sweep.payload_kg=[0.0, 300.0]",
     "--set",
-    "sweep.bulk_modulus_rel=0.2",
+    "machine.tolerances.valve_flow_rel=0.2",
     "--set",
     "sweep.noise_scale=[0.5, 2.0]",
 ];

@@ -518,6 +518,11 @@ fn run_metadata(
         super::foxglove::mujoco_version_text(machine.mujoco_version),
     );
     meta.insert("git_revision".into(), super::foxglove::git_revision());
+    // The machine as built (what was drawn), as in the metrics' `machine`.
+    meta.insert(
+        "machine_build".into(),
+        serde_json::to_string(&machine.build).unwrap_or_default(),
+    );
     meta.insert(
         "wall_clock_start_utc".into(),
         super::foxglove::utc_rfc3339(std::time::SystemTime::now()),

@@ -3,6 +3,7 @@
 //! comments.
 
 use super::joints::{JointParams, Joints, DEFAULT_JOINTS, MACHINE_KEYS};
+use super::as_built::{Build, Drawer, Tolerances};
 use super::nominal::NominalConfig;
 use super::Check;
 use super::ScenarioError;
@@ -77,6 +78,11 @@ pub struct MachineConfig {
     /// Which pin force goes to MuJoCo: end of step (symplectic) or mean.
     pub force_output: ForceOutput,
     pub fluid: FluidParams,
+    /// The plant as built to tolerance (`"as-built"`, default) or exactly
+    /// the values of this table (`"datasheet"`); see `as_built.rs`.
+    pub build: Build,
+    /// `[machine.tolerances]`: the ranges the as-built machine is drawn from.
+    pub tolerances: Tolerances,
     /// One actuator per joint, keyed by the joint's MJCF name.
     pub joints: BTreeMap<String, ActuatorConfig>,
 }
@@ -89,6 +95,8 @@ impl Default for MachineConfig {
             edge_linearisation: EdgeLinearisation::default(),
             force_output: ForceOutput::default(),
             fluid: FluidParams::default(),
+            build: Build::default(),
+            tolerances: Tolerances::default(),
             joints: DEFAULT_JOINTS
                 .iter()
                 .filter_map(|j| ActuatorConfig::defaults_of(j).map(|a| (j.to_string(), a)))
@@ -115,6 +123,39 @@ impl MachineConfig {
     }
 }
 
+impl MachineConfig {
+    /// The plant the run simulates, from the scenario's `seed`: the fluid
+    /// and each joint's actuator as built (`build = "as-built"`, within
+    /// `[machine.tolerances]`), or the values of this table (`"datasheet"`).
+    /// The link masses are drawn where the MJCF is loaded (the builder),
+    /// with the same drawer.
+    pub fn built(&self, seed: u64) -> (FluidParams, BTreeMap<String, ActuatorConfig>) {
+        match self.build {
+            Build::Datasheet => (self.fluid.clone(), self.joints.clone()),
+            Build::AsBuilt => {
+                let d = self.drawer(seed);
+                (
+                    d.fluid(&self.fluid),
+                    self.joints
+                        .iter()
+                        .map(|(n, a)| (n.clone(), d.actuator(n, a)))
+                        .collect(),
+                )
+            }
+        }
+    }
+
+    /// The drawer of this machine's tolerances for `seed` (tolerances 0
+    /// under `build = "datasheet"`).
+    pub fn drawer(&self, seed: u64) -> Drawer {
+        let tol = match self.build {
+            Build::AsBuilt => self.tolerances.clone(),
+            Build::Datasheet => Tolerances::none(),
+        };
+        Drawer { seed, tol }
+    }
+}
+
 impl Serialize for MachineConfig {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         use serde::ser::SerializeMap;
@@ -124,6 +165,8 @@ impl Serialize for MachineConfig {
         m.serialize_entry("edge_linearisation", &self.edge_linearisation)?;
         m.serialize_entry("force_output", &self.force_output)?;
         m.serialize_entry("fluid", &self.fluid)?;
+        m.serialize_entry("build", &self.build)?;
+        m.serialize_entry("tolerances", &self.tolerances)?;
         for (k, v) in &self.joints {
             m.serialize_entry(k, v)?;
         }
@@ -158,6 +201,8 @@ impl<'de> Deserialize<'de> for MachineConfig {
                         "edge_linearisation" => m.edge_linearisation = map.next_value()?,
                         "force_output" => m.force_output = map.next_value()?,
                         "fluid" => m.fluid = map.next_value()?,
+                        "build" => m.build = map.next_value()?,
+                        "tolerances" => m.tolerances = map.next_value()?,
                         _ => {
                             let a: ActuatorConfig = map.next_value()?;
                             m.joints.insert(k, a);
@@ -540,20 +585,14 @@ impl Default for SnapshotConfig {
     }
 }
 
-/// Distributions of the Monte-Carlo sweep: each a relative spread around
-/// the scenario's value (uniform in `[1 - s, 1 + s]`), or an absolute range
-/// for the payload.
+/// Distributions of the Monte-Carlo sweep beyond the machine (each run's
+/// machine is the as-built draw of its own seed, `[machine.tolerances]`):
+/// the payload as an absolute range, the sensor noise as a scale.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SweepConfig {
     /// Payload mass range [kg], uniform.
     pub payload_kg: [f64; 2],
-    /// Relative spread of the oil bulk modulus.
-    pub bulk_modulus_rel: f64,
-    /// Relative spread of cylinder friction (viscous and Coulomb).
-    pub friction_rel: f64,
-    /// Relative spread of the valves' rated flow (valve gain).
-    pub valve_gain_rel: f64,
     /// Sensor noise scale range, uniform (1 = the scenario's noise).
     pub noise_scale: [f64; 2],
 }
@@ -562,9 +601,6 @@ impl Default for SweepConfig {
     fn default() -> Self {
         SweepConfig {
             payload_kg: [0.0, 0.0],
-            bulk_modulus_rel: 0.0,
-            friction_rel: 0.0,
-            valve_gain_rel: 0.0,
             noise_scale: [1.0, 1.0],
         }
     }
@@ -725,6 +761,7 @@ impl Scenario {
             format!("\"{}\"", self.controller.kind),
             format!("allowed: {}", CONTROLLERS.join(", ")),
         );
+        self.machine.tolerances.validate(c);
         for (name, a) in &self.machine.joints {
             // The cylinder's and valve's own checks prefix their table names.
             hyd(c, &format!("machine.{name}"), a.cylinder.validate());
@@ -801,9 +838,6 @@ impl Scenario {
             w.payload_kg[0].max(0.0),
             5000.0,
         );
-        c.range("sweep.bulk_modulus_rel", w.bulk_modulus_rel, 0.0, 0.9);
-        c.range("sweep.friction_rel", w.friction_rel, 0.0, 0.9);
-        c.range("sweep.valve_gain_rel", w.valve_gain_rel, 0.0, 0.9);
         c.range("sweep.noise_scale[0]", w.noise_scale[0], 0.0, 100.0);
         c.range(
             "sweep.noise_scale[1]",

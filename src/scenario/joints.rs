@@ -12,12 +12,14 @@ pub const DEFAULT_JOINTS: [&str; 3] = ["boom", "arm", "bucket"];
 
 /// Keys of the machine table that are not joints (a joint may not be named
 /// like one of them).
-pub const MACHINE_KEYS: [&str; 5] = [
+pub const MACHINE_KEYS: [&str; 7] = [
     "mjcf",
     "tank_pressure_pa",
     "edge_linearisation",
     "force_output",
     "fluid",
+    "build",
+    "tolerances",
 ];
 
 /// Keys of `[controller.nominal]` that are not joints.

@@ -4,12 +4,16 @@
 //! rejected with the file, the key path, the value and the allowed range.
 //! `--set key.path=value` overrides any key before validation.
 
+mod as_built;
 mod check;
 mod config;
 mod joints;
 mod nominal;
 mod tree;
 
+pub use as_built::{
+    unit_draw, BodyDraw, Build, Drawer, FluidDraw, JointDraw, MachineDraw, Tolerances,
+};
 pub use check::Check;
 pub use config::*;
 pub use joints::{JointParams, Joints, DEFAULT_JOINTS, MACHINE_KEYS, NOMINAL_KEYS};
@@ -288,6 +292,24 @@ fn refuse(user: &toml::Table, file: &str) -> Result<(), ScenarioError> {
             "the sensors' noise streams are seeded from the top-level `seed`; remove this key"
                 .into(),
         ));
+    }
+    // The sweep's machine is the as-built draw of each run's seed.
+    if let Some(sw) = tree::table(user, &["sweep"]) {
+        for (key, tol) in [
+            ("bulk_modulus_rel", "oil_bulk_modulus_rel"),
+            ("friction_rel", "coulomb_rel and viscous_rel"),
+            ("valve_gain_rel", "valve_flow_rel"),
+        ] {
+            if sw.contains_key(key) {
+                return Err(err(
+                    format!("sweep.{key}"),
+                    format!(
+                        "each sweep run draws an as-built machine from its seed within \
+                         [machine.tolerances] ({tol}; docs/as-built.md); remove this key"
+                    ),
+                ));
+            }
+        }
     }
     // Facts of the valve are the nominal model's, not the C1 table's.
     if let Some(c1) = tree::table(user, &["controller", "c1"]) {

@@ -20,7 +20,7 @@ use crate::control::{JointController, JointSensors, JointState, Measurement, Pla
 use crate::error::{Error, Result};
 use crate::hydraulics::{ActuatorParams, Circuit, CircuitParams};
 use crate::mujoco::{Data, Model, ObjKind};
-use crate::scenario::{ActuatorConfig, JointWaypoint, Scenario, TrajectoryConfig};
+use crate::scenario::{ActuatorConfig, JointWaypoint, MachineDraw, Scenario, TrajectoryConfig};
 use std::path::Path;
 
 // python: the type of [`Twin::with_controllers`]'s factory.
@@ -136,6 +136,28 @@ impl Twin {
             }
         }
 
+        // The machine as built: the link masses (mass and inertia scaled
+        // together, the centre of mass kept) on the private model the twin
+        // steps; the controllers' nominal keeps the MJCF's (`empty` below is
+        // made from the shared model).
+        let drawer = scenario.machine.drawer(scenario.seed);
+        let mut link_masses = Vec::new();
+        for b in 0..model.nbody() {
+            let m0 = model.body_mass()[b];
+            if model.body_jntnum()[b] <= 0 || !(m0 > 0.0) {
+                continue;
+            }
+            let name = model.name(ObjKind::Body, b);
+            let m = drawer.body_mass(&name, m0);
+            if m != m0 {
+                let s = m / m0;
+                let i0 = model.body_inertia()[b];
+                data.set_body_inertial(b, m, [i0[0] * s, i0[1] * s, i0[2] * s])?;
+            }
+            link_masses.push((name, m0, m));
+        }
+        let (fluid, built_joints) = scenario.machine.built(scenario.seed);
+
         // The initial state: payload present at t = 0 in the bucket first
         // (so the holding pressures carry it), then the pose, at rest.
         let payload_now_kg = payload_mass(&scenario.payload, 0.0);
@@ -157,12 +179,16 @@ impl Twin {
             max_substep_s: scenario.sim.hydraulic_substep,
             edge_linearisation: scenario.machine.edge_linearisation,
             force_output: scenario.machine.force_output,
-            fluid: scenario.machine.fluid.clone(),
+            fluid: fluid.clone(),
             supply: scenario.supply.clone(),
             actuators: Vec::with_capacity(n),
         };
         for joint in &joints {
-            let a = actuator_config(scenario, &joint.name).map_err(inconsistent)?;
+            let a = built_joints
+                .get(&joint.name)
+                .cloned()
+                .map_or_else(|| actuator_config(scenario, &joint.name), Ok)
+                .map_err(inconsistent)?;
             let mut cylinder = a.cylinder.clone();
             cylinder.stroke_m = joint.map.stroke_m;
             params.actuators.push(ActuatorParams {
@@ -228,7 +254,14 @@ impl Twin {
             );
         }
 
-        let mut info = MachineInfo::new(model, &joints);
+        let mut info = MachineInfo::new(data.model(), &joints);
+        info.build = MachineDraw::record(
+            scenario.machine.build,
+            scenario.seed,
+            &fluid,
+            &built_joints,
+            &link_masses,
+        );
         // log: joint effort/velocity limits for the URDF, from the hydraulics.
         let maps: Vec<(&str, &crate::sim::CylinderMap)> =
             joints.iter().map(|j| (j.name.as_str(), &j.map)).collect();

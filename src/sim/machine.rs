@@ -181,6 +181,9 @@ pub struct MachineInfo {
     pub body_fixed: Vec<bool>,
     /// The MuJoCo library's version number (e.g. 222), for the metadata.
     pub mujoco_version: i32,
+    /// The machine as built (`[machine] build`): what was drawn, for the
+    /// metrics and the MCAP metadata.
+    pub build: crate::scenario::MachineDraw,
 }
 
 /// The passive linkage hinges of `joints`, in the order of
@@ -205,6 +208,7 @@ impl MachineInfo {
                 .map(|b| model.body_jntnum()[b] == 0)
                 .collect(),
             mujoco_version: crate::mujoco::library_version(),
+            build: crate::scenario::MachineDraw::default(),
         }
     }
 }

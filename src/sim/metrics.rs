@@ -220,6 +220,10 @@ pub struct Metrics {
     /// Set when the run stopped on a numerical failure (what, where, when).
     pub failure: Option<String>,
     pub imstwin_version: String,
+    /// The machine the run simulated: `build` ("as-built" or "datasheet"),
+    /// the seed of the draw and every drawn value (docs/as-built.md).
+    #[serde(default)]
+    pub machine: crate::scenario::MachineDraw,
 }
 
 impl Metrics {

@@ -570,6 +570,7 @@ impl Twin {
             interrupted: false,
             failure: None,
             imstwin_version: env!("CARGO_PKG_VERSION").to_string(),
+            machine: self.info.build.clone(),
         }
     }
 }

@@ -270,7 +270,12 @@ impl C1Controller {
         };
         let f_d = w_force * f_meas + n.mass_eq_kg * (acc_d - f2_lin * x_hat[1] - x_hat[2]) / MM
             - n.load_force_n;
-        let p_hi = ps * MPA;
+        // The ceiling is what the supply can make (its nominal pressure: a
+        // load-sensing pump rises to what is asked, up to it), not what it
+        // shows now: at a pump's stand-by pressure the measured supply is
+        // below a held load's pressure, and clamping to it asked the load
+        // chamber to let its load down.
+        let p_hi = ps.max(n.supply_pressure_pa) * MPA;
         let p_lo = (n.tank_pressure_pa - 0.05e6) * MPA;
         self.force_desired_n = f_d;
         let alpha3_raw = self.chamber_pressure_for(f_d);
