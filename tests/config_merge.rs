@@ -394,31 +394,31 @@ fn nominal_defaults_to_the_plant_and_is_explicit() {
 
 #[test]
 fn sweep_draw_perturbs_the_plant_not_the_nominal() {
-    let text = "duration = 1.0\nseed = 5\n[sweep]\nvalve_gain_rel = 0.25\nbulk_modulus_rel = 0.3\nfriction_rel = 0.3\n";
+    let text = "duration = 1.0\nseed = 5\n[machine.tolerances]\nvalve_flow_rel = 0.25\n";
     let base = parse(text, &[]).unwrap();
     // (The draws' seeds exceed TOML's i64, so compare the nominal alone.)
     let nominal = scenario::to_table(&base.controller.nominal, FILE).unwrap();
     let mut largest_cut = 0.0f64;
     for i in 0..40 {
-        let (s, _, d) = imstwin::sweep::draw(&base, i);
+        // Each sweep run is the as-built machine of its own seed.
+        let (s, seed, _) = imstwin::sweep::draw(&base, i);
+        assert_eq!(s.seed, seed);
+        let (_, built) = s.machine.built(s.seed);
         for j in ["boom", "arm", "bucket"] {
-            let plant = s.machine.actuator(j).unwrap();
             let base_plant = base.machine.actuator(j).unwrap();
-            assert_eq!(
-                plant.valve.rated_flow_lpm,
-                base_plant.valve.rated_flow_lpm * d.valve_gain_scale
-            );
+            let scale = built[j].valve.rated_flow_lpm / base_plant.valve.rated_flow_lpm;
+            assert!((scale - 1.0).abs() <= 0.25, "{j}: {scale}");
+            largest_cut = largest_cut.max(1.0 - scale);
         }
         assert_eq!(
             scenario::to_table(&s.controller.nominal, FILE).unwrap(),
             nominal,
             "draw {i}"
         );
-        largest_cut = largest_cut.max(1.0 - d.valve_gain_scale);
     }
     // A valve gain of -20 % or more was among the draws (uniform on
-    // [0.75, 1.25]: 40 draws miss [0.75, 0.8] with probability 0.9^40 = 1.5 %;
-    // the seed is fixed, so this is deterministic).
+    // [0.75, 1.25] per valve: 120 draws miss [0.75, 0.8] with probability
+    // 0.9^120 < 1e-5; the seed is fixed, so this is deterministic).
     assert!(largest_cut >= 0.2, "largest cut {largest_cut}");
     // The -20 % case spelled out: the plant's valve moves, the nominal not.
     let mut s = base.clone();
