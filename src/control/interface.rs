@@ -70,6 +70,8 @@ pub struct PlantNominal {
     pub position_noise_sigma_m: f64,
     /// Standard deviation of the pressure transducers' noise [Pa].
     pub pressure_noise_sigma_pa: f64,
+    /// Delay between a sample and the tick that uses it [s] (I/O latency).
+    pub io_latency_s: f64,
 }
 
 /// Atmospheric pressure [Pa abs]; gauge zero.
@@ -103,6 +105,7 @@ impl Default for PlantNominal {
             valve_compensation_ramp: 0.01,
             position_noise_sigma_m: 0.0,
             pressure_noise_sigma_pa: 0.0,
+            io_latency_s: 0.0,
         }
     }
 }
@@ -290,6 +293,13 @@ impl PlantNominal {
             "position_noise_sigma_m",
             self.position_noise_sigma_m,
             (0.0..1.0).contains(&self.position_noise_sigma_m),
+            "in [0, 1)",
+        )?;
+        check(
+            prefix,
+            "io_latency_s",
+            self.io_latency_s,
+            (0.0..1.0).contains(&self.io_latency_s),
             "in [0, 1)",
         )?;
         check(

@@ -23,7 +23,7 @@ pub const MACHINE_KEYS: [&str; 7] = [
 ];
 
 /// Keys of `[controller.nominal]` that are not joints.
-pub const NOMINAL_KEYS: [&str; 7] = [
+pub const NOMINAL_KEYS: [&str; 8] = [
     "bulk_modulus_pa",
     "air_fraction",
     "polytropic_index",
@@ -31,6 +31,7 @@ pub const NOMINAL_KEYS: [&str; 7] = [
     "supply_pressure_pa",
     "position_noise_sigma_m",
     "pressure_noise_sigma_pa",
+    "io_latency_s",
 ];
 
 /// A type that is kept per joint, with its table's key and the defaults

@@ -282,6 +282,8 @@ pub struct NominalShared {
     pub position_noise_sigma_m: f64,
     /// Standard deviation of the pressure transducers' noise [Pa].
     pub pressure_noise_sigma_pa: f64,
+    /// I/O latency between a sample and the tick that uses it [s].
+    pub io_latency_s: f64,
 }
 
 /// `[controller.nominal]`: shared keys and one `[controller.nominal.<joint>]`
@@ -310,6 +312,8 @@ pub struct NominalConfig {
     /// Standard deviation of the pressure noise the controllers assume [Pa]
     /// (default: from `[sensors]` as the position's).
     pub pressure_noise_sigma_pa: Option<f64>,
+    /// I/O latency the controllers assume [s] (default: `sensors.latency_s`).
+    pub io_latency_s: Option<f64>,
     /// Per joint.
     pub joints: BTreeMap<String, NominalJoint>,
 }
@@ -349,6 +353,7 @@ impl NominalConfig {
             supply_pressure_pa: get("supply_pressure_pa", self.supply_pressure_pa)?,
             position_noise_sigma_m: get("position_noise_sigma_m", self.position_noise_sigma_m)?,
             pressure_noise_sigma_pa: get("pressure_noise_sigma_pa", self.pressure_noise_sigma_pa)?,
+            io_latency_s: get("io_latency_s", self.io_latency_s)?,
         })
     }
 
@@ -384,6 +389,7 @@ impl NominalConfig {
             .get_or_insert(sigma(sensors.position_noise_m));
         self.pressure_noise_sigma_pa
             .get_or_insert(sigma(sensors.pressure_noise_pa));
+        self.io_latency_s.get_or_insert(sensors.latency_s);
         for (name, a) in actuators {
             self.joints
                 .entry(name.clone())
@@ -432,6 +438,7 @@ impl NominalConfig {
             0.0,
             1.0e7,
         );
+        opt(c, "io_latency_s", self.io_latency_s, 0.0, 0.1);
         for (name, j) in &self.joints {
             j.validate_at(c, &format!("{p}.{name}"));
         }
@@ -450,6 +457,7 @@ impl Serialize for NominalConfig {
             ("supply_pressure_pa", self.supply_pressure_pa),
             ("position_noise_sigma_m", self.position_noise_sigma_m),
             ("pressure_noise_sigma_pa", self.pressure_noise_sigma_pa),
+            ("io_latency_s", self.io_latency_s),
         ] {
             if let Some(v) = v {
                 m.serialize_entry(k, &v)?;
@@ -485,6 +493,7 @@ impl<'de> Deserialize<'de> for NominalConfig {
                         "supply_pressure_pa" => &mut n.supply_pressure_pa,
                         "position_noise_sigma_m" => &mut n.position_noise_sigma_m,
                         "pressure_noise_sigma_pa" => &mut n.pressure_noise_sigma_pa,
+                        "io_latency_s" => &mut n.io_latency_s,
                         _ => {
                             let j: NominalJoint = map.next_value()?;
                             n.joints.insert(k, j);

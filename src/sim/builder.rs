@@ -361,6 +361,7 @@ pub fn nominal_for_joint(
         valve_compensation_ramp: nj.compensation_ramp,
         position_noise_sigma_m: ns.position_noise_sigma_m,
         pressure_noise_sigma_pa: ns.pressure_noise_sigma_pa,
+        io_latency_s: ns.io_latency_s,
     })
 }
 

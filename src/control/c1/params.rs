@@ -20,10 +20,19 @@ pub struct C1Params {
     /// RK4 sub-steps of the observer per control period [-] (typical 10).
     pub observer_substeps: usize,
     /// Backstepping gains c1, c2, c3 [1/s] (default 5, 10, 20: the 10 ms loop with a
-    /// 25 Hz spool carries a pressure loop of ~c2 + c3 = 30 rad/s).
+    /// 25 Hz spool carries a pressure loop of ~c2 + c3 = 30 rad/s), for a loop
+    /// whose delays add up to at most `reference_delay_s`.
     pub c1: f64,
     pub c2: f64,
     pub c3: f64,
+    /// Delay budget the gains c1, c2, c3 are set for [s]: half a control
+    /// period (the hold) + the I/O latency + the spool's lag `2 zeta / w_n`
+    /// (default 0.024: the rig's 5 + 10 + 8.9 ms). Where the nominal loop's
+    /// delays are longer (a slower controller, more latency, a slower
+    /// spool), [`C1Params::with_nominal`] scales the three gains by
+    /// `reference_delay_s / delays`, so that the pressure loop keeps its
+    /// phase margin; shorter delays keep the gains.
+    pub reference_delay_s: f64,
     /// DSC filter time constants [s] (default 0.04 and 0.02; paper: tau2 = 0.05, its
     /// tau3 = 1500 is not a time constant).
     pub tau2_s: f64,
@@ -148,6 +157,7 @@ impl Default for C1Params {
             c1: 5.0,
             c2: 10.0,
             c3: 20.0,
+            reference_delay_s: 0.024,
             tau2_s: 0.04,
             tau3_s: 0.02,
             l0_m: AutoOr::Auto,
@@ -218,6 +228,13 @@ impl C1Params {
         check(p, "c1", self.c1, self.c1 > 0.0, "> 0")?;
         check(p, "c2", self.c2, self.c2 > 0.0, "> 0")?;
         check(p, "c3", self.c3, self.c3 > 0.0, "> 0")?;
+        check(
+            p,
+            "reference_delay_s",
+            self.reference_delay_s,
+            self.reference_delay_s > 0.0 && self.reference_delay_s < 1.0,
+            "in (0, 1)",
+        )?;
         check(
             p,
             "tau2_s",
@@ -407,7 +424,23 @@ impl C1Params {
             self.force_input_weight
                 .resolve(|| self.auto_force_input_weight(n)),
         );
+        let k = self.delay_scale(n, dt_s);
+        p.c1 *= k;
+        p.c2 *= k;
+        p.c3 *= k;
         p
+    }
+
+    /// The factor on c1, c2, c3 for the nominal loop's delays at the
+    /// control period `dt_s`: `reference_delay_s / (dt_s / 2 + io latency +
+    /// spool lag)`, at most 1.
+    pub fn delay_scale(&self, n: &PlantNominal, dt_s: f64) -> f64 {
+        let delays = 0.5 * dt_s + n.io_latency_s + n.spool_lag_s();
+        if delays > self.reference_delay_s {
+            self.reference_delay_s / delays
+        } else {
+            1.0
+        }
     }
 
     /// The automatic `force_input_weight`: 1 when the measured pressure
