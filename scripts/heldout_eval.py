@@ -22,6 +22,7 @@ Exit code 1 when a criterion fails, so the script can gate a change.
 
 import argparse
 import concurrent.futures as cf
+import csv
 import json
 import math
 import os
@@ -58,19 +59,51 @@ def fmt(mi, digits=4):
     return f"{m:.{digits}f} ± {h:.{digits}f}"
 
 
-def run(binary, scenario, controller, seed, extra):
-    with tempfile.NamedTemporaryFile(suffix=".json", delete=False) as f:
-        out = f.name
-    cmd = [binary, "run", scenario, "--controller", controller, "--quiet",
-           "--metrics", out, "--set", f"seed={seed}"] + [a for s in extra for a in ("--set", s)]
-    p = subprocess.run(cmd, capture_output=True, text=True)
-    if p.returncode != 0:
-        os.unlink(out)
-        raise RuntimeError(f"{' '.join(cmd)}: exit {p.returncode}\n{p.stderr}")
-    with open(out) as f:
-        m = json.load(f)
-    os.unlink(out)
-    return m
+# The pump's flow is shared when it runs at full displacement: the default
+# SYDFEE-71 at 1500 rpm, 106.5 L/min (the held-out files keep the default
+# pump); within 1.5 % of it counts as saturated.
+PUMP_MAX_LPM = 71.0 * 1500.0 / 1000.0
+PUMP_SATURATED_LPM = 0.985 * PUMP_MAX_LPM
+
+
+def violations_outside_pump_saturation(binary, mcap, workdir):
+    """Per joint: the controller's funnel violations (its own counter, /control)
+    that happened at ticks where the pump was not at full flow (/hydraulics/supply)."""
+    csv_dir = os.path.join(workdir, "csv")
+    subprocess.run([binary, "export", mcap, "--format", "csv", "--out", csv_dir],
+                   capture_output=True, check=True)
+    with open(os.path.join(csv_dir, "hydraulics.supply.csv")) as f:
+        supply = {r["t_s"]: float(r["q_pump_lpm"]) for r in csv.DictReader(f)}
+    out = {}
+    for j in JOINTS:
+        n, prev = 0, 0.0
+        with open(os.path.join(csv_dir, f"control.{j}.csv")) as f:
+            for r in csv.DictReader(f):
+                v = float(r["funnel_violations"])
+                if v > prev and supply.get(r["t_s"], 0.0) < PUMP_SATURATED_LPM:
+                    n += int(v - prev)
+                prev = v
+        out[j] = n
+    return out
+
+
+def run(binary, scenario, controller, seed, extra, log=False):
+    with tempfile.TemporaryDirectory() as d:
+        out = os.path.join(d, "m.json")
+        cmd = [binary, "run", scenario, "--controller", controller, "--quiet",
+               "--metrics", out, "--set", f"seed={seed}", "--set", "snapshots.times=[]"]
+        cmd += [a for s in extra for a in ("--set", s)]
+        if log:
+            cmd += ["--out", os.path.join(d, "run.mcap")]
+        p = subprocess.run(cmd, capture_output=True, text=True)
+        if p.returncode != 0:
+            raise RuntimeError(f"{' '.join(cmd)}: exit {p.returncode}\n{p.stderr}")
+        with open(out) as f:
+            m = json.load(f)
+        if log:
+            m["violations_pump_free"] = violations_outside_pump_saturation(
+                binary, os.path.join(d, "run.mcap"), d)
+        return m
 
 
 def run_all(binary, jobs, tasks):
@@ -90,13 +123,13 @@ def base_seed(path):
 
 def evaluate_file(binary, jobs, path, seeds, controllers):
     s0 = base_seed(path)
-    tasks = {(c, k): (path, c, s0 + k, []) for c in controllers for k in range(seeds)}
+    tasks = {(c, k): (path, c, s0 + k, [], c == "c1") for c in controllers for k in range(seeds)}
     res = run_all(binary, jobs, tasks)
     name = os.path.basename(path)
     ok = True
     lines = [f"### {name} ({seeds} seeds from {s0})", ""]
     lines.append("| joint | C1 true MAE [deg] | PID true MAE [deg] | C1 / PID (paired) | "
-                 "C1 violations (outside saturation) | c2 true MAE | c2-matched true MAE |")
+                 "C1 violations: all (pump not saturated) | c2 true MAE | c2-matched true MAE |")
     lines.append("|---|---|---|---|---|---|---|")
     mean_c1 = [0.0] * seeds
     mean_pid = [0.0] * seeds
@@ -108,16 +141,14 @@ def evaluate_file(binary, jobs, path, seeds, controllers):
             mean_c1[k] += c1[k] / len(JOINTS)
             mean_pid[k] += pid[k] / len(JOINTS)
         viol = [res[("c1", k)]["joints"][j]["funnel_violations"] for k in range(seeds)]
-        sat = [res[("c1", k)]["joints"][j]["saturated_violations"] for k in range(seeds)]
-        out = [v - s for v, s in zip(viol, sat)]
+        out = [res[("c1", k)]["violations_pump_free"][j] for k in range(seeds)]
         c2 = [res[("c2", k)]["joints"][j]["mae_deg"] for k in range(seeds)] if "c2" in controllers else None
         c2m = ([res[("c2-matched", k)]["joints"][j]["mae_deg"] for k in range(seeds)]
                if "c2-matched" in controllers else None)
         r = interval(ratio)
         verdict = "" if r[0] <= MAE_RATIO_JOINT else " **FAIL**"
         ok &= r[0] <= MAE_RATIO_JOINT
-        pump_sat = max(res[("c1", k)]["energy"]["supply_saturated_s"] for k in range(seeds))
-        if pump_sat == 0.0 and sum(viol) > 0:
+        if sum(out) > 0:
             ok = False
             verdict += " **VIOLATIONS**"
         lines.append(

@@ -81,7 +81,12 @@ fn a_tolerance_of_zero_is_the_datasheet_value_exactly() {
         assert_eq!(a.valve.overlap_compensation, a0.valve.overlap_compensation);
     }
     // Every tolerance 0: the datasheet machine exactly.
-    let zero = parse("duration = 1.0\nseed = 4\n", "t.toml", &every_tolerance_zero()).unwrap();
+    let zero = parse(
+        "duration = 1.0\nseed = 4\n",
+        "t.toml",
+        &every_tolerance_zero(),
+    )
+    .unwrap();
     let (fz, jz) = zero.machine.built(zero.seed);
     assert_eq!(fz, zero.machine.fluid);
     assert_eq!(jz, zero.machine.joints);
@@ -97,7 +102,10 @@ fn a_tolerance_of_zero_is_the_datasheet_value_exactly() {
     for j in JOINTS {
         let a0 = one.machine.actuator(j).unwrap();
         assert_eq!(j1[j].valve.rated_flow_lpm, a0.valve.rated_flow_lpm);
-        assert_eq!(j1[j].valve.overlap_fraction, joints[j].valve.overlap_fraction);
+        assert_eq!(
+            j1[j].valve.overlap_fraction,
+            joints[j].valve.overlap_fraction
+        );
         assert_eq!(j1[j].cylinder, joints[j].cylinder);
     }
     // build = "datasheet": the file's values whatever the tolerances.
@@ -123,7 +131,11 @@ fn every_tolerance_zero_runs_the_datasheet_machine() {
     let a = run_metrics("flat-ground.toml", &zero, Some("c1")).without_wall_clock();
     let mut b = run_metrics(
         "flat-ground.toml",
-        &["duration=1.0", "snapshots.times=[]", "machine.build=datasheet"],
+        &[
+            "duration=1.0",
+            "snapshots.times=[]",
+            "machine.build=datasheet",
+        ],
         Some("c1"),
     )
     .without_wall_clock();
@@ -239,7 +251,12 @@ fn the_mcap_metadata_records_the_draw() {
         serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
     assert_eq!(drawn, m["machine"]);
     assert_eq!(drawn["build"], "as-built");
-    assert!(drawn["joints"]["bucket"]["rated_flow_lpm"].as_f64().unwrap() != 50.0);
+    assert!(
+        drawn["joints"]["bucket"]["rated_flow_lpm"]
+            .as_f64()
+            .unwrap()
+            != 50.0
+    );
 }
 
 /// `imstwin sweep`: each run is another as-built machine (its own seed);

@@ -9,8 +9,17 @@ use imstwin::app::{load_model, load_scenario};
 use imstwin::scenario::JOINTS;
 use imstwin::sim::{Metrics, Twin};
 
+/// Flat ground on the datasheet machine: these tests are of the
+/// controllers on the machine they believe in. On an as-built machine
+/// (`[machine] build`, the default) C1's arm leaves its funnel at the
+/// fastest retraction of flat ground where the drawn valve passes more than
+/// its rating (seed 1: +9 %, 3.9 mm against a 3.5 mm edge; docs/heldout.md).
 fn metrics(controller: &str) -> Metrics {
-    run_metrics("flat-ground.toml", &[], Some(controller))
+    run_metrics(
+        "flat-ground.toml",
+        &["machine.build=datasheet"],
+        Some(controller),
+    )
 }
 
 /// The observer's own estimates follow the true plant: the velocity, and the

@@ -293,7 +293,8 @@ impl Drawer {
             t.spool_frequency_rel,
         );
         if t.valve_lap_abs != 0.0 {
-            let lap = v.overlap_fraction + t.valve_lap_abs * unit_draw(self.seed, &key("valve.lap"));
+            let lap =
+                v.overlap_fraction + t.valve_lap_abs * unit_draw(self.seed, &key("valve.lap"));
             v.overlap_fraction = lap.clamp(v.overlap_compensation, 0.49);
         }
         b
@@ -301,7 +302,11 @@ impl Drawer {
 
     /// A link's mass as built.
     pub fn body_mass(&self, name: &str, mass_kg: f64) -> f64 {
-        self.rel(&format!("body.{name}.mass"), mass_kg, self.tol.link_mass_rel)
+        self.rel(
+            &format!("body.{name}.mass"),
+            mass_kg,
+            self.tol.link_mass_rel,
+        )
     }
 }
 

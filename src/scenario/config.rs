@@ -2,8 +2,8 @@
 //! defaults, so a short file works; units are in the key names or the doc
 //! comments.
 
-use super::joints::{JointParams, Joints, DEFAULT_JOINTS, MACHINE_KEYS};
 use super::as_built::{Build, Drawer, Tolerances};
+use super::joints::{JointParams, Joints, DEFAULT_JOINTS, MACHINE_KEYS};
 use super::nominal::NominalConfig;
 use super::Check;
 use super::ScenarioError;

@@ -144,7 +144,7 @@ impl Twin {
         let mut link_masses = Vec::new();
         for b in 0..model.nbody() {
             let m0 = model.body_mass()[b];
-            if model.body_jntnum()[b] <= 0 || !(m0 > 0.0) {
+            if model.body_jntnum()[b] <= 0 || m0.is_nan() || m0 <= 0.0 {
                 continue;
             }
             let name = model.name(ObjKind::Body, b);
