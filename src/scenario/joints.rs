@@ -12,21 +12,26 @@ pub const DEFAULT_JOINTS: [&str; 3] = ["boom", "arm", "bucket"];
 
 /// Keys of the machine table that are not joints (a joint may not be named
 /// like one of them).
-pub const MACHINE_KEYS: [&str; 5] = [
+pub const MACHINE_KEYS: [&str; 7] = [
     "mjcf",
     "tank_pressure_pa",
     "edge_linearisation",
     "force_output",
     "fluid",
+    "build",
+    "tolerances",
 ];
 
 /// Keys of `[controller.nominal]` that are not joints.
-pub const NOMINAL_KEYS: [&str; 5] = [
+pub const NOMINAL_KEYS: [&str; 8] = [
     "bulk_modulus_pa",
     "air_fraction",
     "polytropic_index",
     "tank_pressure_pa",
     "supply_pressure_pa",
+    "position_noise_sigma_m",
+    "pressure_noise_sigma_pa",
+    "io_latency_s",
 ];
 
 /// A type that is kept per joint, with its table's key and the defaults

@@ -4,12 +4,16 @@
 //! rejected with the file, the key path, the value and the allowed range.
 //! `--set key.path=value` overrides any key before validation.
 
+mod as_built;
 mod check;
 mod config;
 mod joints;
 mod nominal;
 mod tree;
 
+pub use as_built::{
+    unit_draw, BodyDraw, Build, Drawer, FluidDraw, JointDraw, MachineDraw, Tolerances,
+};
 pub use check::Check;
 pub use config::*;
 pub use joints::{JointParams, Joints, DEFAULT_JOINTS, MACHINE_KEYS, NOMINAL_KEYS};
@@ -289,6 +293,44 @@ fn refuse(user: &toml::Table, file: &str) -> Result<(), ScenarioError> {
                 .into(),
         ));
     }
+    // The sweep's machine is the as-built draw of each run's seed.
+    if let Some(sw) = tree::table(user, &["sweep"]) {
+        for (key, tol) in [
+            ("bulk_modulus_rel", "oil_bulk_modulus_rel"),
+            ("friction_rel", "coulomb_rel and viscous_rel"),
+            ("valve_gain_rel", "valve_flow_rel"),
+        ] {
+            if sw.contains_key(key) {
+                return Err(err(
+                    format!("sweep.{key}"),
+                    format!(
+                        "each sweep run draws an as-built machine from its seed within \
+                         [machine.tolerances] ({tol}; docs/as-built.md); remove this key"
+                    ),
+                ));
+            }
+        }
+    }
+    // Facts of the valve are the nominal model's, not the C1 table's.
+    if let Some(c1) = tree::table(user, &["controller", "c1"]) {
+        for (name, jt) in c1 {
+            let Some(valve) = jt.as_table().and_then(|j| tree::table(j, &["valve"])) else {
+                continue;
+            };
+            for (key, from) in FACT_KEYS_OF_THE_VALVE_LAYER {
+                if valve.contains_key(*key) {
+                    return Err(err(
+                        format!("controller.c1.{name}.valve.{key}"),
+                        format!(
+                            "a fact of the valve, not a gain: it follows from \
+                             [controller.nominal.{name}] {from} (default: the machine's valve); \
+                             remove this key"
+                        ),
+                    ));
+                }
+            }
+        }
+    }
     // Joint tables: shared keys aside, every entry is a joint and must be
     // a table; a joint without defaults must be complete.
     let maps: [(&[&str], &[&str], Option<toml::Table>); 5] = [
@@ -369,6 +411,17 @@ fn refuse(user: &toml::Table, file: &str) -> Result<(), ScenarioError> {
     }
     Ok(())
 }
+
+/// The valve layer's facts and the `[controller.nominal.<joint>]` keys
+/// they follow from.
+const FACT_KEYS_OF_THE_VALVE_LAYER: &[(&str, &str)] = &[
+    (
+        "command_deadband",
+        "overlap_fraction and overlap_compensation, (lap - jump)/(1 - jump)",
+    ),
+    ("transition_pressure_pa", "transition_pressure_pa"),
+    ("deadband_ramp", "compensation_ramp"),
+];
 
 /// Every key of a type's table (from a value of it).
 fn type_leaves<T: serde::Serialize>(v: &T) -> Option<toml::Table> {
