@@ -1,0 +1,140 @@
+#!/usr/bin/env python3
+"""Metrics of two imstwin binaries, number for number.
+
+Runs every shipped scenario (scenarios/*.toml, scenarios/paper/*.toml)
+through `imstwin run --metrics` (the scenario's own controller) and
+`imstwin compare` (every built-in controller, its metrics.json), with each
+binary, and compares the metrics JSON leaf by leaf: every number must have
+the same bits (floats compared as IEEE doubles, so -0.0 != 0.0 and NaN is
+only equal to NaN), every string and flag must be equal, and both sides
+must have the same keys. Key order is not compared (JSON objects are
+unordered). The wall clock fields (`wall_s`, `realtime_factor`) differ from
+run to run and are skipped.
+
+    python3 scripts/metrics_identity.py --base BIN_OF_MAIN --new target/release/imstwin
+    python3 scripts/metrics_identity.py --record DIR --new BIN      # keep a baseline
+    python3 scripts/metrics_identity.py --baseline DIR --new BIN    # compare against it
+
+Exit 0 when every number is identical, 1 otherwise (each difference is
+printed with its scenario, command and key path).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import struct
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+SKIP = {"wall_s", "realtime_factor"}
+CONTROLLERS = "c1,c2,c2-matched,c1-no-rp,c1-no-fls,pid,open-loop"
+
+
+def scenarios() -> list[Path]:
+    return sorted((ROOT / "scenarios").glob("*.toml")) + sorted((ROOT / "scenarios" / "paper").glob("*.toml"))
+
+
+def key_of(s: Path) -> str:
+    return str(s.relative_to(ROOT / "scenarios")).replace("/", "__").removesuffix(".toml")
+
+
+def record(binary: Path, out: Path) -> None:
+    """The metrics of every scenario under `binary`, as OUT/<scenario>.run.json
+    and OUT/<scenario>.compare.json."""
+    out.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ, IMSTWIN_HOME=str(ROOT))
+    for s in scenarios():
+        k = key_of(s)
+        subprocess.run(
+            [str(binary), "run", str(s), "--quiet", "--metrics", str(out / f"{k}.run.json")],
+            check=True, stdout=subprocess.DEVNULL, env=env,
+        )
+        with tempfile.TemporaryDirectory() as d:
+            # No pictures: the snapshots do not enter the metrics.
+            subprocess.run(
+                [str(binary), "compare", str(s), "--quiet", "--controllers", CONTROLLERS,
+                 "--out-dir", d, "--set", "snapshots.times=[]"],
+                check=True, stdout=subprocess.DEVNULL, env=env,
+            )
+            shutil.copy(Path(d) / "metrics.json", out / f"{k}.compare.json")
+
+
+def bits(x: float) -> int:
+    return struct.unpack("<q", struct.pack("<d", x))[0]
+
+
+def diff(a, b, path: str, out: list[str]) -> None:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b)):
+            if k in SKIP:
+                continue
+            if k not in a or k not in b:
+                out.append(f"{path}.{k}: only in {'new' if k not in a else 'base'}")
+                continue
+            diff(a[k], b[k], f"{path}.{k}", out)
+    elif isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            out.append(f"{path}: {len(a)} entries in base, {len(b)} in new")
+        for i, (x, y) in enumerate(zip(a, b)):
+            diff(x, y, f"{path}[{i}]", out)
+    elif isinstance(a, bool) or isinstance(b, bool) or not isinstance(a, (int, float)) or not isinstance(b, (int, float)):
+        if a != b:
+            out.append(f"{path}: {a!r} in base, {b!r} in new")
+    else:
+        fa, fb = float(a), float(b)
+        same = (math.isnan(fa) and math.isnan(fb)) or bits(fa) == bits(fb)
+        if not same or type(a) is not type(b):
+            out.append(f"{path}: {a!r} in base, {b!r} in new")
+
+
+def compare_dirs(base: Path, new: Path) -> int:
+    problems = 0
+    names = sorted(p.name for p in base.glob("*.json"))
+    if not names:
+        print(f"no baseline in {base}", file=sys.stderr)
+        return 1
+    for name in names:
+        if not (new / name).exists():
+            print(f"{name}: missing in new")
+            problems += 1
+            continue
+        out: list[str] = []
+        diff(json.loads((base / name).read_text()), json.loads((new / name).read_text()), "", out)
+        for line in out:
+            print(f"{name}: {line}")
+        problems += len(out)
+        print(f"{name}: {'identical' if not out else f'{len(out)} difference(s)'}")
+    return 0 if problems == 0 else 1
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--new", type=Path, required=True, help="the binary under test")
+    g = ap.add_mutually_exclusive_group(required=True)
+    g.add_argument("--base", type=Path, help="the binary to compare with (e.g. main's)")
+    g.add_argument("--baseline", type=Path, help="a folder recorded with --record")
+    g.add_argument("--record", type=Path, help="record the new binary's metrics into this folder")
+    a = ap.parse_args()
+    if a.record:
+        record(a.new, a.record)
+        return 0
+    with tempfile.TemporaryDirectory() as d:
+        new = Path(d) / "new"
+        record(a.new, new)
+        if a.base:
+            base = Path(d) / "base"
+            record(a.base, base)
+        else:
+            base = a.baseline
+        return compare_dirs(base, new)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
