@@ -1,0 +1,154 @@
+//! Loading a run's inputs: the scenario (with `--controller`), the MJCF
+//! (full and lean), the checks of the model against the scenario, and the
+//! cylinder glyphs of the pictures.
+
+use crate::error::{Error, Result};
+use crate::mujoco::render::CylinderGlyph;
+use crate::mujoco::{MjError, Model, ObjKind};
+use crate::scenario::{self, LoadedScenario, Scenario, JOINTS};
+use std::path::{Path, PathBuf};
+
+/// A name the twin looks up in the MJCF and does not find is the model
+/// file's fault: exit 2 naming the file.
+pub fn model_error(mjcf: &Path, e: Error) -> Error {
+    match e {
+        Error::Mujoco(source @ MjError::NotFound { .. }) => Error::Model {
+            file: mjcf.display().to_string(),
+            source,
+        },
+        other => other,
+    }
+}
+
+/// Checks of the model against the scenario that the twin itself does not
+/// make: every cylinder tendon has a range (the stroke), and the snapshot
+/// camera exists when snapshots are asked for.
+pub fn check_model(model: &Model, loaded: &LoadedScenario) -> Result<()> {
+    let file = loaded.mjcf_path.display().to_string();
+    for j in JOINTS {
+        let name = format!("{j}_cyl");
+        let t = model
+            .id(ObjKind::Tendon, &name)
+            .map_err(|e| model_error(&loaded.mjcf_path, e.into()))?;
+        if model.tendon_limited()[t] == 0 {
+            return Err(Error::Inconsistent {
+                file,
+                message: format!(
+                    "tendon '{name}' is unlimited: the twin takes the cylinder's stroke from the tendon's range; give it limited=\"true\" range=\"RETRACTED EXTENDED\" (m)"
+                ),
+            });
+        }
+    }
+    let sc = &loaded.scenario;
+    if !sc.snapshots.times.is_empty() && model.id(ObjKind::Camera, &sc.snapshots.camera).is_err() {
+        return Err(Error::Inconsistent {
+            file: loaded.path.display().to_string(),
+            message: format!(
+                "key `snapshots.camera` = \"{}\": the model {} has no camera of that name (it has: {})",
+                sc.snapshots.camera,
+                file,
+                camera_names(model)
+            ),
+        });
+    }
+    Ok(())
+}
+
+pub(crate) fn camera_names(model: &Model) -> String {
+    // mj_id2name gives NULL (here "") past the last camera.
+    let names: Vec<String> = (0..256)
+        .map(|i| model.name(ObjKind::Camera, i))
+        .filter(|n| !n.is_empty())
+        .collect();
+    if names.is_empty() {
+        "none".into()
+    } else {
+        names.join(", ")
+    }
+}
+
+pub fn load_model(path: &Path) -> Result<Model> {
+    Model::from_xml(path).map_err(|source| Error::Model {
+        file: match included_file(path, &source) {
+            Some(inc) => format!(
+                "{} (in its included file {})",
+                path.display(),
+                inc.display()
+            ),
+            None => path.display().to_string(),
+        },
+        source,
+    })
+}
+
+// lean model: the physics model without visual-only geoms (same bodies,
+// masses and ids; bitwise-identical steps without contact, tests/lean_model.rs).
+// MCAP runs step it too ([`run_loaded_on`]: the URDF's geoms from the full model).
+pub fn load_physics_model(path: &Path) -> Result<Model> {
+    Model::load_physics(path).map_err(|source| Error::Model {
+        file: path.display().to_string(),
+        source,
+    })
+}
+
+/// MuJoCo reports an error inside an `<include>`d file as "Include error:
+/// ... Element 'include', line N" of the including file, without the
+/// included file's name: find it on that line.
+fn included_file(path: &Path, e: &MjError) -> Option<PathBuf> {
+    let MjError::Load { message, .. } = e else {
+        return None;
+    };
+    if !message.contains("Include error") {
+        return None;
+    }
+    let line: usize = message
+        .split("Element 'include', line ")
+        .nth(1)?
+        .split(|c: char| !c.is_ascii_digit())
+        .next()?
+        .parse()
+        .ok()?;
+    let text = std::fs::read_to_string(path).ok()?;
+    let l = text.lines().nth(line.checked_sub(1)?)?;
+    let file = l.split("file=\"").nth(1)?.split('"').next()?;
+    Some(path.parent().unwrap_or(Path::new(".")).join(file))
+}
+
+/// Load a scenario, apply `--controller` (checked) and return it.
+pub fn load_scenario(
+    path: &Path,
+    set: &[String],
+    controller: Option<&str>,
+) -> Result<LoadedScenario> {
+    let mut loaded = scenario::load(path, set)?;
+    if let Some(c) = controller {
+        if !scenario::CONTROLLERS.contains(&c) {
+            return Err(Error::Usage(format!(
+                "--controller {c}: allowed: {}",
+                scenario::CONTROLLERS.join(", ")
+            )));
+        }
+        loaded.scenario.controller.kind = c.to_string();
+    }
+    Ok(loaded)
+}
+
+/// Barrel/rod glyphs for the three cylinders of a machine.
+pub fn cylinder_glyphs(model: &Model, scenario: &Scenario) -> Result<Vec<CylinderGlyph>> {
+    let mut out = Vec::new();
+    for name in JOINTS {
+        let cyl = format!("{name}_cyl");
+        let t = model.id(ObjKind::Tendon, &cyl)?;
+        let [retracted, extended] = model.tendon_range()[t];
+        let c = &scenario.machine.actuator(name)?.cylinder;
+        out.push(CylinderGlyph {
+            barrel_site: model.id(ObjKind::Site, &format!("{cyl}_barrel"))?,
+            rod_site: model.id(ObjKind::Site, &format!("{cyl}_rod"))?,
+            barrel_radius: c.bore_m / 2.0 + 0.012,
+            rod_radius: c.rod_m / 2.0,
+            barrel_length: retracted - 0.06,
+            rod_length: extended - retracted + 0.08,
+        });
+    }
+    Ok(out)
+}
