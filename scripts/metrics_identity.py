@@ -15,6 +15,12 @@ run to run and are skipped.
     python3 scripts/metrics_identity.py --record DIR --new BIN      # keep a baseline
     python3 scripts/metrics_identity.py --baseline DIR --new BIN    # compare against it
 
+With --mcap, `run --out` also writes each scenario's MCAP (snapshots
+included), and the two binaries' files must hold the same messages, byte
+for byte, on every topic but `/log` (whose lines carry wall-clock
+timings: only their count is compared), and the same attachments (the
+metrics attachment compared as the metrics are).
+
 Exit 0 when every number is identical, 1 otherwise (each difference is
 printed with its scenario, command and key path).
 """
@@ -45,15 +51,16 @@ def key_of(s: Path) -> str:
     return str(s.relative_to(ROOT / "scenarios")).replace("/", "__").removesuffix(".toml")
 
 
-def record(binary: Path, out: Path) -> None:
+def record(binary: Path, out: Path, mcap: bool = False) -> None:
     """The metrics of every scenario under `binary`, as OUT/<scenario>.run.json
-    and OUT/<scenario>.compare.json."""
+    and OUT/<scenario>.compare.json (and with `mcap`, OUT/<scenario>.mcap)."""
     out.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, IMSTWIN_HOME=str(ROOT))
     for s in scenarios():
         k = key_of(s)
+        log = ["--out", str(out / f"{k}.mcap")] if mcap else []
         subprocess.run(
-            [str(binary), "run", str(s), "--quiet", "--metrics", str(out / f"{k}.run.json")],
+            [str(binary), "run", str(s), "--quiet", "--metrics", str(out / f"{k}.run.json"), *log],
             check=True, stdout=subprocess.DEVNULL, env=env,
         )
         with tempfile.TemporaryDirectory() as d:
@@ -94,8 +101,55 @@ def diff(a, b, path: str, out: list[str]) -> None:
             out.append(f"{path}: {a!r} in base, {b!r} in new")
 
 
+def mcap_contents(path: Path):
+    """(messages by topic except /log, count of /log lines, attachments)."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        r = make_reader(f)
+        msgs: dict[str, list[tuple[int, bytes]]] = {}
+        logs = 0
+        for _, channel, m in r.iter_messages():
+            if channel.topic == "/log":
+                logs += 1
+            else:
+                msgs.setdefault(channel.topic, []).append((m.log_time, bytes(m.data)))
+        attachments = {a.name: bytes(a.data) for a in r.iter_attachments()}
+    return msgs, logs, attachments
+
+
+def compare_mcaps(base: Path, new: Path, name: str) -> list[str]:
+    out: list[str] = []
+    (mb, lb, ab), (mn, ln, an) = mcap_contents(base), mcap_contents(new)
+    for topic in sorted(set(mb) | set(mn)):
+        a, b = mb.get(topic, []), mn.get(topic, [])
+        if a != b:
+            first = next((i for i, (x, y) in enumerate(zip(a, b)) if x != y), min(len(a), len(b)))
+            out.append(f"{topic}: {len(a)} messages in base, {len(b)} in new, first difference at message {first}")
+    if lb != ln:
+        out.append(f"/log: {lb} lines in base, {ln} in new")
+    for att in sorted(set(ab) | set(an)):
+        if att not in ab or att not in an:
+            out.append(f"attachment {att}: only in {'new' if att not in ab else 'base'}")
+        elif att == "metrics.json":
+            diff(json.loads(ab[att]), json.loads(an[att]), f"attachment {att}", out)
+        elif ab[att] != an[att]:
+            out.append(f"attachment {att}: differs")
+    return out
+
+
 def compare_dirs(base: Path, new: Path) -> int:
     problems = 0
+    for name in sorted(p.name for p in base.glob("*.mcap")):
+        if not (new / name).exists():
+            print(f"{name}: missing in new")
+            problems += 1
+            continue
+        out = compare_mcaps(base / name, new / name, name)
+        for line in out:
+            print(f"{name}: {line}")
+        problems += len(out)
+        print(f"{name}: {'identical' if not out else f'{len(out)} difference(s)'}")
     names = sorted(p.name for p in base.glob("*.json"))
     if not names:
         print(f"no baseline in {base}", file=sys.stderr)
@@ -121,16 +175,17 @@ def main() -> int:
     g.add_argument("--base", type=Path, help="the binary to compare with (e.g. main's)")
     g.add_argument("--baseline", type=Path, help="a folder recorded with --record")
     g.add_argument("--record", type=Path, help="record the new binary's metrics into this folder")
+    ap.add_argument("--mcap", action="store_true", help="also compare the MCAP of each run")
     a = ap.parse_args()
     if a.record:
-        record(a.new, a.record)
+        record(a.new, a.record, a.mcap)
         return 0
     with tempfile.TemporaryDirectory() as d:
         new = Path(d) / "new"
-        record(a.new, new)
+        record(a.new, new, a.mcap)
         if a.base:
             base = Path(d) / "base"
-            record(a.base, base)
+            record(a.base, base, a.mcap)
         else:
             base = a.baseline
         return compare_dirs(base, new)

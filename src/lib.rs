@@ -14,6 +14,8 @@
 
 pub mod app;
 pub mod control;
+pub mod decimal;
+pub mod drawing;
 pub mod error;
 // export: MCAP -> Parquet/CSV tables (engineer LOG).
 pub mod export;

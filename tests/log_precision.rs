@@ -16,8 +16,8 @@ mod common;
 use std::collections::BTreeMap;
 
 use imstwin::app::{load_model, load_scenario};
-use imstwin::log::foxglove::round_decimals;
-use imstwin::log::recorder::{ControlMsg, EnergyMsg, HydraulicsMsg, SupplyMsg};
+use imstwin::log::messages::{ControlMsg, EnergyMsg, HydraulicsMsg, SupplyMsg};
+use imstwin::log::precision::round_decimals;
 use imstwin::sim::Twin;
 use serde::de::DeserializeOwned;
 use serde::Serialize;

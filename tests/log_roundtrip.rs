@@ -11,8 +11,8 @@ use imstwin::log::foxglove::{
     number_object_schema, CompressedImage, FoxgloveSchema, FrameTransform, FrameTransforms, Log,
     LogLevel, Quaternion, RobotDescription, Timestamp, Vector3,
 };
+use imstwin::log::messages::{fields, ControlMsg};
 use imstwin::log::plot::{bar_chart, line_plot, stacked_line_plots, Panel, Series};
-use imstwin::log::recorder::{fields, ControlMsg};
 use imstwin::log::urdf::{
     body_pose_in_parent, quat_to_rpy, rpy_to_quat, urdf_from_bodies, BodyInfo, GeomInfo, GeomShape,
     JointInfo,

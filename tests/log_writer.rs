@@ -8,8 +8,10 @@
 mod common;
 
 use imstwin::app::{load_model, load_scenario};
-use imstwin::log::foxglove::{round_scene, work_scene, SceneUpdate, Timestamp};
-use imstwin::log::recorder::{soil_drawing, SCENE_HZ, WRITER_BATCH, WRITER_QUEUE};
+use imstwin::log::foxglove::{SceneUpdate, Timestamp};
+use imstwin::log::recorder::{WRITER_BATCH, WRITER_QUEUE};
+use imstwin::log::scene::{round_scene, work_scene};
+use imstwin::log::scene_schedule::SCENE_HZ;
 use imstwin::log::{LogLevel, McapSink, Recorder, WriteMode};
 use imstwin::mujoco::Model;
 use imstwin::scenario::LoadedScenario;
@@ -266,7 +268,7 @@ fn the_writer_thread_writes_what_the_inline_writer_writes_record_for_record() {
         let soil = setup
             .soil_uncut
             .as_ref()
-            .map(|u| soil_drawing(s.soil_cut.as_ref().unwrap_or(u)));
+            .map(|u| s.soil_cut.as_ref().unwrap_or(u).drawing());
         let size = payload_box_m(s.payload_kg, setup.soil_density_kg_m3, setup.payload_box_m);
         let mut msg = work_scene(Timestamp::from_ns(ns(s.t_s)), soil.as_ref(), size);
         round_scene(&mut msg);

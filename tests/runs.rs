@@ -187,8 +187,7 @@ fn every_value_belongs_to_its_timestamp(r: &Read) {
                 data.site_xpos()[model.id(ObjKind::Site, &format!("{id}_barrel")).unwrap()];
             let rod_pin = data.site_xpos()[model.id(ObjKind::Site, &format!("{id}_rod")).unwrap()];
             let tendon = model.id(ObjKind::Tendon, id).unwrap();
-            let eye =
-                imstwin::log::foxglove::CYLINDER_EYE_FRACTION * model.tendon_range()[tendon][0];
+            let eye = imstwin::log::scene::CYLINDER_EYE_FRACTION * model.tendon_range()[tendon][0];
             let parts = e["cylinders"].as_array().unwrap();
             assert_eq!(parts.len(), 2, "{id}: barrel and rod");
             let geometry = |c: &serde_json::Value| {

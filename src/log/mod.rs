@@ -1,9 +1,19 @@
-//! What a run leaves behind: an MCAP file for Foxglove (`McapLog`, the
-//! Foxglove message types in `foxglove`, a URDF built from MuJoCo's kinematic
-//! tree in `urdf`) and PNG plots for reports (`plot`).
+//! What a run leaves behind: an MCAP file for Foxglove and the plots and
+//! tables of a comparison. Reads the twin's [`Sample`](crate::sim::Sample)s
+//! and its [`MachineInfo`](crate::sim::MachineInfo); nothing here talks
+//! to MuJoCo.
 //!
-//! Pure Rust: nothing here talks to MuJoCo; the sim copies what it needs
-//! (body poses, joint signals) into these plain types.
+//! - `recorder`: what is due at each sample (log and tf rates, `/scene`
+//!   through `scene_schedule`), handed to the `writer` inline or on a
+//!   writer thread (`writer_thread`);
+//! - `writer`: builds the messages (`messages`, `scene`) and writes them
+//!   with `mcap_writer` ([`McapLog`]);
+//! - `foxglove`: the wire types and their JSON schemas; `precision`: the
+//!   decimal places each signal is written with; `meta`: the build's and
+//!   the run's metadata;
+//! - `urdf`: the URDF of the machine's plain description;
+//! - `trace`, `report`, `plot`: the decimated in-memory trace, compare's
+//!   tables and PNG plots.
 //!
 //! A run's [`Recorder`] writes on a writer thread by default
 //! ([`WriteMode::Thread`]): the step loop decides what is due at each
@@ -16,8 +26,14 @@
 mod error;
 pub mod foxglove;
 mod mcap_writer;
+pub mod messages;
+pub mod meta;
 pub mod plot;
+pub mod precision;
+pub mod scene;
+pub mod scene_schedule;
 pub mod urdf;
+mod writer;
 mod writer_thread;
 
 pub use error::LogError;

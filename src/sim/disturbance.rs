@@ -177,6 +177,11 @@ impl SoilCut {
             * self.width_m
     }
 
+    /// The cut as the 3-D view and the pictures draw it.
+    pub fn drawing(&self) -> crate::drawing::SoilDrawing {
+        crate::drawing::SoilDrawing::new(self.ground_z_m, self.width_m, self.y_m, self.runs())
+    }
+
     /// Runs of bins `(x_start, x_end, surface_z)` [m] with the same surface
     /// height, left to right: what the pictures draw, one box per run.
     pub fn runs(&self) -> Vec<(f64, f64, f64)> {

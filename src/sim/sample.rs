@@ -166,16 +166,17 @@ pub const REFERENCE_PATH_HZ: f64 = 20.0;
 /// renderer leaves the floor plane out (the soil bed takes its place, and
 /// the cut lies below it).
 pub fn render_overlay(setup: &SceneSetup, s: &Sample) -> crate::mujoco::render::Overlay {
-    use crate::log::foxglove::{Color, SoilPart, PATH_COLOR, PAYLOAD_COLOR};
+    use crate::drawing::{Rgba, SoilPart, PATH_COLOR, PAYLOAD_COLOR};
     use crate::mujoco::render::{Overlay, OverlayBox};
-    let rgba = |c: Color| [c.r as f32, c.g as f32, c.b as f32, c.a as f32];
+    let rgba = |c: Rgba| c.map(|v| v as f32);
     let cut = setup
         .soil_uncut
         .as_ref()
         .and_then(|uncut| s.soil_cut.as_ref().or(Some(uncut)));
     // The flanks beside the cut band are cut away on the camera's side.
     let world_boxes = match cut {
-        Some(cut) => crate::log::recorder::soil_drawing(cut)
+        Some(cut) => cut
+            .drawing()
             .boxes()
             .into_iter()
             .map(|(center_m, size_m, part)| OverlayBox {
