@@ -12,7 +12,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         std::process::exit(2);
     };
     let model = imstwin::mujoco::Model::from_xml(mjcf)?;
-    let urdf = imstwin::log::urdf::urdf_from_model("excavator", &model, &BTreeMap::new())?;
+    let bodies = imstwin::sim::machine::bodies_from_model(&model, &BTreeMap::new());
+    let urdf = imstwin::log::urdf::urdf_from_bodies("excavator", &bodies)?;
     std::fs::write(out, urdf)?;
     Ok(())
 }

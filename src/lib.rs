@@ -15,6 +15,7 @@
 pub mod app;
 pub mod control;
 pub mod decimal;
+pub mod description;
 pub mod drawing;
 pub mod error;
 // export: MCAP -> Parquet/CSV tables (engineer LOG).

@@ -7,16 +7,14 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use imstwin::description::{BodyInfo, GeomInfo, GeomShape, JointInfo};
 use imstwin::log::foxglove::{
     number_object_schema, CompressedImage, FoxgloveSchema, FrameTransform, FrameTransforms, Log,
     LogLevel, Quaternion, RobotDescription, Timestamp, Vector3,
 };
 use imstwin::log::messages::{fields, ControlMsg};
 use imstwin::log::plot::{bar_chart, line_plot, stacked_line_plots, Panel, Series};
-use imstwin::log::urdf::{
-    body_pose_in_parent, quat_to_rpy, rpy_to_quat, urdf_from_bodies, BodyInfo, GeomInfo, GeomShape,
-    JointInfo,
-};
+use imstwin::log::urdf::{body_pose_in_parent, quat_to_rpy, rpy_to_quat, urdf_from_bodies};
 use imstwin::log::{LogError, McapLog, CHUNK_SIZE_BYTES, METADATA_NAME};
 use serde::Serialize;
 use serde_json::Value;

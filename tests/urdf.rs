@@ -13,8 +13,10 @@ mod common;
 use std::collections::BTreeMap;
 use std::process::Command;
 
-use imstwin::log::urdf::{bodies_from_model, mesh_as_boxes, urdf_from_model, JointLimits};
+use imstwin::description::JointLimits;
+use imstwin::log::urdf::{mesh_as_boxes, urdf_from_bodies};
 use imstwin::mujoco::{Model, ObjKind};
+use imstwin::sim::machine::bodies_from_model;
 
 fn import_with_pip_mujoco(urdf_path: &std::path::Path) -> serde_json::Value {
     let script = common::root().join("tests/urdf_import.py");
@@ -84,7 +86,7 @@ fn pip_mujoco_imports_the_urdf_with_the_mjcf_dynamics_and_looks() {
             velocity_rad_s: 0.8,
         },
     );
-    let urdf = urdf_from_model("excavator", &model, &limits).unwrap();
+    let urdf = urdf_from_bodies("excavator", &bodies_from_model(&model, &limits)).unwrap();
     assert!(
         urdf.contains(r#"effort="250000" velocity="0.8""#),
         "joint limits written"
@@ -208,7 +210,7 @@ fn mesh_boxes_cover_the_bucket_side_plate() {
     let bucket = bodies.iter().find(|b| b.name == "bucket").unwrap();
     let mut plates = 0;
     for g in &bucket.geoms {
-        let imstwin::log::urdf::GeomShape::Mesh { vertices } = &g.shape else {
+        let imstwin::description::GeomShape::Mesh { vertices } = &g.shape else {
             continue;
         };
         plates += 1;

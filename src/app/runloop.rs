@@ -100,7 +100,7 @@ pub fn run_loaded_on(
 /// are `full`'s when the two have the same physics.
 pub fn machine_info_for_logs(twin: &Twin, full: &Model) -> crate::sim::MachineInfo {
     let mut info = twin.machine_info().clone();
-    let bodies = crate::log::urdf::bodies_from_model(full, &Default::default());
+    let bodies = crate::sim::machine::bodies_from_model(full, &Default::default());
     for (b, f) in info.bodies.iter_mut().zip(bodies) {
         b.geoms = f.geoms;
     }

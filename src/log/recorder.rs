@@ -14,8 +14,9 @@ use super::scene_schedule::SceneSchedule;
 use super::writer::{copy_for_writer, run_metadata, Command, Due, Writer};
 use super::writer_thread::{Serve, WriterThread};
 use super::LogError;
+use crate::description::MachineInfo;
 use crate::scenario::LoadedScenario;
-use crate::sim::{MachineInfo, Metrics, Sample, SceneSetup};
+use crate::sim::{Metrics, Sample, SceneSetup};
 use std::path::{Path, PathBuf};
 
 /// Where a [`Recorder`]'s messages are built, serialized, compressed and

@@ -1,5 +1,7 @@
-//! A URDF built from MuJoCo's compiled model, for Foxglove's 3D panel and
-//! for any tool that imports URDF (MuJoCo's own importer among them).
+//! A URDF built from the machine's plain description
+//! ([`crate::description`], which `sim::machine` reads from MuJoCo's
+//! compiled model), for Foxglove's 3D panel and for any tool that imports
+//! URDF (MuJoCo's own importer among them).
 //!
 //! # Frames: one URDF link per MuJoCo body, at the body frame
 //!
@@ -8,8 +10,8 @@
 //! link has the body's rest pose in its parent (`pos`, `quat`) as origin; a
 //! body without joint gets a `fixed` joint, a hinge a `revolute` (with
 //! `range`) or `continuous` (without) joint about its axis. Nothing is
-//! named by hand: the tree, whatever bodies the MJCF has (passive linkage
-//! bodies included), is read from `mjModel`.
+//! named by hand: the tree is whatever bodies the MJCF has (passive
+//! linkage bodies included).
 //!
 //! The /tf publisher sends, for every body, the pose of the body frame in
 //! its parent body's frame: `parent_frame_id` = parent link name,
@@ -40,11 +42,9 @@
 //!
 //! # Looks
 //!
-//! - Colour: the geom's own `rgba` when it differs from MuJoCo's default
-//!   grey (it then wins over the material, as in MuJoCo's renderer), else
-//!   its material's `rgba`.
-//! - Geoms that can collide (`contype` or `conaffinity` non-zero) become
-//!   `<collision>` elements; the others become `<visual>` elements.
+//! - Colour: the geom's (`GeomInfo::rgba`, as MuJoCo draws it).
+//! - Geoms that can collide (`GeomInfo::collision`) become `<collision>`
+//!   elements; the others become `<visual>` elements.
 //! - Capsules become a cylinder and two spheres (URDF 1.0 has no capsule).
 //! - Meshes become boxes (a URDF mesh needs a file or URL, and an MCAP has
 //!   neither): the mesh's thinnest axis (in MuJoCo's mesh frame, the
@@ -55,328 +55,16 @@
 //!   the bucket profile) the boxes cover the plate's outline to within
 //!   `MESH_STRIP_M / 2 * tan(edge slope)` at each slanted edge.
 
-use std::collections::BTreeMap;
-
 use urdf_rs as urdf;
 
 use super::LogError;
-use crate::mujoco::{GeomType, Model, ObjKind};
+use crate::description::{
+    normalized_quat, quat_to_matrix, BodyInfo, GeomInfo, GeomShape, InertialInfo, JointInfo,
+    JointLimits,
+};
 
 /// Widest strip [m] of the boxes that stand for a mesh (see the module doc).
 pub const MESH_STRIP_M: f64 = 0.04;
-
-/// MuJoCo's default geom colour: a geom with this `rgba` takes its
-/// material's colour.
-const MUJOCO_DEFAULT_RGBA: [f32; 4] = [0.5, 0.5, 0.5, 1.0];
-
-/// One MuJoCo body, as copied from `mjModel` by [`bodies_from_model`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct BodyInfo {
-    /// Body name; body 0 must be `world`.
-    pub name: String,
-    /// Index of the parent body, `None` only for body 0 (and smaller than
-    /// this body's index, as in MuJoCo's body order).
-    pub parent: Option<usize>,
-    /// Body frame origin in the parent body frame [m] (`body_pos`).
-    pub pos: [f64; 3],
-    /// Body frame orientation in the parent body frame, `[w, x, y, z]` (`body_quat`).
-    pub quat: [f64; 4],
-    /// The hinge joining the body to its parent, `None` for a welded body.
-    pub joint: Option<JointInfo>,
-    /// Mass properties, `None` for a massless body (MuJoCo's `world`).
-    pub inertial: Option<InertialInfo>,
-    /// Geoms attached to the body.
-    pub geoms: Vec<GeomInfo>,
-}
-
-/// A body's mass properties, as MuJoCo stores them.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct InertialInfo {
-    /// [kg] (`body_mass`).
-    pub mass_kg: f64,
-    /// Centre of mass in the body frame [m] (`body_ipos`).
-    pub com_m: [f64; 3],
-    /// Principal axes in the body frame, `[w, x, y, z]` (`body_iquat`).
-    pub principal_quat: [f64; 4],
-    /// Principal moments about the centre of mass [kg m^2] (`body_inertia`).
-    pub principal_kg_m2: [f64; 3],
-}
-
-impl InertialInfo {
-    /// The inertia tensor about the centre of mass in the body frame's axes
-    /// [kg m^2], `R diag(I) R^T` (row-major, symmetric).
-    pub fn tensor_in_body_kg_m2(&self) -> [[f64; 3]; 3] {
-        let r =
-            quat_to_matrix(normalized_quat(self.principal_quat).unwrap_or([1.0, 0.0, 0.0, 0.0]));
-        let d = self.principal_kg_m2;
-        let mut t = [[0.0; 3]; 3];
-        for (i, row) in t.iter_mut().enumerate() {
-            for (j, cell) in row.iter_mut().enumerate() {
-                *cell = (0..3).map(|k| r[i][k] * d[k] * r[j][k]).sum();
-            }
-        }
-        // Exact symmetry, and rounding noise (1e-16 of the trace) to 0.
-        let trace = d.iter().sum::<f64>().abs();
-        for (i, j) in [(0, 1), (0, 2), (1, 2)] {
-            {
-                let mut v = 0.5 * (t[i][j] + t[j][i]);
-                if v.abs() <= 1e-13 * trace {
-                    v = 0.0;
-                }
-                t[i][j] = v;
-                t[j][i] = v;
-            }
-        }
-        t
-    }
-}
-
-/// Effort and velocity bounds of a joint, for URDF's `<limit>`.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct JointLimits {
-    /// Largest joint torque [N m].
-    pub effort_n_m: f64,
-    /// Largest joint speed [rad/s].
-    pub velocity_rad_s: f64,
-}
-
-impl JointLimits {
-    /// The bounds a hydraulic cylinder puts on its joint: a pin force of at
-    /// most `max_force_n` and a piston speed of at most
-    /// `max_piston_speed_m_s`, through the moment arm `|dL/dq|` [m/rad]
-    /// sampled over the stroke (`moment_arms_m`). Effort = force x the
-    /// largest arm; velocity = speed / the smallest arm.
-    ///
-    /// `None` if the inputs are not positive and finite.
-    pub fn from_cylinder(
-        max_force_n: f64,
-        max_piston_speed_m_s: f64,
-        moment_arms_m: &[f64],
-    ) -> Option<JointLimits> {
-        let arms: Vec<f64> = moment_arms_m.iter().map(|a| a.abs()).collect();
-        let max_arm = arms.iter().cloned().fold(f64::NAN, f64::max);
-        let min_arm = arms.iter().cloned().fold(f64::NAN, f64::min);
-        let ok = |v: f64| v.is_finite() && v > 0.0;
-        (ok(max_force_n) && ok(max_piston_speed_m_s) && ok(max_arm) && ok(min_arm)).then(|| {
-            JointLimits {
-                effort_n_m: max_force_n * max_arm,
-                velocity_rad_s: max_piston_speed_m_s / min_arm,
-            }
-        })
-    }
-}
-
-/// The effort and velocity bounds the hydraulics put on each of the twin's
-/// joints (`boom`, `arm`, `bucket`; other names are skipped), by joint
-/// name, for [`urdf_from_model`] or [`set_joint_limits`]:
-/// [`JointLimits::from_cylinder`] with
-/// - pin force = highest supply pressure x bore area (the pump's cut-off
-///   `max_pressure_pa`, or the constant supply pressure);
-/// - piston speed = the largest flow into the smaller (rod-side) area: the
-///   pump's displacement limit, capped by one valve edge passing its rated
-///   flow `Q_N` at the whole supply pressure (`Q_N sqrt(2 p_max / dp_N)`, the
-///   rating being for two edges in series);
-/// - moment arms `dL/dq` sampled at 64 angles over the stroke from the
-///   joint's cylinder map (MuJoCo's tendon Jacobian).
-pub fn hydraulic_joint_limits(
-    scenario: &crate::scenario::Scenario,
-    joints: &[(&str, &crate::sim::CylinderMap)],
-) -> BTreeMap<String, JointLimits> {
-    use crate::hydraulics::SupplyParams;
-    let (p_max_pa, pump_flow_m3_s) = match &scenario.supply {
-        SupplyParams::Pump(p) => (p.max_pressure_pa, Some(p.max_flow_m3_s())),
-        SupplyParams::ConstantPressure(c) => (c.pressure_pa, None),
-    };
-    let machine = &scenario.machine;
-    let mut limits = BTreeMap::new();
-    for &(name, map) in joints {
-        let Ok(actuator) = machine.actuator(name) else {
-            continue;
-        };
-        let cylinder = &actuator.cylinder;
-        let valve = &actuator.valve;
-        let valve_flow_m3_s = valve.rated_flow_lpm / 60_000.0
-            * (2.0 * p_max_pa / valve.rated_pressure_drop_pa).sqrt();
-        let flow_m3_s = pump_flow_m3_s.map_or(valve_flow_m3_s, |q| q.min(valve_flow_m3_s));
-        let speed_m_s = flow_m3_s / cylinder.area_b_m2().min(cylinder.area_a_m2());
-        let force_n = p_max_pa * cylinder.area_a_m2().max(cylinder.area_b_m2());
-        let [q0, q1] = map.q_stroke;
-        let arms: Vec<f64> = (0..64)
-            .map(|k| map.length(q0 + (q1 - q0) * k as f64 / 63.0).1)
-            .collect();
-        if let Some(l) = JointLimits::from_cylinder(force_n, speed_m_s, &arms) {
-            limits.insert(name.to_string(), l);
-        }
-    }
-    limits
-}
-
-/// Sets the effort and velocity bounds of the bodies' joints by joint name.
-pub fn set_joint_limits(bodies: &mut [BodyInfo], limits: &BTreeMap<String, JointLimits>) {
-    for joint in bodies.iter_mut().filter_map(|b| b.joint.as_mut()) {
-        if let Some(l) = limits.get(&joint.name) {
-            joint.limits = Some(*l);
-        }
-    }
-}
-
-/// A MuJoCo hinge joint.
-#[derive(Debug, Clone, PartialEq)]
-pub struct JointInfo {
-    pub name: String,
-    /// Rotation axis in the body frame (any length > 0).
-    pub axis: [f64; 3],
-    /// Limits `[lower, upper]` [rad], `None` for an unlimited joint.
-    pub range: Option<[f64; 2]>,
-    /// Joint anchor in the body frame [m] (see the module doc).
-    pub pos: [f64; 3],
-    /// Viscous damping [N m s/rad] (`dof_damping`).
-    pub damping_n_m_s_per_rad: f64,
-    /// Effort and velocity bounds; `None` writes 0 (URDF requires both
-    /// attributes; 0 means "not known" to every importer we know).
-    pub limits: Option<JointLimits>,
-}
-
-/// Geom shapes, with MuJoCo's size conventions (half sizes).
-#[derive(Debug, Clone, PartialEq)]
-pub enum GeomShape {
-    /// Half extents along x, y, z [m].
-    Box {
-        half: [f64; 3],
-    },
-    /// Along the geom's z axis [m].
-    Cylinder {
-        radius: f64,
-        half_length: f64,
-    },
-    Sphere {
-        radius: f64,
-    },
-    /// Along the geom's z axis; `half_length` of the cylindrical part [m].
-    Capsule {
-        radius: f64,
-        half_length: f64,
-    },
-    /// Vertices [m] in the geom frame (MuJoCo's mesh frame).
-    Mesh {
-        vertices: Vec<[f64; 3]>,
-    },
-}
-
-/// A geom in its body's frame.
-#[derive(Debug, Clone, PartialEq)]
-pub struct GeomInfo {
-    pub shape: GeomShape,
-    /// [m], in the body frame.
-    pub pos: [f64; 3],
-    /// `[w, x, y, z]`, in the body frame.
-    pub quat: [f64; 4],
-    /// Colour as MuJoCo draws it (see the module doc).
-    pub rgba: [f32; 4],
-    /// True for a geom that takes part in contacts: a `<collision>`.
-    pub collision: bool,
-}
-
-/// The model's kinematic tree, mass properties, joint data and geoms.
-/// `limits` gives effort and velocity bounds by joint name (joints not in
-/// it get none). Geoms of kinds URDF cannot show (planes, height fields,
-/// ellipsoids) are left out.
-pub fn bodies_from_model(model: &Model, limits: &BTreeMap<String, JointLimits>) -> Vec<BodyInfo> {
-    let mut bodies = Vec::with_capacity(model.nbody());
-    for b in 0..model.nbody() {
-        let mut name = model.name(ObjKind::Body, b);
-        if b == 0 {
-            name = "world".into();
-        } else if name.is_empty() {
-            name = format!("body{b}");
-        }
-        let joint = if model.body_jntnum()[b] > 0 {
-            let j = model.body_jntadr()[b] as usize;
-            model.jnt_is_hinge(j).then(|| {
-                let joint_name = model.name(ObjKind::Joint, j);
-                JointInfo {
-                    axis: model.jnt_axis()[j],
-                    range: (model.jnt_limited()[j] != 0).then(|| model.jnt_range()[j]),
-                    pos: model.jnt_pos()[j],
-                    damping_n_m_s_per_rad: model.dof_damping()[model.jnt_dofadr()[j] as usize],
-                    limits: limits.get(&joint_name).copied(),
-                    name: joint_name,
-                }
-            })
-        } else {
-            None
-        };
-        let mass_kg = model.body_mass()[b];
-        let inertial = (mass_kg > 0.0).then(|| InertialInfo {
-            mass_kg,
-            com_m: model.body_ipos()[b],
-            principal_quat: model.body_iquat()[b],
-            principal_kg_m2: model.body_inertia()[b],
-        });
-        let geoms = (0..model.ngeom())
-            .filter(|&g| model.geom_bodyid()[g] as usize == b)
-            .filter_map(|g| geom_from_model(model, g))
-            .collect();
-        bodies.push(BodyInfo {
-            name,
-            parent: (b > 0).then(|| model.body_parent()[b] as usize),
-            pos: model.body_pos()[b],
-            quat: model.body_quat()[b],
-            joint,
-            inertial,
-            geoms,
-        });
-    }
-    bodies
-}
-
-/// The URDF text of `model` (see [`bodies_from_model`], [`urdf_from_bodies`]).
-pub fn urdf_from_model(
-    robot_name: &str,
-    model: &Model,
-    limits: &BTreeMap<String, JointLimits>,
-) -> Result<String, LogError> {
-    urdf_from_bodies(robot_name, &bodies_from_model(model, limits))
-}
-
-fn geom_from_model(model: &Model, g: usize) -> Option<GeomInfo> {
-    let s = model.geom_size()[g];
-    let shape = if model.geom_is_mesh(g) {
-        let mesh = usize::try_from(model.geom_dataid()[g]).ok()?;
-        let vertices = model
-            .mesh_vertices(mesh)?
-            .iter()
-            .map(|v| v.map(f64::from))
-            .collect();
-        GeomShape::Mesh { vertices }
-    } else {
-        match model.geom_shape(g) {
-            GeomType::Box => GeomShape::Box { half: s },
-            GeomType::Sphere => GeomShape::Sphere { radius: s[0] },
-            GeomType::Cylinder => GeomShape::Cylinder {
-                radius: s[0],
-                half_length: s[1],
-            },
-            GeomType::Capsule => GeomShape::Capsule {
-                radius: s[0],
-                half_length: s[1],
-            },
-            _ => return None,
-        }
-    };
-    let own = model.geom_rgba()[g];
-    let rgba = match usize::try_from(model.geom_matid()[g]) {
-        Ok(mat) if own == MUJOCO_DEFAULT_RGBA => model.mat_rgba().get(mat).copied().unwrap_or(own),
-        _ => own,
-    };
-    Some(GeomInfo {
-        shape,
-        pos: model.geom_pos()[g],
-        quat: model.geom_quat()[g],
-        rgba,
-        collision: model.geom_contype()[g] != 0 || model.geom_conaffinity()[g] != 0,
-    })
-}
 
 /// Builds the URDF text of `bodies` (MuJoCo's body order, body 0 = `world`).
 ///
@@ -996,12 +684,6 @@ fn f32_to_f64_shortest(x: f32) -> f64 {
     x.to_string().parse().unwrap_or(f64::from(x))
 }
 
-/// `q / |q|`, or `None` for a zero or non-finite quaternion.
-fn normalized_quat(q: [f64; 4]) -> Option<[f64; 4]> {
-    let norm = q.iter().map(|c| c * c).sum::<f64>().sqrt();
-    (norm.is_finite() && norm > 1e-12).then(|| q.map(|c| c / norm))
-}
-
 fn quat_conjugate([w, x, y, z]: [f64; 4]) -> [f64; 4] {
     [w, -x, -y, -z]
 }
@@ -1023,26 +705,5 @@ fn quat_rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
         r[0][0] * v[0] + r[0][1] * v[1] + r[0][2] * v[2],
         r[1][0] * v[0] + r[1][1] * v[1] + r[1][2] * v[2],
         r[2][0] * v[0] + r[2][1] * v[1] + r[2][2] * v[2],
-    ]
-}
-
-/// Rotation matrix (row-major) of a unit quaternion `[w, x, y, z]`.
-fn quat_to_matrix([w, x, y, z]: [f64; 4]) -> [[f64; 3]; 3] {
-    [
-        [
-            1.0 - 2.0 * (y * y + z * z),
-            2.0 * (x * y - w * z),
-            2.0 * (x * z + w * y),
-        ],
-        [
-            2.0 * (x * y + w * z),
-            1.0 - 2.0 * (x * x + z * z),
-            2.0 * (y * z - w * x),
-        ],
-        [
-            2.0 * (x * z - w * y),
-            2.0 * (y * z + w * x),
-            1.0 - 2.0 * (x * x + y * y),
-        ],
     ]
 }

@@ -11,12 +11,13 @@ use super::disturbance::payload_mass;
 use super::friction::FrictionLinearisation;
 use super::kinematics::set_pose;
 use super::ledger::MechLedger;
-use super::machine::{actuated_joints, ActuatedJoint, MachineInfo};
+use super::machine::{actuated_joints, ActuatedJoint};
 use super::reference::Reference;
 use super::sample::{BodyPose, JointSample, Sample};
 use super::twin::{energy_of, piston_reference, set_payload, Twin};
 use crate::control::registry::{self, Setup};
 use crate::control::{JointController, JointSensors, JointState, Measurement, PlantNominal};
+use crate::description::MachineInfo;
 use crate::error::{Error, Result};
 use crate::hydraulics::{ActuatorParams, Circuit, CircuitParams};
 use crate::mujoco::{Data, Model, ObjKind};
@@ -232,9 +233,9 @@ impl Twin {
         // log: joint effort/velocity limits for the URDF, from the hydraulics.
         let maps: Vec<(&str, &crate::sim::CylinderMap)> =
             joints.iter().map(|j| (j.name.as_str(), &j.map)).collect();
-        crate::log::urdf::set_joint_limits(
+        crate::description::set_joint_limits(
             &mut info.bodies,
-            &crate::log::urdf::hydraulic_joint_limits(scenario, &maps),
+            &super::machine::hydraulic_joint_limits(scenario, &maps),
         );
         let sample = Sample {
             joints: vec![JointSample::default(); n],

@@ -5,13 +5,16 @@
 //! links of a four-bar). A joint that carries some but not all of them, or
 //! that is not a hinge, is an error naming the MJCF file and the name.
 //!
-//! Also here: the model's kinematic tree as plain data for the URDF, so that
-//! `log/` never reads MuJoCo.
+//! Also here: the model's kinematic tree as plain data
+//! ([`crate::description`]), so that `log/` never reads MuJoCo.
 
 use super::kinematics::{CylinderMap, Hinge, JointIds};
+use crate::description::{
+    BodyInfo, GeomInfo, GeomShape, InertialInfo, JointInfo, JointLimits, MachineInfo,
+};
 use crate::error::{Error, Result};
-use crate::log::urdf::BodyInfo;
-use crate::mujoco::{MjError, Model, ObjKind};
+use crate::mujoco::{GeomType, MjError, Model, ObjKind};
+use std::collections::BTreeMap;
 
 /// Samples of each cylinder's length map over its joint's range.
 const MAP_SAMPLES: usize = 721;
@@ -157,30 +160,10 @@ pub fn actuated_joints(model: &Model, file: &str) -> Result<Vec<ActuatedJoint>> 
         .collect()
 }
 
-/// The model's kinematic tree, mass properties and geometry, for the URDF.
-// log: the extraction lives in log::urdf::bodies_from_model (dynamics,
-// materials, collisions, meshes); joint limits are set by the builder.
+/// The model's kinematic tree, mass properties and geometry, for the URDF
+/// (joint limits are set by the builder).
 pub fn body_infos(model: &Model) -> Vec<BodyInfo> {
-    crate::log::urdf::bodies_from_model(model, &std::collections::BTreeMap::new())
-}
-
-/// What the logs need to know of the machine, once, at the start: the
-/// actuated joints' names, the bodies for the URDF and /tf, and which
-/// bodies are welded to their parent (their transform never changes).
-#[derive(Debug, Clone)]
-pub struct MachineInfo {
-    pub joint_names: Vec<String>,
-    pub cylinder_names: Vec<String>,
-    /// The passive linkage hinges (four-bar: side link, then H-link of each
-    /// actuated joint that has a linkage, in the joints' order), as
-    /// `Sample::passive_q_rad` lists them; logged on /joint_states so a
-    /// reader can rebuild the whole configuration.
-    pub passive_joint_names: Vec<String>,
-    pub bodies: Vec<BodyInfo>,
-    /// Per body: true if it has no joint of its own (a static transform).
-    pub body_fixed: Vec<bool>,
-    /// The MuJoCo library's version number (e.g. 222), for the metadata.
-    pub mujoco_version: i32,
+    bodies_from_model(model, &BTreeMap::new())
 }
 
 /// The passive linkage hinges of `joints`, in the order of
@@ -207,4 +190,149 @@ impl MachineInfo {
             mujoco_version: crate::mujoco::library_version(),
         }
     }
+}
+
+/// MuJoCo's default geom colour: a geom with this `rgba` takes its
+/// material's colour.
+const MUJOCO_DEFAULT_RGBA: [f32; 4] = [0.5, 0.5, 0.5, 1.0];
+
+/// The effort and velocity bounds the hydraulics put on each of the twin's
+/// joints (`boom`, `arm`, `bucket`; other names are skipped), by joint
+/// name, for [`bodies_from_model`] or [`set_joint_limits`]:
+/// [`JointLimits::from_cylinder`] with
+/// - pin force = highest supply pressure x bore area (the pump's cut-off
+///   `max_pressure_pa`, or the constant supply pressure);
+/// - piston speed = the largest flow into the smaller (rod-side) area: the
+///   pump's displacement limit, capped by one valve edge passing its rated
+///   flow `Q_N` at the whole supply pressure (`Q_N sqrt(2 p_max / dp_N)`, the
+///   rating being for two edges in series);
+/// - moment arms `dL/dq` sampled at 64 angles over the stroke from the
+///   joint's cylinder map (MuJoCo's tendon Jacobian).
+pub fn hydraulic_joint_limits(
+    scenario: &crate::scenario::Scenario,
+    joints: &[(&str, &CylinderMap)],
+) -> BTreeMap<String, JointLimits> {
+    use crate::hydraulics::SupplyParams;
+    let (p_max_pa, pump_flow_m3_s) = match &scenario.supply {
+        SupplyParams::Pump(p) => (p.max_pressure_pa, Some(p.max_flow_m3_s())),
+        SupplyParams::ConstantPressure(c) => (c.pressure_pa, None),
+    };
+    let machine = &scenario.machine;
+    let mut limits = BTreeMap::new();
+    for &(name, map) in joints {
+        let Ok(actuator) = machine.actuator(name) else {
+            continue;
+        };
+        let cylinder = &actuator.cylinder;
+        let valve = &actuator.valve;
+        let valve_flow_m3_s = valve.rated_flow_lpm / 60_000.0
+            * (2.0 * p_max_pa / valve.rated_pressure_drop_pa).sqrt();
+        let flow_m3_s = pump_flow_m3_s.map_or(valve_flow_m3_s, |q| q.min(valve_flow_m3_s));
+        let speed_m_s = flow_m3_s / cylinder.area_b_m2().min(cylinder.area_a_m2());
+        let force_n = p_max_pa * cylinder.area_a_m2().max(cylinder.area_b_m2());
+        let [q0, q1] = map.q_stroke;
+        let arms: Vec<f64> = (0..64)
+            .map(|k| map.length(q0 + (q1 - q0) * k as f64 / 63.0).1)
+            .collect();
+        if let Some(l) = JointLimits::from_cylinder(force_n, speed_m_s, &arms) {
+            limits.insert(name.to_string(), l);
+        }
+    }
+    limits
+}
+
+/// The model's kinematic tree, mass properties, joint data and geoms.
+/// A geom's colour is its own `rgba` when it differs from MuJoCo's default
+/// grey (it then wins over the material, as in MuJoCo's renderer), else its
+/// material's `rgba`; a geom that can collide (`contype` or `conaffinity`
+/// non-zero) is marked `collision`.
+/// `limits` gives effort and velocity bounds by joint name (joints not in
+/// it get none). Geoms of kinds URDF cannot show (planes, height fields,
+/// ellipsoids) are left out.
+pub fn bodies_from_model(model: &Model, limits: &BTreeMap<String, JointLimits>) -> Vec<BodyInfo> {
+    let mut bodies = Vec::with_capacity(model.nbody());
+    for b in 0..model.nbody() {
+        let mut name = model.name(ObjKind::Body, b);
+        if b == 0 {
+            name = "world".into();
+        } else if name.is_empty() {
+            name = format!("body{b}");
+        }
+        let joint = if model.body_jntnum()[b] > 0 {
+            let j = model.body_jntadr()[b] as usize;
+            model.jnt_is_hinge(j).then(|| {
+                let joint_name = model.name(ObjKind::Joint, j);
+                JointInfo {
+                    axis: model.jnt_axis()[j],
+                    range: (model.jnt_limited()[j] != 0).then(|| model.jnt_range()[j]),
+                    pos: model.jnt_pos()[j],
+                    damping_n_m_s_per_rad: model.dof_damping()[model.jnt_dofadr()[j] as usize],
+                    limits: limits.get(&joint_name).copied(),
+                    name: joint_name,
+                }
+            })
+        } else {
+            None
+        };
+        let mass_kg = model.body_mass()[b];
+        let inertial = (mass_kg > 0.0).then(|| InertialInfo {
+            mass_kg,
+            com_m: model.body_ipos()[b],
+            principal_quat: model.body_iquat()[b],
+            principal_kg_m2: model.body_inertia()[b],
+        });
+        let geoms = (0..model.ngeom())
+            .filter(|&g| model.geom_bodyid()[g] as usize == b)
+            .filter_map(|g| geom_from_model(model, g))
+            .collect();
+        bodies.push(BodyInfo {
+            name,
+            parent: (b > 0).then(|| model.body_parent()[b] as usize),
+            pos: model.body_pos()[b],
+            quat: model.body_quat()[b],
+            joint,
+            inertial,
+            geoms,
+        });
+    }
+    bodies
+}
+
+fn geom_from_model(model: &Model, g: usize) -> Option<GeomInfo> {
+    let s = model.geom_size()[g];
+    let shape = if model.geom_is_mesh(g) {
+        let mesh = usize::try_from(model.geom_dataid()[g]).ok()?;
+        let vertices = model
+            .mesh_vertices(mesh)?
+            .iter()
+            .map(|v| v.map(f64::from))
+            .collect();
+        GeomShape::Mesh { vertices }
+    } else {
+        match model.geom_shape(g) {
+            GeomType::Box => GeomShape::Box { half: s },
+            GeomType::Sphere => GeomShape::Sphere { radius: s[0] },
+            GeomType::Cylinder => GeomShape::Cylinder {
+                radius: s[0],
+                half_length: s[1],
+            },
+            GeomType::Capsule => GeomShape::Capsule {
+                radius: s[0],
+                half_length: s[1],
+            },
+            _ => return None,
+        }
+    };
+    let own = model.geom_rgba()[g];
+    let rgba = match usize::try_from(model.geom_matid()[g]) {
+        Ok(mat) if own == MUJOCO_DEFAULT_RGBA => model.mat_rgba().get(mat).copied().unwrap_or(own),
+        _ => own,
+    };
+    Some(GeomInfo {
+        shape,
+        pos: model.geom_pos()[g],
+        quat: model.geom_quat()[g],
+        rgba,
+        collision: model.geom_contype()[g] != 0 || model.geom_conaffinity()[g] != 0,
+    })
 }

@@ -28,9 +28,10 @@ pub mod reference;
 pub mod sample;
 mod twin;
 
+pub use crate::description::MachineInfo;
 pub use builder::{build_reference, nominal_for_joint, ControllerFactory}; // python: ControllerFactory
 pub use kinematics::{CylinderMap, JointIds};
-pub use machine::{actuated_joints, discover_joints, ActuatedJoint, MachineInfo};
+pub use machine::{actuated_joints, discover_joints, ActuatedJoint};
 pub use metrics::*;
 pub use reference::Reference;
 pub use sample::{

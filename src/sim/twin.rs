@@ -9,7 +9,7 @@ use super::disturbance::{payload_inertia, payload_mass, soil_force, SoilCut};
 use super::friction::FrictionLinearisation;
 use super::kinematics::{CylinderMap, JointIds};
 use super::ledger::MechLedger;
-use super::machine::{passive_hinges, ActuatedJoint, MachineInfo};
+use super::machine::{passive_hinges, ActuatedJoint};
 use super::metrics::*;
 use super::reference::Reference;
 use super::sample::{
@@ -20,6 +20,7 @@ use crate::control::{
     self, Command, JointController, JointSensors, JointState, Reference as PistonRef, Telemetry,
     TrueSignals,
 };
+use crate::description::MachineInfo;
 use crate::error::{Error, Result};
 use crate::hydraulics::Circuit;
 use crate::mujoco::Data;
