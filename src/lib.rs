@@ -25,6 +25,7 @@ pub mod log;
 pub mod mujoco;
 pub mod output;
 pub mod perf;
+pub mod registry;
 pub mod scenario;
 pub mod sim;
 pub mod stats; // paired multi-seed statistics

@@ -369,7 +369,7 @@ fn replay_control(
     let sc = &loaded.scenario;
     let file = loaded.path.display().to_string();
     let n = rec.final_pressures.len();
-    let mut factory = |s: &crate::control::registry::Setup| {
+    let mut factory = |s: &crate::registry::Setup| {
         let j = JOINTS
             .iter()
             .position(|&name| name == s.joint)

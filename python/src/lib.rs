@@ -159,30 +159,7 @@ fn load(
         (None, Some(text)) => {
             let cwd = std::env::current_dir().map_err(|e| Error::Usage(e.to_string()))?;
             let path = cwd.join(format!("{name}.toml"));
-            let file = path.display().to_string();
-            let sc = scenario::parse(&text, &file, overrides)?;
-            let mjcf_path = if sc.machine.mjcf.is_absolute() {
-                sc.machine.mjcf.clone()
-            } else {
-                cwd.join(&sc.machine.mjcf)
-            };
-            let mut loaded = LoadedScenario {
-                scenario: sc,
-                path,
-                text,
-                overrides: overrides.to_vec(),
-                mjcf_path,
-            };
-            if let Some(c) = controller {
-                if !scenario::CONTROLLERS.contains(&c) {
-                    return Err(Error::Usage(format!(
-                        "--controller {c}: allowed: {}",
-                        scenario::CONTROLLERS.join(", ")
-                    )));
-                }
-                loaded.scenario.controller.kind = c.to_string();
-            }
-            Ok(loaded)
+            imstwin::app::load_scenario_text(&text, &path, &cwd, overrides, controller)
         }
         (None, None) => Err(Error::Usage("give a scenario path or dict".into())),
     }
@@ -278,7 +255,7 @@ fn scenario_json(
 /// `controller.kind` names the built-in controllers accept, in order.
 #[pyfunction]
 fn controllers() -> Vec<&'static str> {
-    scenario::CONTROLLERS.to_vec()
+    imstwin::registry::CONTROLLERS.to_vec()
 }
 
 /// The telemetry keys a Python controller may report, sorted.

@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
 use imstwin::app::{self, RunOptions, RunOutcome, StopFlag};
-use imstwin::control::registry::Setup;
+use imstwin::registry::Setup;
 use imstwin::control::{
     sanitize_command, Command, JointController, Measurement as RsMeasurement,
     Reference as RsReference, Telemetry,
@@ -218,7 +218,7 @@ fn prepare(
                 if !controller.hasattr(m)? {
                     return Err(PyValueError::new_err(format!(
                         "controller: a built-in name ({}) or an object with reset(joint, nominal) and tick(joint, measurement, reference); {} has no {m}()",
-                        scenario::CONTROLLERS.join(", "),
+                        imstwin::registry::CONTROLLERS.join(", "),
                         controller.repr()?
                     )));
                 }

@@ -10,7 +10,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use imstwin::app;
-use imstwin::control::registry::Setup;
+use imstwin::registry::Setup;
 use imstwin::control::{Command, JointController, Measurement, Reference, Telemetry};
 use imstwin::error::Error;
 use imstwin::log::Recorder;

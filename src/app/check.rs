@@ -3,7 +3,6 @@
 use super::{check_model, load_model, load_scenario, model_error};
 use crate::error::Result;
 use crate::output;
-use crate::scenario;
 use crate::sim::Twin;
 use std::path::Path;
 
@@ -12,7 +11,7 @@ pub fn check(scenario: &Path, set: &[String]) -> Result<()> {
     let model = load_model(&loaded.mjcf_path)?;
     check_model(&model, &loaded)?;
     let file = loaded.path.display().to_string();
-    for c in scenario::CONTROLLERS {
+    for c in crate::registry::CONTROLLERS {
         let mut sc = loaded.scenario.clone();
         sc.controller.kind = c.to_string();
         Twin::new(&model, &sc, c, &file).map_err(|e| model_error(&loaded.mjcf_path, e))?;

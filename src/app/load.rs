@@ -4,6 +4,7 @@
 
 use crate::error::{Error, Result};
 use crate::mujoco::render::CylinderGlyph;
+use crate::registry::CONTROLLERS;
 use crate::mujoco::{MjError, Model, ObjKind};
 use crate::scenario::{self, LoadedScenario, Scenario, JOINTS};
 use std::path::{Path, PathBuf};
@@ -120,12 +121,45 @@ pub fn load_scenario(
     set: &[String],
     controller: Option<&str>,
 ) -> Result<LoadedScenario> {
-    let mut loaded = scenario::load(path, set)?;
+    let loaded = scenario::load(path, set)?;
+    with_controller(loaded, controller)
+}
+
+/// A scenario given as TOML text (not read from a file), named `path` in
+/// messages; a relative `machine.mjcf` resolves against `base`. Then as
+/// [`load_scenario`].
+pub fn load_scenario_text(
+    text: &str,
+    path: &Path,
+    base: &Path,
+    set: &[String],
+    controller: Option<&str>,
+) -> Result<LoadedScenario> {
+    let sc = scenario::parse(text, &path.display().to_string(), set)?;
+    let mjcf_path = if sc.machine.mjcf.is_absolute() {
+        sc.machine.mjcf.clone()
+    } else {
+        base.join(&sc.machine.mjcf)
+    };
+    let loaded = LoadedScenario {
+        scenario: sc,
+        path: path.to_path_buf(),
+        text: text.to_string(),
+        overrides: set.to_vec(),
+        mjcf_path,
+    };
+    with_controller(loaded, controller)
+}
+
+/// The scenario's controller kind checked, or replaced by `--controller`
+/// (checked).
+fn with_controller(mut loaded: LoadedScenario, controller: Option<&str>) -> Result<LoadedScenario> {
+    crate::registry::check_kind(&loaded)?;
     if let Some(c) = controller {
-        if !scenario::CONTROLLERS.contains(&c) {
+        if !CONTROLLERS.contains(&c) {
             return Err(Error::Usage(format!(
                 "--controller {c}: allowed: {}",
-                scenario::CONTROLLERS.join(", ")
+                CONTROLLERS.join(", ")
             )));
         }
         loaded.scenario.controller.kind = c.to_string();

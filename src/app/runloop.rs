@@ -50,7 +50,7 @@ pub fn run_loaded(model: &Model, loaded: &LoadedScenario, opts: &RunOptions) -> 
         model,
         loaded,
         opts,
-        &mut |s| crate::control::registry::build(&kind, s),
+        &mut |s| crate::registry::build(&kind, s),
         &|| None,
     )
 }
@@ -89,7 +89,7 @@ pub fn run_loaded_on(
         full,
         loaded,
         opts,
-        &mut |s| crate::control::registry::build(&kind, s),
+        &mut |s| crate::registry::build(&kind, s),
         &|| None,
     )
 }

@@ -16,7 +16,6 @@ pub mod kfilter;
 pub mod open_loop;
 pub mod pid;
 pub mod ppc;
-pub mod registry;
 pub mod return_pressure;
 pub mod sensors;
 pub mod trajectory;

@@ -333,9 +333,6 @@ impl Default for ControllerConfig {
     }
 }
 
-/// The controller kinds `kind` may name.
-pub use crate::control::registry::CONTROLLERS;
-
 /// The reference motion.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, tag = "kind", rename_all = "kebab-case")]
@@ -717,12 +714,6 @@ impl Scenario {
             self.machine.tank_pressure_pa,
             0.0,
             2.0e6,
-        );
-        c.require(
-            CONTROLLERS.contains(&self.controller.kind.as_str()),
-            "controller.kind",
-            format!("\"{}\"", self.controller.kind),
-            format!("allowed: {}", CONTROLLERS.join(", ")),
         );
         for (name, a) in &self.machine.joints {
             // The cylinder's and valve's own checks prefix their table names.

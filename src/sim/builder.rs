@@ -15,7 +15,7 @@ use super::machine::{actuated_joints, ActuatedJoint};
 use super::reference::Reference;
 use super::sample::{BodyPose, JointSample, Sample};
 use super::twin::{energy_of, piston_reference, set_payload, Twin};
-use crate::control::registry::{self, Setup};
+use crate::registry::{self, Setup};
 use crate::control::{JointController, JointSensors, JointState, Measurement, PlantNominal};
 use crate::description::MachineInfo;
 use crate::error::{Error, Result};

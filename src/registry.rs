@@ -3,11 +3,11 @@
 //! may give) derives from it, so a new controller is its own file plus one
 //! line in [`REGISTRY`].
 
-use super::{
+use crate::control::{
     C1Controller, ControlError, JointController, Measurement, OpenLoopController, PidController,
     PlantNominal, Reference,
 };
-use crate::scenario::{ControllerConfig, JointParams, Joints};
+use crate::scenario::{ControllerConfig, JointParams, Joints, LoadedScenario, ScenarioError};
 
 /// What a constructor gets for one joint.
 pub struct Setup<'a> {
@@ -87,7 +87,22 @@ pub const CONTROLLERS: [&str; REGISTRY.len()] = {
     names
 };
 
-/// C1 or one of its variants and ablations ([`super::Variant::NAMES`]) on
+/// `controller.kind` of a loaded scenario must name a kind of
+/// [`REGISTRY`] (the scenario layer below does not know the kinds).
+pub fn check_kind(loaded: &LoadedScenario) -> Result<(), ScenarioError> {
+    let kind = &loaded.scenario.controller.kind;
+    if CONTROLLERS.contains(&kind.as_str()) {
+        return Ok(());
+    }
+    Err(ScenarioError::Range {
+        file: loaded.path.display().to_string(),
+        key: "controller.kind".into(),
+        value: format!("\"{kind}\""),
+        allowed: format!("allowed: {}", CONTROLLERS.join(", ")),
+    })
+}
+
+/// C1 or one of its variants and ablations ([`crate::control::Variant::NAMES`]) on
 /// the joint's C1 table, checked against its first measurement.
 fn c1_variant(name: &str, s: &Setup) -> Result<Box<dyn JointController>, String> {
     let p = gains(&s.config.c1, s.joint)?;
