@@ -4,8 +4,8 @@
 
 use crate::error::{Error, Result};
 use crate::mujoco::render::CylinderGlyph;
-use crate::registry::CONTROLLERS;
 use crate::mujoco::{MjError, Model, ObjKind};
+use crate::registry::CONTROLLERS;
 use crate::scenario::{self, LoadedScenario, Scenario, JOINTS};
 use std::path::{Path, PathBuf};
 

@@ -15,12 +15,12 @@ use super::machine::{actuated_joints, ActuatedJoint};
 use super::reference::Reference;
 use super::sample::{BodyPose, JointSample, Sample};
 use super::twin::{energy_of, piston_reference, set_payload, Twin};
-use crate::registry::{self, Setup};
 use crate::control::{JointController, JointSensors, JointState, Measurement, PlantNominal};
 use crate::description::MachineInfo;
 use crate::error::{Error, Result};
 use crate::hydraulics::{ActuatorParams, Circuit, CircuitParams};
 use crate::mujoco::{Data, Model, ObjKind};
+use crate::registry::{self, Setup};
 use crate::scenario::{ActuatorConfig, JointWaypoint, Scenario, TrajectoryConfig};
 use std::path::Path;
 
