@@ -26,6 +26,7 @@ pub mod mujoco;
 pub mod output;
 pub mod perf;
 pub mod registry;
+pub mod run;
 pub mod scenario;
 pub mod sim;
 pub mod stats; // paired multi-seed statistics

@@ -18,14 +18,14 @@
 //!   hydraulics and control: sample, metrics, ledgers, friction, sensors,
 //!   reference, bounds.
 
-use crate::app::{
-    find_shipped, load_model, load_physics_model, load_scenario, run_loaded_on, RunOptions,
-    StopFlag,
-};
+use crate::app::{find_shipped, load_model, load_physics_model, load_scenario};
 use crate::control::{Command, JointController, Measurement, Reference as PistonRef, Telemetry};
 use crate::error::{Error, Result};
 use crate::mujoco::{Data, Model};
 use crate::output;
+use crate::run::{
+    run_scenario, Controllers, Machine, Products, Run, RunOptions, Sink, SinkOutput, StopFlag,
+};
 use crate::scenario::{LoadedScenario, JOINTS};
 use crate::sim::{CylinderMap, JointIds, Twin};
 use serde::Serialize;
@@ -68,7 +68,7 @@ pub struct BenchReport {
     /// step_us / bare_mj_step_us.
     pub overhead_ratio: f64,
     /// A whole run without logging through the same path as the logged
-    /// ones (`run_loaded_on`: twin built, run, metrics; best wall clock):
+    /// ones (`run::run_scenario`: twin built, run, metrics; best wall clock):
     /// the baseline the logged figures compare with.
     pub realtime_factor_unlogged_run: f64,
     /// Full MCAP logging (lean model steps, URDF from the full model),
@@ -259,15 +259,8 @@ struct Recording {
     coupling: crate::scenario::Coupling,
 }
 
-/// Wall time [s], then (if recorded) per step and joint the piston
-/// position and speed, the tick steps, and per tick and joint the command.
-type RunTrace = (f64, Vec<(f64, f64)>, Vec<u64>, Vec<Command>);
-
-fn twin_run(twin: &mut Twin, steps: u64, record: bool, stop: &StopFlag) -> Result<RunTrace> {
-    let n = twin.joints().len();
-    let mut pistons = Vec::with_capacity(if record { steps as usize * n } else { 0 });
-    let mut ticks = Vec::new();
-    let mut commands = Vec::new();
+/// Wall time [s] of `steps` steps of `twin`.
+fn twin_run(twin: &mut Twin, steps: u64, stop: &StopFlag) -> Result<f64> {
     let t0 = Instant::now();
     for k in 0..steps {
         if k % 4096 == 0 && stop.load(Ordering::Relaxed) {
@@ -276,18 +269,43 @@ fn twin_run(twin: &mut Twin, steps: u64, record: bool, stop: &StopFlag) -> Resul
             ));
         }
         twin.step()?;
-        if record {
-            let s = twin.sample();
-            for j in &s.joints {
-                pistons.push((j.x_m, j.v_m_s));
-            }
-            if s.control_tick {
-                ticks.push(k);
-                commands.extend(s.joints.iter().map(|j| j.command));
-            }
-        }
     }
-    Ok((t0.elapsed().as_secs_f64(), pistons, ticks, commands))
+    Ok(t0.elapsed().as_secs_f64())
+}
+
+/// Per step and joint the piston position and speed, the tick steps, and
+/// per tick and joint the command: what the replays need of a run.
+#[derive(Default)]
+struct RecordingSink {
+    pistons: Vec<(f64, f64)>,
+    ticks: Vec<u64>,
+    commands: Vec<Command>,
+}
+
+impl Sink for RecordingSink {
+    fn name(&self) -> &'static str {
+        "bench recording"
+    }
+
+    fn step(&mut self, twin: &Twin) -> Result<()> {
+        let s = twin.sample();
+        for j in &s.joints {
+            self.pistons.push((j.x_m, j.v_m_s));
+        }
+        if s.control_tick {
+            self.ticks.push(twin.step_index() - 1);
+            self.commands.extend(s.joints.iter().map(|j| j.command));
+        }
+        Ok(())
+    }
+
+    fn finish(
+        &mut self,
+        _metrics: &crate::sim::Metrics,
+        _products: &Products,
+    ) -> Result<SinkOutput> {
+        Ok(SinkOutput::None)
+    }
 }
 
 fn record_run(
@@ -298,24 +316,55 @@ fn record_run(
 ) -> Result<Recording> {
     let sc = &loaded.scenario;
     let file = loaded.path.display().to_string();
-    let mut twin = Twin::new(lean, sc, &sc.controller.kind, &file)?;
+    let twin = Twin::new(lean, sc, &sc.controller.kind, &file)?;
     let circuit0 = twin.circuit().clone();
-    let (_, pistons, ticks, commands) = twin_run(&mut twin, steps, true, stop)?;
+    let coupling = sc.sim.coupling;
+    let mut rec = RecordingSink::default();
+    let mut run = Run::start(
+        twin,
+        vec![Box::new(&mut rec)],
+        &loaded.stem(),
+        Some(stop),
+        None,
+    );
+    run.to_end();
+    if let Some(e) = run.stopped() {
+        return Err(match e {
+            Error::Interrupted { .. } => Error::Stopped(
+                "bench stopped before its figures were complete; nothing printed".into(),
+            ),
+            other => Error::Numerical {
+                time: run.twin().time(),
+                message: other.to_string(),
+            },
+        });
+    }
+    debug_assert_eq!(run.twin().step_index(), steps);
+    let twin = run.twin();
     let n = twin.joints().len();
+    let final_pressures = (0..n)
+        .map(|j| {
+            let s = twin.circuit().actuator_state(j);
+            (s.p_a_pa, s.p_b_pa)
+        })
+        .collect();
+    let final_qpos = twin.data().qpos().to_vec();
+    let gated = twin.data().contact_gating_counts().unwrap_or((0, 0));
+    drop(run);
+    let RecordingSink {
+        pistons,
+        ticks,
+        commands,
+    } = rec;
     Ok(Recording {
         pistons,
         ticks,
         commands,
         circuit0,
-        final_pressures: (0..n)
-            .map(|j| {
-                let s = twin.circuit().actuator_state(j);
-                (s.p_a_pa, s.p_b_pa)
-            })
-            .collect(),
-        final_qpos: twin.data().qpos().to_vec(),
-        gated: twin.data().contact_gating_counts().unwrap_or((0, 0)),
-        coupling: sc.sim.coupling,
+        final_pressures,
+        final_qpos,
+        gated,
+        coupling,
     })
 }
 
@@ -380,7 +429,7 @@ fn replay_control(
         }) as Box<dyn JointController>)
     };
     let mut twin = Twin::with_controllers(lean, sc, &sc.controller.kind, &file, &mut factory)?;
-    let (wall, ..) = twin_run(&mut twin, steps, false, stop)?;
+    let wall = twin_run(&mut twin, steps, stop)?;
     if twin.data().qpos() != rec.final_qpos.as_slice() {
         return Err(Error::Numerical {
             time: twin.time(),
@@ -430,7 +479,7 @@ fn bare_step_us(
     Ok(best / steps as f64 * 1e6)
 }
 
-/// Best wall time [s] of `reps` runs through `run_loaded_on`.
+/// Best wall time [s] of `reps` runs through `run::run_scenario`.
 fn timed_runs(
     lean: &Model,
     full: &Model,
@@ -442,7 +491,11 @@ fn timed_runs(
     let mut loop_rtf = 0.0f64;
     for _ in 0..reps {
         let t0 = Instant::now();
-        let out = run_loaded_on(lean, full, loaded, opts);
+        let machine = Machine {
+            physics: lean,
+            full,
+        };
+        let out = run_scenario(&machine, loaded, opts, Controllers::Registry);
         let out = match out {
             Ok(o) => o,
             Err(e) => {
@@ -511,7 +564,7 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
         check_stop()?;
         let file = loaded.path.display().to_string();
         let mut twin = Twin::new(&lean, sc, &sc.controller.kind, &file)?;
-        let (wall, ..) = twin_run(&mut twin, steps, false, &stop)?;
+        let wall = twin_run(&mut twin, steps, &stop)?;
         best = best.min(wall);
     }
     let step_us = best / steps as f64 * 1e6;
@@ -568,7 +621,7 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
         check_stop()?;
         let file = loaded2.path.display().to_string();
         let mut twin = Twin::new(&lean, &loaded2.scenario, &sc.controller.kind, &file)?;
-        let (wall, ..) = twin_run(&mut twin, steps2, false, &stop)?;
+        let wall = twin_run(&mut twin, steps2, &stop)?;
         best2 = best2.min(wall);
     }
     let bare_us_2ms = bare_step_us(&lean, 0.002, steps2, reps, true, &stop)?;

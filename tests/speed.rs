@@ -163,7 +163,8 @@ fn shipped_scenarios_give_the_same_metrics_gated_and_ungated() {
 /// full model gives, and the metrics are the full model's.
 #[test]
 fn logged_runs_on_the_lean_model_describe_the_full_machine() {
-    use imstwin::app::{run_loaded, run_loaded_on, RunOptions};
+    use imstwin::app::{run_loaded, RunOptions};
+    use imstwin::run::{run_scenario, Controllers, Machine};
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/flat-ground.toml");
     let set = ["duration=2.0".to_string(), "snapshots.times=[]".to_string()];
     let loaded = load_scenario(&path, &set, None).unwrap();
@@ -198,7 +199,11 @@ fn logged_runs_on_the_lean_model_describe_the_full_machine() {
         }
     }
     let a = run_loaded(&full, &loaded, &opts(&a_path)).unwrap();
-    let b = run_loaded_on(&lean, &full, &loaded, &opts(&b_path)).unwrap();
+    let machine = Machine {
+        physics: &lean,
+        full: &full,
+    };
+    let b = run_scenario(&machine, &loaded, &opts(&b_path), Controllers::Registry).unwrap();
     assert!(a.write_error.is_none() && b.write_error.is_none());
     let json = |m: &imstwin::sim::Metrics| serde_json::to_string(&m.without_wall_clock()).unwrap();
     assert_eq!(json(&a.metrics), json(&b.metrics), "metrics differ");

@@ -3,23 +3,10 @@
 //! cylinder glyphs of the pictures.
 
 use crate::error::{Error, Result};
-use crate::mujoco::render::CylinderGlyph;
 use crate::mujoco::{MjError, Model, ObjKind};
 use crate::registry::CONTROLLERS;
-use crate::scenario::{self, LoadedScenario, Scenario, JOINTS};
+use crate::scenario::{self, LoadedScenario, JOINTS};
 use std::path::{Path, PathBuf};
-
-/// A name the twin looks up in the MJCF and does not find is the model
-/// file's fault: exit 2 naming the file.
-pub fn model_error(mjcf: &Path, e: Error) -> Error {
-    match e {
-        Error::Mujoco(source @ MjError::NotFound { .. }) => Error::Model {
-            file: mjcf.display().to_string(),
-            source,
-        },
-        other => other,
-    }
-}
 
 /// Checks of the model against the scenario that the twin itself does not
 /// make: every cylinder tendon has a range (the stroke), and the snapshot
@@ -30,7 +17,7 @@ pub fn check_model(model: &Model, loaded: &LoadedScenario) -> Result<()> {
         let name = format!("{j}_cyl");
         let t = model
             .id(ObjKind::Tendon, &name)
-            .map_err(|e| model_error(&loaded.mjcf_path, e.into()))?;
+            .map_err(|e| crate::run::model_error(&loaded.mjcf_path, e.into()))?;
         if model.tendon_limited()[t] == 0 {
             return Err(Error::Inconsistent {
                 file,
@@ -84,7 +71,7 @@ pub fn load_model(path: &Path) -> Result<Model> {
 
 // lean model: the physics model without visual-only geoms (same bodies,
 // masses and ids; bitwise-identical steps without contact, tests/lean_model.rs).
-// MCAP runs step it too ([`run_loaded_on`]: the URDF's geoms from the full model).
+// MCAP runs step it too (the URDF's geoms from the full model, `run::Machine`).
 pub fn load_physics_model(path: &Path) -> Result<Model> {
     Model::load_physics(path).map_err(|source| Error::Model {
         file: path.display().to_string(),
@@ -165,24 +152,4 @@ fn with_controller(mut loaded: LoadedScenario, controller: Option<&str>) -> Resu
         loaded.scenario.controller.kind = c.to_string();
     }
     Ok(loaded)
-}
-
-/// Barrel/rod glyphs for the three cylinders of a machine.
-pub fn cylinder_glyphs(model: &Model, scenario: &Scenario) -> Result<Vec<CylinderGlyph>> {
-    let mut out = Vec::new();
-    for name in JOINTS {
-        let cyl = format!("{name}_cyl");
-        let t = model.id(ObjKind::Tendon, &cyl)?;
-        let [retracted, extended] = model.tendon_range()[t];
-        let c = &scenario.machine.actuator(name)?.cylinder;
-        out.push(CylinderGlyph {
-            barrel_site: model.id(ObjKind::Site, &format!("{cyl}_barrel"))?,
-            rod_site: model.id(ObjKind::Site, &format!("{cyl}_rod"))?,
-            barrel_radius: c.bore_m / 2.0 + 0.012,
-            rod_radius: c.rod_m / 2.0,
-            barrel_length: retracted - 0.06,
-            rod_length: extended - retracted + 0.08,
-        });
-    }
-    Ok(out)
 }

@@ -4,7 +4,6 @@ mod check;
 mod compare;
 mod load;
 mod run;
-mod runloop;
 mod snapshot;
 mod summary;
 
@@ -12,7 +11,6 @@ pub use check::*;
 pub use compare::*;
 pub use load::*;
 pub use run::*;
-pub use runloop::*;
 pub use snapshot::*;
 pub use summary::*;
 
@@ -22,8 +20,25 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-/// Set by SIGINT/SIGTERM; runs check it every step.
-pub type StopFlag = Arc<AtomicBool>;
+pub use crate::run::{
+    cylinder_glyphs, machine_info_for_logs, mcap_message_count, model_error, RunOptions,
+    RunOutcome, StopFlag,
+};
+
+/// Run one scenario on one model with the registry's controllers (see
+/// [`crate::run::run_scenario`]).
+pub fn run_loaded(
+    model: &crate::mujoco::Model,
+    loaded: &crate::scenario::LoadedScenario,
+    opts: &RunOptions,
+) -> Result<RunOutcome> {
+    crate::run::run_scenario(
+        &crate::run::Machine::one(model),
+        loaded,
+        opts,
+        crate::run::Controllers::Registry,
+    )
+}
 
 /// Install SIGINT/SIGTERM handlers that set the returned flag.
 pub fn install_signal_handlers() -> StopFlag {

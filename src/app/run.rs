@@ -1,11 +1,12 @@
 //! `imstwin run`: one scenario, its MCAP, metrics JSON and summary table.
 
 use super::{
-    check_model, command_line, load_model, load_physics_model, load_scenario, run_loaded_on,
-    summary_table, write_json, RunOptions, RunOutcome, StopFlag,
+    check_model, command_line, load_model, load_physics_model, load_scenario, summary_table,
+    write_json, RunOptions, RunOutcome, StopFlag,
 };
 use crate::error::Result;
 use crate::output::{self, check_distinct, OutputLock};
+use crate::run::{run_scenario, Controllers, Machine};
 use std::path::{Path, PathBuf};
 
 pub struct RunArgs {
@@ -33,15 +34,18 @@ pub fn run(a: &RunArgs) -> Result<()> {
     )?;
     let model = load_model(&loaded.mjcf_path)?;
     check_model(&model, &loaded)?;
-    let physics = load_physics_model(&loaded.mjcf_path)?; // perf: lean steps
+    // The lean model steps; the full one describes the machine.
+    let physics = load_physics_model(&loaded.mjcf_path)?;
     let cmd = command_line();
     let _locks = outputs
         .iter()
         .map(|(_, p)| OutputLock::acquire(p, &cmd))
         .collect::<Result<Vec<_>>>()?;
-    let outcome = run_loaded_on(
-        &physics,
-        &model,
+    let outcome = run_scenario(
+        &Machine {
+            physics: &physics,
+            full: &model,
+        },
         &loaded,
         &RunOptions {
             mcap: a.out.as_deref(),
@@ -51,7 +55,9 @@ pub fn run(a: &RunArgs) -> Result<()> {
             trace: false,
             snapshots: true,
         },
+        Controllers::Registry,
     )?;
+    outcome.print_warnings();
     let metrics_written = match &a.metrics {
         Some(p) => write_json(p, &outcome.metrics),
         None => Ok(()),

@@ -8,8 +8,8 @@ use crate::error::{Error, Result};
 use crate::mujoco::render::Renderer;
 use crate::mujoco::{Data, ObjKind};
 use crate::output::{self, check_distinct, OutputLock};
+use crate::run::{build_twin, Controllers, Machine, Run};
 use crate::scenario::Scenario;
-use crate::sim::Twin;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 
@@ -84,13 +84,16 @@ pub fn snapshot(a: &SnapshotArgs) -> Result<()> {
     }
     let glyphs = cylinder_glyphs(&model, sc).map_err(|e| model_error(&mjcf, e))?;
     let _lock = OutputLock::acquire(&a.out, &command_line())?;
+    let stopped = |t: f64| {
+        Error::Stopped(format!(
+            "snapshot stopped at t = {t:.3} s of {} s; {} was not written",
+            a.time.unwrap_or(0.0),
+            a.out.display()
+        ))
+    };
     let interrupted = |t: f64| -> Result<()> {
         if a.stop.load(Ordering::Relaxed) {
-            Err(Error::Stopped(format!(
-                "snapshot stopped at t = {t:.3} s of {} s; {} was not written",
-                a.time.unwrap_or(0.0),
-                a.out.display()
-            )))
+            Err(stopped(t))
         } else {
             Ok(())
         }
@@ -100,20 +103,20 @@ pub fn snapshot(a: &SnapshotArgs) -> Result<()> {
     let img = match (&loaded, a.time) {
         (Some(l), t) => {
             let t = t.unwrap_or(0.0);
-            let mut twin = Twin::new(
-                &model,
-                &l.scenario,
-                &l.scenario.controller.kind,
-                &l.path.display().to_string(),
-            )
-            .map_err(|e| model_error(&mjcf, e))?;
-            twin.data_mut().forward()?;
-            while twin.time() + 0.5 * twin.physics_dt() < t {
-                interrupted(twin.time())?;
-                twin.step()?;
+            let machine = Machine::one(&model);
+            let twin = build_twin(&machine, l, &mut Controllers::Registry)?;
+            let mut run = Run::start(twin, Vec::new(), &l.stem(), Some(&a.stop), None);
+            match run.advance_to(t) {
+                Err(Error::Interrupted { time }) => return Err(stopped(time)),
+                r => r?,
             }
+            // The twin's state drawn on a data of the full model.
+            let twin = run.twin();
             let overlay = crate::sim::sample::render_overlay(&twin.scene_setup()?, twin.sample());
-            renderer.render_with(twin.data_mut(), Some(&a.camera), &glyphs, &overlay)?
+            let mut data = Data::new(&model)?;
+            data.set_pose(&twin.data().pose())?;
+            data.forward()?;
+            renderer.render_with(&mut data, Some(&a.camera), &glyphs, &overlay)?
         }
         (None, _) => {
             let mut data = Data::new(&model)?;

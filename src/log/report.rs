@@ -10,6 +10,10 @@ use std::collections::BTreeMap;
 use std::fmt::Write;
 use std::path::Path;
 
+/// The plots `plots` draws per joint, as file name prefixes
+/// (`tracking_JOINT.png`, ...).
+pub const JOINT_PLOTS: [&str; 3] = ["tracking", "error_funnel", "pressures"];
+
 /// The paper's Table 1 (tracking) and Table 2 (return pressure) for each
 /// controller, then the energy ledger.
 pub fn table_markdown(all: &BTreeMap<String, Metrics>) -> String {

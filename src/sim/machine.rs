@@ -15,6 +15,7 @@ use crate::description::{
 use crate::error::{Error, Result};
 use crate::mujoco::{GeomType, MjError, Model, ObjKind};
 use std::collections::BTreeMap;
+use std::path::Path;
 
 /// Samples of each cylinder's length map over its joint's range.
 const MAP_SAMPLES: usize = 721;
@@ -136,6 +137,15 @@ fn kind_label(kind: ObjKind) -> &'static str {
         ObjKind::Geom => "geom",
         ObjKind::Camera => "camera",
     }
+}
+
+/// The names of the actuated joints of `model` (loaded from `file`, for
+/// the messages), in model order.
+pub fn joint_names(model: &Model, file: &Path) -> Result<Vec<String>> {
+    Ok(discover_joints(model, &file.display().to_string())?
+        .into_iter()
+        .map(|ids| model.name(ObjKind::Joint, ids.joint))
+        .collect())
 }
 
 /// The actuated joints with their length maps and axis signs.

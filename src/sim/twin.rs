@@ -80,6 +80,10 @@ impl Twin {
     pub fn data_mut(&mut self) -> &mut Data<'static> {
         &mut self.data
     }
+    /// The scenario the twin runs.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
     pub fn circuit(&self) -> &Circuit {
         &self.circuit
     }

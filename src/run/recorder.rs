@@ -1,0 +1,172 @@
+//! The MCAP recorder as a sink: the run's log, written to `NAME.partial`
+//! and renamed onto `NAME` once finished, its message count read back
+//! from the finished file.
+
+use super::sink::{Products, Sink, SinkOutput};
+use crate::description::BodyInfo;
+use crate::error::{Error, Result};
+use crate::log::{LogLevel, Recorder};
+use crate::mujoco::Model;
+use crate::output::partial_path;
+use crate::scenario::LoadedScenario;
+use crate::sim::machine::bodies_from_model;
+use crate::sim::{MachineInfo, Metrics, Sample, SceneSetup, Twin};
+use std::path::{Path, PathBuf};
+
+/// The name of the MCAP recorder's sink (its failures are the run's
+/// `write_error`).
+pub const MCAP_SINK: &str = "MCAP";
+
+/// Writes the run's MCAP ([`Recorder`]), with the 3-D scene, the pictures
+/// and log lines of the other sinks, and the metrics at the end.
+pub struct RecorderSink {
+    dest: PathBuf,
+    partial: PathBuf,
+    loaded: LoadedScenario,
+    /// The bodies of the full model when the twin steps the lean one: the
+    /// URDF's geometry comes from them.
+    full_bodies: Option<Vec<BodyInfo>>,
+    command_line: String,
+    recorder: Option<Recorder>,
+}
+
+impl RecorderSink {
+    /// The MCAP of `loaded`'s run at `dest`; `full`, the full model of the
+    /// MJCF when the twin steps its lean model.
+    pub fn new(
+        dest: &Path,
+        loaded: &LoadedScenario,
+        full: Option<&Model>,
+        command_line: &str,
+    ) -> RecorderSink {
+        RecorderSink {
+            dest: dest.to_path_buf(),
+            partial: partial_path(dest),
+            loaded: loaded.clone(),
+            full_bodies: full.map(|m| bodies_from_model(m, &Default::default())),
+            command_line: command_line.to_string(),
+            recorder: None,
+        }
+    }
+
+    fn err(&self, e: crate::log::LogError) -> Error {
+        Error::output(&self.partial, e)
+    }
+
+    fn recorder(&mut self) -> Result<&mut Recorder> {
+        match self.recorder.as_mut() {
+            Some(r) => Ok(r),
+            None => Err(Error::output(&self.partial, "the log was not started")),
+        }
+    }
+}
+
+/// The twin's [`MachineInfo`] with the geometry of the URDF from `full`
+/// (the twin may step the lean model, which lacks the visual geoms);
+/// bodies, joints, limits and masses stay the twin's, which are `full`'s
+/// when the two have the same physics.
+pub fn machine_info_for_logs(twin: &Twin, full: &Model) -> MachineInfo {
+    with_geometry(twin, &bodies_from_model(full, &Default::default()))
+}
+
+fn with_geometry(twin: &Twin, full_bodies: &[BodyInfo]) -> MachineInfo {
+    let mut info = twin.machine_info().clone();
+    for (b, f) in info.bodies.iter_mut().zip(full_bodies) {
+        b.geoms.clone_from(&f.geoms);
+    }
+    info
+}
+
+impl Sink for RecorderSink {
+    fn name(&self) -> &'static str {
+        MCAP_SINK
+    }
+
+    fn needs_scene(&self) -> bool {
+        true
+    }
+
+    fn start(&mut self, twin: &Twin, scene: Option<&SceneSetup>) -> Result<()> {
+        let info = match &self.full_bodies {
+            Some(bodies) => with_geometry(twin, bodies),
+            None => twin.machine_info().clone(),
+        };
+        let mut r = Recorder::create(
+            &self.partial,
+            &info,
+            &self.loaded,
+            &self.loaded.scenario.controller.kind,
+            &self.command_line,
+        )
+        .map_err(|e| self.err(e))?;
+        if let Some(s) = scene {
+            if let Err(e) = r.set_scene(s.clone()) {
+                self.recorder = Some(r);
+                return Err(self.err(e));
+            }
+        }
+        self.recorder = Some(r);
+        Ok(())
+    }
+
+    fn step(&mut self, twin: &Twin) -> Result<()> {
+        let r = self.recorder()?.record(twin.sample());
+        r.map_err(|e| self.err(e))
+    }
+
+    fn last(&mut self, sample: &Sample) -> Result<()> {
+        let r = self.recorder()?.record(sample);
+        r.map_err(|e| self.err(e))
+    }
+
+    fn finish(&mut self, metrics: &Metrics, products: &Products) -> Result<SinkOutput> {
+        let Some(mut r) = self.recorder.take() else {
+            return Err(Error::output(&self.partial, "the log was not started"));
+        };
+        let written = (|| {
+            for (t, level, text) in &products.notes {
+                r.log(*t, *level, text)?;
+            }
+            for f in &products.pictures {
+                match &f.png {
+                    Ok(png) => r.snapshot(f.time, png.clone())?,
+                    Err(e) => r.log(f.time, LogLevel::Warning, &format!("snapshot failed: {e}"))?,
+                }
+            }
+            r.finish(metrics.duration_s, metrics).map(|_| ())
+        })();
+        written.map_err(|e| self.err(e))?;
+        std::fs::rename(&self.partial, &self.dest).map_err(|e| {
+            Error::output(
+                &self.dest,
+                format!("renaming {} onto it: {e}", self.partial.display()),
+            )
+        })?;
+        Ok(SinkOutput::Mcap {
+            path: self.dest.clone(),
+            messages: mcap_message_count(&self.dest),
+        })
+    }
+
+    fn abandon(&mut self) -> SinkOutput {
+        // Dropping the recorder finishes what it can of the file.
+        self.recorder = None;
+        SinkOutput::McapPartial {
+            path: self.partial.exists().then(|| self.partial.clone()),
+        }
+    }
+
+    fn failure_mark(&self) -> Option<&'static str> {
+        Some("writing the MCAP failed")
+    }
+}
+
+/// The number of messages in a finished MCAP, from its statistics record.
+pub fn mcap_message_count(path: &Path) -> Result<u64> {
+    let bytes = std::fs::read(path).map_err(|e| Error::output(path, e))?;
+    let summary = mcap::Summary::read(&bytes)
+        .map_err(|e| Error::output(path, e))?
+        .and_then(|s| s.stats)
+        .ok_or_else(|| Error::output(path, "the finished MCAP has no statistics record"))?;
+    Ok(summary.message_count)
+}
