@@ -6,15 +6,21 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
-use imstwin::app::{self, RunOptions, RunOutcome, StopFlag};
+use imstwin::app;
+use imstwin::error::Error;
+use imstwin::mujoco::Model;
 use imstwin::registry::Setup;
+use imstwin::run::{
+    check_compare_outputs, compare_outputs, lock_compare_outputs, run_scenario, CompareEntry,
+    CompareOptions, CompareOutcome, Controllers, Machine, RunOptions, RunOutcome, StopFlag,
+};
+use imstwin::sim::machine::joint_names;
+use imstwin::sim::ControllerFactory;
 use imstwin::control::{
     sanitize_command, Command, JointController, Measurement as RsMeasurement,
     Reference as RsReference, Telemetry,
 };
-use imstwin::error::Error;
-use imstwin::output::{self, OutputLock};
-use imstwin::scenario::{self, LoadedScenario, JOINTS};
+use imstwin::scenario::LoadedScenario;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
@@ -34,12 +40,18 @@ struct Failure {
 }
 
 impl Failure {
-    fn new(controller: &str) -> Self {
+    /// The failure slot of controller `controller`; `stop`, a stop flag
+    /// shared with other runs (else its own).
+    fn new(controller: &str, stop: Option<StopFlag>) -> Self {
         Failure {
             err: Arc::new(Mutex::new(None)),
-            stop: Arc::new(AtomicBool::new(false)),
+            stop: stop.unwrap_or_else(|| Arc::new(AtomicBool::new(false))),
             controller: controller.to_string(),
         }
+    }
+    /// Whether this controller raised (not another sharing the flag).
+    fn failed_here(&self) -> bool {
+        self.err.lock().unwrap_or_else(|p| p.into_inner()).is_some()
     }
     fn set(&self, py: Python<'_>, e: PyErr, context: &str) {
         let text = format!(
@@ -233,11 +245,21 @@ fn prepare(
 /// The outcome of one run and the joint names, or the library's error.
 type Ran = Result<(RunOutcome, Vec<String>), Error>;
 
-/// One run through `app::run_loaded_with_on` (lean model stepping), the GIL released, and the
-/// Python exception of its controller if one raised (then the run stopped
-/// early, its MCAP finished and its metrics marked failed; an exception in
-/// `reset` fails the build: no outcome). A numerical failure is in the
-/// metrics.
+/// The full model (the URDF's geometry, the pictures), checked against the
+/// scenario, and the lean one the twin steps (the CLI's way: the same
+/// metrics, bit for bit, tests/speed.rs).
+fn load_models(loaded: &LoadedScenario) -> Result<(Model, Model), Error> {
+    let model = app::load_model(&loaded.mjcf_path)?;
+    app::check_model(&model, loaded)?;
+    let lean = app::load_physics_model(&loaded.mjcf_path)?;
+    Ok((model, lean))
+}
+
+/// One run through the library's run (`imstwin::run::run_scenario`, the
+/// lean model stepping), the GIL released, and the Python exception of its
+/// controller if one raised (then the run stopped early, its MCAP finished
+/// and its metrics marked failed; an exception in `reset` fails the build:
+/// no outcome). A numerical failure is in the metrics.
 fn run_one(
     py: Python<'_>,
     loaded: &LoadedScenario,
@@ -246,19 +268,11 @@ fn run_one(
     command_line: &str,
     trace: bool,
 ) -> (Ran, Option<PyErr>) {
-    let failure = Failure::new(&loaded.scenario.controller.kind);
+    let failure = Failure::new(&loaded.scenario.controller.kind, None);
     let stop = failure.stop.clone();
     let result = py.detach(|| {
-        // The full model describes the machine (URDF, pictures); the lean one
-        // steps (the CLI's way: the same metrics, bit for bit, tests/speed.rs).
-        let model = app::load_model(&loaded.mjcf_path)?;
-        app::check_model(&model, loaded)?;
-        let lean = app::load_physics_model(&loaded.mjcf_path)?;
-        let names: Vec<String> =
-            imstwin::sim::actuated_joints(&model, &loaded.mjcf_path.display().to_string())?
-                .into_iter()
-                .map(|j| j.name)
-                .collect();
+        let (model, lean) = load_models(loaded)?;
+        let names = joint_names(&model, &loaded.mjcf_path)?;
         let opts = RunOptions {
             mcap: out,
             progress: false,
@@ -267,20 +281,26 @@ fn run_one(
             trace,
             snapshots: true,
         };
+        let machine = Machine {
+            physics: &lean,
+            full: &model,
+        };
         let outcome = match ctl {
-            Ctl::Builtin => app::run_loaded_on(&lean, &model, loaded, &opts),
+            Ctl::Builtin => run_scenario(&machine, loaded, &opts, Controllers::Registry),
             Ctl::Object(obj) => {
                 let f = failure.clone();
-                app::run_loaded_with_on(
-                    &lean,
-                    &model,
+                run_scenario(
+                    &machine,
                     loaded,
                     &opts,
-                    &mut |s: &Setup| Python::attach(|py| reset(py, obj, s, &f)),
-                    &|| failure.message(),
+                    Controllers::Factory {
+                        make: &mut |s: &Setup| Python::attach(|py| reset(py, obj, s, &f)),
+                        failure: &|| failure.message(),
+                    },
                 )
             }
         }?;
+        outcome.print_warnings();
         Ok::<_, Error>((outcome, names))
     });
     (result, failure.take())
@@ -322,12 +342,13 @@ pub(crate) fn run_json(
 }
 
 /// compare: each controller (`(controller, name)` pairs, built-in names or
-/// Python objects) on the scenario; with `out_dir`, the CLI compare's
-/// files: `NAME.mcap`, `metrics.json` (after every run), `table.md` and the
-/// PNG plots (the CLI's own functions). Returns {name: metrics} as JSON.
-/// Unlike the CLI, a numerical failure of one controller does not stop the
-/// comparison (its metrics carry `failure`); a Python exception does, after
-/// the files of the runs so far are written, and is re-raised.
+/// Python objects) on the scenario through the library's compare
+/// (`imstwin::run::compare`, the CLI's); with `out_dir`, its files:
+/// `NAME.mcap`, `metrics.json` (after every run), `table.md` and the PNG
+/// plots. Returns {name: metrics} as JSON. Unlike the CLI, a numerical
+/// failure of one controller does not stop the comparison (its metrics
+/// carry `failure`); a Python exception does, after the files of the runs
+/// so far are written, and is re-raised.
 #[pyfunction]
 #[pyo3(signature = (path, text, name, controllers, overrides, out_dir, command_line))]
 #[allow(clippy::too_many_arguments)]
@@ -363,95 +384,81 @@ pub(crate) fn compare_json(
             prepare(path.clone(), text.clone(), &name, c, n, &overrides)?,
         ));
     }
-    let _locks = match &out_dir {
-        Some(dir) => {
-            check_compare_outputs(dir, &runs[0].1 .0, &names, &command_line).map_err(to_py_err)?
-        }
-        None => Vec::new(),
-    };
-    let mut all = BTreeMap::new();
-    let mut traces = Vec::new();
-    let mut raised = None;
-    let trace = out_dir.is_some();
-    for (n, (loaded, ctl)) in &runs {
-        let mcap = out_dir.as_ref().map(|d| d.join(format!("{n}.mcap")));
-        let (ran, py_err) = run_one(py, loaded, ctl, mcap.as_deref(), &command_line, trace);
-        match ran {
-            Ok((outcome, _)) => {
-                all.insert(n.clone(), outcome.metrics);
-                traces.push((n.clone(), outcome.trace.unwrap_or_default()));
-            }
-            Err(e) if py_err.is_none() => return Err(to_py_err(e)),
-            Err(_) => {}
-        }
-        raised = py_err;
+    // One stop flag for the comparison: a Python exception ends it.
+    let stop: StopFlag = Arc::new(AtomicBool::new(false));
+    let failures: Vec<Failure> = runs
+        .iter()
+        .map(|(n, _)| Failure::new(n, Some(stop.clone())))
+        .collect();
+    let result = py.detach(|| -> Result<CompareOutcome, Error> {
+        let loaded0 = &runs[0].1 .0;
         if let Some(dir) = &out_dir {
-            output::write_json(&dir.join("metrics.json"), &all).map_err(to_py_err)?;
+            let outs = compare_outputs(dir, &names, &[], 1, "out_dir");
+            check_compare_outputs(dir, loaded0, &outs, "out_dir")?;
         }
-        if raised.is_some() {
-            break;
+        let (model, lean) = load_models(loaded0)?;
+        let _locks = match &out_dir {
+            Some(dir) => {
+                let joints = joint_names(&model, &runs[0].1 .0.mjcf_path)?;
+                let outs = compare_outputs(dir, &names, &joints, 1, "out_dir");
+                check_compare_outputs(dir, &runs[0].1 .0, &outs, "out_dir")?;
+                lock_compare_outputs(dir, &outs, &command_line)?
+            }
+            None => Vec::new(),
+        };
+        let mut makers: Vec<Box<ControllerFactory<'_>>> = Vec::new();
+        let mut messages: Vec<Box<dyn Fn() -> Option<String> + Sync + '_>> = Vec::new();
+        for ((_, (_, ctl)), f) in runs.iter().zip(&failures) {
+            if let Ctl::Object(obj) = ctl {
+                let f2 = f.clone();
+                makers.push(Box::new(move |s: &Setup| {
+                    Python::attach(|py| reset(py, obj, s, &f2))
+                }));
+                messages.push(Box::new(move || f.message()));
+            }
         }
-    }
-    if let Some(dir) = &out_dir {
-        let table = imstwin::log::report::table_markdown(&all);
-        output::write_atomic(&dir.join("table.md"), table.as_bytes()).map_err(to_py_err)?;
-        if !traces.is_empty() {
-            imstwin::log::report::plots(dir, &traces, &all)
-                .map_err(|e| to_py_err(Error::output(dir, e)))?;
-        }
-    }
-    if let Some(e) = raised {
+        let mut makers = makers.iter_mut();
+        let mut messages = messages.iter();
+        let entries = runs
+            .iter()
+            .map(|(n, (loaded, ctl))| CompareEntry {
+                name: n.clone(),
+                loaded: loaded.clone(),
+                controllers: match ctl {
+                    Ctl::Builtin => Controllers::Registry,
+                    Ctl::Object(_) => Controllers::Factory {
+                        make: &mut **makers.next().expect("one factory per Python controller"),
+                        failure: &**messages.next().expect("one message per Python controller"),
+                    },
+                },
+            })
+            .collect();
+        imstwin::run::compare(
+            &Machine {
+                physics: &lean,
+                full: &model,
+            },
+            entries,
+            &CompareOptions {
+                out_dir: out_dir.as_deref(),
+                seeds: 1,
+                progress: false,
+                stop: Some(&stop),
+                command_line: command_line.clone(),
+                stop_at_failure: false,
+            },
+            &mut |_, o, _| {
+                o.print_warnings();
+                Ok(!failures.iter().any(Failure::failed_here))
+            },
+        )
+    });
+    // A Python exception first (it also ends a run's build: reset).
+    if let Some(e) = failures.iter().find_map(Failure::take) {
         return Err(e);
     }
-    serde_json::to_string(&all).map_err(|e| PyRuntimeError::new_err(e.to_string()))
-}
-
-/// The CLI compare's checks of its outputs against the inputs, the folder
-/// made and the locks of the files it writes (held until the end).
-fn check_compare_outputs(
-    out_dir: &Path,
-    loaded: &LoadedScenario,
-    names: &[&str],
-    command_line: &str,
-) -> Result<Vec<OutputLock>, Error> {
-    let mut outs: Vec<(String, PathBuf)> = names
-        .iter()
-        .map(|c| {
-            (
-                format!("out_dir's {c}.mcap"),
-                out_dir.join(format!("{c}.mcap")),
-            )
-        })
-        .collect();
-    for f in ["metrics.json", "table.md"] {
-        outs.push((format!("out_dir's {f}"), out_dir.join(f)));
-    }
-    for j in JOINTS {
-        let f = format!("tracking_{j}.png");
-        outs.push((format!("out_dir's {f}"), out_dir.join(f)));
-    }
-    let outputs: Vec<(&str, &Path)> = outs
-        .iter()
-        .map(|(w, p)| (w.as_str(), p.as_path()))
-        .collect();
-    let inputs: [(&str, &Path); 2] = [("scenario", &loaded.path), ("MJCF", &loaded.mjcf_path)];
-    output::check_distinct(&inputs, &outputs)?;
-    let dir = output::canonical(out_dir);
-    for (what, p) in inputs {
-        let c = output::canonical(p);
-        if c.parent() == Some(dir.as_path()) && c.extension().is_some_and(|e| e == "png") {
-            return Err(Error::Usage(format!(
-                "{what} {} is in out_dir {}, where compare writes its plots; choose another folder",
-                p.display(),
-                out_dir.display()
-            )));
-        }
-    }
-    std::fs::create_dir_all(out_dir).map_err(|e| Error::output(out_dir, e))?;
-    outs.iter()
-        .filter(|(_, p)| p.extension().is_some_and(|e| e != "png"))
-        .map(|(_, p)| OutputLock::acquire(p, command_line))
-        .collect()
+    let outcome = result.map_err(to_py_err)?;
+    serde_json::to_string(&outcome.metrics).map_err(|e| PyRuntimeError::new_err(e.to_string()))
 }
 
 /// The decimated trace (50 Hz, compare's plots' data) as

@@ -10,12 +10,12 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use imstwin::app;
-use imstwin::registry::Setup;
 use imstwin::control::{Command, JointController, Measurement, Reference, Telemetry};
 use imstwin::error::Error;
-use imstwin::log::Recorder;
 use imstwin::mujoco::Model;
-use imstwin::output::partial_path;
+use imstwin::output;
+use imstwin::registry::Setup;
+use imstwin::run::{RecorderSink, Run, Sink};
 use imstwin::scenario::LoadedScenario;
 use imstwin::sim::Twin;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
@@ -93,13 +93,6 @@ impl JointController for Agent {
     }
 }
 
-/// An episode's MCAP: written to NAME.partial, renamed when finished.
-struct Log {
-    recorder: Recorder,
-    partial: PathBuf,
-    dest: PathBuf,
-}
-
 struct Inner {
     /// The full model: the URDF's geometry in the episode logs.
     model: Model,
@@ -110,7 +103,10 @@ struct Inner {
     agent: String,
     joints: Vec<String>,
     steps: u64,
-    twin: Option<Twin>,
+    /// The episode: the library's run of the twin, its MCAP a sink.
+    run: Option<Run<'static>>,
+    /// The episode's outputs are not finished yet.
+    open: bool,
     status: u8,
     failure: Option<String>,
     slots: Vec<Arc<Mutex<Telemetry>>>,
@@ -118,9 +114,7 @@ struct Inner {
     commands: Vec<Command>,
     telemetry: Vec<Telemetry>,
     out: Option<String>,
-    log: Option<Log>,
     episode: u64,
-    wall_s: f64,
     command_line: String,
 }
 
@@ -128,9 +122,7 @@ impl Drop for Inner {
     /// An episode's MCAP is finished (marked interrupted) when the Sim goes
     /// away mid-episode, e.g. after an exception in the agent's loop.
     fn drop(&mut self) {
-        if self.twin.is_some() {
-            let _ = self.finish_log(true);
-        }
+        self.finish_episode(None);
     }
 }
 
@@ -156,8 +148,8 @@ fn lock(m: &Mutex<Inner>) -> PyResult<std::sync::MutexGuard<'_, Inner>> {
 type StepOut = (u8, Vec<f64>, Vec<f64>);
 
 impl Inner {
-    fn twin(&mut self) -> PyResult<&mut Twin> {
-        self.twin
+    fn run(&mut self) -> PyResult<&mut Run<'static>> {
+        self.run
             .as_mut()
             .ok_or_else(|| PyRuntimeError::new_err("Sim: call reset(seed) before step"))
     }
@@ -166,20 +158,15 @@ impl Inner {
     /// it: the sensors sampled, the commands awaited.
     fn advance(&mut self) -> Result<u8, Error> {
         let steps = self.steps;
-        let Some(twin) = self.twin.as_mut() else {
+        let Some(run) = self.run.as_mut() else {
             return Ok(FAILED);
         };
-        while twin.step_index() < steps && !twin.tick_next() {
-            twin.step()?;
-            if let Some(l) = self.log.as_mut() {
-                l.recorder
-                    .record(twin.sample())
-                    .map_err(|e| Error::output(&l.partial, e))?;
-            }
+        while run.twin().step_index() < steps && !run.twin().tick_next() {
+            run.step()?;
         }
         // At the end too: the final observation is the sensors at t = duration.
-        twin.begin_tick()?;
-        Ok(if twin.step_index() >= steps {
+        run.begin_tick()?;
+        Ok(if run.twin().step_index() >= steps {
             TRUNCATED
         } else {
             RUNNING
@@ -187,65 +174,66 @@ impl Inner {
     }
 
     /// The end of a step: a numerical failure ends the episode; then the
-    /// MCAP is finished when the episode ended.
+    /// episode's outputs are finished when it ended.
     fn settle(&mut self, r: Result<u8, Error>) -> PyResult<u8> {
+        let mut stopped = None;
         self.status = match r {
             Ok(s) => s,
             Err(e @ Error::Numerical { .. }) | Err(e @ Error::Mujoco(_)) => {
                 self.failure = Some(e.to_string());
+                stopped = Some(e);
                 FAILED
             }
             Err(e) => return Err(to_py_err(e)),
         };
         if self.status != RUNNING {
-            self.finish_log(false)?;
+            self.finish_episode(stopped);
         }
         Ok(self.status)
     }
 
     fn metrics(&self) -> PyResult<imstwin::sim::Metrics> {
-        let twin = self
-            .twin
+        let run = self
+            .run
             .as_ref()
             .ok_or_else(|| PyRuntimeError::new_err("Sim: no episode yet: call reset(seed)"))?;
-        let mut m = twin.metrics(&self.loaded.stem(), self.wall_s);
-        m.failure = self.failure.clone();
-        Ok(m)
+        Ok(run.metrics())
     }
 
-    /// Finish the episode's MCAP (if any): `interrupted` for an episode
-    /// cut short by a reset or close.
-    fn finish_log(&mut self, interrupted: bool) -> PyResult<()> {
-        let Some(l) = self.log.take() else {
-            return Ok(());
+    /// End the episode and finish its outputs (the MCAP renamed from
+    /// `.partial`), once: `stopped` says why it ended early; `None` for an
+    /// episode still running means it was cut short (a reset, a close, the
+    /// Sim dropped): interrupted. What an output lacks is said on stderr.
+    fn finish_episode(&mut self, stopped: Option<Error>) {
+        if !self.open {
+            return;
+        }
+        self.open = false;
+        let Some(run) = self.run.as_mut() else {
+            return;
         };
-        let mut metrics = self.metrics()?;
-        metrics.interrupted = interrupted && self.status == RUNNING;
-        let twin = self.twin()?;
-        let t = twin.time();
-        let mut r = l.recorder;
-        let done = (|| {
-            if metrics.failure.is_none() {
-                r.record(twin.final_sample()?)
-                    .map_err(|e| Error::output(&l.partial, e))?;
-            }
-            r.finish(t, &metrics)
-                .map_err(|e| Error::output(&l.partial, e))?;
-            std::fs::rename(&l.partial, &l.dest).map_err(|e| {
-                Error::output(
-                    &l.dest,
-                    format!("renaming {} onto it: {e}", l.partial.display()),
-                )
-            })
-        })();
-        done.map_err(to_py_err)
+        let stopped = match (stopped, self.status) {
+            (Some(e), _) => Some(e),
+            (None, RUNNING) => Some(Error::Interrupted {
+                time: run.twin().time(),
+            }),
+            (None, _) => None,
+        };
+        run.end(stopped);
+        let outcome = run.finish_outputs();
+        outcome.print_warnings();
+        if let Some(e) = &outcome.write_error {
+            output::eprint(&format!(
+                "imstwin: writing the episode's MCAP failed: {e}; the episode's metrics say so\n"
+            ));
+        }
     }
 
     fn observation(&self) -> StepOut {
         let mut obs = Vec::with_capacity(self.joints.len() * OBS_FIELDS.len());
         let mut truth =
             Vec::with_capacity(TRUTH_GLOBAL.len() + self.joints.len() * TRUTH_JOINT.len());
-        if let Some(twin) = self.twin.as_ref() {
+        if let Some(twin) = self.run.as_ref().map(Run::twin) {
             let s = twin.sample();
             for j in &s.joints {
                 let (m, r) = (&j.measurement, &j.controller_reference);
@@ -341,7 +329,8 @@ impl SimCore {
                 agent,
                 joints,
                 steps,
-                twin: None,
+                run: None,
+                open: false,
                 status: FAILED,
                 failure: None,
                 slots: Vec::new(),
@@ -349,9 +338,7 @@ impl SimCore {
                 commands: vec![Command::default(); n],
                 telemetry: vec![Telemetry::default(); n],
                 out,
-                log: None,
                 episode: 0,
-                wall_s: 0.0,
                 command_line,
             }),
         })
@@ -363,11 +350,9 @@ impl SimCore {
     fn reset(&self, py: Python<'_>, seed: Option<u64>) -> PyResult<StepOut> {
         let mut g = lock(&self.inner)?;
         let inner = &mut *g;
-        if inner.twin.is_some() {
-            inner.finish_log(true)?;
-        }
+        inner.finish_episode(None);
         // A failed build leaves no episode to step on.
-        inner.twin = None;
+        inner.run = None;
         inner.status = FAILED;
         let mut sc = inner.loaded.scenario.clone();
         if let Some(s) = seed {
@@ -389,34 +374,25 @@ impl SimCore {
             .map_err(|e| to_py_err(app::model_error(&inner.loaded.mjcf_path, e)))?;
         inner.episode += 1;
         inner.loaded.scenario.seed = sc.seed;
-        inner.log = match inner.out.clone() {
-            Some(o) => {
-                let dest = PathBuf::from(o.replace("{episode}", &inner.episode.to_string()));
-                let partial = partial_path(&dest);
-                let info = app::machine_info_for_logs(&twin, &inner.model);
-                let recorder = Recorder::create(
-                    &partial,
-                    &info,
-                    &inner.loaded,
-                    &inner.agent,
-                    &inner.command_line,
-                )
-                .map_err(|e| to_py_err(Error::output(&partial, e)))?;
-                Some(Log {
-                    recorder,
-                    partial,
-                    dest,
-                })
-            }
-            None => None,
-        };
-        inner.twin = Some(twin);
+        let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
+        if let Some(o) = &inner.out {
+            let dest = PathBuf::from(o.replace("{episode}", &inner.episode.to_string()));
+            sinks.push(Box::new(RecorderSink::new(
+                &dest,
+                &inner.loaded,
+                Some(&inner.model),
+                &inner.command_line,
+            )));
+        }
+        let mut run = Run::start(twin, sinks, &inner.loaded.stem(), None, None);
+        run.add_wall_s(started.elapsed().as_secs_f64());
+        inner.run = Some(run);
+        inner.open = true;
         inner.slots = slots;
         inner.nominal = nominal;
         inner.failure = None;
         inner.status = RUNNING;
         let r = py.detach(|| inner.advance());
-        inner.wall_s = started.elapsed().as_secs_f64();
         inner.settle(r)?;
         Ok(inner.observation())
     }
@@ -433,7 +409,7 @@ impl SimCore {
     ) -> PyResult<StepOut> {
         let mut g = lock(&self.inner)?;
         let inner = &mut *g;
-        inner.twin()?;
+        inner.run()?;
         let n = inner.joints.len();
         if inner.status != RUNNING {
             return Err(PyRuntimeError::new_err(format!(
@@ -474,20 +450,13 @@ impl SimCore {
                 }
             }
         }
-        let started = Instant::now();
         let r = py.detach(|| -> Result<u8, Error> {
-            let Some(twin) = inner.twin.as_mut() else {
+            let Some(run) = inner.run.as_mut() else {
                 return Ok(FAILED);
             };
-            twin.apply_commands(&inner.commands, &inner.telemetry)?;
-            if let Some(l) = inner.log.as_mut() {
-                l.recorder
-                    .record(twin.sample())
-                    .map_err(|e| Error::output(&l.partial, e))?;
-            }
+            run.apply_commands(&inner.commands, &inner.telemetry)?;
             inner.advance()
         });
-        inner.wall_s += started.elapsed().as_secs_f64();
         inner.settle(r)?;
         Ok(inner.observation())
     }
@@ -502,11 +471,9 @@ impl SimCore {
     /// the episode takes no more steps.
     fn close(&self) -> PyResult<()> {
         let mut g = lock(&self.inner)?;
-        if g.twin.is_some() {
-            g.finish_log(true)?;
-            if g.status == RUNNING {
-                g.status = CLOSED;
-            }
+        g.finish_episode(None);
+        if g.run.is_some() && g.status == RUNNING {
+            g.status = CLOSED;
         }
         Ok(())
     }
