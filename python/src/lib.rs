@@ -17,7 +17,7 @@ use std::sync::OnceLock;
 
 use imstwin::control::{Measurement as RsMeasurement, Reference as RsReference, Telemetry};
 use imstwin::error::Error;
-use imstwin::scenario::{self, LoadedScenario};
+use imstwin::scenario::LoadedScenario;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyInt};

@@ -1,12 +1,15 @@
 //! `run` and `compare` from Python: the CLI's step loop with built-in or
 //! Python controllers.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
 use imstwin::app;
+use imstwin::control::{
+    sanitize_command, Command, JointController, Measurement as RsMeasurement,
+    Reference as RsReference, Telemetry,
+};
 use imstwin::error::Error;
 use imstwin::mujoco::Model;
 use imstwin::registry::Setup;
@@ -14,13 +17,9 @@ use imstwin::run::{
     check_compare_outputs, compare_outputs, lock_compare_outputs, run_scenario, CompareEntry,
     CompareOptions, CompareOutcome, Controllers, Machine, RunOptions, RunOutcome, StopFlag,
 };
+use imstwin::scenario::LoadedScenario;
 use imstwin::sim::machine::joint_names;
 use imstwin::sim::ControllerFactory;
-use imstwin::control::{
-    sanitize_command, Command, JointController, Measurement as RsMeasurement,
-    Reference as RsReference, Telemetry,
-};
-use imstwin::scenario::LoadedScenario;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};

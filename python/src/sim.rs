@@ -362,16 +362,21 @@ impl SimCore {
         let mut slots = Vec::new();
         let mut nominal = Vec::new();
         let started = Instant::now();
-        let twin =
-            Twin::with_controllers(&inner.physics, &sc, &inner.agent, &file, &mut |s: &Setup| {
+        let twin = Twin::with_controllers(
+            &inner.physics,
+            &sc,
+            &inner.agent,
+            &file,
+            &mut |s: &Setup| {
                 let mut v = serde_json::to_value(s.nominal).map_err(|e| e.to_string())?;
                 v["dt_s"] = serde_json::json!(s.dt_s);
                 nominal.push(v);
                 let last = Arc::new(Mutex::new(Telemetry::default()));
                 slots.push(last.clone());
                 Ok(Box::new(Agent { last }))
-            })
-            .map_err(|e| to_py_err(app::model_error(&inner.loaded.mjcf_path, e)))?;
+            },
+        )
+        .map_err(|e| to_py_err(app::model_error(&inner.loaded.mjcf_path, e)))?;
         inner.episode += 1;
         inner.loaded.scenario.seed = sc.seed;
         let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
