@@ -22,7 +22,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
-JOINTS = ["boom", "arm", "bucket"]
+import json
+
+
+def joints_of(folder: Path) -> list[str]:
+    """The machine's actuated joints, in its order: the keys of the first
+    controller's metrics in compare's metrics.json."""
+    metrics = json.loads((folder / "metrics.json").read_text())
+    return list(next(iter(metrics.values()))["joints"])
 
 
 def main():
@@ -34,7 +41,8 @@ def main():
     runs = sorted(args.folder.glob("*.mcap"))
     if not runs:
         raise SystemExit(f"{args.folder}: no *.mcap (run `imstwin compare ... --out-dir {args.folder}`)")
-    fig, axes = plt.subplots(len(JOINTS), 1, sharex=True, figsize=(8, 7))
+    joints = joints_of(args.folder)
+    fig, axes = plt.subplots(len(joints), 1, sharex=True, figsize=(8, 7))
     funnel_drawn = set()
     for mcap in runs:
         controller = mcap.stem
@@ -42,7 +50,7 @@ def main():
         if not tables.is_dir():
             subprocess.run([args.imstwin, "export", str(mcap), "--format", "parquet",
                             "--out", str(tables)], check=True, stdout=subprocess.DEVNULL)
-        for ax, joint in zip(axes, JOINTS):
+        for ax, joint in zip(axes, joints):
             df = pd.read_parquet(tables / f"control.{joint}.parquet")
             ax.plot(df["t_s"], df[f"error_{args.unit}"], label=controller, lw=1)
             if args.unit == "mm" and joint not in funnel_drawn and df["funnel_upper_mm"].notna().any():
@@ -50,7 +58,7 @@ def main():
                 ax.plot(df["t_s"], df["funnel_lower_mm"], "k--", lw=0.8)
                 funnel_drawn.add(joint)
     unit = "mm (piston)" if args.unit == "mm" else "deg (joint)"
-    for ax, joint in zip(axes, JOINTS):
+    for ax, joint in zip(axes, joints):
         ax.set_ylabel(f"{joint} error [{unit.split()[0]}]")
         ax.grid(alpha=0.3)
     axes[0].legend(loc="upper right", fontsize=8)

@@ -26,7 +26,7 @@ use crate::output;
 use crate::run::{
     run_scenario, Controllers, Machine, Products, Run, RunOptions, Sink, SinkOutput, StopFlag,
 };
-use crate::scenario::{LoadedScenario, JOINTS};
+use crate::scenario::LoadedScenario;
 use crate::sim::{CylinderMap, JointIds, Twin};
 use serde::Serialize;
 use std::path::PathBuf;
@@ -246,6 +246,9 @@ impl JointController for Replay {
 
 /// What one recorded unlogged run gives the split.
 struct Recording {
+    /// The actuated joints, in the machine's order (the order of the
+    /// per-joint entries below).
+    joints: Vec<String>,
     /// Per step, per joint: piston position, speed [m, m/s].
     pistons: Vec<(f64, f64)>,
     /// Per tick step: the step index; per joint the command.
@@ -349,6 +352,7 @@ fn record_run(
         })
         .collect();
     let final_qpos = twin.data().qpos().to_vec();
+    let joints = twin.joints().iter().map(|j| j.name.clone()).collect();
     let gated = twin.data().contact_gating_counts().unwrap_or((0, 0));
     drop(run);
     let RecordingSink {
@@ -357,6 +361,7 @@ fn record_run(
         commands,
     } = rec;
     Ok(Recording {
+        joints,
         pistons,
         ticks,
         commands,
@@ -419,9 +424,10 @@ fn replay_control(
     let file = loaded.path.display().to_string();
     let n = rec.final_pressures.len();
     let mut factory = |s: &crate::registry::Setup| {
-        let j = JOINTS
+        let j = rec
+            .joints
             .iter()
-            .position(|&name| name == s.joint)
+            .position(|name| name == s.joint)
             .ok_or_else(|| format!("bench replay: unknown joint {}", s.joint))?;
         let commands: Vec<Command> = rec.commands.iter().skip(j).step_by(n).copied().collect();
         Ok(Box::new(Replay {
@@ -455,10 +461,7 @@ fn bare_step_us(
         d.private_model_mut()?.set_timestep(dt);
         d.set_contact_gating(gating);
         d.forward()?;
-        let ids: Vec<JointIds> = JOINTS
-            .iter()
-            .map(|j| JointIds::find(d.model(), j))
-            .collect::<std::result::Result<_, _>>()?;
+        let ids: Vec<JointIds> = crate::sim::discover_joints(d.model(), "the bench's model")?;
         for id in &ids {
             // four-bar: the holding force through the chain (the bucket
             // tendon spans the side link, not the bucket hinge).
@@ -645,7 +648,7 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
     check_stop()?;
     // One snapshot: the first (context creation included) and the next.
     let (snapshot_first_ms, snapshot_ms) = {
-        let glyphs = crate::app::cylinder_glyphs(&full, sc)?;
+        let glyphs = crate::app::cylinder_glyphs(&full, &loaded.mjcf_path, sc)?;
         let t0 = Instant::now();
         let mut r =
             crate::mujoco::render::Renderer::new(&full, sc.snapshots.width, sc.snapshots.height)?;

@@ -8,8 +8,8 @@ use crate::app::{
 };
 use crate::error::{Error, Result};
 use crate::output::{self, check_distinct, partial_path, AtomicFile, OutputLock};
-use crate::scenario::{LoadedScenario, Scenario, JOINTS};
-use crate::sim::Metrics;
+use crate::scenario::{LoadedScenario, Scenario};
+use crate::sim::{Metrics, Named};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -146,7 +146,8 @@ pub struct SweepSummary {
     pub interrupted: bool,
     /// Fraction of runs with at least one funnel violation on any joint.
     pub funnel_violation_rate: f64,
-    pub joints: BTreeMap<String, Stats>,
+    /// `JOINT_mae_deg` per actuated joint, in the machine's order.
+    pub joints: Named<Stats>,
     pub pump_kj: Stats,
     /// Wall time [s] (of a merge: the sum over its shards).
     pub wall_s: f64,
@@ -160,7 +161,7 @@ struct LineView {
 }
 #[derive(Deserialize)]
 struct MetricsView {
-    joints: BTreeMap<String, JointView>,
+    joints: Named<JointView>,
     energy: EnergyView,
     failure: Option<String>,
 }
@@ -216,7 +217,8 @@ fn parse_line(path: &Path, n: usize, text: &str) -> Result<LineView> {
 /// so a merge's summary is the unsharded sweep's.
 fn summarize_file(path: &Path, head: SummaryHead) -> Result<SweepSummary> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::output(path, e))?;
-    let mut mae: BTreeMap<&str, Vec<(usize, f64)>> = BTreeMap::new();
+    // Per joint (the lines' joints, in their order) its MAE of each run.
+    let mut mae: Vec<(String, Vec<(usize, f64)>)> = Vec::new();
     let mut pump = Vec::new();
     let (mut runs, mut failed, mut violated) = (0, 0, 0);
     for (n, l) in text.lines().enumerate() {
@@ -224,20 +226,20 @@ fn summarize_file(path: &Path, head: SummaryHead) -> Result<SweepSummary> {
         runs += 1;
         failed += usize::from(v.metrics.failure.is_some());
         violated += usize::from(v.metrics.joints.values().any(|j| j.funnel_violations > 0));
-        for j in JOINTS {
+        for j in v.metrics.joints.keys() {
+            if !mae.iter().any(|(name, _)| name == j) {
+                mae.push((j.clone(), Vec::new()));
+            }
+        }
+        for (j, values) in &mut mae {
             let m = v.metrics.joints.get(j).map_or(f64::NAN, |x| x.mae_deg);
-            mae.entry(j).or_default().push((v.run, m));
+            values.push((v.run, m));
         }
         pump.push((v.run, v.metrics.energy.pump_j / 1e3));
     }
-    let joints = JOINTS
+    let joints = mae
         .iter()
-        .map(|j| {
-            (
-                format!("{j}_mae_deg"),
-                stats(mae.get(j).map(Vec::as_slice).unwrap_or(&[])),
-            )
-        })
+        .map(|(j, values)| (format!("{j}_mae_deg"), stats(values)))
         .collect();
     Ok(SweepSummary {
         scenario: head.scenario,

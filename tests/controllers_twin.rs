@@ -6,7 +6,8 @@
 mod common;
 use common::*;
 use imstwin::app::{load_model, load_scenario};
-use imstwin::scenario::JOINTS;
+/// The shipped machine's actuated joints, in its order (mjcf/scene.xml).
+const JOINTS: [&str; 3] = ["boom", "arm", "bucket"];
 use imstwin::sim::{Metrics, Twin};
 
 fn metrics(controller: &str) -> Metrics {

@@ -200,7 +200,7 @@ fn the_dig_snapshot_shows_the_soil_and_the_payload() {
     while twin.time() < 8.8 {
         twin.step().unwrap();
     }
-    let glyphs = cylinder_glyphs(&model, &loaded.scenario).unwrap();
+    let glyphs = cylinder_glyphs(&model, &loaded.mjcf_path, &loaded.scenario).unwrap();
     let setup = twin.scene_setup().unwrap();
     let overlay = render_overlay(&setup, twin.sample());
     assert!(overlay.payload.is_some(), "the bucket is full at 8.8 s");

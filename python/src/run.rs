@@ -241,8 +241,8 @@ fn prepare(
     Ok((loaded, ctl))
 }
 
-/// The outcome of one run and the joint names, or the library's error.
-type Ran = Result<(RunOutcome, Vec<String>), Error>;
+/// The outcome of one run, or the library's error.
+type Ran = Result<RunOutcome, Error>;
 
 /// The full model (the URDF's geometry, the pictures), checked against the
 /// scenario, and the lean one the twin steps (the CLI's way: the same
@@ -271,7 +271,6 @@ fn run_one(
     let stop = failure.stop.clone();
     let result = py.detach(|| {
         let (model, lean) = load_models(loaded)?;
-        let names = joint_names(&model, &loaded.mjcf_path)?;
         let opts = RunOptions {
             mcap: out,
             progress: false,
@@ -300,7 +299,7 @@ fn run_one(
             }
         }?;
         outcome.print_warnings();
-        Ok::<_, Error>((outcome, names))
+        Ok::<_, Error>(outcome)
     });
     (result, failure.take())
 }
@@ -332,10 +331,10 @@ pub(crate) fn run_json(
     if let Some(e) = raised {
         return Err(e);
     }
-    let (outcome, names) = ran.map_err(to_py_err)?;
+    let outcome = ran.map_err(to_py_err)?;
     let mut value = serde_json::json!({ "metrics": outcome.metrics });
     if let Some(tr) = &outcome.trace {
-        value["trace"] = trace_json(tr, &names);
+        value["trace"] = trace_json(tr);
     }
     serde_json::to_string(&value).map_err(|e| PyRuntimeError::new_err(e.to_string()))
 }
@@ -463,9 +462,9 @@ pub(crate) fn compare_json(
 /// The decimated trace (50 Hz, compare's plots' data) as
 /// `{"t_s", "p_s_mpa", "joints": {name: {...}}}`. NaN (no return pressure)
 /// becomes null in JSON; the Python side turns it back into NaN.
-fn trace_json(tr: &imstwin::log::Trace, names: &[String]) -> serde_json::Value {
+fn trace_json(tr: &imstwin::log::Trace) -> serde_json::Value {
     let mut joints = serde_json::Map::new();
-    for (name, j) in names.iter().zip(&tr.joints) {
+    for (name, j) in tr.names.iter().zip(&tr.joints) {
         joints.insert(
             name.clone(),
             serde_json::json!({

@@ -5,20 +5,18 @@
 use crate::error::{Error, Result};
 use crate::mujoco::{MjError, Model, ObjKind};
 use crate::registry::CONTROLLERS;
-use crate::scenario::{self, LoadedScenario, JOINTS};
+use crate::scenario::{self, LoadedScenario};
 use std::path::{Path, PathBuf};
 
 /// Checks of the model against the scenario that the twin itself does not
-/// make: every cylinder tendon has a range (the stroke), and the snapshot
-/// camera exists when snapshots are asked for.
+/// make: the MJCF's actuated joints follow the cylinder name contract and
+/// each cylinder tendon has a range (the stroke), and the snapshot camera
+/// exists when snapshots are asked for.
 pub fn check_model(model: &Model, loaded: &LoadedScenario) -> Result<()> {
     let file = loaded.mjcf_path.display().to_string();
-    for j in JOINTS {
-        let name = format!("{j}_cyl");
-        let t = model
-            .id(ObjKind::Tendon, &name)
-            .map_err(|e| crate::run::model_error(&loaded.mjcf_path, e.into()))?;
-        if model.tendon_limited()[t] == 0 {
+    for ids in crate::sim::discover_joints(model, &file)? {
+        let name = model.name(ObjKind::Tendon, ids.tendon);
+        if model.tendon_limited()[ids.tendon] == 0 {
             return Err(Error::Inconsistent {
                 file,
                 message: format!(

@@ -82,7 +82,7 @@ pub fn snapshot(a: &SnapshotArgs) -> Result<()> {
             )));
         }
     }
-    let glyphs = cylinder_glyphs(&model, sc).map_err(|e| model_error(&mjcf, e))?;
+    let glyphs = cylinder_glyphs(&model, &mjcf, sc).map_err(|e| model_error(&mjcf, e))?;
     let _lock = OutputLock::acquire(&a.out, &command_line())?;
     let stopped = |t: f64| {
         Error::Stopped(format!(

@@ -1,6 +1,5 @@
 //! The plain-text summary of one run that `run` and `compare` print.
 
-use crate::scenario::JOINTS;
 use crate::sim::Metrics;
 
 /// A plain-text summary of one run.
@@ -10,9 +9,8 @@ pub fn summary_table(m: &Metrics) -> String {
         m.scenario, m.controller, m.duration_s, m.wall_s, m.realtime_factor
     );
     s += "joint    MAE[deg]  STD[deg]  ITAE[deg s]  max[deg]  funnel viol.  return p[MPa]  peak p[MPa]\n";
-    for j in JOINTS {
-        let jm = &m.joints[j];
-        let am = &m.actuators[&format!("{j}_cyl")];
+    // The joints and their cylinders pair up in the machine's order.
+    for ((j, jm), am) in m.joints.iter().zip(m.actuators.values()) {
         s += &format!(
             "{:<8} {:>8.4}  {:>8.4}  {:>11.3}  {:>8.4}  {:>12}  {:>13.3}  {:>11.2}\n",
             j,

@@ -4,7 +4,6 @@
 use super::plot::{bar_chart, line_plot, stacked_line_plots, Panel, Series};
 use super::trace::Trace;
 use super::LogError;
-use crate::scenario::JOINTS;
 use crate::sim::Metrics;
 use std::collections::BTreeMap;
 use std::fmt::Write;
@@ -31,9 +30,12 @@ pub fn table_markdown(all: &BTreeMap<String, Metrics>) -> String {
         "| joint | controller | MAE [deg] | STD [deg] | ITAE [deg s] | max [deg] | funnel violations | measured MAE [deg] |"
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
-    for j in JOINTS {
+    let (joints, actuators) = names(all.values());
+    for j in &joints {
         for (c, m) in all {
-            let jm = &m.joints[j];
+            let Some(jm) = m.joints.get(j) else {
+                continue;
+            };
             let _ = writeln!(
                 s,
                 "| {j} | {c} | {:.4} | {:.4} | {:.3} | {:.4} | {} | {:.4} |",
@@ -49,10 +51,11 @@ pub fn table_markdown(all: &BTreeMap<String, Metrics>) -> String {
     let _ = writeln!(s, "\n## Table 2: average return pressure\n");
     let _ = writeln!(s, "| actuator | controller | avg return pressure [MPa] | peak pressure [MPa] | return-edge throttle loss [kJ] |");
     let _ = writeln!(s, "|---|---|---|---|---|");
-    for j in JOINTS {
-        let a = format!("{j}_cyl");
+    for a in &actuators {
         for (c, m) in all {
-            let am = &m.actuators[&a];
+            let Some(am) = m.actuators.get(a) else {
+                continue;
+            };
             let _ = writeln!(
                 s,
                 "| {a} | {c} | {:.3} | {:.2} | {:.2} |",
@@ -88,30 +91,61 @@ pub fn table_markdown(all: &BTreeMap<String, Metrics>) -> String {
     s
 }
 
+/// The joints and the actuators of the machine the metrics are of, in
+/// its order (the first metrics' order; names only some have come after).
+fn names<'a>(metrics: impl Iterator<Item = &'a Metrics>) -> (Vec<String>, Vec<String>) {
+    let (mut joints, mut actuators) = (Vec::new(), Vec::new());
+    for m in metrics {
+        for j in m.joints.keys() {
+            if !joints.contains(j) {
+                joints.push(j.clone());
+            }
+        }
+        for a in m.actuators.keys() {
+            if !actuators.contains(a) {
+                actuators.push(a.clone());
+            }
+        }
+    }
+    (joints, actuators)
+}
+
 /// Tracking per joint, error against the funnel, chamber and return
-/// pressures, and energy per controller, as PNGs in `dir`.
+/// pressures, and energy per controller, as PNGs in `dir`: per joint of
+/// the traces (by name, in the first trace's order) `tracking_JOINT.png`,
+/// `error_funnel_JOINT.png`, `pressures_JOINT.png` ([`JOINT_PLOTS`]), and
+/// `energy.png`.
 pub fn plots(
     dir: &Path,
     traces: &[(String, Trace)],
     all: &BTreeMap<String, Metrics>,
 ) -> Result<(), LogError> {
     let size = (1200, 900);
-    for (j, joint) in JOINTS.iter().enumerate() {
+    let joints: Vec<String> = traces
+        .first()
+        .map(|(_, tr)| tr.names.clone())
+        .unwrap_or_default();
+    for joint in &joints {
+        // Each controller's signals of this joint.
+        let of: Vec<(&String, &Trace, &super::trace::JointTrace)> = traces
+            .iter()
+            .filter_map(|(c, tr)| tr.joint(joint).map(|jt| (c, tr, jt)))
+            .collect();
         // Tracking: the reference once, then each controller.
         let mut series = Vec::new();
-        if let Some((_, tr)) = traces.first() {
+        if let Some((_, tr, jt)) = of.first() {
             series.push(Series {
                 name: "reference",
                 xs: &tr.t,
-                ys: &tr.joints[j].q_ref_deg,
+                ys: &jt.q_ref_deg,
                 dashed: true,
             });
         }
-        for (c, tr) in traces {
+        for (c, tr, jt) in &of {
             series.push(Series {
                 name: c,
                 xs: &tr.t,
-                ys: &tr.joints[j].q_deg,
+                ys: &jt.q_deg,
                 dashed: false,
             });
         }
@@ -124,15 +158,14 @@ pub fn plots(
             (1200, 600),
         )?;
         // Error against the funnel, one panel per controller.
-        let names: Vec<String> = traces
+        let titles: Vec<String> = of
             .iter()
-            .map(|(c, _)| format!("{c}: piston error"))
+            .map(|(c, _, _)| format!("{c}: piston error"))
             .collect();
-        let panels: Vec<Panel> = traces
+        let panels: Vec<Panel> = of
             .iter()
-            .zip(&names)
-            .map(|((_, tr), title)| {
-                let jt = &tr.joints[j];
+            .zip(&titles)
+            .map(|((_, tr, jt), title)| {
                 let mut series = vec![Series {
                     name: "error",
                     xs: &tr.t,
@@ -168,27 +201,27 @@ pub fn plots(
             size,
         )?;
         // Pressures: chambers per controller, and the return side together.
-        let titles: Vec<String> = traces
+        let titles: Vec<String> = of
             .iter()
-            .map(|(c, _)| format!("{c}: chamber pressures"))
+            .map(|(c, _, _)| format!("{c}: chamber pressures"))
             .collect();
-        let mut panels: Vec<Panel> = traces
+        let mut panels: Vec<Panel> = of
             .iter()
             .zip(&titles)
-            .map(|((_, tr), title)| Panel {
+            .map(|((_, tr, jt), title)| Panel {
                 title,
                 y_label: "p [MPa]",
                 series: vec![
                     Series {
                         name: "p_A (cap)",
                         xs: &tr.t,
-                        ys: &tr.joints[j].p_a_mpa,
+                        ys: &jt.p_a_mpa,
                         dashed: false,
                     },
                     Series {
                         name: "p_B (rod)",
                         xs: &tr.t,
-                        ys: &tr.joints[j].p_b_mpa,
+                        ys: &jt.p_b_mpa,
                         dashed: false,
                     },
                 ],
@@ -197,24 +230,33 @@ pub fn plots(
         panels.push(Panel {
             title: "return-side pressure while moving",
             y_label: "p [MPa]",
-            series: traces
+            series: of
                 .iter()
-                .map(|(c, tr)| Series {
+                .map(|(c, tr, jt)| Series {
                     name: c,
                     xs: &tr.t,
-                    ys: &tr.joints[j].p_return_mpa,
+                    ys: &jt.p_return_mpa,
                     dashed: false,
                 })
                 .collect(),
         });
         stacked_line_plots(
             &dir.join(format!("pressures_{joint}.png")),
-            &format!("{joint}_cyl: pressures"),
+            &format!(
+                "{}: pressures",
+                traces
+                    .first()
+                    .and_then(|(_, tr)| tr.cylinder(joint))
+                    .unwrap_or(joint)
+            ),
             &panels,
             size,
         )?;
     }
-    // Energy per controller.
+    // Energy per controller (when there are metrics to draw).
+    if all.is_empty() {
+        return Ok(());
+    }
     let groups: Vec<&str> = all.keys().map(|s| s.as_str()).collect();
     let terms: Vec<(&str, Vec<f64>)> = vec![
         (
@@ -325,7 +367,8 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
     let _ = writeln!(s, "STD of |e| is the paper's STD as its own table reads (docs/reproduction.md, \"Which STD\"): compare the paper's STD with it.\n");
     let _ = writeln!(s, "| joint | controller | signal | MAE [deg] | STD of e [deg] | STD of \\|e\\| [deg] | ITAE [deg s] | max [deg] | paper MAE / STD / ITAE |");
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
-    for j in JOINTS {
+    let (joints, actuators) = names(per_seed.values().flatten());
+    for j in &joints {
         for (c, runs) in per_seed {
             for (sig, idx) in [("measured", [0, 1, 8, 2, 3]), ("true", [4, 5, 9, 6, 7])] {
                 let iv: Vec<String> = idx
@@ -338,7 +381,7 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
                 let paper = PAPER_TABLE1
                     .iter()
                     .find(|(pj, pc, _)| {
-                        *pj == j
+                        pj == j
                             && *pc == c
                             && sig == "measured"
                             && path_kind(&first.scenario) == "flat"
@@ -370,7 +413,7 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|");
     let b = &per_seed[&base];
-    for j in JOINTS {
+    for j in &joints {
         for (c, runs) in per_seed {
             if *c == base {
                 continue;
@@ -393,7 +436,7 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
                     .unwrap_or_else(|| "n/a".into());
                 let paper = PAPER_TABLE1
                     .iter()
-                    .filter(|(pj, _, _)| *pj == j)
+                    .filter(|(pj, _, _)| pj == j)
                     .map(|(_, _, v)| *v)
                     .collect::<Vec<_>>();
                 let paper = match col {
@@ -422,16 +465,16 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
         "| actuator | controller | avg return pressure | paper (C1 / without pressure control) |"
     );
     let _ = writeln!(s, "|---|---|---|---|");
-    for j in JOINTS {
-        let a = format!("{j}_cyl");
+    // The joints and their cylinders pair up in the machine's order.
+    for (j, a) in joints.iter().zip(&actuators) {
         for (c, runs) in per_seed {
             let x: Vec<f64> = runs
                 .iter()
-                .map(|m| m.actuators[&a].avg_return_pressure_mpa)
+                .map(|m| m.actuators[a].avg_return_pressure_mpa)
                 .collect();
             let paper = PAPER_TABLE2
                 .iter()
-                .find(|(pj, pk, _, _)| *pj == j && *pk == kind)
+                .find(|(pj, pk, _, _)| pj == j && *pk == kind)
                 .map(|(_, _, p1, p0)| match c.as_str() {
                     "c1" => format!("{p1}"),
                     "c1-no-rp" => format!("≈{p0}"),
@@ -442,7 +485,7 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
         }
     }
     let _ = writeln!(s, "\n### Energy [kJ] and saturation\n");
-    let _ = writeln!(s, "| controller | pump | efficiency [%] | mean supply pressure [MPa] | pump saturated [s] | throttle loss | return-edge loss (boom+arm+bucket) | valve saturated time boom/arm/bucket [s] | violations while saturated (total) |");
+    let _ = writeln!(s, "| controller | pump | efficiency [%] | mean supply pressure [MPa] | pump saturated [s] | throttle loss | return-edge loss ({}) | valve saturated time {} [s] | violations while saturated (total) |", joints.join("+"), joints.join("/"));
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
     for (c, runs) in per_seed {
         let pump: Vec<f64> = runs.iter().map(|m| m.energy.pump_j / 1e3).collect();
@@ -466,10 +509,10 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
                     / 1e3
             })
             .collect();
-        let sat: Vec<String> = JOINTS
+        let sat: Vec<String> = joints
             .iter()
             .map(|j| {
-                let x: Vec<f64> = runs.iter().map(|m| m.joints[*j].saturated_time_s).collect();
+                let x: Vec<f64> = runs.iter().map(|m| m.joints[j].saturated_time_s).collect();
                 format!("{:.2}", Interval::of(&x).mean)
             })
             .collect();
@@ -502,10 +545,11 @@ pub fn seeds_json(per_seed: &BTreeMap<String, Vec<Metrics>>) -> serde_json::Valu
     } else {
         per_seed.keys().next().cloned().unwrap_or_default()
     };
+    let (joints, _) = names(per_seed.values().flatten());
     let mut out = serde_json::Map::new();
     for (c, runs) in per_seed {
         let mut jm = serde_json::Map::new();
-        for j in JOINTS {
+        for j in &joints {
             let mut mm = serde_json::Map::new();
             for (k, (name, _)) in joint_metrics(&runs[0].joints[j]).iter().enumerate() {
                 let x = samples(runs, j, k);

@@ -25,13 +25,40 @@ pub struct JointTrace {
 #[derive(Debug, Clone, Default)]
 pub struct Trace {
     pub t: Vec<f64>,
-    /// One per actuated joint, in the machine's order.
+    /// The actuated joints' names, in the machine's order, their
+    /// cylinders' ...
+    pub names: Vec<String>,
+    pub cylinders: Vec<String>,
+    /// ... and their signals, in the same order.
     pub joints: Vec<JointTrace>,
     pub p_s_mpa: Vec<f64>,
     next_t: f64,
 }
 
 impl Trace {
+    /// An empty trace of the joints `names` (the machine's order, the
+    /// order of `Sample::joints`).
+    pub fn new(names: Vec<String>, cylinders: Vec<String>) -> Trace {
+        Trace {
+            joints: vec![JointTrace::default(); names.len()],
+            names,
+            cylinders,
+            ..Trace::default()
+        }
+    }
+
+    /// The signals of joint `name`.
+    pub fn joint(&self, name: &str) -> Option<&JointTrace> {
+        let k = self.names.iter().position(|n| n == name)?;
+        self.joints.get(k)
+    }
+
+    /// The cylinder of joint `name`.
+    pub fn cylinder(&self, name: &str) -> Option<&str> {
+        let k = self.names.iter().position(|n| n == name)?;
+        self.cylinders.get(k).map(String::as_str)
+    }
+
     pub fn record(&mut self, s: &Sample) {
         let t = s.t_s;
         if t + 1e-9 < self.next_t {

@@ -185,22 +185,13 @@ impl Writer {
             0,
             modified_ns(&loaded.path),
         )?;
-        if let Some(dir) = loaded.mjcf_path.parent() {
-            if let Ok(entries) = std::fs::read_dir(dir) {
-                let mut files: Vec<PathBuf> = entries
-                    .filter_map(|e| e.ok().map(|e| e.path()))
-                    .filter(|p| p.extension().is_some_and(|x| x == "xml"))
-                    .collect();
-                files.sort();
-                for f in files {
-                    if let Ok(bytes) = std::fs::read(&f) {
-                        let name = format!(
-                            "mjcf/{}",
-                            f.file_name().unwrap_or_default().to_string_lossy()
-                        );
-                        mcap.attach(&name, "application/xml", &bytes, 0, modified_ns(&f))?;
-                    }
-                }
+        for f in mjcf_files(&loaded.mjcf_path) {
+            if let Ok(bytes) = std::fs::read(&f) {
+                let name = format!(
+                    "mjcf/{}",
+                    f.file_name().unwrap_or_default().to_string_lossy()
+                );
+                mcap.attach(&name, "application/xml", &bytes, 0, modified_ns(&f))?;
             }
         }
 
@@ -511,6 +502,33 @@ impl Serve for Writer {
     fn written(&self) -> u64 {
         self.messages
     }
+}
+
+/// The MJCF file and every file it includes (`<include file="...">`,
+/// relative to the including file's folder), in file name order.
+fn mjcf_files(mjcf: &Path) -> Vec<PathBuf> {
+    let mut files = vec![mjcf.to_path_buf()];
+    let mut k = 0;
+    while k < files.len() {
+        let text = std::fs::read_to_string(&files[k]).unwrap_or_default();
+        let dir = files[k].parent().map(Path::to_path_buf).unwrap_or_default();
+        for part in text.split("<include").skip(1) {
+            let tag = part.split('>').next().unwrap_or("");
+            if let Some(name) = tag
+                .split("file=\"")
+                .nth(1)
+                .and_then(|r| r.split('"').next())
+            {
+                let f = dir.join(name);
+                if !files.contains(&f) {
+                    files.push(f);
+                }
+            }
+        }
+        k += 1;
+    }
+    files.sort_by_key(|f| f.file_name().map(|n| n.to_os_string()));
+    files
 }
 
 /// One frame transform.

@@ -8,8 +8,10 @@ use crate::error::{Error, Result};
 use crate::log::LogLevel;
 use crate::mujoco::render::{CylinderGlyph, Overlay, RenderSpec, RenderWorker};
 use crate::mujoco::{Model, ObjKind};
-use crate::scenario::{LoadedScenario, Scenario, JOINTS};
+use crate::scenario::{LoadedScenario, Scenario};
+use crate::sim::discover_joints;
 use crate::sim::{Metrics, SceneSetup, Twin};
+use std::path::Path;
 
 /// Renders the scenario's snapshots ([`RenderWorker`]).
 pub struct RenderSink {
@@ -45,7 +47,7 @@ impl RenderSink {
                 width: w,
                 height: h,
                 camera: Some(sc.snapshots.camera.clone()),
-                cylinders: cylinder_glyphs(full, sc)
+                cylinders: cylinder_glyphs(full, &loaded.mjcf_path, sc)
                     .map_err(|e| model_error(&loaded.mjcf_path, e))?,
             }),
             shots,
@@ -56,17 +58,21 @@ impl RenderSink {
     }
 }
 
-/// Barrel/rod glyphs for the three cylinders of a machine.
-pub fn cylinder_glyphs(model: &Model, scenario: &Scenario) -> Result<Vec<CylinderGlyph>> {
+/// Barrel/rod glyphs for the cylinders of the machine's actuated joints
+/// (`mjcf` names the model in messages).
+pub fn cylinder_glyphs(
+    model: &Model,
+    mjcf: &Path,
+    scenario: &Scenario,
+) -> Result<Vec<CylinderGlyph>> {
     let mut out = Vec::new();
-    for name in JOINTS {
-        let cyl = format!("{name}_cyl");
-        let t = model.id(ObjKind::Tendon, &cyl)?;
-        let [retracted, extended] = model.tendon_range()[t];
-        let c = &scenario.machine.actuator(name)?.cylinder;
+    for ids in discover_joints(model, &mjcf.display().to_string())? {
+        let name = model.name(ObjKind::Joint, ids.joint);
+        let [retracted, extended] = model.tendon_range()[ids.tendon];
+        let c = &scenario.machine.actuator(&name)?.cylinder;
         out.push(CylinderGlyph {
-            barrel_site: model.id(ObjKind::Site, &format!("{cyl}_barrel"))?,
-            rod_site: model.id(ObjKind::Site, &format!("{cyl}_rod"))?,
+            barrel_site: ids.barrel_site,
+            rod_site: ids.rod_site,
             barrel_radius: c.bore_m / 2.0 + 0.012,
             rod_radius: c.rod_m / 2.0,
             barrel_length: retracted - 0.06,

@@ -16,6 +16,12 @@ impl Sink for TraceSink {
         "trace"
     }
 
+    fn start(&mut self, twin: &Twin, _scene: Option<&crate::sim::SceneSetup>) -> Result<()> {
+        let info = twin.machine_info();
+        self.trace = Trace::new(info.joint_names.clone(), info.cylinder_names.clone());
+        Ok(())
+    }
+
     fn step(&mut self, twin: &Twin) -> Result<()> {
         self.trace.record(twin.sample());
         Ok(())

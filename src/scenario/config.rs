@@ -2,7 +2,7 @@
 //! defaults, so a short file works; units are in the key names or the doc
 //! comments.
 
-use super::joints::{JointParams, Joints, DEFAULT_JOINTS, MACHINE_KEYS};
+use super::joints::{builtin_joints, JointParams, Joints, MACHINE_KEYS};
 use super::nominal::NominalConfig;
 use super::Check;
 use super::ScenarioError;
@@ -15,11 +15,6 @@ use serde::de::{MapAccess, Visitor};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-
-/// The three joints of the shipped machine, in its order. Kept for the
-/// code that still holds arrays of three; the scenario's tables are maps
-/// keyed by joint name ([`DEFAULT_JOINTS`] are the ones with defaults).
-pub const JOINTS: [&str; 3] = ["boom", "arm", "bucket"];
 
 /// One experiment.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -89,8 +84,7 @@ impl Default for MachineConfig {
             edge_linearisation: EdgeLinearisation::default(),
             force_output: ForceOutput::default(),
             fluid: FluidParams::default(),
-            joints: DEFAULT_JOINTS
-                .iter()
+            joints: builtin_joints()
                 .filter_map(|j| ActuatorConfig::defaults_of(j).map(|a| (j.to_string(), a)))
                 .collect(),
         }
@@ -109,7 +103,7 @@ impl MachineConfig {
                 message: format!(
                     "joint `{name}` has no [machine.{name}] table and no built-in defaults \
                  (joints with defaults: {})",
-                    DEFAULT_JOINTS.join(", ")
+                    builtin_joints().collect::<Vec<_>>().join(", ")
                 ),
             })
     }
@@ -227,15 +221,23 @@ impl ActuatorConfig {
     }
 }
 
+/// The built-in hydraulic hardware of the shipped excavator front
+/// (`mjcf/scene.xml`), by the name of the joint it drives: a joint of one of
+/// these names takes it as its defaults; any other joint needs complete
+/// tables in the scenario.
+pub(super) const BUILTIN_ACTUATORS: [(&str, fn() -> ActuatorConfig); 3] = [
+    ("boom", ActuatorConfig::boom),
+    ("arm", ActuatorConfig::arm),
+    ("bucket", ActuatorConfig::bucket),
+];
+
 impl JointParams for ActuatorConfig {
     const KEY: &'static str = "machine";
     fn defaults_of(joint: &str) -> Option<Self> {
-        match joint {
-            "boom" => Some(Self::boom()),
-            "arm" => Some(Self::arm()),
-            "bucket" => Some(Self::bucket()),
-            _ => None,
-        }
+        BUILTIN_ACTUATORS
+            .iter()
+            .find(|(name, _)| *name == joint)
+            .map(|(_, make)| make())
     }
 }
 
@@ -657,7 +659,7 @@ impl Scenario {
             message: format!(
                 "the MJCF's joint needs this table: it has no built-in defaults (joints with \
                  defaults: {}); give a complete [{key}] table",
-                DEFAULT_JOINTS.join(", ")
+                builtin_joints().collect::<Vec<_>>().join(", ")
             ),
         };
         for n in model_joints {

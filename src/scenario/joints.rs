@@ -6,9 +6,18 @@ use crate::control::{C1Params, OpenLoopParams, PidParams};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-/// The joints with built-in defaults (the shipped excavator front), in the
-/// machine's order. Another joint needs complete tables in the scenario.
-pub const DEFAULT_JOINTS: [&str; 3] = ["boom", "arm", "bucket"];
+/// The joints with built-in defaults: those of the built-in hardware
+/// (the shipped excavator front's, `config.rs`), in its order. Another
+/// joint needs complete tables in the scenario.
+pub fn builtin_joints() -> impl Iterator<Item = &'static str> {
+    super::config::BUILTIN_ACTUATORS
+        .iter()
+        .map(|(name, _)| *name)
+}
+
+fn is_builtin(joint: &str) -> bool {
+    builtin_joints().any(|j| j == joint)
+}
 
 /// Keys of the machine table that are not joints (a joint may not be named
 /// like one of them).
@@ -43,14 +52,14 @@ impl JointParams for C1Params {
     /// Today the same gains on every known joint (the shipped scenarios tune
     /// them per joint); a joint-specific default goes here.
     fn defaults_of(joint: &str) -> Option<Self> {
-        DEFAULT_JOINTS.contains(&joint).then(C1Params::default)
+        is_builtin(joint).then(C1Params::default)
     }
 }
 
 impl JointParams for PidParams {
     const KEY: &'static str = "controller.pid";
     fn defaults_of(joint: &str) -> Option<Self> {
-        DEFAULT_JOINTS.contains(&joint).then(PidParams::default)
+        is_builtin(joint).then(PidParams::default)
     }
 }
 
@@ -58,9 +67,7 @@ impl JointParams for OpenLoopParams {
     const KEY: &'static str = "controller.open_loop";
     /// No schedule (both ports closed).
     fn defaults_of(joint: &str) -> Option<Self> {
-        DEFAULT_JOINTS
-            .contains(&joint)
-            .then(OpenLoopParams::default)
+        is_builtin(joint).then(OpenLoopParams::default)
     }
 }
 
@@ -73,8 +80,7 @@ impl<T: JointParams> Joints<T> {
     /// The built-in tables of every known joint.
     pub fn defaults() -> Self {
         Joints(
-            DEFAULT_JOINTS
-                .iter()
+            builtin_joints()
                 .filter_map(|j| T::defaults_of(j).map(|v| (j.to_string(), v)))
                 .collect(),
         )
@@ -92,7 +98,7 @@ impl<T: JointParams> Joints<T> {
                 message: format!(
                 "joint `{name}` has no table and no built-in defaults (joints with defaults: {}); \
                  give a complete [{}.{name}] table",
-                DEFAULT_JOINTS.join(", "),
+                builtin_joints().collect::<Vec<_>>().join(", "),
                 T::KEY
             ),
             })

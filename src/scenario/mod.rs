@@ -12,7 +12,7 @@ mod tree;
 
 pub use check::Check;
 pub use config::*;
-pub use joints::{JointParams, Joints, DEFAULT_JOINTS, MACHINE_KEYS, NOMINAL_KEYS};
+pub use joints::{builtin_joints, JointParams, Joints, MACHINE_KEYS, NOMINAL_KEYS};
 pub use nominal::{
     nominal_supply_pa, NominalConfig, NominalJoint, NominalShared, NOMINAL_BULK_MODULUS_AT_PA,
 };
@@ -348,7 +348,7 @@ fn refuse(user: &toml::Table, file: &str) -> Result<(), ScenarioError> {
                     ));
                 }
             }
-            if DEFAULT_JOINTS.contains(&name.as_str()) {
+            if builtin_joints().any(|j| j == name) {
                 continue;
             }
             if let Some(full) = &complete {
@@ -359,7 +359,7 @@ fn refuse(user: &toml::Table, file: &str) -> Result<(), ScenarioError> {
                             format!(
                                 "missing: joint `{name}` has no built-in defaults (joints with defaults: {}), \
                                  so [{key}] must give every key",
-                                DEFAULT_JOINTS.join(", ")
+                                builtin_joints().collect::<Vec<_>>().join(", ")
                             ),
                         ));
                     }

@@ -1,8 +1,7 @@
 //! The metrics JSON: the contract other tools read (see the scenarios
 //! issue and `docs/metrics.md`), and the accumulators behind it.
 
-use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 /// Running statistics of a tracking error signal e(t), sampled every
 /// physics step of length `dt`.
@@ -209,8 +208,10 @@ pub struct Metrics {
     pub seed: u64,
     pub duration_s: f64,
     pub sim: SimMetrics,
-    pub joints: BTreeMap<String, JointMetrics>,
-    pub actuators: BTreeMap<String, ActuatorMetrics>,
+    /// By joint name, in the machine's order (the MJCF's actuated joints).
+    pub joints: Named<JointMetrics>,
+    /// By cylinder (actuator) name, in the same order.
+    pub actuators: Named<ActuatorMetrics>,
     pub energy: EnergyMetrics,
     pub mechanical: MechanicalMetrics,
     pub wall_s: f64,
@@ -231,6 +232,126 @@ impl Metrics {
             realtime_factor: 0.0,
             ..self.clone()
         }
+    }
+}
+
+/// Values by name, kept in the order they were inserted (the machine's
+/// order of its joints); written as a JSON object in that order and read
+/// back in the order of the text.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Named<T>(Vec<(String, T)>);
+
+impl<T> Default for Named<T> {
+    fn default() -> Self {
+        Named(Vec::new())
+    }
+}
+
+impl<T> Named<T> {
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Set `name`'s value (in place if it has one, else at the end).
+    pub fn insert(&mut self, name: String, value: T) {
+        match self.0.iter_mut().find(|(n, _)| *n == name) {
+            Some(slot) => slot.1 = value,
+            None => self.0.push((name, value)),
+        }
+    }
+    pub fn get(&self, name: &str) -> Option<&T> {
+        self.0.iter().find(|(n, _)| n == name).map(|(_, v)| v)
+    }
+    pub fn contains_key(&self, name: &str) -> bool {
+        self.get(name).is_some()
+    }
+    /// `(name, value)` in order.
+    pub fn iter(&self) -> impl Iterator<Item = (&String, &T)> {
+        self.0.iter().map(|(n, v)| (n, v))
+    }
+    pub fn keys(&self) -> impl Iterator<Item = &String> {
+        self.0.iter().map(|(n, _)| n)
+    }
+    pub fn values(&self) -> impl Iterator<Item = &T> {
+        self.0.iter().map(|(_, v)| v)
+    }
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+}
+
+impl<T> std::ops::Index<&str> for Named<T> {
+    type Output = T;
+    fn index(&self, name: &str) -> &T {
+        self.get(name)
+            .unwrap_or_else(|| panic!("no entry named `{name}`"))
+    }
+}
+
+impl<T> std::ops::Index<&String> for Named<T> {
+    type Output = T;
+    fn index(&self, name: &String) -> &T {
+        &self[name.as_str()]
+    }
+}
+
+impl<T> FromIterator<(String, T)> for Named<T> {
+    fn from_iter<I: IntoIterator<Item = (String, T)>>(iter: I) -> Self {
+        let mut m = Named::new();
+        for (n, v) in iter {
+            m.insert(n, v);
+        }
+        m
+    }
+}
+
+impl<'a, T> IntoIterator for &'a Named<T> {
+    type Item = (&'a String, &'a T);
+    type IntoIter = std::iter::Map<
+        std::slice::Iter<'a, (String, T)>,
+        fn(&'a (String, T)) -> (&'a String, &'a T),
+    >;
+    fn into_iter(self) -> Self::IntoIter {
+        self.0.iter().map(|(n, v)| (n, v))
+    }
+}
+
+impl<T: Serialize> Serialize for Named<T> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut m = s.serialize_map(Some(self.0.len()))?;
+        for (n, v) in &self.0 {
+            m.serialize_entry(n, v)?;
+        }
+        m.end()
+    }
+}
+
+impl<'de, T: Deserialize<'de>> Deserialize<'de> for Named<T> {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V<T>(std::marker::PhantomData<T>);
+        impl<'de, T: Deserialize<'de>> serde::de::Visitor<'de> for V<T> {
+            type Value = Named<T>;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a map of names to values")
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                mut a: A,
+            ) -> Result<Named<T>, A::Error> {
+                let mut m = Named::new();
+                while let Some((k, v)) = a.next_entry::<String, T>()? {
+                    if m.contains_key(&k) {
+                        return Err(serde::de::Error::custom(format!("`{k}` is given twice")));
+                    }
+                    m.0.push((k, v));
+                }
+                Ok(m)
+            }
+        }
+        d.deserialize_map(V(std::marker::PhantomData))
     }
 }
 

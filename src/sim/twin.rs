@@ -25,7 +25,6 @@ use crate::error::{Error, Result};
 use crate::hydraulics::Circuit;
 use crate::mujoco::Data;
 use crate::scenario::Scenario;
-use std::collections::BTreeMap;
 
 /// Payload box of soil [m] (the heaped load of a 0.25 m^3 bucket) for its
 /// moments of inertia.
@@ -525,8 +524,8 @@ impl Twin {
     /// The metrics of the run so far.
     pub fn metrics(&self, scenario_name: &str, wall_s: f64) -> Metrics {
         let ledger = self.circuit.energy_ledger();
-        let mut joints = BTreeMap::new();
-        let mut actuators = BTreeMap::new();
+        let mut joints = Named::new();
+        let mut actuators = Named::new();
         for (j, joint) in self.joints.iter().enumerate() {
             joints.insert(
                 joint.name.clone(),
