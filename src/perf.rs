@@ -18,15 +18,15 @@
 //!   hydraulics and control: sample, metrics, ledgers, friction, sensors,
 //!   reference, bounds.
 
-use crate::app::{
-    find_shipped, load_model, load_physics_model, load_scenario, run_loaded_on, RunOptions,
-    StopFlag,
-};
+use crate::app::{find_shipped, load_model, load_physics_model, load_scenario};
 use crate::control::{Command, JointController, Measurement, Reference as PistonRef, Telemetry};
 use crate::error::{Error, Result};
 use crate::mujoco::{Data, Model};
 use crate::output;
-use crate::scenario::{LoadedScenario, JOINTS};
+use crate::run::{
+    run_scenario, Controllers, Machine, Products, Run, RunOptions, Sink, SinkOutput, StopFlag,
+};
+use crate::scenario::LoadedScenario;
 use crate::sim::{CylinderMap, JointIds, Twin};
 use serde::Serialize;
 use std::path::PathBuf;
@@ -68,7 +68,7 @@ pub struct BenchReport {
     /// step_us / bare_mj_step_us.
     pub overhead_ratio: f64,
     /// A whole run without logging through the same path as the logged
-    /// ones (`run_loaded_on`: twin built, run, metrics; best wall clock):
+    /// ones (`run::run_scenario`: twin built, run, metrics; best wall clock):
     /// the baseline the logged figures compare with.
     pub realtime_factor_unlogged_run: f64,
     /// Full MCAP logging (lean model steps, URDF from the full model),
@@ -246,6 +246,9 @@ impl JointController for Replay {
 
 /// What one recorded unlogged run gives the split.
 struct Recording {
+    /// The actuated joints, in the machine's order (the order of the
+    /// per-joint entries below).
+    joints: Vec<String>,
     /// Per step, per joint: piston position, speed [m, m/s].
     pistons: Vec<(f64, f64)>,
     /// Per tick step: the step index; per joint the command.
@@ -262,15 +265,8 @@ struct Recording {
     coupling: crate::scenario::Coupling,
 }
 
-/// Wall time [s], then (if recorded) per step and joint the piston
-/// position and speed, the tick steps, and per tick and joint the command.
-type RunTrace = (f64, Vec<(f64, f64)>, Vec<u64>, Vec<Command>);
-
-fn twin_run(twin: &mut Twin, steps: u64, record: bool, stop: &StopFlag) -> Result<RunTrace> {
-    let n = twin.joints().len();
-    let mut pistons = Vec::with_capacity(if record { steps as usize * n } else { 0 });
-    let mut ticks = Vec::new();
-    let mut commands = Vec::new();
+/// Wall time [s] of `steps` steps of `twin`.
+fn twin_run(twin: &mut Twin, steps: u64, stop: &StopFlag) -> Result<f64> {
     let t0 = Instant::now();
     for k in 0..steps {
         if k % 4096 == 0 && stop.load(Ordering::Relaxed) {
@@ -279,18 +275,43 @@ fn twin_run(twin: &mut Twin, steps: u64, record: bool, stop: &StopFlag) -> Resul
             ));
         }
         twin.step()?;
-        if record {
-            let s = twin.sample();
-            for j in &s.joints {
-                pistons.push((j.x_m, j.v_m_s));
-            }
-            if s.control_tick {
-                ticks.push(k);
-                commands.extend(s.joints.iter().map(|j| j.command));
-            }
-        }
     }
-    Ok((t0.elapsed().as_secs_f64(), pistons, ticks, commands))
+    Ok(t0.elapsed().as_secs_f64())
+}
+
+/// Per step and joint the piston position and speed, the tick steps, and
+/// per tick and joint the command: what the replays need of a run.
+#[derive(Default)]
+struct RecordingSink {
+    pistons: Vec<(f64, f64)>,
+    ticks: Vec<u64>,
+    commands: Vec<Command>,
+}
+
+impl Sink for RecordingSink {
+    fn name(&self) -> &'static str {
+        "bench recording"
+    }
+
+    fn step(&mut self, twin: &Twin) -> Result<()> {
+        let s = twin.sample();
+        for j in &s.joints {
+            self.pistons.push((j.x_m, j.v_m_s));
+        }
+        if s.control_tick {
+            self.ticks.push(twin.step_index() - 1);
+            self.commands.extend(s.joints.iter().map(|j| j.command));
+        }
+        Ok(())
+    }
+
+    fn finish(
+        &mut self,
+        _metrics: &crate::sim::Metrics,
+        _products: &Products,
+    ) -> Result<SinkOutput> {
+        Ok(SinkOutput::None)
+    }
 }
 
 fn record_run(
@@ -301,25 +322,59 @@ fn record_run(
 ) -> Result<Recording> {
     let sc = &loaded.scenario;
     let file = loaded.path.display().to_string();
-    let mut twin = Twin::new(lean, sc, &sc.controller.kind, &file)?;
+    let twin = Twin::new(lean, sc, &sc.controller.kind, &file)?;
     let circuit0 = twin.circuit().clone();
-    let (_, pistons, ticks, commands) = twin_run(&mut twin, steps, true, stop)?;
+    let coupling = sc.sim.coupling;
+    let mut rec = RecordingSink::default();
+    let mut run = Run::start(
+        twin,
+        vec![Box::new(&mut rec)],
+        &loaded.stem(),
+        Some(stop),
+        None,
+    );
+    run.to_end();
+    if let Some(e) = run.stopped() {
+        return Err(match e {
+            Error::Interrupted { .. } => Error::Stopped(
+                "bench stopped before its figures were complete; nothing printed".into(),
+            ),
+            other => Error::Numerical {
+                time: run.twin().time(),
+                message: other.to_string(),
+            },
+        });
+    }
+    debug_assert_eq!(run.twin().step_index(), steps);
+    let twin = run.twin();
     let n = twin.joints().len();
+    let final_pressures = (0..n)
+        .map(|j| {
+            let s = twin.circuit().actuator_state(j);
+            (s.p_a_pa, s.p_b_pa)
+        })
+        .collect();
+    let final_x = twin.piston_positions().to_vec();
+    let final_qpos = twin.data().qpos().to_vec();
+    let joints = twin.joints().iter().map(|j| j.name.clone()).collect();
+    let gated = twin.data().contact_gating_counts().unwrap_or((0, 0));
+    drop(run);
+    let RecordingSink {
+        pistons,
+        ticks,
+        commands,
+    } = rec;
     Ok(Recording {
+        joints,
         pistons,
         ticks,
         commands,
         circuit0,
-        final_pressures: (0..n)
-            .map(|j| {
-                let s = twin.circuit().actuator_state(j);
-                (s.p_a_pa, s.p_b_pa)
-            })
-            .collect(),
-        final_x: twin.piston_positions().to_vec(),
-        final_qpos: twin.data().qpos().to_vec(),
-        gated: twin.data().contact_gating_counts().unwrap_or((0, 0)),
-        coupling: sc.sim.coupling,
+        final_pressures,
+        final_x,
+        final_qpos,
+        gated,
+        coupling,
     })
 }
 
@@ -387,10 +442,11 @@ fn replay_control(
     let sc = &loaded.scenario;
     let file = loaded.path.display().to_string();
     let n = rec.final_pressures.len();
-    let mut factory = |s: &crate::control::registry::Setup| {
-        let j = JOINTS
+    let mut factory = |s: &crate::registry::Setup| {
+        let j = rec
+            .joints
             .iter()
-            .position(|&name| name == s.joint)
+            .position(|name| name == s.joint)
             .ok_or_else(|| format!("bench replay: unknown joint {}", s.joint))?;
         let commands: Vec<Command> = rec.commands.iter().skip(j).step_by(n).copied().collect();
         Ok(Box::new(Replay {
@@ -398,7 +454,7 @@ fn replay_control(
         }) as Box<dyn JointController>)
     };
     let mut twin = Twin::with_controllers(lean, sc, &sc.controller.kind, &file, &mut factory)?;
-    let (wall, ..) = twin_run(&mut twin, steps, false, stop)?;
+    let wall = twin_run(&mut twin, steps, stop)?;
     if twin.data().qpos() != rec.final_qpos.as_slice() {
         return Err(Error::Numerical {
             time: twin.time(),
@@ -424,10 +480,7 @@ fn bare_step_us(
         d.private_model_mut()?.set_timestep(dt);
         d.set_contact_gating(gating);
         d.forward()?;
-        let ids: Vec<JointIds> = JOINTS
-            .iter()
-            .map(|j| JointIds::find(d.model(), j))
-            .collect::<std::result::Result<_, _>>()?;
+        let ids: Vec<JointIds> = crate::sim::discover_joints(d.model(), "the bench's model")?;
         for id in &ids {
             // four-bar: the holding force through the chain (the bucket
             // tendon spans the side link, not the bucket hinge).
@@ -448,7 +501,7 @@ fn bare_step_us(
     Ok(best / steps as f64 * 1e6)
 }
 
-/// Best wall time [s] of `reps` runs through `run_loaded_on`.
+/// Best wall time [s] of `reps` runs through `run::run_scenario`.
 fn timed_runs(
     lean: &Model,
     full: &Model,
@@ -460,7 +513,11 @@ fn timed_runs(
     let mut loop_rtf = 0.0f64;
     for _ in 0..reps {
         let t0 = Instant::now();
-        let out = run_loaded_on(lean, full, loaded, opts);
+        let machine = Machine {
+            physics: lean,
+            full,
+        };
+        let out = run_scenario(&machine, loaded, opts, Controllers::Registry);
         let out = match out {
             Ok(o) => o,
             Err(e) => {
@@ -529,7 +586,7 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
         check_stop()?;
         let file = loaded.path.display().to_string();
         let mut twin = Twin::new(&lean, sc, &sc.controller.kind, &file)?;
-        let (wall, ..) = twin_run(&mut twin, steps, false, &stop)?;
+        let wall = twin_run(&mut twin, steps, &stop)?;
         best = best.min(wall);
     }
     let step_us = best / steps as f64 * 1e6;
@@ -586,7 +643,7 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
         check_stop()?;
         let file = loaded2.path.display().to_string();
         let mut twin = Twin::new(&lean, &loaded2.scenario, &sc.controller.kind, &file)?;
-        let (wall, ..) = twin_run(&mut twin, steps2, false, &stop)?;
+        let wall = twin_run(&mut twin, steps2, &stop)?;
         best2 = best2.min(wall);
     }
     let bare_us_2ms = bare_step_us(&lean, 0.002, steps2, reps, true, &stop)?;
@@ -610,7 +667,7 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
     check_stop()?;
     // One snapshot: the first (context creation included) and the next.
     let (snapshot_first_ms, snapshot_ms) = {
-        let glyphs = crate::app::cylinder_glyphs(&full, sc)?;
+        let glyphs = crate::app::cylinder_glyphs(&full, &loaded.mjcf_path, sc)?;
         let t0 = Instant::now();
         let mut r =
             crate::mujoco::render::Renderer::new(&full, sc.snapshots.width, sc.snapshots.height)?;

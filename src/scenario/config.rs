@@ -3,7 +3,7 @@
 //! comments.
 
 use super::as_built::{Build, Drawer, Tolerances};
-use super::joints::{JointParams, Joints, DEFAULT_JOINTS, MACHINE_KEYS};
+use super::joints::{builtin_joints, JointParams, Joints, MACHINE_KEYS};
 use super::nominal::NominalConfig;
 use super::Check;
 use super::ScenarioError;
@@ -16,11 +16,6 @@ use serde::de::{MapAccess, Visitor};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-
-/// The three joints of the shipped machine, in its order. Kept for the
-/// code that still holds arrays of three; the scenario's tables are maps
-/// keyed by joint name ([`DEFAULT_JOINTS`] are the ones with defaults).
-pub const JOINTS: [&str; 3] = ["boom", "arm", "bucket"];
 
 /// One experiment.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -97,8 +92,7 @@ impl Default for MachineConfig {
             fluid: FluidParams::default(),
             build: Build::default(),
             tolerances: Tolerances::default(),
-            joints: DEFAULT_JOINTS
-                .iter()
+            joints: builtin_joints()
                 .filter_map(|j| ActuatorConfig::defaults_of(j).map(|a| (j.to_string(), a)))
                 .collect(),
         }
@@ -117,7 +111,7 @@ impl MachineConfig {
                 message: format!(
                     "joint `{name}` has no [machine.{name}] table and no built-in defaults \
                  (joints with defaults: {})",
-                    DEFAULT_JOINTS.join(", ")
+                    builtin_joints().collect::<Vec<_>>().join(", ")
                 ),
             })
     }
@@ -272,15 +266,23 @@ impl ActuatorConfig {
     }
 }
 
+/// The built-in hydraulic hardware of the shipped excavator front
+/// (`mjcf/scene.xml`), by the name of the joint it drives: a joint of one of
+/// these names takes it as its defaults; any other joint needs complete
+/// tables in the scenario.
+pub(super) const BUILTIN_ACTUATORS: [(&str, fn() -> ActuatorConfig); 3] = [
+    ("boom", ActuatorConfig::boom),
+    ("arm", ActuatorConfig::arm),
+    ("bucket", ActuatorConfig::bucket),
+];
+
 impl JointParams for ActuatorConfig {
     const KEY: &'static str = "machine";
     fn defaults_of(joint: &str) -> Option<Self> {
-        match joint {
-            "boom" => Some(Self::boom()),
-            "arm" => Some(Self::arm()),
-            "bucket" => Some(Self::bucket()),
-            _ => None,
-        }
+        BUILTIN_ACTUATORS
+            .iter()
+            .find(|(name, _)| *name == joint)
+            .map(|(_, make)| make())
     }
 }
 
@@ -395,9 +397,6 @@ impl Default for ControllerConfig {
         }
     }
 }
-
-/// The controller kinds `kind` may name.
-pub use crate::control::registry::CONTROLLERS;
 
 /// The reference motion.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
@@ -718,7 +717,7 @@ impl Scenario {
             message: format!(
                 "the MJCF's joint needs this table: it has no built-in defaults (joints with \
                  defaults: {}); give a complete [{key}] table",
-                DEFAULT_JOINTS.join(", ")
+                builtin_joints().collect::<Vec<_>>().join(", ")
             ),
         };
         for n in model_joints {
@@ -775,12 +774,6 @@ impl Scenario {
             self.machine.tank_pressure_pa,
             0.0,
             2.0e6,
-        );
-        c.require(
-            CONTROLLERS.contains(&self.controller.kind.as_str()),
-            "controller.kind",
-            format!("\"{}\"", self.controller.kind),
-            format!("allowed: {}", CONTROLLERS.join(", ")),
         );
         self.machine.tolerances.validate(c);
         for (name, a) in &self.machine.joints {

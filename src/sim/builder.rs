@@ -11,15 +11,16 @@ use super::disturbance::payload_mass;
 use super::friction::FrictionLinearisation;
 use super::kinematics::set_pose;
 use super::ledger::MechLedger;
-use super::machine::{actuated_joints, ActuatedJoint, MachineInfo};
+use super::machine::{actuated_joints, ActuatedJoint};
 use super::reference::Reference;
 use super::sample::{BodyPose, JointSample, Sample};
 use super::twin::{energy_of, piston_reference, set_payload, Twin};
-use crate::control::registry::{self, Setup};
 use crate::control::{JointController, JointSensors, JointState, Measurement, PlantNominal};
+use crate::description::MachineInfo;
 use crate::error::{Error, Result};
 use crate::hydraulics::{ActuatorParams, Circuit, CircuitParams};
 use crate::mujoco::{Data, Model, ObjKind};
+use crate::registry::{self, Setup};
 use crate::scenario::{ActuatorConfig, JointWaypoint, MachineDraw, Scenario, TrajectoryConfig};
 use std::path::Path;
 
@@ -260,19 +261,20 @@ impl Twin {
         }
 
         let mut info = MachineInfo::new(data.model(), &joints);
-        info.build = MachineDraw::record(
+        let build = MachineDraw::record(
             scenario.machine.build,
             scenario.seed,
             &fluid,
             &built_joints,
             &link_masses,
         );
+        info.build = serde_json::to_value(&build).unwrap_or_default();
         // log: joint effort/velocity limits for the URDF, from the hydraulics.
         let maps: Vec<(&str, &crate::sim::CylinderMap)> =
             joints.iter().map(|j| (j.name.as_str(), &j.map)).collect();
-        crate::log::urdf::set_joint_limits(
+        crate::description::set_joint_limits(
             &mut info.bodies,
-            &crate::log::urdf::hydraulic_joint_limits(scenario, &maps),
+            &super::machine::hydraulic_joint_limits(scenario, &maps),
         );
         let sample = Sample {
             joints: vec![JointSample::default(); n],
@@ -288,6 +290,7 @@ impl Twin {
             friction: FrictionLinearisation::new(model.dof_damping().to_vec(), n),
             data,
             info,
+            build,
             reference,
             circuit,
             controllers,

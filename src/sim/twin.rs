@@ -9,7 +9,7 @@ use super::disturbance::{payload_inertia, payload_mass, soil_force, SoilCut};
 use super::friction::FrictionLinearisation;
 use super::kinematics::{CylinderMap, JointIds};
 use super::ledger::MechLedger;
-use super::machine::{passive_hinges, ActuatedJoint, MachineInfo};
+use super::machine::{passive_hinges, ActuatedJoint};
 use super::metrics::*;
 use super::reference::Reference;
 use super::sample::{
@@ -20,11 +20,11 @@ use crate::control::{
     self, Command, JointController, JointSensors, JointState, Reference as PistonRef, Telemetry,
     TrueSignals,
 };
+use crate::description::MachineInfo;
 use crate::error::{Error, Result};
 use crate::hydraulics::Circuit;
 use crate::mujoco::Data;
 use crate::scenario::Scenario;
-use std::collections::BTreeMap;
 
 /// Payload box of soil [m] (the heaped load of a 0.25 m^3 bucket) for its
 /// moments of inertia.
@@ -34,6 +34,8 @@ pub struct Twin {
     pub(super) data: Data<'static>,
     pub(super) joints: Vec<ActuatedJoint>,
     pub(super) info: MachineInfo,
+    /// The machine as built (`[machine] build`), for the metrics.
+    pub(super) build: crate::scenario::MachineDraw,
     pub(super) reference: Reference,
     pub(super) circuit: Circuit,
     pub(super) controllers: Vec<Box<dyn JointController>>,
@@ -82,6 +84,10 @@ impl Twin {
     }
     pub fn data_mut(&mut self) -> &mut Data<'static> {
         &mut self.data
+    }
+    /// The scenario the twin runs.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
     }
     pub fn circuit(&self) -> &Circuit {
         &self.circuit
@@ -564,8 +570,8 @@ impl Twin {
     /// The metrics of the run so far.
     pub fn metrics(&self, scenario_name: &str, wall_s: f64) -> Metrics {
         let ledger = self.circuit.energy_ledger();
-        let mut joints = BTreeMap::new();
-        let mut actuators = BTreeMap::new();
+        let mut joints = Named::new();
+        let mut actuators = Named::new();
         for (j, joint) in self.joints.iter().enumerate() {
             joints.insert(
                 joint.name.clone(),
@@ -622,7 +628,7 @@ impl Twin {
             interrupted: false,
             failure: None,
             imstwin_version: env!("CARGO_PKG_VERSION").to_string(),
-            machine: self.info.build.clone(),
+            machine: self.build.clone(),
         }
     }
 }
