@@ -1,10 +1,11 @@
 //! The commands behind the CLI (kept out of main.rs so tests can call them).
 
 use crate::error::{Error, Result};
+use crate::input::Inputs;
 use crate::log::{Recorder, Trace};
 use crate::mujoco::render::{CylinderGlyph, RenderSpec, RenderWorker, Renderer};
 use crate::mujoco::{Data, MjError, Model, ObjKind};
-use crate::output::{self, check_distinct, partial_path, OutputLock};
+use crate::output::{self, Destination};
 use crate::scenario::{self, LoadedScenario, Scenario, JOINTS};
 use crate::sim::{Metrics, Twin};
 use std::io::IsTerminal;
@@ -22,7 +23,10 @@ pub fn install_signal_handlers() -> StopFlag {
     let f = flag.clone();
     // A second installation fails (tests call this repeatedly); the flag
     // then never trips, which is what a test without signals wants.
-    let _ = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst));
+    if ctrlc::set_handler(move || f.store(true, Ordering::SeqCst)).is_ok() {
+        // Waits for a FIFO (an input or an output) end on it too.
+        crate::input::set_stop_flag(flag.clone());
+    }
     flag
 }
 
@@ -167,7 +171,7 @@ fn included_file(path: &Path, e: &MjError) -> Option<PathBuf> {
         .next()?
         .parse()
         .ok()?;
-    let text = std::fs::read_to_string(path).ok()?;
+    let text = crate::input::read_text(path, crate::input::MAX_TEXT_BYTES).ok()?;
     let l = text.lines().nth(line.checked_sub(1)?)?;
     let file = l.split("file=\"").nth(1)?.split('"').next()?;
     Some(path.parent().unwrap_or(Path::new(".")).join(file))
@@ -330,8 +334,11 @@ pub fn run_loaded_with_on(
     let file = loaded.path.display().to_string();
     let mut twin = Twin::with_controllers(physics, sc, &controller, &file, factory)
         .map_err(|e| model_error(&loaded.mjcf_path, e))?;
-    // The MCAP is written to NAME.partial and renamed onto NAME once finished.
-    let partial = opts.mcap.map(partial_path);
+    // The MCAP is written to NAME.partial and renamed onto NAME once
+    // finished (or, for a device or FIFO, kept in a temporary file and
+    // copied in): the output layer decides (`output.rs`).
+    let destination = opts.mcap.map(Destination::new).transpose()?;
+    let partial = destination.as_ref().map(|d| d.partial().to_path_buf());
     let mut write_error: Option<Error> = None;
     // perf: the URDF's geometry from the full model (the lean one lacks the
     // visual geoms); bodies, joints, limits and masses are the same.
@@ -498,6 +505,22 @@ pub fn run_loaded_with_on(
         }
     }
     let mut metrics = twin.metrics(&loaded.stem(), wall);
+    metrics.identity = Some(crate::identity::Identity::of(loaded));
+    // Every number the run reports is finite and physically bounded, or
+    // the run failed (a failed run's figures are marked already).
+    if !matches!(stopped, Some(Error::Numerical { .. } | Error::Mujoco(_))) {
+        if let Err(message) = crate::sim::limits::check_metrics(&metrics) {
+            let e = Error::Numerical {
+                time: twin.time(),
+                message,
+            };
+            if stopped.is_none() {
+                stopped = Some(e);
+            } else {
+                metrics.failure = Some(e.to_string());
+            }
+        }
+    }
     match &stopped {
         Some(Error::Interrupted { .. }) => metrics.interrupted = true,
         Some(e) => metrics.failure = Some(e.to_string()),
@@ -515,25 +538,22 @@ pub fn run_loaded_with_on(
     }
     let mut mcap_messages = 0;
     let mut mcap_partial = None;
-    if let (Some(r), Some(p), Some(dest)) = (recorder, &partial, opts.mcap) {
+    if let (Some(r), Some(p), Some(dest)) = (recorder, &partial, destination) {
         let finished = r
             .finish(twin.time(), &metrics)
             .map_err(|e| Error::output(p, e))
-            .and_then(|_| {
-                std::fs::rename(p, dest).map_err(|e| {
-                    Error::output(dest, format!("renaming {} onto it: {e}", p.display()))
-                })
-            });
+            .and_then(|_| mcap_message_count(p))
+            .and_then(|n| dest.commit().map(|_| n));
         match finished {
-            Ok(()) => mcap_messages = mcap_message_count(dest)?,
+            Ok(n) => mcap_messages = n,
             Err(e) => {
                 mark_write_failure(&mut metrics, &e);
                 write_error = Some(e);
-                mcap_partial = Some(p.clone());
+                mcap_partial = output::keep_partial(p);
             }
         }
     } else if write_error.is_some() {
-        mcap_partial = partial.clone().filter(|p| p.exists());
+        mcap_partial = partial.as_deref().and_then(output::keep_partial);
     }
     Ok(RunOutcome {
         metrics,
@@ -560,7 +580,8 @@ fn progress_bar(enabled: bool, duration: f64) -> Option<indicatif::ProgressBar> 
 
 /// The number of messages in a finished MCAP, from its statistics record.
 pub fn mcap_message_count(path: &Path) -> Result<u64> {
-    let bytes = std::fs::read(path).map_err(|e| Error::output(path, e))?;
+    let bytes = crate::input::read(path, crate::input::MAX_MCAP_BYTES)
+        .map_err(|e| Error::output(path, e))?;
     let summary = mcap::Summary::read(&bytes)
         .map_err(|e| Error::output(path, e))?
         .and_then(|s| s.stats)
@@ -592,6 +613,7 @@ pub struct RunArgs {
 
 pub fn run(a: &RunArgs) -> Result<()> {
     let loaded = load_scenario(&a.scenario, &a.set, a.controller.as_deref())?;
+    let inputs = Inputs::of_run(&loaded)?;
     let mut outputs: Vec<(&str, &Path)> = Vec::new();
     if let Some(p) = &a.out {
         outputs.push(("--out", p));
@@ -599,18 +621,11 @@ pub fn run(a: &RunArgs) -> Result<()> {
     if let Some(p) = &a.metrics {
         outputs.push(("--metrics", p));
     }
-    check_distinct(
-        &[("scenario", &loaded.path), ("MJCF", &loaded.mjcf_path)],
-        &outputs,
-    )?;
+    let cmd = command_line();
+    let _plan = output::plan(&inputs, &outputs, &cmd)?;
     let model = load_model(&loaded.mjcf_path)?;
     check_model(&model, &loaded)?;
     let physics = load_physics_model(&loaded.mjcf_path)?; // perf: lean steps
-    let cmd = command_line();
-    let _locks = outputs
-        .iter()
-        .map(|(_, p)| OutputLock::acquire(p, &cmd))
-        .collect::<Result<Vec<_>>>()?;
     let outcome = run_loaded_on(
         &physics,
         &model,
@@ -737,6 +752,9 @@ pub fn summary_table(m: &Metrics) -> String {
     s
 }
 
+/// Most seeds `compare --seeds` runs per controller.
+pub const MAX_SEEDS: usize = 1000;
+
 pub fn compare(
     scenario: &Path,
     controllers: &[String],
@@ -746,9 +764,11 @@ pub fn compare(
     stop: StopFlag,
     seeds: usize, // seeds: runs per controller on seeds base..base+N (1 = today's single run)
 ) -> Result<()> {
-    if seeds == 0 {
+    if seeds == 0 || seeds > MAX_SEEDS {
         // seeds:
-        return Err(Error::Usage("--seeds 0: allowed range is >= 1".into())); // seeds:
+        return Err(Error::Usage(format!(
+            "--seeds {seeds}: allowed range is [1, {MAX_SEEDS}] (every run's metrics are kept for the paired statistics; larger studies: `imstwin sweep`)"
+        ))); // seeds:
     }
     if controllers.is_empty() {
         return Err(Error::Usage(
@@ -779,41 +799,34 @@ pub fn compare(
             )
         })
         .collect();
-    for name in ["metrics.json", "table.md"] {
-        outs.push((format!("--out-dir's {name}"), out_dir.join(name)));
+    let mut names = vec!["metrics.json".to_string(), "table.md".to_string()];
+    if seeds > 1 {
+        names.push("seeds.json".into());
     }
-    for j in JOINTS {
-        let name = format!("tracking_{j}.png");
+    names.extend(crate::log::report::plot_names());
+    for name in names {
         outs.push((format!("--out-dir's {name}"), out_dir.join(name)));
     }
     let outputs: Vec<(&str, &Path)> = outs
         .iter()
         .map(|(w, p)| (w.as_str(), p.as_path()))
         .collect();
-    let inputs: [(&str, &Path); 2] = [("scenario", &loaded0.path), ("MJCF", &loaded0.mjcf_path)];
-    check_distinct(&inputs, &outputs)?;
-    // Plots are every PNG compare writes: no input may be a PNG in out_dir.
-    let dir = output::canonical(out_dir);
-    for (what, p) in inputs {
-        let c = output::canonical(p);
-        if c.parent() == Some(dir.as_path()) && c.extension().is_some_and(|e| e == "png") {
+    if let Ok(m) = std::fs::metadata(out_dir) {
+        if !m.is_dir() {
             return Err(Error::Usage(format!(
-                "{what} {} is in --out-dir {}, where compare writes its plots; choose another folder",
-                p.display(),
-                out_dir.display()
+                "--out-dir {}: is {}, not a folder",
+                out_dir.display(),
+                crate::input::kind_of(&m.file_type())
             )));
         }
     }
+    let inputs = Inputs::of_run(loaded0)?;
+    let cmd = command_line();
     let model = load_model(&loaded0.mjcf_path)?;
     check_model(&model, loaded0)?;
     let physics = load_physics_model(&loaded0.mjcf_path)?; // perf: lean steps
     std::fs::create_dir_all(out_dir).map_err(|e| Error::output(out_dir, e))?;
-    let cmd = command_line();
-    let _locks = outs
-        .iter()
-        .filter(|(_, p)| p.extension().is_some_and(|e| e != "png"))
-        .map(|(_, p)| OutputLock::acquire(p, &cmd))
-        .collect::<Result<Vec<_>>>()?;
+    let _plan = output::plan(&inputs, &outputs, &cmd)?;
     let mut all = std::collections::BTreeMap::new();
     let mut traces = Vec::new();
     let mut first_stop = None;
@@ -878,6 +891,9 @@ pub fn compare(
             break; // seeds:
         }
     }
+    // The runs compared are one experiment under each controller, run k
+    // of each on the same seed.
+    crate::identity::check_paired(&per_seed).map_err(Error::Sweep)?;
     let mut table = crate::log::report::table_markdown(&all);
     if seeds > 1 {
         table += &crate::log::report::seeds_markdown(&per_seed); // seeds:
@@ -929,11 +945,15 @@ pub fn snapshot(a: &SnapshotArgs) -> Result<()> {
             (None, default_scene()?)
         }
     };
-    let mut inputs: Vec<(&str, &Path)> = vec![("MJCF", &mjcf)];
-    if let Some(l) = &loaded {
-        inputs.push(("scenario", &l.path));
-    }
-    check_distinct(&inputs, &[("--out", &a.out)])?;
+    let inputs = match &loaded {
+        Some(l) => Inputs::of_run(l)?,
+        None => {
+            let mut i = Inputs::new();
+            i.add_model(&mjcf)?;
+            i
+        }
+    };
+    output::classify("--out", &a.out)?;
     let model = load_model(&mjcf)?;
     let default_sc;
     let sc = match &loaded {
@@ -971,7 +991,7 @@ pub fn snapshot(a: &SnapshotArgs) -> Result<()> {
         }
     }
     let glyphs = cylinder_glyphs(&model, sc).map_err(|e| model_error(&mjcf, e))?;
-    let _lock = OutputLock::acquire(&a.out, &command_line())?;
+    let _plan = output::plan(&inputs, &[("--out", &a.out)], &command_line())?;
     let interrupted = |t: f64| -> Result<()> {
         if a.stop.load(Ordering::Relaxed) {
             Err(Error::Stopped(format!(
@@ -1022,6 +1042,8 @@ pub fn snapshot(a: &SnapshotArgs) -> Result<()> {
 
 pub fn check(scenario: &Path, set: &[String]) -> Result<()> {
     let loaded = load_scenario(scenario, set, None)?;
+    // Every file the run would read is there and readable as a file.
+    Inputs::of_run(&loaded)?;
     let model = load_model(&loaded.mjcf_path)?;
     check_model(&model, &loaded)?;
     let file = loaded.path.display().to_string();

@@ -57,6 +57,7 @@ impl Error {
     /// 2 for the user's input, 1 for a failed run, 130 for an interrupt.
     pub fn exit_code(&self) -> i32 {
         match self {
+            Error::Scenario(ScenarioError::Interrupted { .. }) => 130,
             Error::Scenario(_)
             | Error::Usage(_)
             | Error::Model { .. }

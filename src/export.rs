@@ -254,7 +254,17 @@ pub fn table_name(topic: &str) -> String {
 /// returns the files written, in topic order.
 pub fn export(mcap_path: &Path, format: Format, out_dir: &Path) -> Result<Vec<PathBuf>> {
     let bad_input = |what: String| Error::Usage(format!("{}: {what}", mcap_path.display()));
-    let bytes = std::fs::read(mcap_path).map_err(|e| bad_input(format!("cannot read: {e}")))?;
+    // --out is a folder (or will be one): found before the MCAP is read.
+    if let Ok(m) = std::fs::metadata(out_dir) {
+        if !m.is_dir() {
+            return Err(Error::Usage(format!(
+                "--out {}: is {}, not a folder: export writes one table per channel into a folder",
+                out_dir.display(),
+                crate::input::kind_of(&m.file_type())
+            )));
+        }
+    }
+    let bytes = crate::input::read(mcap_path, crate::input::MAX_MCAP_BYTES)?;
     let stream = mcap::MessageStream::new(&bytes)
         .map_err(|e| bad_input(format!("not an MCAP file: {e}")))?;
     let mut tables: BTreeMap<String, Table> = BTreeMap::new();
@@ -302,10 +312,27 @@ pub fn export(mcap_path: &Path, format: Format, out_dir: &Path) -> Result<Vec<Pa
             .rows
             .sort_by_key(|row| row.first().and_then(Value::as_u64).unwrap_or(0));
     }
+    // Every table against the input (an MCAP named like a table in the
+    // folder) and each other, locked, before any is written.
+    let paths: Vec<(String, PathBuf)> = tables
+        .keys()
+        .map(|topic| {
+            (
+                format!("table of {topic}"),
+                out_dir.join(format!("{}.{}", table_name(topic), format.extension())),
+            )
+        })
+        .collect();
+    let mut inputs = crate::input::Inputs::new();
+    inputs.add("the MCAP", mcap_path);
     std::fs::create_dir_all(out_dir).map_err(|e| Error::output(out_dir, e))?;
+    let outputs: Vec<(&str, &Path)> = paths
+        .iter()
+        .map(|(w, p)| (w.as_str(), p.as_path()))
+        .collect();
+    let _plan = crate::output::plan(&inputs, &outputs, &crate::app::command_line())?;
     let mut written = Vec::new();
-    for (topic, table) in &tables {
-        let path = out_dir.join(format!("{}.{}", table_name(topic), format.extension()));
+    for (table, (_, path)) in tables.values().zip(paths) {
         match format {
             Format::Parquet => write_parquet(&path, table)?,
             Format::Csv => write_csv(&path, table)?,
@@ -384,7 +411,8 @@ fn write_parquet(path: &Path, table: &Table) -> Result<()> {
     use parquet::basic::{Compression, ZstdLevel};
     use parquet::file::properties::WriterProperties;
     let batch = record_batch(table)?;
-    let file = std::fs::File::create(path).map_err(|e| Error::output(path, e))?;
+    let mut out = crate::output::AtomicFile::create(path)?;
+    let file = out.file().try_clone().map_err(|e| Error::output(path, e))?;
     let props = WriterProperties::builder()
         .set_compression(Compression::ZSTD(ZstdLevel::default()))
         .build();
@@ -392,14 +420,15 @@ fn write_parquet(path: &Path, table: &Table) -> Result<()> {
         .map_err(|e| Error::output(path, e))?;
     writer.write(&batch).map_err(|e| Error::output(path, e))?;
     writer.close().map_err(|e| Error::output(path, e))?;
+    out.commit()?;
     Ok(())
 }
 
 /// RFC 4180 CSV: a header, `,` separators, fields with `,` `"` or line
 /// breaks quoted; null as an empty field; numbers as JSON writes them.
 fn write_csv(path: &Path, table: &Table) -> Result<()> {
-    let file = std::fs::File::create(path).map_err(|e| Error::output(path, e))?;
-    let mut w = std::io::BufWriter::new(file);
+    let mut out = crate::output::AtomicFile::create(path)?;
+    let mut w = std::io::BufWriter::new(out.file());
     let quote = |s: &str| {
         if s.contains([',', '"', '\n', '\r']) {
             format!("\"{}\"", s.replace('"', "\"\""))
@@ -419,5 +448,7 @@ fn write_csv(path: &Path, table: &Table) -> Result<()> {
             .collect();
         writeln!(w, "{}", line.join(",")).map_err(|e| Error::output(path, e))?;
     }
-    w.flush().map_err(|e| Error::output(path, e))
+    w.flush().map_err(|e| Error::output(path, e))?;
+    drop(w);
+    out.commit().map(|_| ())
 }

@@ -18,8 +18,11 @@ pub mod error;
 // export: MCAP -> Parquet/CSV tables (engineer LOG).
 pub mod export;
 pub mod hydraulics;
+pub mod identity;
+pub mod input;
 pub mod log;
 pub mod mujoco;
+pub mod numbers;
 pub mod output;
 pub mod perf;
 pub mod scenario;

@@ -154,6 +154,14 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // A write past `ulimit -f` fails with "File too large" (EFBIG) and is
+    // handled like a full disk (docs/errors.md), instead of the kernel's
+    // SIGXFSZ killing the process without a word.
+    // SAFETY: setting a standard signal's disposition to "ignore" before
+    // any thread is started.
+    unsafe {
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+    }
     let cli = Cli::parse();
     let stop = app::install_signal_handlers();
     // The environment's settings are input too: refused before any work.
@@ -261,11 +269,12 @@ fn command(cli: Cli, stop: app::StopFlag) -> Result<(), imstwin::Error> {
         Command::Check { scenario, set } => app::check(&scenario, &set),
         // export:
         Command::Export { file, format, out } => {
-            imstwin::export::export(&file, format, &out).map(|files| {
-                for f in files {
-                    println!("{}", f.display());
-                }
-            })
+            let files = imstwin::export::export(&file, format, &out)?;
+            let mut text = String::new();
+            for f in files {
+                text += &format!("{}\n", f.display());
+            }
+            output::print(&text)
         }
     }
 }

@@ -7,7 +7,9 @@ use crate::app::{
     check_model, command_line, load_physics_model, load_scenario, run_loaded, RunOptions, StopFlag,
 };
 use crate::error::{Error, Result};
-use crate::output::{self, check_distinct, partial_path, AtomicFile, OutputLock};
+use crate::identity::Identity;
+use crate::input::Inputs;
+use crate::output::{self, partial_path, AtomicFile};
 use crate::scenario::{LoadedScenario, Scenario, JOINTS};
 use crate::sim::Metrics;
 use rand::{RngExt, SeedableRng};
@@ -15,6 +17,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::io::{Read, Seek, SeekFrom, Write};
+
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -134,6 +137,9 @@ pub fn parse_shard(s: &str) -> Result<(usize, usize)> {
 /// The summary of a sweep (or of one shard), computed from its lines file.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct SweepSummary {
+    /// What produced the sweep (the same for every shard of it): `sweep
+    /// merge` refuses shards whose identities differ.
+    pub identity: Option<Identity>,
     /// The scenario's name (file stem).
     pub scenario: String,
     /// `--runs`: the size of the whole sweep.
@@ -144,18 +150,24 @@ pub struct SweepSummary {
     pub runs: usize,
     pub failed_runs: usize,
     pub interrupted: bool,
-    /// Fraction of runs with at least one funnel violation on any joint.
-    pub funnel_violation_rate: f64,
-    pub joints: BTreeMap<String, Stats>,
-    pub pump_kj: Stats,
+    /// No line was written (an interrupted shard): the statistics below
+    /// are null, not zeros.
+    #[serde(default)]
+    pub empty: bool,
+    /// Fraction of runs with at least one funnel violation on any joint
+    /// (null when empty).
+    pub funnel_violation_rate: Option<f64>,
+    pub joints: BTreeMap<String, Option<Stats>>,
+    pub pump_kj: Option<Stats>,
     /// Wall time [s] (of a merge: the sum over its shards).
     pub wall_s: f64,
 }
 
-/// What the summary needs from a line.
+/// What the summary and the merge need from a line.
 #[derive(Deserialize)]
 struct LineView {
     run: usize,
+    seed: u64,
     metrics: MetricsView,
 }
 #[derive(Deserialize)]
@@ -163,6 +175,8 @@ struct MetricsView {
     joints: BTreeMap<String, JointView>,
     energy: EnergyView,
     failure: Option<String>,
+    #[serde(default)]
+    identity: Option<Identity>,
 }
 #[derive(Deserialize)]
 struct JointView {
@@ -183,21 +197,22 @@ pub struct Stats {
     pub worst_run: usize,
 }
 
-fn stats(values: &[(usize, f64)]) -> Stats {
+/// The statistics of `values`, `None` for none (never invented zeros).
+fn stats(values: &[(usize, f64)]) -> Option<Stats> {
     if values.is_empty() {
-        return Stats::default();
+        return None;
     }
     let mut v: Vec<(usize, f64)> = values.to_vec();
     v.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
     let pct = |p: f64| v[((p * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)].1;
     let last = v[v.len() - 1];
-    Stats {
+    Some(Stats {
         mean: v.iter().map(|x| x.1).sum::<f64>() / v.len() as f64,
         p50: pct(0.5),
         p95: pct(0.95),
         worst: last.1,
         worst_run: last.0,
-    }
+    })
 }
 
 /// One line's run index, parsed.
@@ -211,24 +226,27 @@ fn parse_line(path: &Path, n: usize, text: &str) -> Result<LineView> {
     })
 }
 
-/// The statistics of a lines file (sorted or not: the statistics do not
-/// depend on the order). The same function serves `sweep` and `sweep merge`,
-/// so a merge's summary is the unsharded sweep's.
-fn summarize_file(path: &Path, head: SummaryHead) -> Result<SweepSummary> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::output(path, e))?;
+/// The statistics of lines files (sorted or not: the statistics do not
+/// depend on the order), streamed. The same function serves `sweep` (its
+/// stream of finished runs) and `sweep merge` (the shards), so a merge's
+/// summary is the unsharded sweep's.
+fn summarize_files(paths: &[&Path], head: SummaryHead) -> Result<SweepSummary> {
     let mut mae: BTreeMap<&str, Vec<(usize, f64)>> = BTreeMap::new();
     let mut pump = Vec::new();
     let (mut runs, mut failed, mut violated) = (0, 0, 0);
-    for (n, l) in text.lines().enumerate() {
-        let v = parse_line(path, n, l)?;
-        runs += 1;
-        failed += usize::from(v.metrics.failure.is_some());
-        violated += usize::from(v.metrics.joints.values().any(|j| j.funnel_violations > 0));
-        for j in JOINTS {
-            let m = v.metrics.joints.get(j).map_or(f64::NAN, |x| x.mae_deg);
-            mae.entry(j).or_default().push((v.run, m));
-        }
-        pump.push((v.run, v.metrics.energy.pump_j / 1e3));
+    for path in paths {
+        crate::input::for_each_line(path, |n, l, _| {
+            let v = parse_line(path, n, l)?;
+            runs += 1;
+            failed += usize::from(v.metrics.failure.is_some());
+            violated += usize::from(v.metrics.joints.values().any(|j| j.funnel_violations > 0));
+            for j in JOINTS {
+                let m = v.metrics.joints.get(j).map_or(f64::NAN, |x| x.mae_deg);
+                mae.entry(j).or_default().push((v.run, m));
+            }
+            pump.push((v.run, v.metrics.energy.pump_j / 1e3));
+            Ok(())
+        })?;
     }
     let joints = JOINTS
         .iter()
@@ -240,17 +258,15 @@ fn summarize_file(path: &Path, head: SummaryHead) -> Result<SweepSummary> {
         })
         .collect();
     Ok(SweepSummary {
+        identity: head.identity,
         scenario: head.scenario,
         runs_total: head.runs_total,
         shard: head.shard,
         runs,
         failed_runs: failed,
         interrupted: head.interrupted,
-        funnel_violation_rate: if runs == 0 {
-            0.0
-        } else {
-            violated as f64 / runs as f64
-        },
+        empty: runs == 0,
+        funnel_violation_rate: (runs > 0).then(|| violated as f64 / runs as f64),
         joints,
         pump_kj: stats(&pump),
         wall_s: head.wall_s,
@@ -258,6 +274,7 @@ fn summarize_file(path: &Path, head: SummaryHead) -> Result<SweepSummary> {
 }
 
 struct SummaryHead {
+    identity: Option<Identity>,
     scenario: String,
     runs_total: usize,
     shard: Option<String>,
@@ -270,22 +287,33 @@ pub fn summary_path(out: &Path) -> PathBuf {
     out.with_extension("summary.json")
 }
 
-/// Write the lines of `stream` (in completion order, each `(run, offset,
-/// length)` in `index`) sorted by run into `dest`, atomically.
-fn write_sorted(stream: &Path, index: &mut [(usize, u64, usize)], dest: &Path) -> Result<()> {
+/// One line of a lines file: (run, file, byte offset, length with its
+/// newline).
+type LineAt = (usize, usize, u64, usize);
+
+/// Write the lines `index` points at in `sources` (each `(run, source,
+/// offset, length)`), sorted by run, into `dest` through the output layer.
+fn write_sorted(sources: &[&Path], index: &mut [LineAt], dest: &Path) -> Result<()> {
     index.sort_by_key(|x| x.0);
-    let mut src = std::fs::File::open(stream).map_err(|e| Error::output(stream, e))?;
+    let mut files = sources
+        .iter()
+        .map(|p| std::fs::File::open(p).map_err(|e| Error::output(p, e)))
+        .collect::<Result<Vec<_>>>()?;
     let mut tmp = dest.as_os_str().to_os_string();
     tmp.push(".sorting");
     let mut out = AtomicFile::create_via(dest, Path::new(&tmp))?;
     let tmp = out.partial().to_path_buf();
     let mut w = std::io::BufWriter::new(out.file());
     let mut buf = Vec::new();
-    for &(_, off, len) in index.iter() {
+    for &(_, src, off, len) in index.iter() {
         buf.resize(len, 0);
-        src.seek(SeekFrom::Start(off))
-            .and_then(|_| src.read_exact(&mut buf))
-            .map_err(|e| Error::output(stream, e))?;
+        let f = &mut files[src];
+        f.seek(SeekFrom::Start(off))
+            .and_then(|_| f.read_exact(&mut buf))
+            .map_err(|e| Error::output(sources[src], e))?;
+        if buf.last() != Some(&b'\n') {
+            buf.push(b'\n');
+        }
         w.write_all(&buf).map_err(|e| Error::output(&tmp, e))?;
     }
     w.flush().map_err(|e| Error::output(&tmp, e))?;
@@ -304,6 +332,12 @@ fn plan(a: &SweepArgs) -> Result<(usize, usize, usize)> {
     if a.runs == 0 || a.runs > MAX_RUNS {
         return Err(Error::Usage(format!(
             "--runs {}: allowed range is [1, {MAX_RUNS}] (one JSON line of ~3 kB per run; shard larger sweeps)",
+            a.runs
+        )));
+    }
+    if n > a.runs {
+        return Err(Error::Usage(format!(
+            "--shard {k}/{n}: at most one shard per run: N is at most --runs = {} (a shard of no run would write nothing)",
             a.runs
         )));
     }
@@ -333,6 +367,7 @@ fn plan(a: &SweepArgs) -> Result<(usize, usize, usize)> {
 fn one_run(
     model: &crate::mujoco::Model,
     loaded: &LoadedScenario,
+    identity: &Identity,
     i: usize,
     stop: &StopFlag,
 ) -> Result<Option<SweepLine>> {
@@ -345,7 +380,7 @@ fn one_run(
         scenario,
         ..loaded.clone()
     };
-    let out = run_loaded(
+    let mut out = run_loaded(
         model,
         &run,
         &RunOptions {
@@ -360,6 +395,12 @@ fn one_run(
     if out.metrics.interrupted {
         return Ok(None);
     }
+    // The sweep's identity (its scenario before the draw, its seed) and
+    // the run's index: what produced this line.
+    out.metrics.identity = Some(Identity {
+        run: Some(i),
+        ..identity.clone()
+    });
     Ok(Some(SweepLine {
         run: i,
         seed,
@@ -371,11 +412,12 @@ fn one_run(
 pub fn sweep(a: &SweepArgs) -> Result<()> {
     let (k, n, jobs) = plan(a)?;
     let loaded = load_scenario(&a.scenario, &a.set, a.controller.as_deref())?;
+    let inputs = Inputs::of_run(&loaded)?;
+    let identity = Identity::of(&loaded);
+    // A device or FIFO as --out gets the lines; the summary has no folder
+    // beside it to go to and is printed only.
+    let through = output::classify("--out", &a.out)?.is_through();
     let summary_out = summary_path(&a.out);
-    check_distinct(
-        &[("scenario", &loaded.path), ("MJCF", &loaded.mjcf_path)],
-        &[("--out", &a.out), ("its summary", &summary_out)],
-    )?;
     // The lean physics model (no MCAP, no pictures in a sweep): the same
     // metrics as the full model, tests/speed.rs.
     let model = load_physics_model(&loaded.mjcf_path)?;
@@ -392,16 +434,26 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
     }
     // Open and check every output before the work.
     let cmd = command_line();
-    let _locks = [
-        OutputLock::acquire(&a.out, &cmd)?,
-        OutputLock::acquire(&summary_out, &cmd)?,
-    ];
-    let stream_path = partial_path(&a.out);
+    let mut outputs: Vec<(&str, &Path)> = vec![("--out", &a.out)];
+    if !through {
+        outputs.push(("its summary", &summary_out));
+    }
+    let _plan = output::plan(&inputs, &outputs, &cmd)?;
+    // The lines are streamed beside --out (or, for a device or FIFO, into
+    // a temporary file) and sorted into it at the end.
+    let sorted_dest = output::Destination::new(&a.out)?;
+    let stream_path = if through {
+        sorted_dest.partial().to_path_buf()
+    } else {
+        partial_path(&a.out)
+    };
+    drop(sorted_dest);
     let mut stream =
         std::fs::File::create(&stream_path).map_err(|e| Error::output(&stream_path, e))?;
-    let summary_file = AtomicFile::create(&summary_out)?;
-    drop(summary_file); // writable; written (again, atomically) at the end
-    let _ = std::fs::remove_file(partial_path(&summary_out));
+    if !through {
+        let summary_file = AtomicFile::create(&summary_out)?;
+        drop(summary_file); // writable (removed again); written at the end
+    }
 
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
@@ -412,12 +464,12 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
     let (tx, rx) = std::sync::mpsc::channel::<Result<Option<SweepLine>>>();
     let runs = a.runs;
     let only = a.only;
-    let mut index: Vec<(usize, u64, usize)> = Vec::new();
+    let mut index: Vec<LineAt> = Vec::new();
     let mut offset = 0_u64;
     let mut first_error: Option<Error> = None;
     let mut in_flight_lost = false;
     std::thread::scope(|scope| {
-        let (model, loaded, abort, stop) = (&model, &loaded, &abort, &a.stop);
+        let (model, loaded, abort, stop, identity) = (&model, &loaded, &abort, &a.stop, &identity);
         scope.spawn(move || {
             use rayon::prelude::*;
             pool.install(|| {
@@ -426,7 +478,7 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
                         let _ = tx.send(Ok(None));
                         return;
                     }
-                    let _ = tx.send(one_run(model, loaded, i, stop));
+                    let _ = tx.send(one_run(model, loaded, identity, i, stop));
                 };
                 match only {
                     Some(i) => work(i),
@@ -460,7 +512,7 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
                         .and_then(|_| stream.flush())
                     {
                         Ok(()) => {
-                            index.push((line.run, offset, text.len()));
+                            index.push((line.run, 0, offset, text.len()));
                             offset += text.len() as u64;
                         }
                         Err(e) => {
@@ -480,23 +532,25 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
     let wall = t0.elapsed().as_secs_f64();
     drop(stream);
     if let Some(e) = first_error {
-        output::eprint(&format!(
-            "imstwin: the sweep stopped; the {} runs finished before the error are in {}\n",
-            index.len(),
-            stream_path.display()
-        ));
+        match output::keep_partial(&stream_path) {
+            Some(p) => output::eprint(&format!(
+                "imstwin: the sweep stopped; the {} runs finished before the error are in {}\n",
+                index.len(),
+                p.display()
+            )),
+            None => output::eprint("imstwin: the sweep stopped before any run was written\n"),
+        }
         return Err(e);
     }
     let interrupted = in_flight_lost || a.stop.load(Ordering::Relaxed);
-    write_sorted(&stream_path, &mut index, &a.out)?;
-    let _ = std::fs::remove_file(&stream_path);
     let expected = match only {
         Some(_) => 1,
         None => shard_len(runs, k, n),
     };
-    let summary = summarize_file(
-        &a.out,
+    let summary = summarize_files(
+        &[&stream_path],
         SummaryHead {
+            identity: Some(identity.clone()),
             scenario: loaded.stem(),
             runs_total: runs,
             shard: (a.shard.is_some()).then(|| format!("{k}/{n}")),
@@ -504,15 +558,35 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
             wall_s: wall,
         },
     )?;
-    output::write_json(&summary_out, &summary)?;
+    write_sorted(&[&stream_path], &mut index, &a.out)?;
+    let _ = std::fs::remove_file(&stream_path);
     let text =
         serde_json::to_string_pretty(&summary).map_err(|e| Error::output(&summary_out, e))?;
-    output::print(&format!(
-        "{text}\nwrote {} ({} runs) and {}\n",
-        a.out.display(),
-        index.len(),
-        summary_out.display()
-    ))?;
+    let empty = if summary.empty {
+        "the summary is empty: no run finished\n"
+    } else {
+        ""
+    };
+    if through {
+        output::print(&format!(
+            "{text}\n{empty}wrote {} ({} runs); the summary is printed only (--out is {})\n",
+            a.out.display(),
+            index.len(),
+            crate::input::kind_of(
+                &std::fs::metadata(&a.out)
+                    .map_err(|e| Error::output(&a.out, e))?
+                    .file_type()
+            )
+        ))?;
+    } else {
+        output::write_json(&summary_out, &summary)?;
+        output::print(&format!(
+            "{text}\n{empty}wrote {} ({} runs) and {}\n",
+            a.out.display(),
+            index.len(),
+            summary_out.display()
+        ))?;
+    }
     if interrupted {
         return Err(Error::SweepInterrupted {
             finished: index.len(),
@@ -542,8 +616,10 @@ fn shard_len(runs: usize, k: usize, n: usize) -> usize {
 
 /// `sweep merge PARTS... --out S.jsonl`: the shards' lines in run order and
 /// their summary, exactly as the unsharded sweep writes them (wall times
-/// apart). Refuses shards of different sweeps, overlapping or missing
-/// shards, and interrupted or truncated shards.
+/// apart). Refuses shards of different sweeps (the identity of every
+/// shard and of every line, naming the field that differs), overlapping
+/// or missing shards, and interrupted or truncated shards. The shards are
+/// streamed: memory holds one line and a 32-byte index entry per run.
 pub fn merge(parts: &[PathBuf], out: &Path) -> Result<()> {
     if parts.is_empty() {
         return Err(Error::Usage(
@@ -551,34 +627,36 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<()> {
         ));
     }
     let out_summary = summary_path(out);
-    let mut inputs: Vec<(String, PathBuf)> = Vec::new();
+    let mut inputs = Inputs::new();
     for p in parts {
-        inputs.push((format!("shard {}", p.display()), p.clone()));
-        inputs.push((
-            format!("shard summary {}", summary_path(p).display()),
-            summary_path(p),
-        ));
+        inputs.add(&format!("shard {}", p.display()), p);
+        inputs.add(
+            &format!("shard summary {}", summary_path(p).display()),
+            &summary_path(p),
+        );
     }
-    let ins: Vec<(&str, &Path)> = inputs
-        .iter()
-        .map(|(w, p)| (w.as_str(), p.as_path()))
-        .collect();
-    check_distinct(&ins, &[("--out", out), ("its summary", &out_summary)])?;
+    let through = output::classify("--out", out)?.is_through();
     let mut heads = Vec::new();
     for p in parts {
         let sp = summary_path(p);
-        let text = std::fs::read_to_string(&sp).map_err(|e| {
-            Error::Usage(format!(
-                "{}: cannot read the shard's summary: {e}",
-                sp.display()
-            ))
+        let text = crate::input::read_text(&sp, crate::input::MAX_TEXT_BYTES).map_err(|e| {
+            Error::Usage(format!("{e} (the shard's summary, beside {})", p.display()))
         })?;
         let s: SweepSummary = serde_json::from_str(&text)
             .map_err(|e| Error::Usage(format!("{}: not a sweep summary: {e}", sp.display())))?;
         let (k, n) = match &s.shard {
-            Some(x) => parse_shard(x)?,
+            Some(x) => {
+                parse_shard(x).map_err(|e| Error::Usage(format!("{}: {e}", sp.display())))?
+            }
             None => (1, 1),
         };
+        if s.runs_total == 0 || s.runs_total > MAX_RUNS || n > s.runs_total {
+            return Err(Error::Usage(format!(
+                "{}: shard {k}/{n} of {} runs: a sweep has 1 to {MAX_RUNS} runs and at most one shard per run",
+                sp.display(),
+                s.runs_total
+            )));
+        }
         if s.interrupted {
             return Err(Error::Usage(format!(
                 "{}: shard {k}/{n} was interrupted ({} runs written); run it again",
@@ -586,17 +664,30 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<()> {
                 s.runs
             )));
         }
-        heads.push((p, s, k, n));
+        let Some(identity) = s.identity.clone() else {
+            return Err(Error::Usage(format!(
+                "{}: the shard's summary has no identity (what produced it): run the shard again",
+                sp.display()
+            )));
+        };
+        heads.push((p, s, identity, k, n));
     }
-    let (_, s0, _, n0) = &heads[0];
-    for (p, s, k, n) in &heads {
+    let (p0, s0, id0, _, n0) = &heads[0];
+    for (p, s, id, k, n) in &heads {
+        if let Some(m) = id.mismatch(id0) {
+            return Err(Error::Usage(format!(
+                "{}: shard {k}/{n} is not of the same sweep as {}: {m}",
+                p.display(),
+                p0.display()
+            )));
+        }
         if *n != *n0 || s.runs_total != s0.runs_total || s.scenario != s0.scenario {
             return Err(Error::Usage(format!(
                 "{}: shard {k}/{n} of {} runs of {} does not belong with {} (shard of {} runs of {} in {} parts)",
                 p.display(),
                 s.runs_total,
                 s.scenario,
-                heads[0].0.display(),
+                p0.display(),
                 s0.runs_total,
                 s0.scenario,
                 n0
@@ -604,7 +695,7 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<()> {
         }
     }
     let mut by_k: BTreeMap<usize, &PathBuf> = BTreeMap::new();
-    for (p, _, k, n) in &heads {
+    for (p, _, _, k, n) in &heads {
         if let Some(other) = by_k.insert(*k, p) {
             return Err(Error::Usage(format!(
                 "overlapping shards: {} and {} are both shard {k}/{n}",
@@ -613,29 +704,38 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<()> {
             )));
         }
     }
-    let missing: Vec<String> = (1..=*n0)
-        .filter(|k| !by_k.contains_key(k))
-        .map(|k| format!("{k}/{n0}"))
-        .collect();
-    if !missing.is_empty() {
+    if by_k.len() < *n0 {
+        // At most 10 named: the count says the rest.
+        let missing = *n0 - by_k.len();
+        let named: Vec<String> = (1..=*n0)
+            .filter(|k| !by_k.contains_key(k))
+            .take(10)
+            .map(|k| format!("{k}/{n0}"))
+            .collect();
+        let more = if missing > named.len() {
+            format!(" and {} more", missing - named.len())
+        } else {
+            String::new()
+        };
         return Err(Error::Usage(format!(
-            "missing shard(s) {}: a merge needs all {n0} shards",
-            missing.join(", ")
+            "missing shard(s) {}{more}: a merge needs all {n0} shards ({} given)",
+            named.join(", "),
+            by_k.len()
         )));
     }
     let runs_total = s0.runs_total;
     let cmd = command_line();
-    let _locks = [
-        OutputLock::acquire(out, &cmd)?,
-        OutputLock::acquire(&out_summary, &cmd)?,
-    ];
-    // Every line, checked against its shard, then written in run order.
-    let mut lines: Vec<(usize, String)> = Vec::with_capacity(runs_total.min(MAX_RUNS));
-    for (p, _, k, n) in &heads {
-        let text = std::fs::read_to_string(p)
-            .map_err(|e| Error::Usage(format!("{}: cannot read: {e}", p.display())))?;
+    let mut outputs: Vec<(&str, &Path)> = vec![("--out", out)];
+    if !through {
+        outputs.push(("its summary", &out_summary));
+    }
+    let _plan = output::plan(&inputs, &outputs, &cmd)?;
+    // Every line, checked against its shard and its identity, indexed.
+    let mut index: Vec<LineAt> = Vec::new();
+    for (src, (p, _, id, k, n)) in heads.iter().enumerate() {
         let mut count = 0;
-        for (no, l) in text.lines().enumerate() {
+        let mut offset = 0_u64;
+        crate::input::for_each_line(p, |no, l, len| {
             let v = parse_line(p, no, l)?;
             if v.run >= runs_total || v.run % n != k - 1 {
                 return Err(Error::Usage(format!(
@@ -645,9 +745,34 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<()> {
                     v.run
                 )));
             }
+            let line_id = v.metrics.identity.as_ref();
+            let mismatch = match line_id {
+                None => Some("it has no identity".to_string()),
+                Some(li) if li.run != Some(v.run) => {
+                    Some(format!("its identity is of run {:?}", li.run))
+                }
+                Some(li) => li.mismatch(id),
+            };
+            if let Some(m) = mismatch.or_else(|| {
+                (v.seed != run_seed(id.seed, v.run)).then(|| {
+                    format!(
+                        "its seed {} is not run {}'s of seed {}",
+                        v.seed, v.run, id.seed
+                    )
+                })
+            }) {
+                return Err(Error::Usage(format!(
+                    "{}: line {} (run {}) is not a line of this sweep: {m}",
+                    p.display(),
+                    no + 1,
+                    v.run
+                )));
+            }
+            index.push((v.run, src, offset, len as usize));
+            offset += len;
             count += 1;
-            lines.push((v.run, l.to_string()));
-        }
+            Ok(())
+        })?;
         if count != shard_len(runs_total, *k, *n) {
             return Err(Error::Usage(format!(
                 "{}: shard {k}/{n} has {count} lines, expected {} (truncated?)",
@@ -656,8 +781,8 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<()> {
             )));
         }
     }
-    lines.sort_by_key(|x| x.0);
-    for w in lines.windows(2) {
+    index.sort_by_key(|x| x.0);
+    for w in index.windows(2) {
         if w[0].0 == w[1].0 {
             return Err(Error::Usage(format!(
                 "run {} appears twice among the shards",
@@ -665,21 +790,11 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<()> {
             )));
         }
     }
-    let mut f = AtomicFile::create(out)?;
-    let tmp = f.partial().to_path_buf();
-    {
-        let mut w = std::io::BufWriter::new(f.file());
-        for (_, l) in &lines {
-            w.write_all(l.as_bytes())
-                .and_then(|_| w.write_all(b"\n"))
-                .map_err(|e| Error::output(&tmp, e))?;
-        }
-        w.flush().map_err(|e| Error::output(&tmp, e))?;
-    }
-    f.commit()?;
-    let summary = summarize_file(
-        out,
+    let sources: Vec<&Path> = heads.iter().map(|h| h.0.as_path()).collect();
+    let summary = summarize_files(
+        &sources,
         SummaryHead {
+            identity: Some(id0.clone()),
             scenario: s0.scenario.clone(),
             runs_total,
             shard: None,
@@ -687,12 +802,19 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<()> {
             wall_s: heads.iter().map(|h| h.1.wall_s).sum(),
         },
     )?;
-    output::write_json(&out_summary, &summary)?;
+    write_sorted(&sources, &mut index, out)?;
+    if !through {
+        output::write_json(&out_summary, &summary)?;
+    }
     output::print(&format!(
-        "merged {} shards: {} ({} runs) and {}\n",
+        "merged {} shards: {} ({} runs){}\n",
         heads.len(),
         out.display(),
-        lines.len(),
-        out_summary.display()
+        index.len(),
+        if through {
+            String::new()
+        } else {
+            format!(" and {}", out_summary.display())
+        }
     ))
 }

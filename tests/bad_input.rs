@@ -133,7 +133,7 @@ fn bad_override_is_refused() {
         "setrange",
         &base(""),
         &["sim.physics_dt=1.0"],
-        &["sim.physics_dt", "[0.00001, 0.01]"],
+        &["sim.physics_dt", "[1e-5, 0.01]"],
     );
     rejects(
         "settable",

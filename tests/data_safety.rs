@@ -572,8 +572,8 @@ fn a_sweep_whose_every_run_fails_exits_1() {
 [machine]
 mjcf = "{}"
 [machine.fluid]
-oil_bulk_modulus_pa = 1.0e12
-hose_bulk_modulus_pa = 1.0e12
+oil_bulk_modulus_pa = 1.0e10
+hose_bulk_modulus_pa = inf
 air_fraction = 0.0
 [machine.bucket.cylinder]
 dead_volume_a_m3 = 1.0e-6

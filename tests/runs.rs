@@ -566,8 +566,8 @@ fn an_unstable_configuration_stops_with_time_and_quantity_and_a_readable_mcap() 
 [machine]
 mjcf = "{}"
 [machine.fluid]
-oil_bulk_modulus_pa = 1.0e12
-hose_bulk_modulus_pa = 1.0e12
+oil_bulk_modulus_pa = 1.0e10
+hose_bulk_modulus_pa = inf
 air_fraction = 0.0
 [machine.bucket.cylinder]
 dead_volume_a_m3 = 1.0e-6

@@ -7,7 +7,6 @@
 //! points are left out (a line breaks at them), and empty or constant series
 //! still give a readable plot.
 
-use std::fs::File;
 use std::io::BufWriter;
 use std::ops::Range;
 use std::path::Path;
@@ -449,15 +448,19 @@ fn render_png(
     write_png(path, &rgb, width, height).map_err(|e| format!("writing '{title}' as PNG: {e}"))
 }
 
-/// Encodes 8-bit RGB pixels as a PNG file.
+/// Encodes 8-bit RGB pixels as a PNG file, through the output layer (a
+/// temporary file renamed onto `path`; never through a link to an input).
 fn write_png(path: &Path, rgb: &[u8], width: u32, height: u32) -> Result<(), String> {
-    let file = File::create(path).map_err(|e| e.to_string())?;
-    let mut encoder = png::Encoder::new(BufWriter::new(file), width, height);
-    encoder.set_color(png::ColorType::Rgb);
-    encoder.set_depth(png::BitDepth::Eight);
-    let mut writer = encoder.write_header().map_err(|e| e.to_string())?;
-    writer.write_image_data(rgb).map_err(|e| e.to_string())?;
-    writer.finish().map_err(|e| e.to_string())
+    let mut out = crate::output::AtomicFile::create(path).map_err(|e| e.to_string())?;
+    {
+        let mut encoder = png::Encoder::new(BufWriter::new(out.file()), width, height);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        let mut writer = encoder.write_header().map_err(|e| e.to_string())?;
+        writer.write_image_data(rgb).map_err(|e| e.to_string())?;
+        writer.finish().map_err(|e| e.to_string())?;
+    }
+    out.commit().map(|_| ()).map_err(|e| e.to_string())
 }
 
 /// Registers the embedded font once per process.

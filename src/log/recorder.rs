@@ -340,11 +340,15 @@ impl WriteMode {
     /// The mode [`Recorder::create`] uses: `IMSTWIN_MCAP_WRITER` = `thread`
     /// (or unset) or `inline` (to measure one against the other).
     pub fn from_env() -> Result<WriteMode, LogError> {
-        match std::env::var("IMSTWIN_MCAP_WRITER") {
-            Err(_) => Ok(WriteMode::Thread),
-            Ok(v) if v.is_empty() || v == "thread" => Ok(WriteMode::Thread),
-            Ok(v) if v == "inline" => Ok(WriteMode::Inline),
-            Ok(value) => Err(LogError::WriterMode { value }),
+        // A value that is not UTF-8 is a wrong value, not an unset one.
+        match std::env::var_os("IMSTWIN_MCAP_WRITER").map(|v| v.into_string()) {
+            None => Ok(WriteMode::Thread),
+            Some(Ok(v)) if v.is_empty() || v == "thread" => Ok(WriteMode::Thread),
+            Some(Ok(v)) if v == "inline" => Ok(WriteMode::Inline),
+            Some(Ok(value)) => Err(LogError::WriterMode { value }),
+            Some(Err(raw)) => Err(LogError::WriterMode {
+                value: format!("{} (not UTF-8)", raw.to_string_lossy()),
+            }),
         }
     }
 }

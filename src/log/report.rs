@@ -86,6 +86,18 @@ pub fn table_markdown(all: &BTreeMap<String, Metrics>) -> String {
 
 /// Tracking per joint, error against the funnel, chamber and return
 /// pressures, and energy per controller, as PNGs in `dir`.
+/// Every file [`plots`] writes in its folder.
+pub fn plot_names() -> Vec<String> {
+    let mut v = Vec::new();
+    for j in JOINTS {
+        v.push(format!("tracking_{j}.png"));
+        v.push(format!("error_funnel_{j}.png"));
+        v.push(format!("pressures_{j}.png"));
+    }
+    v.push("energy.png".into());
+    v
+}
+
 pub fn plots(
     dir: &Path,
     traces: &[(String, Trace)],

@@ -214,7 +214,20 @@ fn resolve_includes(doc: &mut Doc, e: usize, dir: &Path, depth: usize) -> Result
             if doc.files.iter().any(|(p, _)| p == &path) {
                 return Err(bad(&path, "included twice".into()));
             }
-            let text = std::fs::read_to_string(&path)
+            // MuJoCo opens includes by name: a FIFO would block it (and
+            // us, read here), a device would be read without end.
+            if let Ok(m) = std::fs::metadata(&path) {
+                if !m.file_type().is_file() {
+                    return Err(bad(
+                        &path,
+                        format!(
+                            "the MJCF include is {}, not a file (MuJoCo reads it by name)",
+                            crate::input::kind_of(&m.file_type())
+                        ),
+                    ));
+                }
+            }
+            let text = crate::input::read_text(&path, crate::input::MAX_TEXT_BYTES)
                 .map_err(|err| bad(&path, format!("cannot read the include: {err}")))?;
             doc.files.push((path.clone(), text));
             let roots = parse(doc, doc.files.len() - 1)?;
@@ -290,7 +303,7 @@ pub struct LeanReport {
 /// Rewrite the MJCF at `path` and its includes; returns (base name, text)
 /// per XML file for MuJoCo's virtual file system, and what was removed.
 pub fn lean_files_report(path: &Path) -> Result<(LeanFiles, LeanReport), MjError> {
-    let text = std::fs::read_to_string(path)
+    let text = crate::input::read_text(path, crate::input::MAX_TEXT_BYTES)
         .map_err(|e| bad(path, format!("cannot read the file: {e}")))?;
     let dir = path.parent().unwrap_or(Path::new("")).to_path_buf();
     let mut doc = Doc {
@@ -389,6 +402,117 @@ pub fn lean_files_report(path: &Path) -> Result<(LeanFiles, LeanReport), MjError
 /// [`lean_files_report`] without the report.
 pub fn lean_files(path: &Path) -> Result<LeanFiles, MjError> {
     lean_files_report(path).map(|(f, _)| f)
+}
+
+/// Every file MuJoCo 2.2.2 reads for the MJCF at `path`: the file, its
+/// `<include>`s (relative to the main file's folder) and the files its
+/// assets name (`<mesh>`, `<hfield>`, `<skin>` under `<compiler meshdir>`,
+/// `<texture>` under `texturedir`, both falling back to `assetdir`), each
+/// with what it is (`MJCF`, `MJCF include`, `mesh`, ...). An include or an
+/// asset that is not a regular file is an error: MuJoCo opens them by
+/// name, so a FIFO would block it and a device would be read without end.
+pub fn model_files(path: &Path) -> Result<Vec<(&'static str, PathBuf)>, MjError> {
+    if let Ok(m) = std::fs::metadata(path) {
+        if !m.file_type().is_file() {
+            return Err(MjError::Load {
+                path: path.display().to_string(),
+                message: format!(
+                    "the MJCF is {}, not a file (MuJoCo reads it by name)",
+                    crate::input::kind_of(&m.file_type())
+                ),
+            });
+        }
+    }
+    let text =
+        crate::input::read_text(path, crate::input::MAX_TEXT_BYTES).map_err(|e| MjError::Load {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+    let dir = path.parent().unwrap_or(Path::new("")).to_path_buf();
+    let mut doc = Doc {
+        files: vec![(path.to_path_buf(), text)],
+        elems: Vec::new(),
+    };
+    // The parser's messages say what they are about (not the lean model).
+    let plain = |e: MjError| match e {
+        MjError::Load { path, message } => MjError::Load {
+            path,
+            message: message.replacen("lean physics model: ", "", 1),
+        },
+        other => other,
+    };
+    let roots = parse(&mut doc, 0).map_err(plain)?;
+    for &r in &roots {
+        resolve_includes(&mut doc, r, &dir, 0).map_err(plain)?;
+    }
+    let mut out: Vec<(&'static str, PathBuf)> = doc
+        .files
+        .iter()
+        .enumerate()
+        .map(|(i, (p, _))| (if i == 0 { "MJCF" } else { "MJCF include" }, p.clone()))
+        .collect();
+    let attr = |e: &Elem, k: &str| e.attr(k).map(str::to_string);
+    let (mut meshdir, mut texturedir, mut assetdir) = (None, None, None);
+    for e in &doc.elems {
+        if e.name == "compiler" {
+            meshdir = attr(e, "meshdir").or(meshdir);
+            texturedir = attr(e, "texturedir").or(texturedir);
+            assetdir = attr(e, "assetdir").or(assetdir);
+        }
+    }
+    let under = |sub: &Option<String>, file: &str| -> PathBuf {
+        let f = Path::new(file);
+        if f.is_absolute() {
+            return f.to_path_buf();
+        }
+        match sub.as_ref().or(assetdir.as_ref()) {
+            Some(d) => dir.join(d).join(f),
+            None => dir.join(f),
+        }
+    };
+    for e in &doc.elems {
+        let (what, sub, keys): (&'static str, &Option<String>, &[&str]) = match e.name.as_str() {
+            "mesh" => ("mesh", &meshdir, &["file"]),
+            "hfield" => ("height field", &meshdir, &["file"]),
+            "skin" => ("skin", &meshdir, &["file"]),
+            "texture" => (
+                "texture",
+                &texturedir,
+                &[
+                    "file",
+                    "fileright",
+                    "fileleft",
+                    "fileup",
+                    "filedown",
+                    "filefront",
+                    "fileback",
+                ],
+            ),
+            _ => continue,
+        };
+        for k in keys {
+            if let Some(f) = e.attr(k) {
+                out.push((what, under(sub, f)));
+            }
+        }
+    }
+    for (what, p) in &out[1..] {
+        match std::fs::metadata(p) {
+            Ok(m) if m.file_type().is_file() => {}
+            Ok(m) => {
+                return Err(MjError::Load {
+                    path: p.display().to_string(),
+                    message: format!(
+                        "the {what} is {}, not a file (MuJoCo reads it by name)",
+                        crate::input::kind_of(&m.file_type())
+                    ),
+                })
+            }
+            // A missing asset is MuJoCo's to report, with its own words.
+            Err(_) => {}
+        }
+    }
+    Ok(out)
 }
 
 #[cfg(test)]

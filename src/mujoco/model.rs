@@ -143,10 +143,15 @@ fn load_with_vfs(path: &Path, vfs: Option<&Vfs>) -> Result<Model, MjError> {
     install_handlers();
     check_version()?;
     let shown = path.display().to_string();
-    let c_path = CString::new(path.to_string_lossy().as_bytes()).map_err(|_| MjError::Load {
-        path: shown.clone(),
-        message: "path contains a NUL byte".into(),
-    })?;
+    // The path's own bytes: a folder or file name that is not UTF-8 is
+    // still the file's name (a lossy copy would name another file).
+    let c_path =
+        CString::new(std::os::unix::ffi::OsStrExt::as_bytes(path.as_os_str())).map_err(|_| {
+            MjError::Load {
+                path: shown.clone(),
+                message: "path contains a NUL byte".into(),
+            }
+        })?;
     let mut err = [0 as c_char; 1000];
     let vfs_ptr = vfs.map_or(std::ptr::null(), |v| &*v.raw as *const ffi::mjVFS);
     // SAFETY: valid C string, a valid VFS or NULL, error buffer with its length.

@@ -113,7 +113,7 @@ impl Image {
     /// Encode as PNG and write it to `path`.
     pub fn write_png(&self, path: &Path) -> Result<(), MjError> {
         let bytes = self.encode_png()?;
-        std::fs::write(path, bytes)
+        crate::output::write_atomic(path, &bytes)
             .map_err(|e| MjError::Render(format!("cannot write {}: {e}", path.display())))
     }
 

@@ -709,8 +709,30 @@ impl Scenario {
                 format!("must not exceed sim.control_dt = {}", s.control_dt),
             );
         }
+        if s.physics_dt.is_finite() && s.control_dt.is_finite() && s.physics_dt > 0.0 {
+            // The controller runs every k physics steps (as the builder
+            // checks too, with the same tolerance).
+            let ratio = s.control_dt / s.physics_dt;
+            c.require(
+                (ratio - ratio.round()).abs() <= 1e-6,
+                "sim.control_dt",
+                s.control_dt,
+                format!(
+                    "must be a whole multiple of sim.physics_dt = {}",
+                    s.physics_dt
+                ),
+            );
+        }
         c.range("sim.log_hz", s.log_hz, 1.0, 10_000.0);
         c.range("sim.tf_hz", s.tf_hz, 1.0, 1000.0);
+        // The logs sample every whole number of physics steps: a rate that
+        // does not divide the physics rate would be logged at another rate
+        // (channel by channel), so it is refused with the nearest rates.
+        for (key, hz) in [("sim.log_hz", s.log_hz), ("sim.tf_hz", s.tf_hz)] {
+            if let Some(allowed) = rate_not_dividing(hz, s.physics_dt) {
+                c.fail(key, hz, allowed);
+            }
+        }
         c.range("sim.hydraulic_substep", s.hydraulic_substep, 1e-6, 0.01);
         c.range(
             "machine.tank_pressure_pa",
@@ -739,8 +761,9 @@ impl Scenario {
             ctl(c, p.validate_at(&format!("controller.open_loop.{name}")));
         }
         self.controller.nominal.validate(c);
-        hyd(c, "machine.fluid", self.machine.fluid.validate());
-        hyd(c, "supply", self.supply.validate());
+        // Their own checks name `fluid.<key>` and `supply.<key>`.
+        hyd(c, "machine", self.machine.fluid.validate());
+        hyd(c, "", self.supply.validate());
         ctl(c, self.sensors.validate_at("sensors"));
         self.validate_trajectory(c);
         if let Some(p) = &self.initial.pose_deg {
@@ -810,6 +833,8 @@ impl Scenario {
             w.noise_scale[0].max(0.0),
             100.0,
         );
+        // Every number against what a physical machine can have.
+        super::physical::check(self, c);
     }
 
     fn validate_trajectory(&self, c: &mut Check) {
@@ -881,26 +906,56 @@ fn sensors_without_seed<S: Serializer>(p: &SensorParams, s: S) -> Result<S::Ok, 
     v.serialize(s)
 }
 
-/// Fold a hydraulic parameter error into the check, under `prefix`.
+/// Fold a hydraulic parameter error into the check, under `prefix` (none
+/// when empty).
 fn hyd(c: &mut Check, prefix: &str, r: Result<(), ParamError>) {
+    let at = |key: &str| {
+        if prefix.is_empty() {
+            key.to_string()
+        } else {
+            format!("{prefix}.{key}")
+        }
+    };
     match r {
         Ok(()) => {}
         Err(ParamError::OutOfRange {
             key,
             value,
             allowed,
-        }) => c.fail(
-            &format!("{prefix}.{key}"),
-            value,
-            format!("allowed range is {allowed}"),
-        ),
-        Err(ParamError::Inconsistent { key, value, detail }) => {
-            c.fail(&format!("{prefix}.{key}"), value, detail)
-        }
-        Err(ParamError::Missing { key, detail }) => {
-            c.fail(&format!("{prefix}.{key}"), "(missing)", detail)
-        }
+        }) => c.fail(&at(&key), value, format!("allowed range is {allowed}")),
+        Err(ParamError::Inconsistent { key, value, detail }) => c.fail(&at(&key), value, detail),
+        Err(ParamError::Missing { key, detail }) => c.fail(&at(&key), "(missing)", detail),
     }
+}
+
+/// Why a log rate `hz` cannot be kept at physics step `dt`, or `None` when
+/// it divides the physics rate (or when either is out of its own range,
+/// which its own check reports).
+fn rate_not_dividing(hz: f64, dt: f64) -> Option<String> {
+    if !(hz.is_finite() && hz > 0.0 && dt.is_finite() && dt > 0.0) {
+        return None;
+    }
+    let physics_hz = 1.0 / dt;
+    let steps = physics_hz / hz;
+    let whole = steps.round();
+    if whole >= 1.0 && (steps - whole).abs() <= 1e-6 * steps {
+        return None;
+    }
+    let show = |k: f64| crate::numbers::shown((physics_hz / k * 1e6).round() / 1e6);
+    let nearest = if steps < 1.0 {
+        format!("at most the physics rate {} Hz", show(1.0))
+    } else {
+        format!(
+            "the nearest are {} and {} Hz",
+            show(steps.ceil()),
+            show(steps.floor())
+        )
+    };
+    Some(format!(
+        "must divide the physics rate {} Hz (sim.physics_dt = {dt}): samples are taken every \
+         whole number of physics steps; {nearest}",
+        show(1.0)
+    ))
 }
 
 /// Fold a controller or sensor parameter error into the check.

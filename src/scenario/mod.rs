@@ -8,6 +8,7 @@ mod check;
 mod config;
 mod joints;
 mod nominal;
+pub mod physical;
 mod tree;
 
 pub use check::Check;
@@ -45,6 +46,9 @@ pub enum ScenarioError {
         arg: String,
         message: String,
     },
+    /// SIGINT or SIGTERM while waiting for a FIFO's writer (exit 130).
+    #[error("{file}: interrupted by signal while waiting to read it; nothing was run")]
+    Interrupted { file: String },
     /// A joint looked up by name that has no table (after
     /// [`Scenario::check_joints`] has passed this cannot happen).
     #[error("key `{key}`: {message}")]
@@ -78,10 +82,14 @@ impl LoadedScenario {
 /// Read, parse, override and validate a scenario file.
 pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedScenario, ScenarioError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Read {
-        file: file.clone(),
-        message: e.to_string(),
-    })?;
+    let text =
+        crate::input::read_text(path, crate::input::MAX_TEXT_BYTES).map_err(|e| match e {
+            crate::input::InputError::Interrupted { file } => ScenarioError::Interrupted { file },
+            crate::input::InputError::Bad { message, .. } => ScenarioError::Read {
+                file: file.clone(),
+                message,
+            },
+        })?;
     let scenario = parse(&text, &file, overrides)?;
     let base = path.parent().unwrap_or(Path::new("."));
     let mjcf_path = if scenario.machine.mjcf.is_absolute() {
@@ -192,6 +200,7 @@ pub fn parse(text: &str, file: &str, overrides: &[String]) -> Result<Scenario, S
         })
         .transpose()?;
     let mut merged = defaults_tree();
+    not_a_table(tree::shape_conflict(&merged, &user), "", file)?;
     tree::merge(&mut merged, &user);
     let mut scenario = typed(merged).map_err(|(path, e)| located(&path, e))?;
     // (4) The nominal: the plant as it is now, then the file's table on it.
@@ -207,6 +216,11 @@ pub fn parse(text: &str, file: &str, overrides: &[String]) -> Result<Scenario, S
             }
         }
         let mut base = to_table(&scenario.controller.nominal, file)?;
+        not_a_table(
+            tree::shape_conflict(&base, &nu),
+            "controller.nominal.",
+            file,
+        )?;
         tree::merge(&mut base, &nu);
         scenario.controller.nominal = serde_path_to_error::deserialize(toml::Value::Table(base))
             .map_err(|e| {
@@ -218,8 +232,10 @@ pub fn parse(text: &str, file: &str, overrides: &[String]) -> Result<Scenario, S
             c.insert("nominal".into(), toml::Value::Table(nu));
         }
     }
-    // (5) Nothing the file says may be dropped on the way.
+    // (5) Nothing the file says may be dropped on the way, and every
+    // table of the result was written as a table.
     let out = to_table(&scenario, file)?;
+    not_a_table(tree::shape_conflict(&out, &user), "", file)?;
     for (path, _) in tree::leaves(&user) {
         if tree::get(&out, &path).is_none() {
             let key = tree::dotted(&path);
@@ -240,9 +256,39 @@ pub fn parse(text: &str, file: &str, overrides: &[String]) -> Result<Scenario, S
     }
     // (6)
     let mut check = Check::new(file);
+    check.set_user_keys(
+        tree::leaves(&user)
+            .into_iter()
+            .map(|(p, _)| tree::dotted(&p))
+            .collect(),
+    );
     scenario.validate(&mut check);
     check.finish()?;
     Ok(scenario)
+}
+
+/// A table written as something else (an array, a number) is refused:
+/// read by position it would set the table's first keys silently.
+fn not_a_table(
+    conflict: Option<(Vec<String>, &'static str)>,
+    prefix: &str,
+    file: &str,
+) -> Result<(), ScenarioError> {
+    match conflict {
+        None => Ok(()),
+        Some((path, found)) => {
+            let key = format!("{prefix}{}", crate::numbers::dotted(&path));
+            Err(ScenarioError::Key {
+                file: file.to_string(),
+                message: format!(
+                    "is a table, written as {} {found}: write its keys, [{key}] with `name = value` \
+                     lines or `{{ name = value, ... }}` (a table is never read by position)",
+                    if found.starts_with(['a', 'i']) { "an" } else { "a" }
+                ),
+                key,
+            })
+        }
+    }
 }
 
 /// The scenario as a TOML table, in the layout of the file (what `parse`

@@ -93,3 +93,57 @@ pub fn table_mut<'a>(t: &'a mut Table, path: &[&str]) -> Option<&'a mut Table> {
 pub fn dotted(path: &[String]) -> String {
     path.join(".")
 }
+
+/// The first place where `over` puts something that is not a table where
+/// `shape` has a table (also an array element where `shape`'s element at
+/// that place, or its first, is a table), with what was found there. A
+/// table must be written as a table: serde would read an array into a
+/// table's fields by position (`cylinder = [0.095]` as the bore).
+pub fn shape_conflict(shape: &Table, over: &Table) -> Option<(Vec<String>, &'static str)> {
+    let mut path = Vec::new();
+    table_conflict(shape, over, &mut path)
+}
+
+fn table_conflict(
+    shape: &Table,
+    over: &Table,
+    path: &mut Vec<String>,
+) -> Option<(Vec<String>, &'static str)> {
+    for (k, v) in over {
+        if let Some(s) = shape.get(k) {
+            path.push(k.clone());
+            let found = value_conflict(s, v, path);
+            path.pop();
+            if found.is_some() {
+                return found;
+            }
+        }
+    }
+    None
+}
+
+fn value_conflict(
+    shape: &Value,
+    over: &Value,
+    path: &mut Vec<String>,
+) -> Option<(Vec<String>, &'static str)> {
+    match (shape, over) {
+        (Value::Table(s), Value::Table(o)) => table_conflict(s, o, path),
+        (Value::Table(_), other) => Some((path.clone(), other.type_str())),
+        (Value::Array(s), Value::Array(o)) => {
+            for (i, ov) in o.iter().enumerate() {
+                let Some(sv) = s.get(i).or(s.first()) else {
+                    break;
+                };
+                path.push(format!("[{i}]"));
+                let found = value_conflict(sv, ov, path);
+                path.pop();
+                if found.is_some() {
+                    return found;
+                }
+            }
+            None
+        }
+        _ => None,
+    }
+}

@@ -220,6 +220,10 @@ pub struct Metrics {
     /// Set when the run stopped on a numerical failure (what, where, when).
     pub failure: Option<String>,
     pub imstwin_version: String,
+    /// What produced the run (scenario content, model, controller, seed,
+    /// overrides, version); set by the command that ran it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub identity: Option<crate::identity::Identity>,
 }
 
 impl Metrics {

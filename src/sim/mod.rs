@@ -12,6 +12,7 @@
 //! - `ledger`: the mechanical energy ledger;
 //! - `accumulator`: tracking and pressure statistics from samples;
 //! - `bounds`: physical bounds of the hydraulic state;
+//! - `limits`: every reported number finite and physically bounded;
 //! - `sample`: the per-step record;
 //! - `disturbance`: soil and payload; `metrics`: the metrics JSON.
 
@@ -22,6 +23,7 @@ pub mod disturbance;
 mod friction;
 pub mod kinematics;
 mod ledger;
+pub mod limits;
 pub mod machine;
 pub mod metrics;
 pub mod reference;

@@ -9,6 +9,7 @@ use super::disturbance::{payload_inertia, payload_mass, soil_force, SoilCut};
 use super::friction::FrictionLinearisation;
 use super::kinematics::{CylinderMap, JointIds};
 use super::ledger::MechLedger;
+use super::limits;
 use super::machine::{passive_hinges, ActuatedJoint, MachineInfo};
 use super::metrics::*;
 use super::reference::Reference;
@@ -213,6 +214,10 @@ impl Twin {
         // 5. The sample at t, before the hydraulics move on.
         let energy = self.step_index.is_multiple_of(self.energy_every);
         self.fill_sample(t, tick, energy);
+        // What the sample reports (flows, forces, energies) is finite and
+        // physically bounded, or the run stops here.
+        limits::check_sample(&self.sample, |j| self.joints[j].cylinder_name())
+            .map_err(|m| self.numerical(m))?;
         self.acc.add(&self.sample, dt, tick);
 
         // 6. Hydraulics over [t, t + dt], then their physical bounds. The
@@ -570,6 +575,7 @@ impl Twin {
             interrupted: false,
             failure: None,
             imstwin_version: env!("CARGO_PKG_VERSION").to_string(),
+            identity: None,
         }
     }
 }
