@@ -821,6 +821,7 @@ pub fn compare(
         }
     }
     let inputs = Inputs::of_run(loaded0)?;
+    output::check(&inputs, &outputs)?;
     let cmd = command_line();
     let model = load_model(&loaded0.mjcf_path)?;
     check_model(&model, loaded0)?;

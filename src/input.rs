@@ -289,17 +289,35 @@ impl Inputs {
         Ok(inputs)
     }
 
-    /// The MJCF at `mjcf`, its includes and their assets.
+    /// The MJCF at `mjcf`, its includes and their assets. An MJCF that
+    /// cannot be listed because it is missing or broken is left to MuJoCo
+    /// to report in its own words when the command loads it (only the
+    /// file itself is listed then); one that MuJoCo loads but that cannot
+    /// be listed is an error (its includes would go unprotected), and so
+    /// is an include or asset that is not a regular file (MuJoCo would
+    /// block on a FIFO).
     pub fn add_model(&mut self, mjcf: &Path) -> crate::Result<()> {
-        let files =
-            crate::mujoco::lean::model_files(mjcf).map_err(|source| crate::Error::Model {
-                file: mjcf.display().to_string(),
-                source,
-            })?;
-        for (what, p) in files {
-            self.add(what, &p);
+        match crate::mujoco::lean::model_files(mjcf) {
+            Ok(files) => {
+                for (what, p) in files {
+                    self.add(what, &p);
+                }
+                Ok(())
+            }
+            Err(source) => {
+                let refused = source
+                    .to_string()
+                    .contains("not a file (MuJoCo reads it by name)");
+                if !refused && (!mjcf.exists() || crate::mujoco::Model::from_xml(mjcf).is_err()) {
+                    self.add("MJCF", mjcf);
+                    return Ok(());
+                }
+                Err(crate::Error::Model {
+                    file: mjcf.display().to_string(),
+                    source,
+                })
+            }
         }
-        Ok(())
     }
 
     /// The input `p` is, if it is one (same path after resolving `..` and

@@ -212,6 +212,14 @@ pub fn check_distinct(inputs: &[(&str, &Path)], outputs: &[(&str, &Path)]) -> Re
     check_outputs(&ins, outputs).map(|_| ())
 }
 
+/// Check the outputs of a command against its inputs and each other
+/// ([`classify`], inputs, one file for two outputs) without taking any
+/// lock or creating anything: for the checks a command makes before it
+/// loads its model; [`plan`] repeats them and takes the locks.
+pub fn check(inputs: &Inputs, outputs: &[(&str, &Path)]) -> Result<()> {
+    check_outputs(inputs, outputs).map(|_| ())
+}
+
 /// Classify every output and refuse inputs and outputs that meet.
 fn check_outputs(inputs: &Inputs, outputs: &[(&str, &Path)]) -> Result<Vec<Target>> {
     let mut targets: Vec<Target> = Vec::new();

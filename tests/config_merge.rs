@@ -543,6 +543,9 @@ fn fixed(path: &[String]) -> bool {
         last,
         "kind" | "mjcf" | "duration" | "times" | "description" | "seed" | "camera"
     ) || path[0] == "sweep"
+        // Steps and rates are whole multiples of the physics step: a 5 %
+        // change of one alone breaks that relation.
+        || (path[0] == "sim" && last != "hydraulic_substep" && last != "coupling")
         || path[0] == "trajectory"
 }
 

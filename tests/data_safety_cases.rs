@@ -591,6 +591,28 @@ fn shard_counts_are_bounded_by_the_runs_and_an_empty_summary_says_so() {
         "{e}"
     );
     assert!(e["joints"]["boom_mae_deg"].is_null(), "{e}");
+    // An interrupted run's figures are checked too, and are fine: its
+    // identity's duration (asked for) is longer than the time it reached.
+    let (code, err) = signal_after(
+        &dir,
+        &[
+            "run",
+            sc,
+            "--quiet",
+            "--set",
+            "duration=600",
+            "--metrics",
+            "i.json",
+        ],
+        2,
+        Duration::from_millis(1500),
+    );
+    assert_eq!(code, Some(130), "{err}");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("i.json")).unwrap()).unwrap();
+    assert_eq!(m["interrupted"], true, "{m}");
+    assert!(m["failure"].is_null(), "{}", m["failure"]);
+    assert_eq!(m["identity"]["duration_s"], 600.0);
 }
 
 // 6

@@ -122,15 +122,16 @@ fn value(rng: &mut ChaCha8Rng) -> String {
     }
 }
 
-/// The numeric leaves and tables of a resolved scenario, as override keys.
-fn keys_of(text: &str) -> (Vec<String>, Vec<String>) {
+/// The numeric leaves (with their values) and tables of a resolved
+/// scenario, as override keys.
+fn keys_of(text: &str) -> (Vec<(String, f64)>, Vec<String>) {
     let Ok(sc) = imstwin::scenario::parse(text, "f.toml", &[]) else {
         return (Vec::new(), Vec::new());
     };
     let nums = imstwin::numbers::numbers(&sc)
         .into_iter()
         .filter(|f| !f.path.iter().any(|p| p.starts_with('[')))
-        .map(|f| f.path.join("."))
+        .map(|f| (f.path.join("."), f.value))
         .collect();
     let mut tables = Vec::new();
     fn walk(t: &toml::Table, prefix: &str, out: &mut Vec<String>) {
@@ -155,16 +156,37 @@ fn keys_of(text: &str) -> (Vec<String>, Vec<String>) {
 }
 
 /// A generated scenario text and overrides.
-fn generate(rng: &mut ChaCha8Rng, bases: &[(String, String)]) -> (String, Vec<String>) {
-    let (_, base) = &bases[rng.random_range(0..bases.len())];
-    let (nums, tables) = keys_of(base);
+fn generate(
+    rng: &mut ChaCha8Rng,
+    bases: &[(String, String)],
+    keys: &[(Vec<(String, f64)>, Vec<String>)],
+) -> (String, Vec<String>) {
+    let b = rng.random_range(0..bases.len());
+    let (_, base) = &bases[b];
+    let (nums, tables) = &keys[b];
     let mut text = base.clone();
     let mut sets = Vec::new();
     for _ in 0..rng.random_range(1..4) {
-        match rng.random_range(0..6) {
+        match rng.random_range(0..8) {
             0 | 1 if !nums.is_empty() => {
-                let k = &nums[rng.random_range(0..nums.len())];
+                let (k, _) = &nums[rng.random_range(0..nums.len())];
                 sets.push(format!("{k}={}", value(rng)));
+            }
+            // A plausible value: the key's own scaled by up to 100 either
+            // way (most stay in range: odd machines that run).
+            5 | 6 if !nums.is_empty() => {
+                let (k, v) = &nums[rng.random_range(0..nums.len())];
+                let x = v * 10f64.powf(rng.random_range(-2.0..2.0));
+                let x = if v.fract() == 0.0 && v.abs() < 1e6 {
+                    x.round()
+                } else {
+                    x
+                };
+                if v.fract() == 0.0 && v.abs() < 1e6 {
+                    sets.push(format!("{k}={}", x as i64));
+                } else {
+                    sets.push(format!("{k}={x:e}"));
+                }
             }
             2 if !tables.is_empty() => {
                 let k = &tables[rng.random_range(0..tables.len())];
@@ -686,6 +708,7 @@ fn fuzz_generated_scenarios_overrides_special_files_and_shards() {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let dir = temp_dir("fuzz-driver");
     let bases = shipped();
+    let keys: Vec<_> = bases.iter().map(|(_, t)| keys_of(t)).collect();
     // The inputs every in-process case reads: they must stay as they are.
     let mut watched: Vec<PathBuf> = vec![
         root().join("mjcf/scene.xml"),
@@ -711,7 +734,7 @@ fn fuzz_generated_scenarios_overrides_special_files_and_shards() {
             9 if i % 50 == 49 => shard_mix(&mut rng, &dir.join("mix"), &mut tally),
             4 | 9 => cli_case(&mut rng, &dir.join("cli"), &mut tally),
             _ => {
-                let (text, sets) = generate(&mut rng, &bases);
+                let (text, sets) = generate(&mut rng, &bases, &keys);
                 tally.in_process += 1;
                 let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                     in_process(&dir, &text, &sets, &mut models, &mut tally)

@@ -159,6 +159,11 @@ fn every_shipped_scenario_parses() {
 /// initial pose, a fixed pump set point, snapshots, sweep ranges, the
 /// constant-pressure supply).
 fn bases() -> Vec<String> {
+    static BASES: std::sync::OnceLock<Vec<String>> = std::sync::OnceLock::new();
+    BASES.get_or_init(bases_uncached).clone()
+}
+
+fn bases_uncached() -> Vec<String> {
     let mut v = shipped();
     v.push(
         r#"duration = 2.0
@@ -183,6 +188,11 @@ payload_kg = [0.0, 100.0]
 
 /// (base index, key path) of every number of every base, resolved.
 fn numeric_keys() -> Vec<(usize, Vec<String>)> {
+    static KEYS: std::sync::OnceLock<Vec<(usize, Vec<String>)>> = std::sync::OnceLock::new();
+    KEYS.get_or_init(numeric_keys_of_bases).clone()
+}
+
+fn numeric_keys_of_bases() -> Vec<(usize, Vec<String>)> {
     let mut out = Vec::new();
     for (i, b) in bases().iter().enumerate() {
         let sc = scenario::parse(b, "fuzz.toml", &[]).unwrap();
@@ -195,6 +205,11 @@ fn numeric_keys() -> Vec<(usize, Vec<String>)> {
 
 /// Every table path of the defaults and the bases (the root excluded).
 fn table_keys() -> Vec<String> {
+    static KEYS: std::sync::OnceLock<Vec<String>> = std::sync::OnceLock::new();
+    KEYS.get_or_init(table_keys_of_bases).clone()
+}
+
+fn table_keys_of_bases() -> Vec<String> {
     fn walk(t: &toml::Table, prefix: &str, out: &mut Vec<String>) {
         for (k, v) in t {
             if let toml::Value::Table(sub) = v {
@@ -289,7 +304,9 @@ fn magnitude() -> impl Strategy<Value = String> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 300, failure_persistence: None, ..ProptestConfig::default() })]
+    // Fewer cases than above: each parses twice; the fuzz driver
+    // (tests/fuzz_driver.rs) takes these generators to 10,000 cases.
+    #![proptest_config(ProptestConfig { cases: 128, failure_persistence: None, ..ProptestConfig::default() })]
 
     /// Any numeric key at any magnitude: a value outside its physical
     /// range is refused, naming that key; whatever is accepted is inside

@@ -144,7 +144,10 @@ pub fn check_metrics(m: &Metrics) -> Result<(), String> {
         if !f.value.is_finite() {
             return Err(format!("the reported {key} is {} (not finite)", f.value));
         }
-        if let Some((bound, unit)) = metric_bound(name, m.duration_s) {
+        // The identity says what was asked for (an interrupted run's
+        // duration is longer than the time it reached): finite only.
+        let asked = f.path.first().is_some_and(|p| p == "identity");
+        if let Some((bound, unit)) = metric_bound(name, m.duration_s).filter(|_| !asked) {
             if f.value.abs() > bound {
                 return Err(format!(
                     "the reported {key} = {} is outside physical bounds (|x| <= {} {unit})",
