@@ -10,7 +10,7 @@ mod common;
 use common::*;
 use imstwin::app::{load_model, load_scenario};
 use imstwin::mujoco::ObjKind;
-use imstwin::scenario::{parse, Build, Tolerances, JOINTS};
+use imstwin::scenario::{parse, Build, Tolerances};
 use imstwin::sim::Twin;
 
 fn every_tolerance_zero() -> Vec<String> {
@@ -188,7 +188,7 @@ fn link_masses_change_in_the_stepped_model_not_in_the_nominal() {
             "flat-ground.toml",
             &mut |s| {
                 masses.push(s.nominal.mass_eq_kg);
-                imstwin::control::registry::build("c1", s)
+                imstwin::registry::build("c1", s)
             },
         )
         .unwrap();

@@ -41,7 +41,7 @@ fn k_filter_estimates_converge_on_the_simulated_plant() {
         &mut |s| {
             let p = s.config.c1.joint(s.joint).map_err(|e| e.to_string())?;
             weights.push(p.with_nominal(s.nominal, s.dt_s).force_weight());
-            imstwin::control::registry::build("c1", s)
+            imstwin::registry::build("c1", s)
         },
     )
     .unwrap();

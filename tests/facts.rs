@@ -8,7 +8,7 @@ mod common;
 use common::*;
 use imstwin::app::{load_model, load_scenario, run_loaded, RunOptions};
 use imstwin::control::{C1Params, PlantNominal};
-use imstwin::scenario::{parse, LoadedScenario, JOINTS};
+use imstwin::scenario::{parse, LoadedScenario};
 use imstwin::sim::Twin;
 use imstwin::stats::paired_difference;
 
@@ -28,7 +28,7 @@ fn resolved(text: &str, set: &[&str]) -> Vec<(C1Params, PlantNominal)> {
     Twin::with_controllers(&model, &loaded.scenario, "c1", "s.toml", &mut |s| {
         let p = s.config.c1.joint(s.joint).map_err(|e| e.to_string())?;
         out.push((p.with_nominal(s.nominal, s.dt_s), s.nominal.clone()));
-        imstwin::control::registry::build("c1", s)
+        imstwin::registry::build("c1", s)
     })
     .unwrap();
     out

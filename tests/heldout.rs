@@ -10,7 +10,6 @@ mod common;
 use common::*;
 use imstwin::app::{load_model, load_scenario};
 use imstwin::hydraulics::SupplyParams;
-use imstwin::scenario::JOINTS;
 use imstwin::sim::Twin;
 
 /// The pump runs at full displacement (its flow shared) above this share

@@ -400,9 +400,9 @@ pub(crate) fn compare_json(
                 let joints = joint_names(&model, &runs[0].1 .0.mjcf_path)?;
                 let outs = compare_outputs(dir, &names, &joints, 1, "out_dir");
                 check_compare_outputs(dir, &runs[0].1 .0, &outs, "out_dir")?;
-                lock_compare_outputs(dir, &outs, &command_line)?
+                Some(lock_compare_outputs(dir, &runs[0].1 .0, &outs, &command_line)?)
             }
-            None => Vec::new(),
+            None => None,
         };
         let mut makers: Vec<Box<ControllerFactory<'_>>> = Vec::new();
         let mut messages: Vec<Box<dyn Fn() -> Option<String> + Sync + '_>> = Vec::new();

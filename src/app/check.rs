@@ -8,6 +8,8 @@ use std::path::Path;
 
 pub fn check(scenario: &Path, set: &[String]) -> Result<()> {
     let loaded = load_scenario(scenario, set, None)?;
+    // Every file the run would read is there and readable as a file.
+    crate::input::Inputs::of_run(&loaded)?;
     let model = load_model(&loaded.mjcf_path)?;
     check_model(&model, &loaded)?;
     let file = loaded.path.display().to_string();

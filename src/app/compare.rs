@@ -13,6 +13,9 @@ use crate::run::{
 };
 use std::path::Path;
 
+/// Most seeds `compare --seeds` runs per controller.
+pub const MAX_SEEDS: usize = 1000;
+
 pub fn compare(
     scenario: &Path,
     controllers: &[String],
@@ -22,8 +25,10 @@ pub fn compare(
     stop: StopFlag,
     seeds: usize,
 ) -> Result<()> {
-    if seeds == 0 {
-        return Err(Error::Usage("--seeds 0: allowed range is >= 1".into()));
+    if seeds == 0 || seeds > MAX_SEEDS {
+        return Err(Error::Usage(format!(
+            "--seeds {seeds}: allowed range is [1, {MAX_SEEDS}] (every run's metrics are kept for the paired statistics; larger studies: `imstwin sweep`)"
+        )));
     }
     if controllers.is_empty() {
         return Err(Error::Usage(
@@ -57,7 +62,7 @@ pub fn compare(
     // The lean model steps; the full one describes the machine.
     let physics = load_physics_model(&loaded0.mjcf_path)?;
     let cmd = command_line();
-    let _locks = lock_compare_outputs(out_dir, &outs, &cmd)?;
+    let _plan = lock_compare_outputs(out_dir, loaded0, &outs, &cmd)?;
     let metrics_path = out_dir.join("metrics.json");
     let entries = runs
         .into_iter()

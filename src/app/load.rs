@@ -94,7 +94,7 @@ fn included_file(path: &Path, e: &MjError) -> Option<PathBuf> {
         .next()?
         .parse()
         .ok()?;
-    let text = std::fs::read_to_string(path).ok()?;
+    let text = crate::input::read_text(path, crate::input::MAX_TEXT_BYTES).ok()?;
     let l = text.lines().nth(line.checked_sub(1)?)?;
     let file = l.split("file=\"").nth(1)?.split('"').next()?;
     Some(path.parent().unwrap_or(Path::new(".")).join(file))

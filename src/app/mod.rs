@@ -46,7 +46,10 @@ pub fn install_signal_handlers() -> StopFlag {
     let f = flag.clone();
     // A second installation fails (tests call this repeatedly); the flag
     // then never trips, which is what a test without signals wants.
-    let _ = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst));
+    if ctrlc::set_handler(move || f.store(true, Ordering::SeqCst)).is_ok() {
+        // Waits for a FIFO (an input or an output) end on it too.
+        crate::input::set_stop_flag(flag.clone());
+    }
     flag
 }
 

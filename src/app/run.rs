@@ -5,7 +5,8 @@ use super::{
     write_json, RunOptions, RunOutcome, StopFlag,
 };
 use crate::error::Result;
-use crate::output::{self, check_distinct, OutputLock};
+use crate::input::Inputs;
+use crate::output;
 use crate::run::{run_scenario, Controllers, Machine};
 use std::path::{Path, PathBuf};
 
@@ -21,6 +22,7 @@ pub struct RunArgs {
 
 pub fn run(a: &RunArgs) -> Result<()> {
     let loaded = load_scenario(&a.scenario, &a.set, a.controller.as_deref())?;
+    let inputs = Inputs::of_run(&loaded)?;
     let mut outputs: Vec<(&str, &Path)> = Vec::new();
     if let Some(p) = &a.out {
         outputs.push(("--out", p));
@@ -28,19 +30,12 @@ pub fn run(a: &RunArgs) -> Result<()> {
     if let Some(p) = &a.metrics {
         outputs.push(("--metrics", p));
     }
-    check_distinct(
-        &[("scenario", &loaded.path), ("MJCF", &loaded.mjcf_path)],
-        &outputs,
-    )?;
+    let cmd = command_line();
+    let _plan = output::plan(&inputs, &outputs, &cmd)?;
     let model = load_model(&loaded.mjcf_path)?;
     check_model(&model, &loaded)?;
     // The lean model steps; the full one describes the machine.
     let physics = load_physics_model(&loaded.mjcf_path)?;
-    let cmd = command_line();
-    let _locks = outputs
-        .iter()
-        .map(|(_, p)| OutputLock::acquire(p, &cmd))
-        .collect::<Result<Vec<_>>>()?;
     let outcome = run_scenario(
         &Machine {
             physics: &physics,

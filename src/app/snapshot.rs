@@ -7,10 +7,11 @@ use super::{
 use crate::error::{Error, Result};
 use crate::mujoco::render::Renderer;
 use crate::mujoco::{Data, ObjKind};
-use crate::output::{self, check_distinct, OutputLock};
+use crate::input::Inputs;
+use crate::output;
 use crate::run::{build_twin, Controllers, Machine, Run};
 use crate::scenario::Scenario;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 
 pub struct SnapshotArgs {
@@ -41,11 +42,15 @@ pub fn snapshot(a: &SnapshotArgs) -> Result<()> {
             (None, default_scene()?)
         }
     };
-    let mut inputs: Vec<(&str, &Path)> = vec![("MJCF", &mjcf)];
-    if let Some(l) = &loaded {
-        inputs.push(("scenario", &l.path));
-    }
-    check_distinct(&inputs, &[("--out", &a.out)])?;
+    let inputs = match &loaded {
+        Some(l) => Inputs::of_run(l)?,
+        None => {
+            let mut i = Inputs::new();
+            i.add_model(&mjcf)?;
+            i
+        }
+    };
+    output::classify("--out", &a.out)?;
     let model = load_model(&mjcf)?;
     let default_sc;
     let sc = match &loaded {
@@ -83,7 +88,7 @@ pub fn snapshot(a: &SnapshotArgs) -> Result<()> {
         }
     }
     let glyphs = cylinder_glyphs(&model, &mjcf, sc).map_err(|e| model_error(&mjcf, e))?;
-    let _lock = OutputLock::acquire(&a.out, &command_line())?;
+    let _plan = output::plan(&inputs, &[("--out", &a.out)], &command_line())?;
     let stopped = |t: f64| {
         Error::Stopped(format!(
             "snapshot stopped at t = {t:.3} s of {} s; {} was not written",

@@ -6,7 +6,8 @@
 use super::{run_scenario, Controllers, Machine, RunOptions, RunOutcome, StopFlag};
 use crate::error::{Error, Result};
 use crate::log::Trace;
-use crate::output::{self, check_distinct, OutputLock};
+use crate::input::Inputs;
+use crate::output::{self, OutputPlan};
 use crate::scenario::LoadedScenario;
 use crate::sim::Metrics;
 use std::collections::BTreeMap;
@@ -91,8 +92,17 @@ pub fn check_compare_outputs(
         .iter()
         .map(|(w, p)| (w.as_str(), p.as_path()))
         .collect();
+    if let Ok(m) = std::fs::metadata(out_dir) {
+        if !m.is_dir() {
+            return Err(Error::Usage(format!(
+                "{what} {}: is {}, not a folder",
+                out_dir.display(),
+                crate::input::kind_of(&m.file_type())
+            )));
+        }
+    }
+    output::check(&Inputs::of_run(loaded)?, &outputs)?;
     let inputs: [(&str, &Path); 2] = [("scenario", &loaded.path), ("MJCF", &loaded.mjcf_path)];
-    check_distinct(&inputs, &outputs)?;
     let dir = output::canonical(out_dir);
     for (input, p) in inputs {
         let c = output::canonical(p);
@@ -107,18 +117,21 @@ pub fn check_compare_outputs(
     Ok(())
 }
 
-/// The output folder made and the comparison's files (but the plots)
-/// locked, until the locks are dropped.
+/// The output folder made and the comparison's files planned by the
+/// output layer (checked against `loaded`'s inputs and locked), until the
+/// plan is dropped.
 pub fn lock_compare_outputs(
     out_dir: &Path,
+    loaded: &LoadedScenario,
     outs: &[(String, PathBuf)],
     command_line: &str,
-) -> Result<Vec<OutputLock>> {
+) -> Result<OutputPlan> {
     std::fs::create_dir_all(out_dir).map_err(|e| Error::output(out_dir, e))?;
-    outs.iter()
-        .filter(|(_, p)| p.extension().is_some_and(|e| e != "png"))
-        .map(|(_, p)| OutputLock::acquire(p, command_line))
-        .collect()
+    let outputs: Vec<(&str, &Path)> = outs
+        .iter()
+        .map(|(w, p)| (w.as_str(), p.as_path()))
+        .collect();
+    output::plan(&Inputs::of_run(loaded)?, &outputs, command_line)
 }
 
 enum Kind {
@@ -240,6 +253,9 @@ pub fn compare(
             break;
         }
     }
+    // The runs compared are one experiment under each controller, run k
+    // of each on the same seed.
+    crate::identity::check_paired(&per_seed).map_err(Error::Sweep)?;
     if let Some(dir) = opts.out_dir {
         let setpoints: crate::log::report::Setpoints = match &setpoint_source {
             Some(l) => out

@@ -224,6 +224,7 @@ pub fn run_scenario(
         Controllers::Factory { failure, .. } => Some(*failure),
     };
     let mut run = Run::start(twin, sinks, &loaded.stem(), opts.stop, failure);
+    run.set_identity(crate::identity::Identity::of(loaded));
     run.to_end();
     Ok(run.finish())
 }
@@ -252,6 +253,8 @@ pub struct Run<'s> {
     failures: Vec<SinkFailure>,
     products: Products,
     wall_s: f64,
+    /// What produced the run, written into its metrics ([`Run::set_identity`]).
+    identity: Option<crate::identity::Identity>,
 }
 
 impl<'s> Run<'s> {
@@ -288,6 +291,7 @@ impl<'s> Run<'s> {
             failures: Vec::new(),
             products: Products::default(),
             wall_s: 0.0,
+            identity: None,
         };
         let scene = if run.slots.iter().any(|s| s.sink.needs_scene()) {
             match run.twin.scene_setup() {
@@ -497,6 +501,12 @@ impl<'s> Run<'s> {
         self.stopped.as_ref()
     }
 
+    /// The identity of what produced the run (scenario, model, controller,
+    /// seed, overrides, version), carried in its metrics.
+    pub fn set_identity(&mut self, identity: crate::identity::Identity) {
+        self.identity = Some(identity);
+    }
+
     /// The metrics so far: the twin's, marked with why the run stopped and
     /// with the sinks' failures that mark them.
     pub fn metrics(&self) -> Metrics {
@@ -504,6 +514,7 @@ impl<'s> Run<'s> {
             return m.clone();
         }
         let mut m = self.twin.metrics(&self.stem, self.wall_s);
+        m.identity.clone_from(&self.identity);
         match &self.stopped {
             Some(Error::Interrupted { .. }) => m.interrupted = true,
             Some(e) => m.failure = Some(e.to_string()),
@@ -530,6 +541,25 @@ impl<'s> Run<'s> {
         for slot in self.slots.iter_mut().filter(|s| !s.failed) {
             if let Err(e) = slot.sink.collect(t, &mut self.products) {
                 Self::fail(slot, &mut self.failures, &mut self.products, t, e);
+            }
+        }
+        // Every number the run reports is finite and physically bounded, or
+        // the run failed (a failed run's figures are marked already).
+        if !matches!(self.stopped, Some(Error::Numerical { .. } | Error::Mujoco(_))) {
+            let m = self.metrics();
+            if let Err(message) = crate::sim::limits::check_metrics(&m) {
+                let e = Error::Numerical {
+                    time: self.twin.time(),
+                    message,
+                };
+                match &self.stopped {
+                    None => self.stopped = Some(e),
+                    Some(_) => self.failures.push(SinkFailure {
+                        sink: "metrics",
+                        mark: Some("a reported number is not finite or out of its physical bounds"),
+                        error: e,
+                    }),
+                }
             }
         }
         let mut metrics = self.metrics();

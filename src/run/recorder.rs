@@ -1,13 +1,14 @@
 //! The MCAP recorder as a sink: the run's log, written to `NAME.partial`
-//! and renamed onto `NAME` once finished, its message count read back
-//! from the finished file.
+//! and renamed onto `NAME` once finished (for a device or FIFO, kept in a
+//! temporary file and copied in: the output layer decides, `output.rs`),
+//! its message count read back from the finished data.
 
 use super::sink::{Products, Sink, SinkOutput};
 use crate::description::BodyInfo;
 use crate::error::{Error, Result};
 use crate::log::{LogLevel, Recorder};
 use crate::mujoco::Model;
-use crate::output::partial_path;
+use crate::output::{self, Destination};
 use crate::scenario::LoadedScenario;
 use crate::sim::machine::bodies_from_model;
 use crate::sim::{MachineInfo, Metrics, Sample, SceneSetup, Twin};
@@ -21,6 +22,8 @@ pub const MCAP_SINK: &str = "MCAP";
 /// and log lines of the other sinks, and the metrics at the end.
 pub struct RecorderSink {
     dest: PathBuf,
+    /// Where the data goes until it is complete (made at the start).
+    destination: Option<Destination>,
     partial: PathBuf,
     loaded: LoadedScenario,
     /// The bodies of the full model when the twin steps the lean one: the
@@ -41,7 +44,8 @@ impl RecorderSink {
     ) -> RecorderSink {
         RecorderSink {
             dest: dest.to_path_buf(),
-            partial: partial_path(dest),
+            destination: None,
+            partial: output::partial_path(dest),
             loaded: loaded.clone(),
             full_bodies: full.map(|m| bodies_from_model(m, &Default::default())),
             command_line: command_line.to_string(),
@@ -91,6 +95,9 @@ impl Sink for RecorderSink {
             Some(bodies) => with_geometry(twin, bodies),
             None => twin.machine_info().clone(),
         };
+        let destination = Destination::new(&self.dest)?;
+        self.partial = destination.partial().to_path_buf();
+        self.destination = Some(destination);
         let mut r = Recorder::create(
             &self.partial,
             &info,
@@ -136,23 +143,19 @@ impl Sink for RecorderSink {
             r.finish(metrics.duration_s, metrics).map(|_| ())
         })();
         written.map_err(|e| self.err(e))?;
-        std::fs::rename(&self.partial, &self.dest).map_err(|e| {
-            Error::output(
-                &self.dest,
-                format!("renaming {} onto it: {e}", self.partial.display()),
-            )
-        })?;
-        Ok(SinkOutput::Mcap {
-            path: self.dest.clone(),
-            messages: mcap_message_count(&self.dest),
-        })
+        let messages = mcap_message_count(&self.partial);
+        let Some(destination) = self.destination.take() else {
+            return Err(Error::output(&self.partial, "the log was not started"));
+        };
+        let path = destination.commit()?;
+        Ok(SinkOutput::Mcap { path, messages })
     }
 
     fn abandon(&mut self) -> SinkOutput {
         // Dropping the recorder finishes what it can of the file.
         self.recorder = None;
         SinkOutput::McapPartial {
-            path: self.partial.exists().then(|| self.partial.clone()),
+            path: output::keep_partial(&self.partial),
         }
     }
 
@@ -163,7 +166,8 @@ impl Sink for RecorderSink {
 
 /// The number of messages in a finished MCAP, from its statistics record.
 pub fn mcap_message_count(path: &Path) -> Result<u64> {
-    let bytes = std::fs::read(path).map_err(|e| Error::output(path, e))?;
+    let bytes = crate::input::read(path, crate::input::MAX_MCAP_BYTES)
+        .map_err(|e| Error::output(path, e))?;
     let summary = mcap::Summary::read(&bytes)
         .map_err(|e| Error::output(path, e))?
         .and_then(|s| s.stats)

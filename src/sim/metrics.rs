@@ -277,6 +277,10 @@ pub struct Metrics {
     /// the seed of the draw and every drawn value (docs/as-built.md).
     #[serde(default)]
     pub machine: crate::scenario::MachineDraw,
+    /// What produced the run (scenario content, model, controller, seed,
+    /// overrides, version); set by the command that ran it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub identity: Option<crate::identity::Identity>,
 }
 
 impl Metrics {

@@ -4,6 +4,10 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+/// The shipped excavator's actuated joints (mjcf/excavator.xml), in its
+/// order: tests of that machine name them; the library reads them from the MJCF.
+pub const JOINTS: [&str; 3] = ["boom", "arm", "bucket"];
+
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
