@@ -116,7 +116,7 @@ fn unknown_controller_lists_the_allowed_ones() {
         &[],
         &[
             "controller.kind",
-            "c1, c2, c2-matched, c1-no-rp, c1-no-fls, pid, open-loop",
+            "c1, c2, c2-literal, c2-matched, c1-no-rp, c1-no-fls, c1-output, pid, open-loop",
         ],
     );
 }
@@ -211,7 +211,7 @@ fn bad_cli_values_are_refused() {
     assert_eq!(code, 2);
     assert!(
         err.contains("--controller mpc")
-            && err.contains("c1, c2, c2-matched, c1-no-rp, c1-no-fls, pid, open-loop"),
+            && err.contains("c1, c2, c2-literal, c2-matched, c1-no-rp, c1-no-fls, c1-output, pid, open-loop"),
         "{err}"
     );
     let (code, _, err) = run_cli(&[
