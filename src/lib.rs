@@ -22,6 +22,7 @@ pub mod log;
 pub mod mujoco;
 pub mod output;
 pub mod perf;
+pub mod replay; // replay and calibration against logs (docs/calibration.md)
 pub mod scenario;
 pub mod sim;
 pub mod stats; // paired multi-seed statistics

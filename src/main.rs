@@ -145,6 +145,24 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Replay a log of valve commands on the twin (open loop, or closed loop
+    /// on its reference) and report the fit per signal (docs/calibration.md).
+    Replay {
+        /// The log: CSV, Parquet or MCAP.
+        log: PathBuf,
+        /// Which column is what (MAP.toml).
+        #[arg(long)]
+        map: PathBuf,
+        /// Folder for replay.mcap, fit.json, fit.md and the overlay plots (created).
+        #[arg(long)]
+        out_dir: Option<PathBuf>,
+        /// Override a scenario key after the map's (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Compare from this time of the replay on [s].
+        #[arg(long, default_value_t = 0.0)]
+        from: f64,
+    },
     /// Parse and validate a scenario against its model, run nothing.
     Check {
         scenario: PathBuf,
@@ -259,6 +277,20 @@ fn command(cli: Cli, stop: app::StopFlag) -> Result<(), imstwin::Error> {
             stop,
         }),
         Command::Check { scenario, set } => app::check(&scenario, &set),
+        Command::Replay {
+            log,
+            map,
+            out_dir,
+            set,
+            from,
+        } => imstwin::replay::replay(&imstwin::replay::ReplayArgs {
+            log,
+            map,
+            out_dir,
+            set,
+            from_s: from,
+            stop,
+        }),
         // export:
         Command::Export { file, format, out } => {
             imstwin::export::export(&file, format, &out).map(|files| {

@@ -13,7 +13,8 @@
 //! - `accumulator`: tracking and pressure statistics from samples;
 //! - `bounds`: physical bounds of the hydraulic state;
 //! - `sample`: the per-step record;
-//! - `disturbance`: soil and payload; `metrics`: the metrics JSON.
+//! - `disturbance`: soil and payload; `metrics`: the metrics JSON;
+//! - `restart`: initial conditions set from outside (a replay's logged pressures).
 
 mod accumulator;
 mod bounds;
@@ -25,6 +26,7 @@ mod ledger;
 pub mod machine;
 pub mod metrics;
 pub mod reference;
+mod restart;
 pub mod sample;
 mod twin;
 
