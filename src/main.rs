@@ -163,6 +163,44 @@ enum Command {
         #[arg(long, default_value_t = 0.0)]
         from: f64,
     },
+    /// Fit plant parameters (FIT.toml) to a log by replaying it; writes them
+    /// as a scenario fragment (docs/calibration.md).
+    Calibrate {
+        /// The log: CSV, Parquet or MCAP.
+        log: PathBuf,
+        #[arg(long)]
+        map: PathBuf,
+        /// The parameters to fit, their bounds, the signals.
+        #[arg(long)]
+        fit: PathBuf,
+        /// The scenario fragment to write (TOML).
+        #[arg(long)]
+        out: PathBuf,
+        /// The full report (estimates, uncertainty, correlations, fit before and after) as JSON.
+        #[arg(long)]
+        report: Option<PathBuf>,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// Run a scenario and write what a rig's logger records (commands,
+    /// sensor readings, reference) as CSV or Parquet, with its map.
+    RigLog {
+        scenario: PathBuf,
+        /// LOG.csv or LOG.parquet.
+        #[arg(long)]
+        out: PathBuf,
+        /// The map of the log to write (MAP.toml).
+        #[arg(long)]
+        map_out: Option<PathBuf>,
+        #[arg(long)]
+        controller: Option<String>,
+        /// The log's machine: overrides not repeated in the map.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// The map's initial averaging window [s] (the log starts at rest).
+        #[arg(long, default_value_t = 0.0)]
+        initial_average: f64,
+    },
     /// Parse and validate a scenario against its model, run nothing.
     Check {
         scenario: PathBuf,
@@ -277,6 +315,37 @@ fn command(cli: Cli, stop: app::StopFlag) -> Result<(), imstwin::Error> {
             stop,
         }),
         Command::Check { scenario, set } => app::check(&scenario, &set),
+        Command::Calibrate {
+            log,
+            map,
+            fit,
+            out,
+            report,
+            set,
+        } => imstwin::replay::calibrate(&imstwin::replay::CalibrateArgs {
+            log,
+            map,
+            fit,
+            out,
+            report,
+            set,
+        }),
+        Command::RigLog {
+            scenario,
+            out,
+            map_out,
+            controller,
+            set,
+            initial_average,
+        } => imstwin::replay::rig_log(&imstwin::replay::RigLogArgs {
+            scenario,
+            out,
+            map_out,
+            controller,
+            set,
+            initial_average_s: initial_average,
+            stop,
+        }),
         Command::Replay {
             log,
             map,

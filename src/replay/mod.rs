@@ -9,14 +9,20 @@
 //!   commands (or closed loop on its reference);
 //! - `fit`: per-signal NRMSE, R², worst error;
 //! - `output`: tables, overlay plots, the combined MCAP;
-//! - `command`: `imstwin replay`.
+//! - `command`: `imstwin replay`;
+//! - `calibrate`: `imstwin calibrate`, the fit of plant parameters to a log;
+//! - `riglog`: `imstwin rig-log`, what a rig's logger records of a run.
 
+pub mod calibrate;
 pub mod command;
 pub mod drive;
 pub mod fit;
 pub mod log;
 pub mod map;
 pub mod output;
+pub mod riglog;
 pub mod units;
 
+pub use calibrate::{calibrate, CalibrateArgs};
 pub use command::{replay, ReplayArgs};
+pub use riglog::{rig_log, RigLogArgs};
