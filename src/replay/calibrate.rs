@@ -9,11 +9,12 @@
 //! MINPACK's lmder) on internal coordinates that keep every parameter
 //! inside its bounds (`p = lo + (hi - lo)(1 + sin z)/2`, MINUIT's
 //! transform), with a forward-difference Jacobian whose columns are
-//! simulated in parallel (rayon). Uncertainty: the covariance
-//! `s^2 (J^T J)^-1` from the Jacobian at the optimum in the parameters' own
-//! units, with `s^2` the residual variance per degree of freedom, inflated
-//! by `(1 + rho)/(1 - rho)` for residuals correlated from row to row (lag-1
-//! autocorrelation rho: a model error is not white noise).
+//! simulated in parallel (rayon). Uncertainty: from the Jacobian J at the
+//! optimum in the parameters' own units, the Newey-West sandwich
+//! `(J^T J)^-1 Omega (J^T J)^-1`, Omega the Bartlett-weighted covariance of
+//! the scores `r_t J_t` over the lags where the residuals of a signal stay
+//! correlated (a model error, an initial-state error are not white noise;
+//! `s^2 (J^T J)^-1` would be over-confident by that factor).
 //!
 //! ```toml
 //! signals = ["*.stroke", "*.p_a", "*.p_b"]   # glob per dotted part; default all
@@ -474,7 +475,10 @@ pub struct CalibrationReport {
     /// RMS weighted residual at the optimum (1 = the errors are the
     /// sensors' noise).
     pub rms_weighted_residual: f64,
-    /// Factor on the covariance for row-to-row correlated residuals.
+    /// The covariance is the Newey-West sandwich over this many rows of
+    /// lag (the residuals' autocorrelation falls below 0.05 there); its
+    /// variances are on average this factor times the white-noise ones.
+    pub hac_lag_rows: usize,
     pub correlation_inflation: f64,
     pub simulations: usize,
     pub wall_s: f64,
@@ -562,7 +566,8 @@ pub fn run_calibration(
     let r0 = obj.residuals_of(&sim0);
     let cost_start: f64 = r0.iter().map(|x| x * x).sum();
     let z0 = DVec::from_iterator(params.len(), params.iter().zip(&p0).map(|(q, &p)| q.z_of_p(p)));
-    let problem = Lm { obj: &obj, z: z0.clone(), r: None, error: None };
+    // The start's residuals are r0 (the problem reads them before any set_params).
+    let problem = Lm { obj: &obj, z: z0.clone(), r: Some(r0.clone()), error: None };
     let lm = levenberg_marquardt::LevenbergMarquardt::new()
         .with_ftol(fit.tolerance)
         .with_xtol(fit.tolerance)
@@ -602,7 +607,11 @@ pub fn run_calibration(
     let j = unlimited
         .jacobian_p(&p_star, &r_star)
         .expect("no budget")?;
-    let analysis = analyse(params, &p_star, &r_star, &j, &unlimited.weights, chosen.len());
+    let segments: Vec<usize> = chosen
+        .iter()
+        .map(|&k| pairs(rep, &sim_star, &rep.compared[k], fit.from_s).t.len())
+        .collect();
+    let analysis = analyse(params, &p_star, &r_star, &j, &segments);
     let (_, before) = fits(rep, &sim0, fit.from_s);
     let (_, after) = fits(rep, &sim_star, fit.from_s);
     let set: Vec<String> = unlimited.sets(&p_star);
@@ -617,6 +626,7 @@ pub fn run_calibration(
         cost_start,
         cost,
         rms_weighted_residual: (cost / r_star.len().max(1) as f64).sqrt(),
+        hac_lag_rows: analysis.lag,
         correlation_inflation: analysis.inflation,
         simulations: sims + 1,
         wall_s: started.elapsed().as_secs_f64(),
@@ -636,30 +646,27 @@ pub fn run_calibration(
 struct Analysis {
     estimates: Vec<Estimate>,
     correlation: Vec<Vec<f64>>,
+    /// Mean of the sandwich variance over the white-noise one.
     inflation: f64,
+    /// The Newey-West window [rows].
+    lag: usize,
 }
 
 /// Covariance, correlations and identifiability at the optimum `p` with
 /// residuals `r` and Jacobian columns `j` (in the parameters' units).
-fn analyse(params: &[Param], p: &[f64], r: &[f64], j: &[Vec<f64>], _w: &[f64], _signals: usize) -> Analysis {
+fn analyse(params: &[Param], p: &[f64], r: &[f64], j: &[Vec<f64>], segments: &[usize]) -> Analysis {
     let n = p.len();
     let m = r.len();
     let cost: f64 = r.iter().map(|x| x * x).sum();
     let dof = m.saturating_sub(n).max(1) as f64;
     let s2 = cost / dof;
-    // Lag-1 autocorrelation of the residuals (rows in signal order; the
-    // joins between signals are a few of many thousand pairs).
-    let mean = r.iter().sum::<f64>() / m.max(1) as f64;
-    let var: f64 = r.iter().map(|x| (x - mean).powi(2)).sum();
-    let lag: f64 = r.windows(2).map(|w| (w[0] - mean) * (w[1] - mean)).sum();
-    let rho = if var > 0.0 { (lag / var).clamp(-0.999, 0.999) } else { 0.0 };
-    let inflation = ((1.0 + rho) / (1.0 - rho)).max(1.0);
-    // J^T J in units scaled by the bound ranges (well conditioned), then back.
+    // J in units scaled by the bound ranges (well conditioned), then back.
     let range: Vec<f64> = params.iter().map(|q| q.hi - q.lo).collect();
+    let js = |t: usize, a: usize| j[a][t] * range[a];
     let mut jtj = nalgebra::DMatrix::<f64>::zeros(n, n);
     for a in 0..n {
         for b in 0..=a {
-            let v: f64 = j[a].iter().zip(&j[b]).map(|(x, y)| x * y).sum::<f64>() * range[a] * range[b];
+            let v: f64 = (0..m).map(|t| js(t, a) * js(t, b)).sum();
             jtj[(a, b)] = v;
             jtj[(b, a)] = v;
         }
@@ -671,7 +678,52 @@ fn analyse(params: &[Param], p: &[f64], r: &[f64], j: &[Vec<f64>], _w: &[f64], _
     let inv = svd
         .pseudo_inverse(smax * 1e-12)
         .unwrap_or_else(|_| nalgebra::DMatrix::zeros(n, n));
-    let cov = inv * (s2 * inflation);
+    // The residuals' autocorrelation within each signal: the lag where it
+    // falls below 0.05 sets the Newey-West window.
+    let bounds: Vec<(usize, usize)> = segments
+        .iter()
+        .scan(0, |at, &len| {
+            let b = (*at, *at + len);
+            *at += len;
+            Some(b)
+        })
+        .collect();
+    let shortest = segments.iter().copied().min().unwrap_or(0);
+    let max_lag = (shortest / 4).min(500);
+    let rho = |l: usize| -> f64 {
+        let num: f64 = bounds
+            .iter()
+            .map(|&(a, b)| (a + l..b).map(|t| r[t] * r[t - l]).sum::<f64>())
+            .sum();
+        if cost > 0.0 { num / cost } else { 0.0 }
+    };
+    let lag = (1..=max_lag).find(|&l| rho(l) < 0.05).unwrap_or(max_lag);
+    // Newey-West (Bartlett-weighted) sandwich: (J^T J)^-1 Omega (J^T J)^-1,
+    // Omega = sum over lags of the scores' covariance within each signal.
+    let mut omega = nalgebra::DMatrix::<f64>::zeros(n, n);
+    let score = |t: usize| -> Vec<f64> { (0..n).map(|a| r[t] * js(t, a)).collect() };
+    let scores: Vec<Vec<f64>> = (0..m).map(score).collect();
+    for &(a0, b0) in &bounds {
+        for l in 0..=lag {
+            let w = if l == 0 { 1.0 } else { 1.0 - l as f64 / (lag as f64 + 1.0) };
+            for t in (a0 + l)..b0 {
+                let (g, h) = (&scores[t], &scores[t - l]);
+                for a in 0..n {
+                    for b in 0..n {
+                        let v = g[a] * h[b];
+                        omega[(a, b)] += if l == 0 { w * v } else { w * (v + h[a] * g[b]) };
+                    }
+                }
+            }
+        }
+    }
+    // Small-sample correction m / (m - n), as for s^2.
+    let cov = &inv * omega * &inv * (m as f64 / dof);
+    let white = &inv * s2;
+    let inflation = (0..n)
+        .map(|a| if white[(a, a)] > 0.0 { cov[(a, a)] / white[(a, a)] } else { 1.0 })
+        .sum::<f64>()
+        / n.max(1) as f64;
     let std: Vec<f64> = (0..n).map(|a| cov[(a, a)].max(0.0).sqrt() * range[a]).collect();
     let correlation: Vec<Vec<f64>> = (0..n)
         .map(|a| {
@@ -730,7 +782,7 @@ fn analyse(params: &[Param], p: &[f64], r: &[f64], j: &[Vec<f64>], _w: &[f64], _
             }
         })
         .collect();
-    Analysis { estimates, correlation, inflation }
+    Analysis { estimates, correlation, inflation, lag }
 }
 
 /// The scenario fragment: the calibrated keys as TOML tables, each with its
@@ -739,8 +791,8 @@ pub fn fragment(r: &CalibrationReport, params: &[Param]) -> String {
     let mut s = format!(
         "# Calibrated by imstwin {} from the log {} (map {}, fit {}):\n\
          # {} residuals of {}; weighted cost {:.6e} -> {:.6e}; {} simulations, {:.1} s.\n\
-         # Uncertainties are one standard deviation (from the Jacobian at the optimum,\n\
-         # x{:.2} for row-to-row correlated residuals); calibrate's report has the correlations.\n\
+         # Uncertainties are one standard deviation (Newey-West sandwich from the Jacobian at\n\
+         # the optimum, {} rows of lag; x{:.2} the white-noise variance); the report has the correlations.\n\
          # Use it with `include = [\"{}\"]` in a scenario, or as overrides:\n",
         env!("CARGO_PKG_VERSION"),
         r.log,
@@ -752,6 +804,7 @@ pub fn fragment(r: &CalibrationReport, params: &[Param]) -> String {
         r.cost,
         r.simulations,
         r.wall_s,
+        r.hac_lag_rows,
         r.correlation_inflation,
         Path::new(&r.fragment).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
     );
@@ -800,8 +853,8 @@ pub fn summary(r: &CalibrationReport, params: &[Param]) -> String {
         r.log, r.residuals, r.simulations, r.wall_s, r.termination
     );
     s += &format!(
-        "weighted cost {:.6e} -> {:.6e} (RMS weighted residual {:.3}; covariance x{:.2} for correlated residuals)\n",
-        r.cost_start, r.cost, r.rms_weighted_residual, r.correlation_inflation
+        "weighted cost {:.6e} -> {:.6e} (RMS weighted residual {:.3}; Newey-West covariance over {} rows, x{:.2} the white-noise variance)\n",
+        r.cost_start, r.cost, r.rms_weighted_residual, r.hac_lag_rows, r.correlation_inflation
     );
     s += "parameter                         start          estimate       ± std          rel.std\n";
     for (e, _) in r.parameters.iter().zip(params) {
