@@ -120,9 +120,27 @@ impl OpenLoopParams {
                     } => {
                         check(&k, "t0_s", t0_s, t0_s >= 0.0, ">= 0")?;
                         check(&k, "t1_s", t1_s, t1_s > t0_s, "> t0_s")?;
-                        check(&k, "f0_hz", f0_hz, f0_hz > 0.0 && f0_hz <= 100.0, "in (0, 100]")?;
-                        check(&k, "f1_hz", f1_hz, f1_hz > 0.0 && f1_hz <= 100.0, "in (0, 100]")?;
-                        check(&k, "offset", offset, (-1.0..=1.0).contains(&offset), "in [-1, 1]")?;
+                        check(
+                            &k,
+                            "f0_hz",
+                            f0_hz,
+                            f0_hz > 0.0 && f0_hz <= 100.0,
+                            "in (0, 100]",
+                        )?;
+                        check(
+                            &k,
+                            "f1_hz",
+                            f1_hz,
+                            f1_hz > 0.0 && f1_hz <= 100.0,
+                            "in (0, 100]",
+                        )?;
+                        check(
+                            &k,
+                            "offset",
+                            offset,
+                            (-1.0..=1.0).contains(&offset),
+                            "in [-1, 1]",
+                        )?;
                         check(
                             &k,
                             "amplitude",

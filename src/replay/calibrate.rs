@@ -165,12 +165,31 @@ pub fn load_fit(path: &Path, rep: &Replayer) -> Result<(FitFile, Vec<Param>, Vec
         fit_error(path, &key, e.into_inner().message().trim_end())
     })?;
     if fit.parameter.is_empty() {
-        return Err(fit_error(path, "parameter", "no [[parameter]]: name at least one"));
+        return Err(fit_error(
+            path,
+            "parameter",
+            "no [[parameter]]: name at least one",
+        ));
     }
     for (k, v, ok, allowed) in [
-        ("from_s", fit.from_s, fit.from_s >= 0.0 && fit.from_s < rep.log.span_s(), format!("[0, {}) s (the log's span)", rep.log.span_s())),
-        ("step", fit.step, fit.step > 0.0 && fit.step <= 0.1, "(0, 0.1]".to_string()),
-        ("tolerance", fit.tolerance, fit.tolerance > 0.0 && fit.tolerance < 1.0, "(0, 1)".to_string()),
+        (
+            "from_s",
+            fit.from_s,
+            fit.from_s >= 0.0 && fit.from_s < rep.log.span_s(),
+            format!("[0, {}) s (the log's span)", rep.log.span_s()),
+        ),
+        (
+            "step",
+            fit.step,
+            fit.step > 0.0 && fit.step <= 0.1,
+            "(0, 0.1]".to_string(),
+        ),
+        (
+            "tolerance",
+            fit.tolerance,
+            fit.tolerance > 0.0 && fit.tolerance < 1.0,
+            "(0, 1)".to_string(),
+        ),
     ] {
         if !ok {
             return Err(fit_error(path, k, format!("= {v}: allowed {allowed}")));
@@ -180,7 +199,12 @@ pub fn load_fit(path: &Path, rep: &Replayer) -> Result<(FitFile, Vec<Param>, Vec
         return Err(fit_error(
             path,
             "max_simulations",
-            format!("= {}: allowed >= {} (two Jacobians of {} parameters)", fit.max_simulations, 2 * (fit.parameter.len() + 1), fit.parameter.len()),
+            format!(
+                "= {}: allowed >= {} (two Jacobians of {} parameters)",
+                fit.max_simulations,
+                2 * (fit.parameter.len() + 1),
+                fit.parameter.len()
+            ),
         ));
     }
     if let Some(j) = fit.jobs {
@@ -204,43 +228,94 @@ pub fn load_fit(path: &Path, rep: &Replayer) -> Result<(FitFile, Vec<Param>, Vec
         match node {
             toml::Value::Float(f) => Ok(f),
             toml::Value::Integer(i) => Ok(i as f64),
-            other => Err(fit_error(path, at, format!("{key:?} is a {} in the scenario; only numbers can be fitted", other.type_str()))),
+            other => Err(fit_error(
+                path,
+                at,
+                format!(
+                    "{key:?} is a {} in the scenario; only numbers can be fitted",
+                    other.type_str()
+                ),
+            )),
         }
     };
     let mut params: Vec<Param> = Vec::new();
     for (i, p) in fit.parameter.iter().enumerate() {
         let at = format!("parameter[{i}]");
         if !(p.min.is_finite() && p.max.is_finite() && p.min < p.max) {
-            return Err(fit_error(path, &format!("{at}.max"), format!("bounds [{}, {}]: need finite min < max", p.min, p.max)));
+            return Err(fit_error(
+                path,
+                &format!("{at}.max"),
+                format!("bounds [{}, {}]: need finite min < max", p.min, p.max),
+            ));
         }
-        let (name, keys, factor) = match (&p.key, &p.keys) {
-            (Some(k), None) => (p.name.clone().unwrap_or_else(|| k.clone()), vec![k.clone()], false),
-            (None, Some(ks)) if !ks.is_empty() => (
-                p.name.clone().ok_or_else(|| fit_error(path, &format!("{at}.name"), "a factor on several keys needs a name"))?,
-                ks.clone(),
-                true,
-            ),
-            _ => return Err(fit_error(path, &at, "give `key` (one value) or `keys` and `name` (one factor on several values)")),
-        };
-        let base = keys.iter().map(|k| value_of(k, &format!("{at}.key"))).collect::<Result<Vec<_>>>()?;
+        let (name, keys, factor) =
+            match (&p.key, &p.keys) {
+                (Some(k), None) => (
+                    p.name.clone().unwrap_or_else(|| k.clone()),
+                    vec![k.clone()],
+                    false,
+                ),
+                (None, Some(ks)) if !ks.is_empty() => (
+                    p.name.clone().ok_or_else(|| {
+                        fit_error(
+                            path,
+                            &format!("{at}.name"),
+                            "a factor on several keys needs a name",
+                        )
+                    })?,
+                    ks.clone(),
+                    true,
+                ),
+                _ => return Err(fit_error(
+                    path,
+                    &at,
+                    "give `key` (one value) or `keys` and `name` (one factor on several values)",
+                )),
+            };
+        let base = keys
+            .iter()
+            .map(|k| value_of(k, &format!("{at}.key")))
+            .collect::<Result<Vec<_>>>()?;
         let start = p.start.unwrap_or(if factor { 1.0 } else { base[0] });
         if !(p.min..=p.max).contains(&start) {
             return Err(fit_error(
                 path,
                 &format!("{at}.start"),
-                format!("{name}: the start {start} is outside the bounds [{}, {}]", p.min, p.max),
+                format!(
+                    "{name}: the start {start} is outside the bounds [{}, {}]",
+                    p.min, p.max
+                ),
             ));
         }
-        if params.iter().any(|q| q.keys.iter().any(|k| keys.contains(k))) {
-            return Err(fit_error(path, &at, format!("{name}: a key is fitted twice")));
+        if params
+            .iter()
+            .any(|q| q.keys.iter().any(|k| keys.contains(k)))
+        {
+            return Err(fit_error(
+                path,
+                &at,
+                format!("{name}: a key is fitted twice"),
+            ));
         }
-        params.push(Param { name, keys, base, factor, lo: p.min, hi: p.max, start });
+        params.push(Param {
+            name,
+            keys,
+            base,
+            factor,
+            lo: p.min,
+            hi: p.max,
+            start,
+        });
     }
     // Every bound must give a valid scenario (checked at both ends).
     for p in &params {
         for v in [p.lo, p.hi] {
             rep.scenario(&p.sets(v)).map_err(|e| {
-                fit_error(path, &p.name, format!("the bound {v} makes the scenario invalid: {e}"))
+                fit_error(
+                    path,
+                    &p.name,
+                    format!("the bound {v} makes the scenario invalid: {e}"),
+                )
             })?;
         }
     }
@@ -254,13 +329,26 @@ fn glob(pattern: &str, name: &str) -> bool {
 }
 
 fn choose_signals(path: &Path, rep: &Replayer, patterns: &[String]) -> Result<Vec<usize>> {
-    let names: Vec<&str> = rep.compared.iter().map(|c| c.signal.name.as_str()).collect();
+    let names: Vec<&str> = rep
+        .compared
+        .iter()
+        .map(|c| c.signal.name.as_str())
+        .collect();
     for p in patterns {
         if !names.iter().any(|n| glob(p, n)) {
-            return Err(fit_error(path, "signals", format!("{p:?} matches none of the map's signals ({})", names.join(", "))));
+            return Err(fit_error(
+                path,
+                "signals",
+                format!(
+                    "{p:?} matches none of the map's signals ({})",
+                    names.join(", ")
+                ),
+            ));
         }
     }
-    Ok((0..names.len()).filter(|&k| patterns.iter().any(|p| glob(p, names[k]))).collect())
+    Ok((0..names.len())
+        .filter(|&k| patterns.iter().any(|p| glob(p, names[k])))
+        .collect())
 }
 
 /// The residual vector of one simulation: weighted errors of the chosen
@@ -284,7 +372,11 @@ struct Objective<'a, 'm> {
 
 impl Objective<'_, '_> {
     fn sets(&self, p: &[f64]) -> Vec<String> {
-        self.params.iter().zip(p).flat_map(|(q, &v)| q.sets(v)).collect()
+        self.params
+            .iter()
+            .zip(p)
+            .flat_map(|(q, &v)| q.sets(v))
+            .collect()
     }
 
     fn residuals_of(&self, sim: &Simulated) -> Vec<f64> {
@@ -312,7 +404,11 @@ impl Objective<'_, '_> {
             }
             s.0 += 1;
         }
-        Some(self.rep.run(&self.sets(p)).map(|sim| self.residuals_of(&sim)))
+        Some(
+            self.rep
+                .run(&self.sets(p))
+                .map(|sim| self.residuals_of(&sim)),
+        )
     }
 
     fn note(&self, p: &[f64], r: &[f64]) -> f64 {
@@ -323,7 +419,10 @@ impl Objective<'_, '_> {
         }
         let n = s.0;
         drop(s);
-        self.trace.lock().unwrap_or_else(|e| e.into_inner()).push((n, cost, p.to_vec()));
+        self.trace
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push((n, cost, p.to_vec()));
         cost
     }
 
@@ -341,9 +440,8 @@ impl Objective<'_, '_> {
                     }
                     let mut pk = p.to_vec();
                     pk[k] += h;
-                    self.evaluate(&pk).map(|r| {
-                        r.map(|r| r.iter().zip(r0).map(|(a, b)| (a - b) / h).collect())
-                    })
+                    self.evaluate(&pk)
+                        .map(|r| r.map(|r| r.iter().zip(r0).map(|(a, b)| (a - b) / h).collect()))
                 })
                 .collect()
         });
@@ -364,11 +462,18 @@ struct Lm<'o, 'a, 'm> {
 
 impl Lm<'_, '_, '_> {
     fn p(&self) -> Vec<f64> {
-        self.obj.params.iter().zip(self.z.iter()).map(|(q, &z)| q.p_of_z(z)).collect()
+        self.obj
+            .params
+            .iter()
+            .zip(self.z.iter())
+            .map(|(q, &z)| q.p_of_z(z))
+            .collect()
     }
 }
 
-impl levenberg_marquardt::LeastSquaresProblem<f64, nalgebra_lm::Dyn, nalgebra_lm::Dyn> for Lm<'_, '_, '_> {
+impl levenberg_marquardt::LeastSquaresProblem<f64, nalgebra_lm::Dyn, nalgebra_lm::Dyn>
+    for Lm<'_, '_, '_>
+{
     type ResidualStorage = nalgebra_lm::VecStorage<f64, nalgebra_lm::Dyn, nalgebra_lm::U1>;
     type JacobianStorage = nalgebra_lm::VecStorage<f64, nalgebra_lm::Dyn, nalgebra_lm::Dyn>;
     type ParameterStorage = nalgebra_lm::VecStorage<f64, nalgebra_lm::Dyn, nalgebra_lm::U1>;
@@ -544,7 +649,9 @@ pub fn run_calibration(
     let started = std::time::Instant::now();
     let noise = noises(rep);
     let weights: Vec<f64> = chosen.iter().map(|&k| noise[k].0).collect();
-    let jobs = fit.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let jobs = fit
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
         .build()
@@ -565,9 +672,17 @@ pub fn run_calibration(
     let sim0 = rep.run(&obj.sets(&p0))?;
     let r0 = obj.residuals_of(&sim0);
     let cost_start: f64 = r0.iter().map(|x| x * x).sum();
-    let z0 = DVec::from_iterator(params.len(), params.iter().zip(&p0).map(|(q, &p)| q.z_of_p(p)));
+    let z0 = DVec::from_iterator(
+        params.len(),
+        params.iter().zip(&p0).map(|(q, &p)| q.z_of_p(p)),
+    );
     // The start's residuals are r0 (the problem reads them before any set_params).
-    let problem = Lm { obj: &obj, z: z0.clone(), r: Some(r0.clone()), error: None };
+    let problem = Lm {
+        obj: &obj,
+        z: z0.clone(),
+        r: Some(r0.clone()),
+        error: None,
+    };
     let lm = levenberg_marquardt::LevenbergMarquardt::new()
         .with_ftol(fit.tolerance)
         .with_xtol(fit.tolerance)
@@ -580,7 +695,10 @@ pub fn run_calibration(
     let sims = obj.state.lock().map(|s| s.0).unwrap_or(0);
     let termination = match &lm_report.termination {
         levenberg_marquardt::TerminationReason::User(_) if sims >= fit.max_simulations => {
-            format!("stopped at max_simulations = {} (the best point so far is kept)", fit.max_simulations)
+            format!(
+                "stopped at max_simulations = {} (the best point so far is kept)",
+                fit.max_simulations
+            )
         }
         other => format!("{other:?}"),
     };
@@ -604,9 +722,7 @@ pub fn run_calibration(
     let sim_star = rep.run(&unlimited.sets(&p_star))?;
     let r_star = unlimited.residuals_of(&sim_star);
     let cost: f64 = r_star.iter().map(|x| x * x).sum();
-    let j = unlimited
-        .jacobian_p(&p_star, &r_star)
-        .expect("no budget")?;
+    let j = unlimited.jacobian_p(&p_star, &r_star).expect("no budget")?;
     let segments: Vec<usize> = chosen
         .iter()
         .map(|&k| pairs(rep, &sim_star, &rep.compared[k], fit.from_s).t.len())
@@ -619,7 +735,10 @@ pub fn run_calibration(
         log: a.log.display().to_string(),
         map: a.map.display().to_string(),
         fit: a.fit.display().to_string(),
-        signals: chosen.iter().map(|&k| rep.compared[k].signal.name.clone()).collect(),
+        signals: chosen
+            .iter()
+            .map(|&k| rep.compared[k].signal.name.clone())
+            .collect(),
         residuals: r_star.len(),
         parameters: analysis.estimates,
         correlation: analysis.correlation,
@@ -695,7 +814,11 @@ fn analyse(params: &[Param], p: &[f64], r: &[f64], j: &[Vec<f64>], segments: &[u
             .iter()
             .map(|&(a, b)| (a + l..b).map(|t| r[t] * r[t - l]).sum::<f64>())
             .sum();
-        if cost > 0.0 { num / cost } else { 0.0 }
+        if cost > 0.0 {
+            num / cost
+        } else {
+            0.0
+        }
     };
     let lag = (1..=max_lag).find(|&l| rho(l) < 0.05).unwrap_or(max_lag);
     // Newey-West (Bartlett-weighted) sandwich: (J^T J)^-1 Omega (J^T J)^-1,
@@ -705,7 +828,11 @@ fn analyse(params: &[Param], p: &[f64], r: &[f64], j: &[Vec<f64>], segments: &[u
     let scores: Vec<Vec<f64>> = (0..m).map(score).collect();
     for &(a0, b0) in &bounds {
         for l in 0..=lag {
-            let w = if l == 0 { 1.0 } else { 1.0 - l as f64 / (lag as f64 + 1.0) };
+            let w = if l == 0 {
+                1.0
+            } else {
+                1.0 - l as f64 / (lag as f64 + 1.0)
+            };
             for t in (a0 + l)..b0 {
                 let (g, h) = (&scores[t], &scores[t - l]);
                 for a in 0..n {
@@ -721,10 +848,18 @@ fn analyse(params: &[Param], p: &[f64], r: &[f64], j: &[Vec<f64>], segments: &[u
     let cov = &inv * omega * &inv * (m as f64 / dof);
     let white = &inv * s2;
     let inflation = (0..n)
-        .map(|a| if white[(a, a)] > 0.0 { cov[(a, a)] / white[(a, a)] } else { 1.0 })
+        .map(|a| {
+            if white[(a, a)] > 0.0 {
+                cov[(a, a)] / white[(a, a)]
+            } else {
+                1.0
+            }
+        })
         .sum::<f64>()
         / n.max(1) as f64;
-    let std: Vec<f64> = (0..n).map(|a| cov[(a, a)].max(0.0).sqrt() * range[a]).collect();
+    let std: Vec<f64> = (0..n)
+        .map(|a| cov[(a, a)].max(0.0).sqrt() * range[a])
+        .collect();
     let correlation: Vec<Vec<f64>> = (0..n)
         .map(|a| {
             (0..n)
@@ -782,7 +917,12 @@ fn analyse(params: &[Param], p: &[f64], r: &[f64], j: &[Vec<f64>], segments: &[u
             }
         })
         .collect();
-    Analysis { estimates, correlation, inflation, lag }
+    Analysis {
+        estimates,
+        correlation,
+        inflation,
+        lag,
+    }
 }
 
 /// The scenario fragment: the calibrated keys as TOML tables, each with its
@@ -824,14 +964,19 @@ pub fn fragment(r: &CalibrationReport, params: &[Param]) -> String {
             let std = if q.factor { b * e.std } else { e.std };
             let (table, leaf) = k.rsplit_once('.').unwrap_or(("", k.as_str()));
             let comment = if q.factor {
-                format!("{} x {} ± {}", fmt_num(*b), fmt_num(e.value), fmt_num(e.std))
+                format!(
+                    "{} x {} ± {}",
+                    fmt_num(*b),
+                    fmt_num(e.value),
+                    fmt_num(e.std)
+                )
             } else {
                 format!("± {} ({:.2} %)", fmt_num(std), 100.0 * e.rel_std)
             };
-            tables
-                .entry(table.to_string())
-                .or_default()
-                .push((leaf.to_string(), format!("{leaf} = {v:?}  # {}: {comment}", q.name)));
+            tables.entry(table.to_string()).or_default().push((
+                leaf.to_string(),
+                format!("{leaf} = {v:?}  # {}: {comment}", q.name),
+            ));
         }
     }
     for (t, lines) in tables {
@@ -876,13 +1021,19 @@ pub fn summary(r: &CalibrationReport, params: &[Param]) -> String {
             s += &format!(
                 "  {:<30} {}\n",
                 r.parameters[a].name,
-                row.iter().map(|c| format!("{c:>6.2}")).collect::<Vec<_>>().join(" ")
+                row.iter()
+                    .map(|c| format!("{c:>6.2}"))
+                    .collect::<Vec<_>>()
+                    .join(" ")
             );
         }
     }
     s += "signal              RMSE before   RMSE after  unit\n";
     for (b, f) in r.before.iter().zip(&r.after) {
-        s += &format!("{:<18} {:>12.4} {:>12.4}  {}\n", b.signal, b.rmse, f.rmse, b.unit);
+        s += &format!(
+            "{:<18} {:>12.4} {:>12.4}  {}\n",
+            b.signal, b.rmse, f.rmse, b.unit
+        );
     }
     s += &format!("wrote {}\n", r.fragment);
     s

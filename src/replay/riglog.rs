@@ -60,7 +60,11 @@ fn relative(to: &Path, from: &Path) -> PathBuf {
 
 pub fn rig_log(a: &RigLogArgs) -> Result<()> {
     let loaded = app::load_scenario(&a.scenario, &a.set, a.controller.as_deref())?;
-    let ext = a.out.extension().map(|e| e.to_string_lossy().to_lowercase()).unwrap_or_default();
+    let ext = a
+        .out
+        .extension()
+        .map(|e| e.to_string_lossy().to_lowercase())
+        .unwrap_or_default();
     if ext != "csv" && ext != "parquet" {
         return Err(Error::Usage(format!(
             "--out {}: the log's name must end in .csv or .parquet",
@@ -68,13 +72,19 @@ pub fn rig_log(a: &RigLogArgs) -> Result<()> {
         )));
     }
     if !(0.0..=60.0).contains(&a.initial_average_s) {
-        return Err(Error::Usage(format!("--initial-average {}: allowed [0, 60] s", a.initial_average_s)));
+        return Err(Error::Usage(format!(
+            "--initial-average {}: allowed [0, 60] s",
+            a.initial_average_s
+        )));
     }
     let mut outputs: Vec<(&str, &Path)> = vec![("--out", a.out.as_path())];
     if let Some(m) = &a.map_out {
         outputs.push(("--map-out", m.as_path()));
     }
-    check_distinct(&[("scenario", &loaded.path), ("MJCF", &loaded.mjcf_path)], &outputs)?;
+    check_distinct(
+        &[("scenario", &loaded.path), ("MJCF", &loaded.mjcf_path)],
+        &outputs,
+    )?;
     let physics = app::load_physics_model(&loaded.mjcf_path)?;
     let cmd = app::command_line();
     let _locks = outputs
@@ -86,9 +96,19 @@ pub fn rig_log(a: &RigLogArgs) -> Result<()> {
     let mut twin = Twin::new(&physics, sc, &sc.controller.kind, &file)
         .map_err(|e| app::model_error(&loaded.mjcf_path, e))?;
     let names: Vec<String> = twin.joints().iter().map(|j| j.name.clone()).collect();
-    let mut cols = Columns { names: vec!["t_s".into()], values: Vec::new() };
+    let mut cols = Columns {
+        names: vec!["t_s".into()],
+        values: Vec::new(),
+    };
     for j in &names {
-        for f in ["u_a", "u_b", "stroke_mm", "p_a_mpa", "p_b_mpa", "reference_mm"] {
+        for f in [
+            "u_a",
+            "u_b",
+            "stroke_mm",
+            "p_a_mpa",
+            "p_b_mpa",
+            "reference_mm",
+        ] {
             cols.names.push(format!("{j}_{f}"));
         }
     }
@@ -122,7 +142,11 @@ pub fn rig_log(a: &RigLogArgs) -> Result<()> {
                 js.controller_reference.position_m * 1e3,
             ]);
         }
-        row.push(s.joints.first().map_or(f64::NAN, |j| j.measurement.p_s_pa * 1e-6));
+        row.push(
+            s.joints
+                .first()
+                .map_or(f64::NAN, |j| j.measurement.p_s_pa * 1e-6),
+        );
         cols.push_row(&row);
     }
     if let Some(e) = failure {
@@ -141,7 +165,10 @@ pub fn rig_log(a: &RigLogArgs) -> Result<()> {
         a.out.display(),
         cols.values[0].len(),
         cols.names.len(),
-        a.map_out.as_ref().map(|m| format!(" and {}", m.display())).unwrap_or_default()
+        a.map_out
+            .as_ref()
+            .map(|m| format!(" and {}", m.display()))
+            .unwrap_or_default()
     ))
 }
 
@@ -155,10 +182,18 @@ pub fn sensor_sigma(shape: NoiseShape, band: f64, quantum: f64) -> f64 {
     (s * s + quantum * quantum / 12.0).sqrt()
 }
 
-fn map_text(a: &RigLogArgs, loaded: &crate::scenario::LoadedScenario, joints: &[String], map: &Path) -> String {
+fn map_text(
+    a: &RigLogArgs,
+    loaded: &crate::scenario::LoadedScenario,
+    joints: &[String],
+    map: &Path,
+) -> String {
     let sc = &loaded.scenario;
     let se = &sc.sensors;
-    let map_dir = map.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let map_dir = map
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     let log_rel = relative(&a.out, map_dir);
     let sc_rel = relative(&loaded.path, map_dir);
     let x_sigma = sensor_sigma(se.noise_shape, se.position_noise_m, se.position_quantum_m) * 1e3;
@@ -211,14 +246,27 @@ fn write_parquet(path: &Path, c: &Columns) -> Result<()> {
     use arrow_array::{ArrayRef, Float64Array, RecordBatch};
     use arrow_schema::{DataType, Field, Schema};
     use parquet::arrow::ArrowWriter;
-    let fields: Vec<Field> = c.names.iter().map(|n| Field::new(n, DataType::Float64, false)).collect();
-    let arrays: Vec<ArrayRef> = c.values.iter().map(|v| Arc::new(Float64Array::from(v.clone())) as ArrayRef).collect();
-    let batch = RecordBatch::try_new(Arc::new(Schema::new(fields)), arrays).map_err(|e| Error::output(path, e))?;
+    let fields: Vec<Field> = c
+        .names
+        .iter()
+        .map(|n| Field::new(n, DataType::Float64, false))
+        .collect();
+    let arrays: Vec<ArrayRef> = c
+        .values
+        .iter()
+        .map(|v| Arc::new(Float64Array::from(v.clone())) as ArrayRef)
+        .collect();
+    let batch = RecordBatch::try_new(Arc::new(Schema::new(fields)), arrays)
+        .map_err(|e| Error::output(path, e))?;
     let mut f = crate::output::AtomicFile::create(path)?;
     let partial = f.partial().to_path_buf();
     {
-        let file = f.file().try_clone().map_err(|e| Error::output(&partial, e))?;
-        let mut w = ArrowWriter::try_new(file, batch.schema(), None).map_err(|e| Error::output(&partial, e))?;
+        let file = f
+            .file()
+            .try_clone()
+            .map_err(|e| Error::output(&partial, e))?;
+        let mut w = ArrowWriter::try_new(file, batch.schema(), None)
+            .map_err(|e| Error::output(&partial, e))?;
         w.write(&batch).map_err(|e| Error::output(&partial, e))?;
         w.close().map_err(|e| Error::output(&partial, e))?;
     }

@@ -6,6 +6,7 @@
 
 mod check;
 mod config;
+mod include;
 mod joints;
 mod nominal;
 mod tree;
@@ -75,14 +76,35 @@ impl LoadedScenario {
     }
 }
 
-/// Read, parse, override and validate a scenario file.
-pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedScenario, ScenarioError> {
-    let file = path.display().to_string();
+/// The text of the scenario file at `path`, with the files its top-level
+/// `include` names merged in (`include.rs`).
+pub fn read_text(path: &Path) -> Result<String, ScenarioError> {
     let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Read {
-        file: file.clone(),
+        file: path.display().to_string(),
         message: e.to_string(),
     })?;
-    let scenario = parse(&text, &file, overrides)?;
+    include::resolve(path, &text)
+}
+
+/// Read, parse, override and validate a scenario file (its `include`s
+/// merged in first; `LoadedScenario::text` is then the merged scenario).
+pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedScenario, ScenarioError> {
+    let file = path.display().to_string();
+    let text = read_text(path)?;
+    let included = toml::from_str::<toml::Table>(&text).is_ok_and(|t| !t.contains_key("include"))
+        && std::fs::read_to_string(path).is_ok_and(|own| own != text);
+    let scenario = parse(&text, &file, overrides).map_err(|e| match e {
+        // Lines and columns of the merged text would point nowhere in the files.
+        ScenarioError::Key { file, key, message } if included => ScenarioError::Key {
+            file,
+            key,
+            message: match message.rfind(" (line ") {
+                Some(i) => message[..i].to_string(),
+                None => message,
+            },
+        },
+        other => other,
+    })?;
     let base = path.parent().unwrap_or(Path::new("."));
     let mjcf_path = if scenario.machine.mjcf.is_absolute() {
         scenario.machine.mjcf.clone()
