@@ -121,6 +121,7 @@ def main():
     ap.add_argument("--imstwin", default=os.path.join(ROOT, "target", "release", "imstwin"))
     ap.add_argument("--nuisance", action="store_true")
     ap.add_argument("--no-timing", action="store_true")
+    ap.add_argument("--fit", default=os.path.join(CAL, "fit.toml"), help="the FIT.toml of the calibrations")
     a = ap.parse_args()
     exe = a.imstwin
     os.makedirs(a.out, exist_ok=True)
@@ -143,7 +144,7 @@ def main():
         with open(os.path.join(d, "heldout-pid.map.toml"), "w") as f:
             f.write(text.replace('controller = "open-loop"', 'controller = "pid"'))
         wall = run([exe, "calibrate", exc, "--map", os.path.join(d, "excitation.map.toml"),
-                    "--fit", os.path.join(CAL, "fit.toml"), "--out", os.path.join(d, "calibrated.toml"),
+                    "--fit", a.fit, "--out", os.path.join(d, "calibrated.toml"),
                     "--report", os.path.join(d, "calibrate.json")], log=os.path.join(d, "calibrate.txt"))
         with open(os.path.join(d, "calibrate.json")) as f:
             cal = json.load(f)
@@ -158,7 +159,9 @@ def main():
         est = []
         for e in cal["parameters"]:
             key = e["keys"][0]
-            h = hidden[key]
+            if key not in hidden and key not in nuis:
+                continue
+            h = hidden.get(key, nuis.get(key))
             err = 100.0 * (e["value"] - h) / h
             est.append({"key": key, "hidden": h, "value": e["value"], "std": e["std"], "err_pct": err,
                         "target_pct": target_of(key), "identifiable": e["identifiable"], "warning": e["warning"]})
@@ -189,25 +192,26 @@ def main():
 
 def report(results, timing, nuisance):
     out = []
-    keys = [e["key"] for e in results[0]["estimates"]]
+    keys = [e["key"] for e in results[0]["estimates"] if e["target_pct"] is not None]
     short = lambda k: k.replace("machine.", "").replace("cylinder.friction.", "").replace("valve.", "").replace("fluid.", "")
     out.append(f"## Recovered against hidden ({len(results)} seeds{', with nuisance parameters' if nuisance else ''})\n")
     out.append("| seed | " + " | ".join(short(k) for k in keys) + " |")
     out.append("|---" * (len(keys) + 1) + "|")
     for r in results:
         cells = []
-        for e in r["estimates"]:
+        for e in [e for e in r["estimates"] if e["key"] in keys]:
             flag = "" if e["target_pct"] is None or abs(e["err_pct"]) <= e["target_pct"] else " ✗"
             cells.append(f"{e['hidden']:.4g} → {e['value']:.4g} ({e['err_pct']:+.2f} %){flag}")
         out.append(f"| {r['seed']} | " + " | ".join(cells) + " |")
     out.append("\n| parameter | target | mean abs error | largest abs error | seeds within target | within 2 std |")
     out.append("|---|---|---|---|---|---|")
-    for i, k in enumerate(keys):
+    allkeys = [e["key"] for e in results[0]["estimates"]]
+    for i, k in enumerate(allkeys):
         errs = [abs(r["estimates"][i]["err_pct"]) for r in results]
         tgt = results[0]["estimates"][i]["target_pct"]
         inside = sum(1 for e in errs if tgt is None or e <= tgt)
         cover = sum(1 for r in results if abs(r["estimates"][i]["value"] - r["estimates"][i]["hidden"]) <= 2 * r["estimates"][i]["std"])
-        out.append(f"| {short(k)} | {tgt} % | {sum(errs)/len(errs):.3f} % | {max(errs):.3f} % | {inside}/{len(errs)} | {cover}/{len(errs)} |")
+        out.append(f"| {short(k)} | {'-' if tgt is None else str(tgt) + ' %'} | {sum(errs)/len(errs):.3f} % | {max(errs):.3f} % | {'-' if tgt is None else inside}/{len(errs)} | {cover}/{len(errs)} |")
     warn = [(r["seed"], e["key"], e["warning"]) for r in results for e in r["estimates"] if e["warning"]]
     if warn:
         out.append("\nWarnings: " + "; ".join(f"seed {s} {short(k)}: {w}" for s, k, w in warn))

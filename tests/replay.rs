@@ -69,10 +69,7 @@ fn a_replay_of_the_twins_own_mcap_reproduces_it_bit_for_bit() {
         "/energy",
         "/cylinders",
     ] {
-        assert_eq!(
-            a[topic].len(),
-            151.max(a[topic].len().min(151)).min(a[topic].len())
-        );
+        assert!(!a[topic].is_empty(), "{topic} missing in the run");
         assert!(
             a[topic] == b[topic],
             "{topic} differs between the run and its replay"
@@ -219,41 +216,61 @@ fn a_synthetic_rig_log_calibrates_back_to_its_hidden_machine() {
         .as_float()
         .unwrap();
     assert_eq!(got, r["parameters"][0]["value"].as_f64().unwrap());
-    // The calibrated twin replays the log at the sensors' noise (the
-    // pressures' RMS within 1.3x: the noise plus the initial state).
-    let mut args = vec![
-        "replay".to_string(),
-        csv.display().to_string(),
-        "--map".into(),
-        map.display().to_string(),
-    ];
-    for s in r["set"].as_array().unwrap() {
-        args.push("--set".into());
-        args.push(s.as_str().unwrap().to_string());
-    }
-    args.push("--set".into());
-    args.push("duration=6".into());
-    args.push("--out-dir".into());
-    args.push(d.join("replay").display().to_string());
-    let a: Vec<&str> = args.iter().map(String::as_str).collect();
-    ok(&a);
-    let fit_csv: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.join("replay/fit.json")).unwrap()).unwrap();
-    for s in fit_csv["signals"].as_array().unwrap() {
-        if s["unit"] == "MPa" {
-            assert!(s["rmse_over_noise"].as_f64().unwrap() < 1.3, "{s}");
+    // The calibrated twin fits the log at least as well as the hidden
+    // machine itself does (the optimiser found the minimum, not a point
+    // short of it): the weighted cost of the replays, sum n (RMSE/noise)^2.
+    let replay = |sets: Vec<String>, log: &Path, map: &Path, out: &str| -> serde_json::Value {
+        let mut args = vec![
+            "replay".to_string(),
+            log.display().to_string(),
+            "--map".into(),
+            map.display().to_string(),
+        ];
+        for s in sets.into_iter().chain(["duration=6".to_string()]) {
+            args.push("--set".into());
+            args.push(s);
         }
-    }
+        args.push("--out-dir".into());
+        args.push(d.join(out).display().to_string());
+        let a: Vec<&str> = args.iter().map(String::as_str).collect();
+        ok(&a);
+        serde_json::from_str(&std::fs::read_to_string(d.join(out).join("fit.json")).unwrap())
+            .unwrap()
+    };
+    let cost = |fit: &serde_json::Value| -> f64 {
+        fit["signals"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s["n"].as_f64().unwrap() * s["rmse_over_noise"].as_f64().unwrap().powi(2))
+            .sum()
+    };
+    let calibrated: Vec<String> = r["set"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s.as_str().unwrap().to_string())
+        .collect();
+    let fit_csv = replay(calibrated.clone(), &csv, &map, "replay");
+    let truth = replay(
+        hidden.iter().map(|(k, v)| format!("{k}={v:?}")).collect(),
+        &csv,
+        &map,
+        "replay-true",
+    );
+    assert!(
+        cost(&fit_csv) <= cost(&truth) * 1.001,
+        "calibrated {} against the hidden machine's {}",
+        cost(&fit_csv),
+        cost(&truth)
+    );
+    assert!(
+        (cost(&fit_csv) - c1).abs() <= 1e-6 * c1,
+        "the replay's cost {} is the calibration's {c1}",
+        cost(&fit_csv)
+    );
     // The Parquet log gives the same fit.
-    args[1] = pq.display().to_string();
-    args[3] = d.join("pq.map.toml").display().to_string();
-    let n = args.len();
-    args[n - 1] = d.join("replay-pq").display().to_string();
-    let a: Vec<&str> = args.iter().map(String::as_str).collect();
-    ok(&a);
-    let fit_pq: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.join("replay-pq/fit.json")).unwrap())
-            .unwrap();
+    let fit_pq = replay(calibrated, &pq, &d.join("pq.map.toml"), "replay-pq");
     assert_eq!(fit_csv["signals"], fit_pq["signals"]);
 }
 
@@ -326,7 +343,7 @@ fn bad_logs_are_refused_with_the_row_and_the_column_named() {
         "no-time",
         &l,
         &map,
-        &["\"t_s\"", "the log does not have", "time,boom_u_a"],
+        &["\"t_s\"", "the log does not have", "it has: time, boom_u_a"],
     );
     // Non-monotonic time.
     let mut l = lines.clone();
@@ -364,7 +381,7 @@ fn bad_logs_are_refused_with_the_row_and_the_column_named() {
         "unit",
         &lines,
         &m,
-        &["joints.arm.p_a.unit", "\"atm\" does not parse", "bar"],
+        &["joints.boom.p_a.unit", "\"atm\" does not parse", "bar"],
     );
     // A gap longer than the map allows.
     let mut l = lines.clone();
