@@ -356,6 +356,9 @@ fn choose_signals(path: &Path, rep: &Replayer, patterns: &[String]) -> Result<Ve
 /// rows it did not reach.
 pub const FAILED_RESIDUAL: f64 = 1e3;
 
+/// Simulations so far and the best point seen, (cost, p).
+type Budget = (usize, Option<(f64, Vec<f64>)>);
+
 struct Objective<'a, 'm> {
     rep: &'a Replayer<'m>,
     params: &'a [Param],
@@ -365,8 +368,7 @@ struct Objective<'a, 'm> {
     step: f64,
     pool: rayon::ThreadPool,
     budget: usize,
-    /// (simulations so far, best (cost, p)).
-    state: Mutex<(usize, Option<(f64, Vec<f64>)>)>,
+    state: Mutex<Budget>,
     trace: Mutex<Vec<(usize, f64, Vec<f64>)>>,
 }
 

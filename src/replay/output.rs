@@ -211,7 +211,7 @@ pub fn combined_mcap(
             .library(concat!("imstwin/", env!("CARGO_PKG_VERSION")))
             .create(sink)
             .map_err(merr)?;
-        let mut schemas: BTreeMap<u16, ()> = BTreeMap::new();
+        let mut schemas = std::collections::BTreeSet::new();
         let mut max_channel = 0u16;
         let reader =
             mcap::read::ChunkFlattener::new(&bytes).map_err(|e| Error::output(twin_mcap, e))?;
@@ -219,11 +219,10 @@ pub fn combined_mcap(
             let record = record.map_err(|e| Error::output(twin_mcap, e))?;
             use mcap::records::Record;
             match record {
-                Record::Schema { header, data } => {
-                    if schemas.insert(header.id, ()).is_none() {
-                        w.add_schema_with_id(header.id, &header.name, &header.encoding, &data)
-                            .map_err(merr)?;
-                    }
+                Record::Schema { header, data } if !schemas.contains(&header.id) => {
+                    schemas.insert(header.id);
+                    w.add_schema_with_id(header.id, &header.name, &header.encoding, &data)
+                        .map_err(merr)?;
                 }
                 Record::Channel(c) => {
                     max_channel = max_channel.max(c.id);
