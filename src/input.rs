@@ -285,6 +285,9 @@ impl Inputs {
     pub fn of_run(loaded: &LoadedScenario) -> crate::Result<Inputs> {
         let mut inputs = Inputs::new();
         inputs.add("scenario", &loaded.path);
+        for p in crate::scenario::included_files(&loaded.path) {
+            inputs.add("scenario include", &p);
+        }
         inputs.add_model(&loaded.mjcf_path)?;
         Ok(inputs)
     }

@@ -14,7 +14,8 @@
 //! - `bounds`: physical bounds of the hydraulic state;
 //! - `limits`: every reported number finite and physically bounded;
 //! - `sample`: the per-step record;
-//! - `disturbance`: soil and payload; `metrics`: the metrics JSON.
+//! - `disturbance`: soil and payload; `metrics`: the metrics JSON;
+//! - `restart`: initial conditions set from outside (a replay's logged pressures).
 
 mod accumulator;
 mod bounds;
@@ -27,6 +28,7 @@ pub mod limits;
 pub mod machine;
 pub mod metrics;
 pub mod reference;
+mod restart;
 pub mod sample;
 mod twin;
 
