@@ -76,3 +76,14 @@ impl Error {
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+impl From<crate::input::InputError> for Error {
+    fn from(e: crate::input::InputError) -> Self {
+        match e {
+            crate::input::InputError::Bad { .. } => Error::Usage(e.to_string()),
+            crate::input::InputError::Interrupted { file } => Error::Stopped(format!(
+                "{file}: stopped while waiting to read it; nothing was written"
+            )),
+        }
+    }
+}

@@ -323,14 +323,14 @@ pub fn export(mcap_path: &Path, format: Format, out_dir: &Path) -> Result<Vec<Pa
             )
         })
         .collect();
-    let mut inputs = crate::input::Inputs::new();
+    let mut inputs = crate::output::Inputs::new();
     inputs.add("the MCAP", mcap_path);
     std::fs::create_dir_all(out_dir).map_err(|e| Error::output(out_dir, e))?;
     let outputs: Vec<(&str, &Path)> = paths
         .iter()
         .map(|(w, p)| (w.as_str(), p.as_path()))
         .collect();
-    let _plan = crate::output::plan(&inputs, &outputs, &crate::app::command_line())?;
+    let _plan = crate::output::plan(&inputs, &outputs, &crate::output::command_line())?;
     let mut written = Vec::new();
     for (table, (_, path)) in tables.values().zip(paths) {
         match format {

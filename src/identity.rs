@@ -169,7 +169,7 @@ pub fn model_sha256(mjcf: &Path) -> String {
             )
         })
         .collect();
-    let canon = crate::output::canonical(mjcf);
+    let canon = crate::input::canonical(mjcf);
     if let Ok(cache) = MODEL_HASHES.lock() {
         if let Some((k, h)) = cache.get(&canon) {
             if *k == key {
@@ -201,28 +201,3 @@ pub fn model_sha256(mjcf: &Path) -> String {
     out
 }
 
-/// Runs of a comparison, paired: the same experiment under each
-/// controller, run `k` of every controller on the same seed. The message
-/// names the controller, the run and the field that differs.
-pub fn check_paired(
-    per_controller: &BTreeMap<String, Vec<crate::sim::Metrics>>,
-) -> Result<(), String> {
-    let mut first: Option<(&str, &[crate::sim::Metrics])> = None;
-    for (c, runs) in per_controller {
-        let Some((c0, runs0)) = first else {
-            first = Some((c, runs));
-            continue;
-        };
-        for (k, (a, b)) in runs0.iter().zip(runs.iter()).enumerate() {
-            let (Some(ia), Some(ib)) = (&a.identity, &b.identity) else {
-                return Err(format!("run {k} of {c0} or {c} has no identity"));
-            };
-            if let Some(m) = ia.mismatch_but_controller(ib) {
-                return Err(format!(
-                    "run {k} of {c0} and of {c} are not the same experiment: {m}"
-                ));
-            }
-        }
-    }
-    Ok(())
-}

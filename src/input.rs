@@ -16,9 +16,8 @@
 //! scenario or a `--set` names (`machine.mjcf`), so the list covers a file
 //! given through `--set` too.
 
-use crate::scenario::LoadedScenario;
 use std::io::Read;
-use std::os::unix::fs::{FileTypeExt, MetadataExt};
+use std::os::unix::fs::FileTypeExt;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, OnceLock};
@@ -59,16 +58,6 @@ pub enum InputError {
     Interrupted { file: String },
 }
 
-impl From<InputError> for crate::Error {
-    fn from(e: InputError) -> Self {
-        match e {
-            InputError::Bad { .. } => crate::Error::Usage(e.to_string()),
-            InputError::Interrupted { file } => crate::Error::Stopped(format!(
-                "{file}: stopped while waiting to read it; nothing was written"
-            )),
-        }
-    }
-}
 
 /// What kind of file `path` is, for messages.
 pub fn kind_of(ft: &std::fs::FileType) -> &'static str {
@@ -195,13 +184,18 @@ fn read_fifo(path: &Path, limit: u64) -> Result<Vec<u8>, InputError> {
 /// without its end of line, and the bytes it takes in the file with it),
 /// each at most [`MAX_LINE_BYTES`]; the file is streamed, never held whole.
 /// A FIFO or device is refused (the lines file of a sweep is a file).
-pub fn for_each_line(
+pub fn for_each_line<E: From<InputError>>(
     path: &Path,
-    mut f: impl FnMut(usize, &str, u64) -> crate::Result<()>,
-) -> crate::Result<()> {
+    mut f: impl FnMut(usize, &str, u64) -> Result<(), E>,
+) -> Result<(), E> {
     use std::io::BufRead;
     let file = path.display().to_string();
-    let bad = |message: String| crate::Error::Usage(format!("{file}: {message}"));
+    let bad = |message: String| {
+        E::from(InputError::Bad {
+            file: file.clone(),
+            message,
+        })
+    };
     let meta = std::fs::metadata(path).map_err(|e| bad(format!("cannot read: {e}")))?;
     if !meta.file_type().is_file() {
         return Err(bad(format!(
@@ -238,111 +232,23 @@ pub fn for_each_line(
     }
 }
 
-/// One file a command depends on.
-#[derive(Debug, Clone, PartialEq)]
-pub struct InputFile {
-    /// What it is, for messages: `scenario`, `MJCF`, `MJCF include`, `mesh`.
-    pub what: String,
-    /// As given (or as the MJCF names it, joined to its folder).
-    pub path: PathBuf,
-    canonical: PathBuf,
-    /// Device and inode when the file exists (a hard link is the same file).
-    id: Option<(u64, u64)>,
-}
-
-/// Every file a command depends on.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Inputs {
-    files: Vec<InputFile>,
-}
-
-impl Inputs {
-    pub fn new() -> Inputs {
-        Inputs::default()
+/// The absolute, symlink-free form of `p`, also for a file that does not
+/// exist yet (its folder is resolved; a missing folder is taken as given,
+/// made absolute).
+pub fn canonical(p: &Path) -> PathBuf {
+    if let Ok(c) = std::fs::canonicalize(p) {
+        return c;
     }
-
-    /// Add one input (a second mention of the same file is dropped).
-    pub fn add(&mut self, what: &str, path: &Path) {
-        let canonical = crate::output::canonical(path);
-        let id = std::fs::metadata(path).ok().map(|m| (m.dev(), m.ino()));
-        if self
-            .files
-            .iter()
-            .any(|f| f.canonical == canonical || (id.is_some() && f.id == id))
-        {
-            return;
-        }
-        self.files.push(InputFile {
-            what: what.to_string(),
-            path: path.to_path_buf(),
-            canonical,
-            id,
-        });
-    }
-
-    /// The scenario, the MJCF, every file it includes and the assets they
-    /// name.
-    pub fn of_run(loaded: &LoadedScenario) -> crate::Result<Inputs> {
-        let mut inputs = Inputs::new();
-        inputs.add("scenario", &loaded.path);
-        for p in crate::scenario::included_files(&loaded.path) {
-            inputs.add("scenario include", &p);
-        }
-        inputs.add_model(&loaded.mjcf_path)?;
-        Ok(inputs)
-    }
-
-    /// The MJCF at `mjcf`, its includes and their assets. An MJCF that
-    /// cannot be listed because it is missing or broken is left to MuJoCo
-    /// to report in its own words when the command loads it (only the
-    /// file itself is listed then); one that MuJoCo loads but that cannot
-    /// be listed is an error (its includes would go unprotected), and so
-    /// is an include or asset that is not a regular file (MuJoCo would
-    /// block on a FIFO).
-    pub fn add_model(&mut self, mjcf: &Path) -> crate::Result<()> {
-        match crate::mujoco::lean::model_files(mjcf) {
-            Ok(files) => {
-                for (what, p) in files {
-                    self.add(what, &p);
-                }
-                Ok(())
-            }
-            Err(source) => {
-                let refused = source
-                    .to_string()
-                    .contains("not a file (MuJoCo reads it by name)");
-                if !refused && (!mjcf.exists() || crate::mujoco::Model::from_xml(mjcf).is_err()) {
-                    self.add("MJCF", mjcf);
-                    return Ok(());
-                }
-                Err(crate::Error::Model {
-                    file: mjcf.display().to_string(),
-                    source,
-                })
-            }
-        }
-    }
-
-    /// The input `p` is, if it is one (same path after resolving `..` and
-    /// symbolic links, or the same file through a hard link).
-    pub fn find(&self, p: &Path) -> Option<&InputFile> {
-        let canonical = crate::output::canonical(p);
-        let id = std::fs::metadata(p).ok().map(|m| (m.dev(), m.ino()));
-        self.files
-            .iter()
-            .find(|f| f.canonical == canonical || (id.is_some() && f.id == id))
-    }
-
-    pub fn files(&self) -> &[InputFile] {
-        &self.files
-    }
-
-    /// The files in `dir` (its canonical form).
-    pub fn in_folder(&self, dir: &Path) -> impl Iterator<Item = &InputFile> {
-        let dir = crate::output::canonical(dir);
-        self.files
-            .iter()
-            .filter(move |f| f.canonical.parent() == Some(dir.as_path()))
+    let abs = if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        std::env::current_dir()
+            .map(|d| d.join(p))
+            .unwrap_or_else(|_| p.to_path_buf())
+    };
+    match (abs.parent(), abs.file_name()) {
+        (Some(dir), Some(name)) if !dir.as_os_str().is_empty() => canonical(dir).join(name),
+        _ => abs,
     }
 }
 

@@ -15,7 +15,7 @@
 //!   nothing;
 //! - anything else is refused before any work (exit 2): a folder, a block
 //!   device, a socket, a symbolic link to a file outside its folder or to
-//!   nothing, and every input of the command ([`crate::input::Inputs`]).
+//!   nothing, and every input of the command ([`Inputs`]).
 //!
 //! [`plan`] checks every output of a command together before its work:
 //! kinds, inputs, two outputs on one file, the locks, and opens the
@@ -23,7 +23,7 @@
 //! SIGTERM honoured).
 
 use crate::error::{Error, Result};
-use crate::input::Inputs;
+use crate::scenario::LoadedScenario;
 use std::fs::{File, OpenOptions};
 use std::io::{Read, Write};
 use std::os::unix::fs::{FileTypeExt, MetadataExt};
@@ -31,24 +31,15 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Mutex;
 
-/// The absolute, symlink-free form of `p`, also for a file that does not
-/// exist yet (its folder is resolved; a missing folder is taken as given,
-/// made absolute).
-pub fn canonical(p: &Path) -> PathBuf {
-    if let Ok(c) = std::fs::canonicalize(p) {
-        return c;
-    }
-    let abs = if p.is_absolute() {
-        p.to_path_buf()
-    } else {
-        std::env::current_dir()
-            .map(|d| d.join(p))
-            .unwrap_or_else(|_| p.to_path_buf())
-    };
-    match (abs.parent(), abs.file_name()) {
-        (Some(dir), Some(name)) if !dir.as_os_str().is_empty() => canonical(dir).join(name),
-        _ => abs,
-    }
+pub use crate::input::canonical;
+
+/// The command line this process was started with, for the metadata and
+/// the output locks.
+pub fn command_line() -> String {
+    std::env::args_os()
+        .map(|a| a.to_string_lossy().into_owned())
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 /// Where an output goes (module doc).
@@ -712,5 +703,116 @@ mod tests {
             .to_string();
         assert!(e.contains("is a folder"), "{e}");
         assert!(classify("--out", Path::new("/dev/stdin")).is_err());
+    }
+}
+
+// The inputs of a command: every file it reads, so that no output lands
+// on one ([`check`], [`plan`]).
+
+/// One file a command depends on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputFile {
+    /// What it is, for messages: `scenario`, `MJCF`, `MJCF include`, `mesh`.
+    pub what: String,
+    /// As given (or as the MJCF names it, joined to its folder).
+    pub path: PathBuf,
+    canonical: PathBuf,
+    /// Device and inode when the file exists (a hard link is the same file).
+    id: Option<(u64, u64)>,
+}
+
+/// Every file a command depends on.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Inputs {
+    files: Vec<InputFile>,
+}
+
+impl Inputs {
+    pub fn new() -> Inputs {
+        Inputs::default()
+    }
+
+    /// Add one input (a second mention of the same file is dropped).
+    pub fn add(&mut self, what: &str, path: &Path) {
+        let canonical = crate::input::canonical(path);
+        let id = std::fs::metadata(path).ok().map(|m| (m.dev(), m.ino()));
+        if self
+            .files
+            .iter()
+            .any(|f| f.canonical == canonical || (id.is_some() && f.id == id))
+        {
+            return;
+        }
+        self.files.push(InputFile {
+            what: what.to_string(),
+            path: path.to_path_buf(),
+            canonical,
+            id,
+        });
+    }
+
+    /// The scenario, the MJCF, every file it includes and the assets they
+    /// name.
+    pub fn of_run(loaded: &LoadedScenario) -> Result<Inputs> {
+        let mut inputs = Inputs::new();
+        inputs.add("scenario", &loaded.path);
+        for p in crate::scenario::included_files(&loaded.path) {
+            inputs.add("scenario include", &p);
+        }
+        inputs.add_model(&loaded.mjcf_path)?;
+        Ok(inputs)
+    }
+
+    /// The MJCF at `mjcf`, its includes and their assets. An MJCF that
+    /// cannot be listed because it is missing or broken is left to MuJoCo
+    /// to report in its own words when the command loads it (only the
+    /// file itself is listed then); one that MuJoCo loads but that cannot
+    /// be listed is an error (its includes would go unprotected), and so
+    /// is an include or asset that is not a regular file (MuJoCo would
+    /// block on a FIFO).
+    pub fn add_model(&mut self, mjcf: &Path) -> Result<()> {
+        match crate::mujoco::lean::model_files(mjcf) {
+            Ok(files) => {
+                for (what, p) in files {
+                    self.add(what, &p);
+                }
+                Ok(())
+            }
+            Err(source) => {
+                let refused = source
+                    .to_string()
+                    .contains("not a file (MuJoCo reads it by name)");
+                if !refused && (!mjcf.exists() || crate::mujoco::Model::from_xml(mjcf).is_err()) {
+                    self.add("MJCF", mjcf);
+                    return Ok(());
+                }
+                Err(Error::Model {
+                    file: mjcf.display().to_string(),
+                    source,
+                })
+            }
+        }
+    }
+
+    /// The input `p` is, if it is one (same path after resolving `..` and
+    /// symbolic links, or the same file through a hard link).
+    pub fn find(&self, p: &Path) -> Option<&InputFile> {
+        let canonical = crate::input::canonical(p);
+        let id = std::fs::metadata(p).ok().map(|m| (m.dev(), m.ino()));
+        self.files
+            .iter()
+            .find(|f| f.canonical == canonical || (id.is_some() && f.id == id))
+    }
+
+    pub fn files(&self) -> &[InputFile] {
+        &self.files
+    }
+
+    /// The files in `dir` (its canonical form).
+    pub fn in_folder(&self, dir: &Path) -> impl Iterator<Item = &InputFile> {
+        let dir = crate::input::canonical(dir);
+        self.files
+            .iter()
+            .filter(move |f| f.canonical.parent() == Some(dir.as_path()))
     }
 }

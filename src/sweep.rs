@@ -8,7 +8,7 @@ use crate::app::{
 };
 use crate::error::{Error, Result};
 use crate::identity::Identity;
-use crate::input::Inputs;
+use crate::output::Inputs;
 use crate::output::{self, partial_path, AtomicFile};
 use crate::scenario::{LoadedScenario, Scenario};
 use crate::sim::{Metrics, Named};
@@ -230,7 +230,7 @@ fn summarize_files(paths: &[&Path], head: SummaryHead) -> Result<SweepSummary> {
     let mut pump = Vec::new();
     let (mut runs, mut failed, mut violated) = (0, 0, 0);
     for path in paths {
-        crate::input::for_each_line(path, |n, l, _| {
+        crate::input::for_each_line::<Error>(path, |n, l, _| {
             let v = parse_line(path, n, l)?;
             runs += 1;
             failed += usize::from(v.metrics.failure.is_some());
@@ -730,7 +730,7 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<()> {
     for (src, (p, _, id, k, n)) in heads.iter().enumerate() {
         let mut count = 0;
         let mut offset = 0_u64;
-        crate::input::for_each_line(p, |no, l, len| {
+        crate::input::for_each_line::<Error>(p, |no, l, len| {
             let v = parse_line(p, no, l)?;
             if v.run >= runs_total || v.run % n != k - 1 {
                 return Err(Error::Usage(format!(

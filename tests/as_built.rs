@@ -128,7 +128,7 @@ fn every_tolerance_zero_runs_the_datasheet_machine() {
     zero.push("duration=1.0".into());
     zero.push("snapshots.times=[]".into());
     let zero: Vec<&str> = zero.iter().map(String::as_str).collect();
-    let a = run_metrics("flat-ground.toml", &zero, Some("c1")).without_wall_clock();
+    let mut a = run_metrics("flat-ground.toml", &zero, Some("c1")).without_wall_clock();
     let mut b = run_metrics(
         "flat-ground.toml",
         &[
@@ -141,6 +141,9 @@ fn every_tolerance_zero_runs_the_datasheet_machine() {
     .without_wall_clock();
     assert_eq!(b.machine.build, Build::Datasheet);
     b.machine.build = Build::AsBuilt;
+    // The identities differ by the overrides given (what produced each run).
+    let (ia, ib) = (a.identity.take(), b.identity.take());
+    assert_ne!(ia, ib);
     assert_eq!(a, b);
     let c = run_metrics(
         "flat-ground.toml",

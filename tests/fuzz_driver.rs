@@ -296,7 +296,7 @@ fn in_process(
     } else {
         loaded
     };
-    if imstwin::input::Inputs::of_run(&loaded).is_err() {
+    if imstwin::output::Inputs::of_run(&loaded).is_err() {
         tally.rejected += 1;
         return Ok(());
     }

@@ -155,6 +155,9 @@ fn a_synthetic_rig_log_calibrates_back_to_its_hidden_machine() {
         "seed=11".into(),
         "--set".into(),
         "duration=6".into(),
+        // The hidden machine is exactly these values (no as-built draw).
+        "--set".into(),
+        "machine.build=datasheet".into(),
     ];
     for (k, v) in hidden {
         args.push("--set".into());

@@ -255,9 +255,11 @@ fn a_failing_mcap_recorder_leaves_the_other_outputs_and_marked_metrics() {
             }
         }
     }
-    // For real: the MCAP cannot be created (its folder does not exist).
+    // For real: the MCAP cannot be created (its folder's place is a file;
+    // a folder that does not exist is made by the output layer).
+    std::fs::write(dir.join("not-a-folder"), b"a file").unwrap();
     let o = s.run(vec![
-        Box::new(s.recorder(&dir.join("missing/run.mcap"))),
+        Box::new(s.recorder(&dir.join("not-a-folder/run.mcap"))),
         Box::new(TraceSink::default()),
     ]);
     assert_eq!(plain(&o.metrics), c.metrics);

@@ -227,6 +227,6 @@ fn the_dig_snapshot_shows_the_soil_and_the_payload() {
         "only {drawn_soil} of the picture with the overlay is soil-coloured"
     );
     if let Ok(p) = std::env::var("IMSTWIN_DIG_PNG") {
-        drawn.write_png(std::path::Path::new(&p)).unwrap();
+        std::fs::write(&p, drawn.encode_png().unwrap()).unwrap();
     }
 }

@@ -9,17 +9,31 @@ use std::path::Path;
 pub fn check(scenario: &Path, set: &[String]) -> Result<()> {
     let loaded = load_scenario(scenario, set, None)?;
     // Every file the run would read is there and readable as a file.
-    crate::input::Inputs::of_run(&loaded)?;
+    crate::output::Inputs::of_run(&loaded)?;
     let model = load_model(&loaded.mjcf_path)?;
     check_model(&model, &loaded)?;
     let file = loaded.path.display().to_string();
+    // The scenario's own controller must build; every other kind is tried
+    // too, and one that refuses this machine (c1-output's observer where
+    // its Routh condition fails, say) is named with its reason: `compare`
+    // with it would stop there.
+    let own = loaded.scenario.controller.kind.clone();
+    let mut refused = Vec::new();
     for c in crate::registry::CONTROLLERS {
         let mut sc = loaded.scenario.clone();
         sc.controller.kind = c.to_string();
-        Twin::new(&model, &sc, c, &file).map_err(|e| model_error(&loaded.mjcf_path, e))?;
+        match Twin::new(&model, &sc, c, &file).map_err(|e| model_error(&loaded.mjcf_path, e)) {
+            Ok(_) => {}
+            Err(e) if *c == own => return Err(e),
+            Err(e) => refused.push(format!("controller {c} cannot run on it: {e}")),
+        }
     }
-    output::print(&format!(
+    let mut text = format!(
         "{}: ok ({} s, controller {})\n",
-        file, loaded.scenario.duration, loaded.scenario.controller.kind
-    ))
+        file, loaded.scenario.duration, own
+    );
+    for r in &refused {
+        text += &format!("  note: {r}\n");
+    }
+    output::print(&text)
 }

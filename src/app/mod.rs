@@ -95,12 +95,7 @@ pub fn default_scene() -> Result<PathBuf> {
 }
 
 /// The process's command line (arguments that are not UTF-8 shown lossily).
-pub fn command_line() -> String {
-    std::env::args_os()
-        .map(|a| a.to_string_lossy().into_owned())
-        .collect::<Vec<_>>()
-        .join(" ")
-}
+pub use crate::output::command_line;
 
 pub(crate) fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
     output::write_json(path, value)

@@ -5,7 +5,7 @@ use super::{
     write_json, RunOptions, RunOutcome, StopFlag,
 };
 use crate::error::Result;
-use crate::input::Inputs;
+use crate::output::Inputs;
 use crate::output;
 use crate::run::{run_scenario, Controllers, Machine};
 use std::path::{Path, PathBuf};

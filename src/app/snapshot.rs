@@ -7,7 +7,7 @@ use super::{
 use crate::error::{Error, Result};
 use crate::mujoco::render::Renderer;
 use crate::mujoco::{Data, ObjKind};
-use crate::input::Inputs;
+use crate::output::Inputs;
 use crate::output;
 use crate::run::{build_twin, Controllers, Machine, Run};
 use crate::scenario::Scenario;

@@ -27,7 +27,7 @@
 
 use super::error::guarded;
 use super::{ffi, Data, MjError, Model, ObjKind, Pose};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::mpsc;
 use std::time::Instant;
 
@@ -108,13 +108,6 @@ impl Image {
                 .map_err(|e| MjError::Render(format!("PNG data: {e}")))?;
         }
         Ok(out)
-    }
-
-    /// Encode as PNG and write it to `path`.
-    pub fn write_png(&self, path: &Path) -> Result<(), MjError> {
-        let bytes = self.encode_png()?;
-        crate::output::write_atomic(path, &bytes)
-            .map_err(|e| MjError::Render(format!("cannot write {}: {e}", path.display())))
     }
 
     /// Standard deviation of all channel values: ~0 for a blank picture.

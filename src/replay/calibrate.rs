@@ -374,10 +374,11 @@ struct Objective<'a, 'm> {
 
 impl Objective<'_, '_> {
     fn sets(&self, p: &[f64]) -> Vec<String> {
-        self.params
-            .iter()
-            .zip(p)
-            .flat_map(|(q, &v)| q.sets(v))
+        // The fitted values are the machine's own: no as-built draw on top
+        // (it would move each by its tolerance, and the fit would report
+        // the value that compensates the draw, not the machine's).
+        std::iter::once("machine.build=datasheet".to_string())
+            .chain(self.params.iter().zip(p).flat_map(|(q, &v)| q.sets(v)))
             .collect()
     }
 

@@ -222,8 +222,8 @@ pub struct Map {
 }
 
 /// Bad map: exit 2 naming the map file and the key.
-fn bad(path: &Path, key: &str, message: impl std::fmt::Display) -> crate::Error {
-    crate::Error::Inconsistent {
+fn bad(path: &Path, key: &str, message: impl std::fmt::Display) -> crate::error::Error {
+    crate::error::Error::Inconsistent {
         file: path.display().to_string(),
         message: format!("key `{key}`: {message}"),
     }
@@ -231,12 +231,12 @@ fn bad(path: &Path, key: &str, message: impl std::fmt::Display) -> crate::Error 
 
 impl Map {
     /// Read and check `path`.
-    pub fn load(path: &Path) -> crate::Result<Map> {
-        let text = std::fs::read_to_string(path).map_err(|e| crate::Error::Inconsistent {
+    pub fn load(path: &Path) -> crate::error::Result<Map> {
+        let text = std::fs::read_to_string(path).map_err(|e| crate::error::Error::Inconsistent {
             file: path.display().to_string(),
             message: format!("cannot read the map: {e}"),
         })?;
-        let de = toml::de::Deserializer::parse(&text).map_err(|e| crate::Error::Inconsistent {
+        let de = toml::de::Deserializer::parse(&text).map_err(|e| crate::error::Error::Inconsistent {
             file: path.display().to_string(),
             message: e.to_string().trim_end().to_string(),
         })?;
@@ -248,7 +248,7 @@ impl Map {
     }
 
     /// Check a parsed map (`path` names it in errors).
-    pub fn from_file(path: &Path, file: MapFile) -> crate::Result<Map> {
+    pub fn from_file(path: &Path, file: MapFile) -> crate::error::Result<Map> {
         let time = spec(path, "log.time", &file.log.time, Quantity::Time)?;
         let l = &file.log;
         if !(l.max_gap_s > 0.0 && l.max_gap_s.is_finite()) {
@@ -382,7 +382,7 @@ impl Map {
     }
 
     /// The resolved spec of a column the map names (`key` as in messages).
-    pub fn spec(&self, key: &str, c: &Column, q: Quantity) -> crate::Result<ColumnSpec> {
+    pub fn spec(&self, key: &str, c: &Column, q: Quantity) -> crate::error::Result<ColumnSpec> {
         spec(&self.path, key, c, q)
     }
 
@@ -423,7 +423,7 @@ impl JointColumns {
     }
 }
 
-fn spec(path: &Path, key: &str, c: &Column, q: Quantity) -> crate::Result<ColumnSpec> {
+fn spec(path: &Path, key: &str, c: &Column, q: Quantity) -> crate::error::Result<ColumnSpec> {
     if c.column.trim().is_empty() {
         return Err(bad(path, &format!("{key}.column"), "empty column name"));
     }

@@ -6,7 +6,7 @@
 use super::{run_scenario, Controllers, Machine, RunOptions, RunOutcome, StopFlag};
 use crate::error::{Error, Result};
 use crate::log::Trace;
-use crate::input::Inputs;
+use crate::output::Inputs;
 use crate::output::{self, OutputPlan};
 use crate::scenario::LoadedScenario;
 use crate::sim::Metrics;
@@ -255,7 +255,7 @@ pub fn compare(
     }
     // The runs compared are one experiment under each controller, run k
     // of each on the same seed.
-    crate::identity::check_paired(&per_seed).map_err(Error::Sweep)?;
+    check_paired(&per_seed).map_err(Error::Sweep)?;
     if let Some(dir) = opts.out_dir {
         let setpoints: crate::log::report::Setpoints = match &setpoint_source {
             Some(l) => out
@@ -284,4 +284,30 @@ pub fn compare(
         }
     }
     built.map(|_| out)
+}
+
+/// Runs of a comparison, paired: the same experiment under each
+/// controller, run `k` of every controller on the same seed. The message
+/// names the controller, the run and the field that differs.
+pub fn check_paired(
+    per_controller: &BTreeMap<String, Vec<Metrics>>,
+) -> Result<(), String> {
+    let mut first: Option<(&str, &[Metrics])> = None;
+    for (c, runs) in per_controller {
+        let Some((c0, runs0)) = first else {
+            first = Some((c, runs));
+            continue;
+        };
+        for (k, (a, b)) in runs0.iter().zip(runs.iter()).enumerate() {
+            let (Some(ia), Some(ib)) = (&a.identity, &b.identity) else {
+                return Err(format!("run {k} of {c0} or {c} has no identity"));
+            };
+            if let Some(m) = ia.mismatch_but_controller(ib) {
+                return Err(format!(
+                    "run {k} of {c0} and of {c} are not the same experiment: {m}"
+                ));
+            }
+        }
+    }
+    Ok(())
 }

@@ -40,7 +40,9 @@ pub fn included_files(path: &Path) -> Vec<PathBuf> {
 }
 
 fn collect(path: &Path, out: &mut Vec<PathBuf>, depth: usize) {
-    if depth >= MAX_DEPTH {
+    // Only a regular file is read again (a FIFO's text was read once, by
+    // the load; its includes are not listed).
+    if depth >= MAX_DEPTH || !std::fs::metadata(path).is_ok_and(|m| m.is_file()) {
         return;
     }
     let Ok(text) = crate::input::read_text(path, crate::input::MAX_TEXT_BYTES) else {

@@ -108,9 +108,10 @@ pub fn read_text(path: &Path) -> Result<String, ScenarioError> {
 /// merged in first; `LoadedScenario::text` is then the merged scenario).
 pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedScenario, ScenarioError> {
     let file = path.display().to_string();
-    let text = read_text(path)?;
-    let included = toml::from_str::<toml::Table>(&text).is_ok_and(|t| !t.contains_key("include"))
-        && read_own_text(path).is_ok_and(|own| own != text);
+    // Read once (a FIFO gives its text once), then its includes merged in.
+    let own = read_own_text(path)?;
+    let text = include::resolve(path, &own)?;
+    let included = text != own;
     let scenario = parse(&text, &file, overrides).map_err(|e| match e {
         // Lines and columns of the merged text would point nowhere in the files.
         ScenarioError::Key { file, key, message } if included => ScenarioError::Key {
