@@ -200,4 +200,3 @@ pub fn model_sha256(mjcf: &Path) -> String {
     }
     out
 }
-

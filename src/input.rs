@@ -58,7 +58,6 @@ pub enum InputError {
     Interrupted { file: String },
 }
 
-
 /// What kind of file `path` is, for messages.
 pub fn kind_of(ft: &std::fs::FileType) -> &'static str {
     if ft.is_dir() {

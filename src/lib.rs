@@ -29,8 +29,8 @@ pub mod numbers;
 pub mod output;
 pub mod perf;
 pub mod registry;
-pub mod run;
 pub mod replay; // replay and calibration against logs (docs/calibration.md)
+pub mod run;
 pub mod scenario;
 pub mod sim;
 pub mod stats; // paired multi-seed statistics

@@ -211,7 +211,9 @@ fn bad_cli_values_are_refused() {
     assert_eq!(code, 2);
     assert!(
         err.contains("--controller mpc")
-            && err.contains("c1, c2, c2-literal, c2-matched, c1-no-rp, c1-no-fls, c1-output, pid, open-loop"),
+            && err.contains(
+                "c1, c2, c2-literal, c2-matched, c1-no-rp, c1-no-fls, c1-output, pid, open-loop"
+            ),
         "{err}"
     );
     let (code, _, err) = run_cli(&[

@@ -436,12 +436,13 @@ fn shipped_scenarios_fit_the_stroke_and_the_pump() {
         let loaded = imstwin::scenario::load(&path, &[]).unwrap();
         let sc = &loaded.scenario;
         let m = Model::from_xml(&loaded.mjcf_path).unwrap();
-        let maps: Vec<CylinderMap> = JOINTS
-            .iter()
-            .map(|j| CylinderMap::build(&m, &JointIds::find(&m, j).unwrap(), 721).unwrap())
-            .collect();
+        // The machine's own joints (the knuckle boom has four).
         let joints =
             imstwin::sim::actuated_joints(&m, &loaded.mjcf_path.display().to_string()).unwrap();
+        let maps: Vec<CylinderMap> = joints
+            .iter()
+            .map(|j| CylinderMap::build(&m, &JointIds::find(&m, &j.name).unwrap(), 721).unwrap())
+            .collect();
         let r = imstwin::sim::build_reference(&m, sc, &joints, None).unwrap();
         let mut states = vec![imstwin::control::JointState::default(); joints.len()];
         let n = (sc.duration * 1000.0).round() as usize;
@@ -461,7 +462,7 @@ fn shipped_scenarios_fit_the_stroke_and_the_pump() {
             let t = k as f64 * 1e-3;
             r.sample_into(t, &mut states).unwrap();
             let mut q_lpm = 0.0;
-            for j in 0..3 {
+            for j in 0..joints.len() {
                 let (q, qd) = (states[j].q, states[j].qd);
                 let [lo, hi] = maps[j].q_stroke;
                 let margin = 0.5f64.to_radians();
@@ -469,11 +470,11 @@ fn shipped_scenarios_fit_the_stroke_and_the_pump() {
                     q > lo + margin && q < hi - margin,
                     "{}: {} at {:.2} deg at t = {t}",
                     path.display(),
-                    JOINTS[j],
+                    joints[j].name,
                     q.to_degrees()
                 );
                 let v = maps[j].length(q).1 * qd;
-                let cyl = &sc.machine.actuator(JOINTS[j]).unwrap().cylinder;
+                let cyl = &sc.machine.actuator(&joints[j].name).unwrap().cylinder;
                 let area = if v > 0.0 {
                     cyl.area_a_m2()
                 } else {

@@ -210,6 +210,17 @@ fn table_keys() -> Vec<String> {
 }
 
 fn table_keys_of_bases() -> Vec<String> {
+    let mut out = Vec::new();
+    for b in bases() {
+        out.extend(table_keys_of(&b));
+    }
+    out.sort();
+    out.dedup();
+    out
+}
+
+/// The tables of one scenario text, resolved (every default table too).
+fn table_keys_of(b: &str) -> Vec<String> {
     fn walk(t: &toml::Table, prefix: &str, out: &mut Vec<String>) {
         for (k, v) in t {
             if let toml::Value::Table(sub) = v {
@@ -224,12 +235,8 @@ fn table_keys_of_bases() -> Vec<String> {
         }
     }
     let mut out = Vec::new();
-    for b in bases() {
-        let sc = scenario::parse(&b, "fuzz.toml", &[]).unwrap();
-        walk(&scenario::to_table(&sc, "fuzz.toml").unwrap(), "", &mut out);
-    }
-    out.sort();
-    out.dedup();
+    let sc = scenario::parse(b, "fuzz.toml", &[]).unwrap();
+    walk(&scenario::to_table(&sc, "fuzz.toml").unwrap(), "", &mut out);
     out
 }
 
@@ -344,7 +351,10 @@ proptest! {
     /// is refused naming the table; it is never read by position.
     #[test]
     fn tables_written_as_other_values_are_refused(pick in any::<usize>(), n in 1usize..4, kind in 0usize..3) {
-        let keys = table_keys();
+        // The tables of the base the value goes into: a table of another
+        // machine's joint (the knuckle boom's) is refused there first for
+        // the keys it lacks, a joint without built-in defaults.
+        let keys = table_keys_of(&bases()[0]);
         let key = &keys[pick % keys.len()];
         let value = match kind {
             0 => format!("[{}]", vec!["0.095"; n].join(", ")),

@@ -106,5 +106,9 @@ fn table_1_cells_stay_in_their_documented_bands() {
             "docs/reproduction.md does not quote {j} {c} {metric} as \"{quoted}\" (tests/data/paper-table1.json)"
         );
     }
-    assert!(out.is_empty(), "Table 1 cells out of band:\n{}", out.join("\n"));
+    assert!(
+        out.is_empty(),
+        "Table 1 cells out of band:\n{}",
+        out.join("\n")
+    );
 }

@@ -146,8 +146,10 @@ fn twin_metrics(model: &Model, path: &Path, gating: bool) -> (String, (u64, u64)
 /// contact stage gated are those with MuJoCo's stage every step, bit for bit.
 #[test]
 fn shipped_scenarios_give_the_same_metrics_gated_and_ungated() {
-    let lean = load_physics_model(Path::new(SCENE)).unwrap();
     for path in shipped_scenarios() {
+        // Each scenario on its own machine's lean model.
+        let mjcf = load_scenario(&path, &[], None).unwrap().mjcf_path;
+        let lean = load_physics_model(&mjcf).unwrap();
         let (gated, (calls, skipped)) = twin_metrics(&lean, &path, true);
         let (ungated, _) = twin_metrics(&lean, &path, false);
         eprintln!(

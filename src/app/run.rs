@@ -5,8 +5,8 @@ use super::{
     write_json, RunOptions, RunOutcome, StopFlag,
 };
 use crate::error::Result;
-use crate::output::Inputs;
 use crate::output;
+use crate::output::Inputs;
 use crate::run::{run_scenario, Controllers, Machine};
 use std::path::{Path, PathBuf};
 

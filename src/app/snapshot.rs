@@ -7,8 +7,8 @@ use super::{
 use crate::error::{Error, Result};
 use crate::mujoco::render::Renderer;
 use crate::mujoco::{Data, ObjKind};
-use crate::output::Inputs;
 use crate::output;
+use crate::output::Inputs;
 use crate::run::{build_twin, Controllers, Machine, Run};
 use crate::scenario::Scenario;
 use std::path::PathBuf;

@@ -155,10 +155,7 @@ pub(super) fn run_metadata(
     );
     meta.insert("git_revision".into(), git_revision());
     // The machine as built (what was drawn), as in the metrics' `machine`.
-    meta.insert(
-        "machine_build".into(),
-        machine.build.to_string(),
-    );
+    meta.insert("machine_build".into(), machine.build.to_string());
     meta.insert(
         "wall_clock_start_utc".into(),
         utc_rfc3339(std::time::SystemTime::now()),

@@ -232,13 +232,16 @@ fn bad(path: &Path, key: &str, message: impl std::fmt::Display) -> crate::error:
 impl Map {
     /// Read and check `path`.
     pub fn load(path: &Path) -> crate::error::Result<Map> {
-        let text = std::fs::read_to_string(path).map_err(|e| crate::error::Error::Inconsistent {
-            file: path.display().to_string(),
-            message: format!("cannot read the map: {e}"),
-        })?;
-        let de = toml::de::Deserializer::parse(&text).map_err(|e| crate::error::Error::Inconsistent {
-            file: path.display().to_string(),
-            message: e.to_string().trim_end().to_string(),
+        let text =
+            std::fs::read_to_string(path).map_err(|e| crate::error::Error::Inconsistent {
+                file: path.display().to_string(),
+                message: format!("cannot read the map: {e}"),
+            })?;
+        let de = toml::de::Deserializer::parse(&text).map_err(|e| {
+            crate::error::Error::Inconsistent {
+                file: path.display().to_string(),
+                message: e.to_string().trim_end().to_string(),
+            }
         })?;
         let file: MapFile = serde_path_to_error::deserialize(de).map_err(|e| {
             let key = e.path().to_string();

@@ -289,9 +289,7 @@ pub fn compare(
 /// Runs of a comparison, paired: the same experiment under each
 /// controller, run `k` of every controller on the same seed. The message
 /// names the controller, the run and the field that differs.
-pub fn check_paired(
-    per_controller: &BTreeMap<String, Vec<Metrics>>,
-) -> Result<(), String> {
+pub fn check_paired(per_controller: &BTreeMap<String, Vec<Metrics>>) -> Result<(), String> {
     let mut first: Option<(&str, &[Metrics])> = None;
     for (c, runs) in per_controller {
         let Some((c0, runs0)) = first else {

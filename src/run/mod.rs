@@ -545,7 +545,10 @@ impl<'s> Run<'s> {
         }
         // Every number the run reports is finite and physically bounded, or
         // the run failed (a failed run's figures are marked already).
-        if !matches!(self.stopped, Some(Error::Numerical { .. } | Error::Mujoco(_))) {
+        if !matches!(
+            self.stopped,
+            Some(Error::Numerical { .. } | Error::Mujoco(_))
+        ) {
             let m = self.metrics();
             if let Err(message) = crate::sim::limits::check_metrics(&m) {
                 let e = Error::Numerical {
