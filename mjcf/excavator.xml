@@ -174,7 +174,9 @@
             <geom class="visual" type="box" pos="0.34 0 -0.745" euler="0 2.3365 0" size="0.03 0.36 0.015" material="steel_dark"/>
             <geom class="visual" type="cylinder" pos="0 0 0" zaxis="0 1 0" size="0.06 0.17" material="pin"/>
             <geom class="visual" type="cylinder" pos="0.24 0 0.067" zaxis="0 1 0" size="0.045 0.18" material="pin"/>
-            <!-- collision: the outer shell and the cutting edge, the only geoms that can touch the floor -->
+            <!-- collision: the outer shell (top, back and bottom plates) and the cutting edge, the only geoms
+                 that can touch the floor; the soil model reads the bucket's profile and width from them -->
+            <geom name="bucket_top" class="collision" type="box" pos="0.1325 0 -0.0495" euler="0 -0.4923 0" size="0.3206 0.35 0.007"/>
             <geom name="bucket_back_upper" class="collision" type="box" pos="0.5085 0 -0.0425" euler="0 0.9965 0" size="0.1721 0.35 0.007"/>
             <geom name="bucket_back_lower" class="collision" type="box" pos="0.583 0 -0.3495" euler="0 1.6872 0" size="0.1636 0.35 0.007"/>
             <geom name="bucket_bottom" class="collision" type="box" pos="0.452 0 -0.6285" euler="0 2.3365 0" size="0.1616 0.35 0.007"/>

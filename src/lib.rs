@@ -11,6 +11,7 @@
 //! - [`scenario`]: the TOML experiment files.
 //! - [`sim`]: the twin's step loop and metrics.
 //! - [`log`]: MCAP, URDF, plots.
+//! - [`terrain`]: pure Rust soil: height map, cutting, bucket fill, relaxation.
 
 pub mod app;
 pub mod control;
@@ -26,5 +27,6 @@ pub mod scenario;
 pub mod sim;
 pub mod stats; // paired multi-seed statistics
 pub mod sweep;
+pub mod terrain;
 
 pub use error::{Error, Result};

@@ -479,6 +479,7 @@ fn copy_for_writer(dst: &mut Sample, s: &Sample) {
         payload_kg,
         tip_m,
         soil_cut: _,
+        soil,
         bodies,
         control_tick,
         energy,
@@ -491,6 +492,7 @@ fn copy_for_writer(dst: &mut Sample, s: &Sample) {
     dst.payload_kg = *payload_kg;
     dst.tip_m = *tip_m;
     dst.soil_cut = None;
+    dst.soil = *soil;
     dst.bodies.clone_from(bodies);
     dst.control_tick = *control_tick;
     dst.energy = *energy;

@@ -274,6 +274,48 @@ impl<'m> Data<'m> {
         Ok(())
     }
 
+    /// As [`Data::set_body_inertial`], with the inertial frame moved too:
+    /// the centre of mass `ipos` [m] and the rotation `iquat` (w, x, y, z)
+    /// from the principal axes to the body frame (what the soil in the
+    /// bucket needs as its fill changes). The body's `body_sameframe` flag
+    /// is cleared, or MuJoCo's kinematics would keep the centre of mass at
+    /// the body's origin.
+    pub fn set_body_inertial_frame(
+        &mut self,
+        body: usize,
+        mass: f64,
+        ipos: [f64; 3],
+        iquat: [f64; 4],
+        inertia: [f64; 3],
+    ) -> Result<(), MjError> {
+        let n = iquat.iter().map(|q| q * q).sum::<f64>().sqrt();
+        if !(ipos.iter().all(|v| v.is_finite()) && n.is_finite() && n > 0.5) {
+            return Err(MjError::Fatal(format!(
+                "set_body_inertial_frame: centre of mass {ipos:?} m and quaternion {iquat:?} must be finite (a unit quaternion)"
+            )));
+        }
+        {
+            let model = self.private("set_body_inertial_frame")?;
+            check_id("body", body, model.nbody())?;
+            // SAFETY: the private model is owned by this Data and borrowed
+            // mutably here; body < nbody was checked.
+            unsafe {
+                let m = model.ptr.as_mut();
+                for k in 0..3 {
+                    *m.body_ipos.add(3 * body + k) = ipos[k];
+                }
+                for k in 0..4 {
+                    *m.body_iquat.add(4 * body + k) = iquat[k] / n;
+                }
+                // The compiler marks a body whose inertial frame is its own
+                // frame (`body_sameframe`) and kinematics then skip `xipos`:
+                // the frame moves now, so it is computed.
+                *m.body_sameframe.add(body) = 0;
+            }
+        }
+        self.set_body_inertial(body, mass, inertia)
+    }
+
     fn raw(&self) -> &ffi::mjData {
         // SAFETY: valid while self lives.
         unsafe { self.ptr.as_ref() }
@@ -615,6 +657,25 @@ impl<'m> Data<'m> {
             )
         };
         Ok([res[3], res[4], res[5]])
+    }
+
+    /// Angular [rad/s] and linear [m/s] velocity of a site in world
+    /// coordinates (after step1 or forward).
+    pub fn site_spatial_velocity(&self, site: usize) -> Result<([f64; 3], [f64; 3]), MjError> {
+        check_id("site", site, self.model().nsite())?;
+        let mut res = [0.0; 6];
+        // SAFETY: valid model/data, res has 6 entries, site < nsite checked.
+        unsafe {
+            ffi::mj_objectVelocity(
+                self.model().as_ptr(),
+                self.ptr.as_ptr(),
+                ffi::mjOBJ_SITE as i32,
+                site as i32,
+                res.as_mut_ptr(),
+                0,
+            )
+        };
+        Ok(([res[0], res[1], res[2]], [res[3], res[4], res[5]]))
     }
 
     /// A copy of the state (time, qpos, qvel, act, mocap).

@@ -50,6 +50,14 @@ impl Model {
         let all: &[[f32; 3]] = slice!(m.mesh_vert as *const [f32; 3], m.nmeshvert);
         all.get(adr..adr + num)
     }
+    /// The mesh named `name`, if the model has one (meshes stay in the
+    /// lean model when their visual geoms go).
+    pub fn mesh_id(&self, name: &str) -> Option<usize> {
+        let c = std::ffi::CString::new(name).ok()?;
+        // SAFETY: valid model and C string.
+        let id = unsafe { ffi::mj_name2id(self.ptr.as_ptr(), ffi::mjOBJ_MESH as i32, c.as_ptr()) };
+        (id >= 0).then_some(id as usize)
+    }
     /// True if geom `g` is a mesh.
     pub fn geom_is_mesh(&self, g: usize) -> bool {
         self.geom_type()[g] == ffi::mjGEOM_MESH as i32

@@ -4,6 +4,7 @@
 
 use super::joints::{JointParams, Joints, DEFAULT_JOINTS, MACHINE_KEYS};
 use super::nominal::NominalConfig;
+use super::soil::SoilConfig;
 use super::Check;
 use super::ScenarioError;
 use crate::control::{C1Params, ConfigError, OpenLoopParams, PidParams, SensorParams};
@@ -465,58 +466,6 @@ impl Default for PayloadConfig {
     }
 }
 
-/// Soil cutting resistance on the bucket tip when it is below the ground:
-/// the fundamental earthmoving equation (Reece 1964; McKyes, *Soil Cutting
-/// and Tillage*, 1985): `F = w (gamma g d^2 N_g + c d N_c + q d N_q)`,
-/// acting against the tip's velocity, with a normal (lifting) part.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SoilConfig {
-    pub enabled: bool,
-    /// Ground height [m].
-    pub ground_z_m: f64,
-    /// Cutting width (bucket width) [m].
-    pub width_m: f64,
-    /// Soil density [kg/m^3].
-    pub density_kg_m3: f64,
-    /// Cohesion [Pa].
-    pub cohesion_pa: f64,
-    /// Surcharge pressure [Pa].
-    pub surcharge_pa: f64,
-    /// Dimensionless factors N_gamma, N_c, N_q (McKyes, loose-medium soil,
-    /// 45 deg rake: ~ 1.5, 2.5, 2.0).
-    pub n_gamma: f64,
-    pub n_c: f64,
-    pub n_q: f64,
-    /// Normal-to-tangential force ratio (penetration resistance pushing the
-    /// tip up) [-].
-    pub normal_ratio: f64,
-    /// Velocity scale for the force's onset [m/s] (smooth direction).
-    pub velocity_scale_m_s: f64,
-    /// Viscous penetration resistance [N s/m] per m depth, for stability
-    /// of a bucket held still in the soil.
-    pub damping_n_s_m2: f64,
-}
-
-impl Default for SoilConfig {
-    fn default() -> Self {
-        SoilConfig {
-            enabled: false,
-            ground_z_m: 0.0,
-            width_m: 0.8,
-            density_kg_m3: 1700.0,
-            cohesion_pa: 8.0e3,
-            surcharge_pa: 0.0,
-            n_gamma: 1.5,
-            n_c: 2.5,
-            n_q: 2.0,
-            normal_ratio: 0.4,
-            velocity_scale_m_s: 0.02,
-            damping_n_s_m2: 2.0e4,
-        }
-    }
-}
-
 /// Snapshot pictures carried in the MCAP (topic /snapshot).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -766,20 +715,15 @@ impl Scenario {
         for (i, v) in p.point.iter().enumerate() {
             c.range(&format!("payload.point[{i}]"), *v, -2.0, 2.0);
         }
-        // Checked enabled or not: a value is never silently ignored.
-        let s = &self.soil;
-        {
-            c.range("soil.ground_z_m", s.ground_z_m, -5.0, 5.0);
-            c.positive("soil.width_m", s.width_m, 5.0);
-            c.positive("soil.density_kg_m3", s.density_kg_m3, 3000.0);
-            c.non_negative("soil.cohesion_pa", s.cohesion_pa, 1e6);
-            c.non_negative("soil.surcharge_pa", s.surcharge_pa, 1e6);
-            c.non_negative("soil.n_gamma", s.n_gamma, 100.0);
-            c.non_negative("soil.n_c", s.n_c, 100.0);
-            c.non_negative("soil.n_q", s.n_q, 100.0);
-            c.non_negative("soil.normal_ratio", s.normal_ratio, 5.0);
-            c.positive("soil.velocity_scale_m_s", s.velocity_scale_m_s, 1.0);
-            c.non_negative("soil.damping_n_s_m2", s.damping_n_s_m2, 1e7);
+        self.soil.validate(c);
+        if self.soil.enabled {
+            c.require(
+                !(p.mass_kg > 0.0),
+                "payload.mass_kg",
+                p.mass_kg,
+                "must be 0 with soil.enabled: the payload then comes from the dig (the scripted \
+                 [payload] is for runs without soil)",
+            );
         }
         let sn = &self.snapshots;
         c.range("snapshots.width", sn.width as f64, 16.0, 1280.0);

@@ -8,9 +8,11 @@ mod check;
 mod config;
 mod joints;
 mod nominal;
+mod soil;
 mod tree;
 
 pub use check::Check;
+pub use soil::{ClassValues, SoilClass, SoilConfig, TerrainConfig};
 pub use config::*;
 pub use joints::{JointParams, Joints, DEFAULT_JOINTS, MACHINE_KEYS, NOMINAL_KEYS};
 pub use nominal::{

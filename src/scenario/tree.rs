@@ -6,10 +6,11 @@
 
 use toml::{Table, Value};
 
-/// Tables tagged by `kind` (internally tagged enums): when the file names
-/// another kind than the default, its table replaces the default's instead
-/// of merging into it (the keys of one kind mean nothing to another).
-const TAGGED: [&str; 2] = ["supply", "trajectory"];
+/// Tables tagged by `kind` (internally tagged enums), by path: when the
+/// file names another kind than the default, its table replaces the
+/// default's instead of merging into it (the keys of one kind mean nothing
+/// to another).
+const TAGGED: [&[&str]; 3] = [&["supply"], &["trajectory"], &["soil", "terrain", "initial"]];
 
 /// Merge `over` onto `base`: tables merge key by key, recursively; any
 /// other value (number, string, array, an array of tables) replaces.
@@ -22,7 +23,9 @@ fn merge_at(base: &mut Table, over: &Table, path: &mut Vec<String>) {
         path.push(k.clone());
         match (base.get_mut(k), v) {
             (Some(Value::Table(b)), Value::Table(o)) => {
-                let tagged = path.len() == 1 && TAGGED.contains(&k.as_str());
+                let tagged = TAGGED.iter().any(|t| {
+                    t.len() == path.len() && t.iter().zip(path.iter()).all(|(a, b)| *a == b.as_str())
+                });
                 let other_kind = tagged
                     && matches!((b.get("kind"), o.get("kind")), (Some(bk), Some(ok)) if bk != ok);
                 if other_kind {

@@ -243,7 +243,13 @@ impl Twin {
             bodies: vec![BodyPose::default(); model.nbody()],
             ..Sample::default()
         };
+        let soil = if scenario.soil.enabled {
+            Some(super::soil::SoilLink::new(model, &scenario.soil, gravity, file)?)
+        } else {
+            None
+        };
         Ok(Twin {
+            soil,
             qvel_prev: data.qvel().to_vec(),
             ledger: MechLedger::new(energy_of(&data)),
             friction: FrictionLinearisation::new(model.dof_damping().to_vec(), n),

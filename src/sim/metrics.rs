@@ -201,6 +201,75 @@ pub struct MechanicalMetrics {
     pub balance_error: f64,
 }
 
+/// One dig-carry-dump cycle (from the first cut with an empty bucket to
+/// the next such cut, or the end of the run).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct CycleMetrics {
+    /// When the cycle began [s] and how long it took [s].
+    pub start_s: f64,
+    pub time_s: f64,
+    /// Soil the bucket removed from the terrain, as bank volume [m^3]
+    /// (mass / bank density) and mass [kg].
+    pub dug_volume_m3: f64,
+    pub dug_mass_kg: f64,
+    /// Most soil in the bucket in the cycle [kg].
+    pub payload_kg: f64,
+    /// Payload (loose volume) over the rated heaped capacity [-].
+    pub fill_factor: f64,
+    /// Soil the full bucket pushed ahead instead of taking [kg].
+    pub spill_kg: f64,
+    /// Soil poured out of the bucket [kg].
+    pub dumped_kg: f64,
+    /// Pump energy over the cycle [J] and per tonne of payload [kJ/t].
+    pub pump_energy_j: f64,
+    pub energy_per_tonne_kj_t: f64,
+}
+
+/// Sums over the cycles.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct WorkTotals {
+    pub cycles: usize,
+    pub dug_volume_m3: f64,
+    pub dug_mass_kg: f64,
+    /// Sum of the cycles' payloads [kg].
+    pub payload_kg: f64,
+    pub mean_fill_factor: f64,
+    pub spill_kg: f64,
+    pub dumped_kg: f64,
+    pub mean_cycle_time_s: f64,
+    /// Pump energy over the whole run [J], per tonne of payload [kJ/t].
+    pub pump_energy_j: f64,
+    pub energy_per_tonne_kj_t: f64,
+}
+
+/// The soil's mass ledger at the end and its closure.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct MassMetrics {
+    #[serde(flatten)]
+    pub ledger: crate::terrain::MassLedger,
+    /// (terrain + bucket + heap + air - initial) / moved [-].
+    pub balance_error: f64,
+}
+
+/// The work done on the soil (runs with `soil.enabled`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct WorkMetrics {
+    pub soil_class: String,
+    pub bank_density_kg_m3: f64,
+    pub loose_density_kg_m3: f64,
+    /// The bucket's struck and heaped capacity (ISO 7451 / SAE J296) from
+    /// its geometry in the MJCF [m^3].
+    pub struck_capacity_m3: f64,
+    pub heaped_capacity_m3: f64,
+    pub cycles: Vec<CycleMetrics>,
+    pub total: WorkTotals,
+    /// The surface against `soil.target` at the end (grading), if given.
+    pub target: Option<crate::terrain::Deviation>,
+    pub mass: MassMetrics,
+    /// Work the soil's resistance took out of the bucket [J].
+    pub soil_work_j: f64,
+}
+
 /// Everything one run reports.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Metrics {
@@ -220,6 +289,9 @@ pub struct Metrics {
     /// Set when the run stopped on a numerical failure (what, where, when).
     pub failure: Option<String>,
     pub imstwin_version: String,
+    /// The work done on the soil; absent without soil.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub work: Option<WorkMetrics>,
 }
 
 impl Metrics {

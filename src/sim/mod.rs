@@ -13,7 +13,9 @@
 //! - `accumulator`: tracking and pressure statistics from samples;
 //! - `bounds`: physical bounds of the hydraulic state;
 //! - `sample`: the per-step record;
-//! - `disturbance`: soil and payload; `metrics`: the metrics JSON.
+//! - `disturbance`: the scripted payload, the terrain's slice for pictures;
+//! - `soil`: the twin's side of `crate::terrain` (bucket geometry, pose,
+//!   payload body, work metrics); `metrics`: the metrics JSON.
 
 mod accumulator;
 mod bounds;
@@ -26,6 +28,7 @@ pub mod machine;
 pub mod metrics;
 pub mod reference;
 pub mod sample;
+pub mod soil;
 mod twin;
 
 pub use builder::{build_reference, nominal_for_joint, ControllerFactory}; // python: ControllerFactory

@@ -107,9 +107,11 @@ pub struct Sample {
     pub payload_kg: f64,
     /// World position of the bucket tip (site `bucket_tip`) [m].
     pub tip_m: [f64; 3],
-    /// The cut the bucket has made so far (display state of the soil
-    /// model), `None` without soil.
+    /// The terrain's row under the bucket (what the pictures draw of it),
+    /// `None` without soil.
     pub soil_cut: Option<SoilCut>,
+    /// The soil at t (bucket, heap, air, cutting edge), `None` without soil.
+    pub soil: Option<super::soil::SoilSample>,
     /// World pose of every body, indexed by MuJoCo body id (0 = world).
     pub bodies: Vec<BodyPose>,
     /// Whether the controllers ran at this instant.

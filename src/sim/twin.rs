@@ -5,13 +5,14 @@
 
 use super::accumulator::MetricsAccumulator;
 use super::bounds;
-use super::disturbance::{payload_inertia, payload_mass, soil_force, SoilCut};
+use super::disturbance::{payload_inertia, payload_mass};
 use super::friction::FrictionLinearisation;
 use super::kinematics::{CylinderMap, JointIds};
 use super::ledger::MechLedger;
 use super::machine::{passive_hinges, ActuatedJoint, MachineInfo};
 use super::metrics::*;
 use super::reference::Reference;
+use super::soil::SoilLink;
 use super::sample::{
     return_pressure, BodyPose, CylinderDims, EnergySample, Sample, SceneSetup, SupplySample,
     REFERENCE_PATH_HZ,
@@ -66,6 +67,8 @@ pub struct Twin {
     pub(super) sample: Sample,
     /// python: a step begun by `begin_tick` waits for `apply_commands`.
     pub(super) pending_tick: bool,
+    /// The soil the bucket digs (`[soil] enabled`): its force and payload.
+    pub(super) soil: Option<SoilLink>,
 }
 
 impl Twin {
@@ -106,6 +109,10 @@ impl Twin {
     /// Payload in the bucket now [kg].
     pub fn payload_kg(&self) -> f64 {
         self.payload_now_kg
+    }
+    /// The soil the bucket digs, if the scenario has one.
+    pub fn soil(&self) -> Option<&crate::terrain::Soil> {
+        self.soil.as_ref().map(|l| &l.soil)
     }
 
     /// Advance one physics step from t to t + dt.
@@ -247,12 +254,17 @@ impl Twin {
             self.data.ctrl_mut()[actuator] = ctrl;
         }
         self.data.qfrc_applied_mut().fill(0.0);
-        if self.scenario.soil.enabled {
+        if let Some(link) = self.soil.as_mut() {
+            // The soil: the resistance on the cutting edge from the terrain
+            // as it is, then the cut, the fill, the pour (terrain/mod.rs).
+            let pose = link.pose(&self.data, self.tip_site)?; // wrap: checked id
+            let f = link.soil.step(t, dt, &pose);
             let tip = self.data.site_xpos()[self.tip_site];
-            let vel = self.data.site_velocity(self.tip_site)?; // wrap: checked id
-            let f = soil_force(&self.scenario.soil, tip, vel, self.gravity);
-            let bucket = self.data.model().site_bodyid()[self.tip_site] as usize;
+            let bucket = link.bucket_body;
             self.data.apply_force(f, tip, bucket)?; // wrap: checked id
+            if link.soil.cycles().len() > link.cycle_pump_j.len() {
+                link.cycle_pump_j.push(self.circuit.energy_ledger().pump_j);
+            }
         }
         self.qvel_prev.copy_from_slice(self.data.qvel());
 
@@ -333,6 +345,20 @@ impl Twin {
     /// payload's place and speed goes into the mechanical ledger (a mass
     /// present at t = 0 is in the initial state instead, see the builder).
     pub(super) fn update_payload(&mut self, t: f64) -> Result<()> {
+        if let Some(link) = self.soil.as_mut() {
+            // The fill from the dig (its energy booked at the bucket's
+            // motion now; at t = 0 the bucket is empty).
+            link.update_payload(
+                &mut self.data,
+                self.payload_body,
+                self.payload_site,
+                &mut self.ledger,
+                self.gravity,
+                self.step_index > 0,
+            )?;
+            self.payload_now_kg = link.set.mass_kg;
+            return Ok(());
+        }
         let m = payload_mass(&self.scenario.payload, t);
         if (m - self.payload_now_kg).abs() < 1e-9 {
             return Ok(());
@@ -431,12 +457,16 @@ impl Twin {
             target_pa: sup.target_pa,
         };
         s.payload_kg = self.payload_now_kg;
-        // soil cut: display state, the soil force does not read it.
         s.tip_m = site_xpos[self.tip_site];
-        if self.scenario.soil.enabled {
-            s.soil_cut
-                .get_or_insert_with(|| SoilCut::new(&self.scenario.soil))
-                .update(s.tip_m);
+        if let Some(link) = self.soil.as_mut() {
+            s.soil = Some(link.sample());
+            // The pictures' slice of the terrain (cloned only when it changed).
+            if s.soil_cut.as_ref() != Some(&link.cut) {
+                match &mut s.soil_cut {
+                    Some(c) => c.clone_from(&link.cut),
+                    None => s.soil_cut = Some(link.cut.clone()),
+                }
+            }
         }
         for (b, (p, q)) in s
             .bodies
@@ -507,13 +537,17 @@ impl Twin {
             cylinders,
             p_max_pa,
             reference_tip_path_m: path,
-            soil_density_kg_m3: self.scenario.soil.density_kg_m3,
-            payload_box_m: PAYLOAD_BOX_M,
-            soil_uncut: self
-                .scenario
+            // The payload box holds the fill's loose volume.
+            soil_density_kg_m3: self
                 .soil
-                .enabled
-                .then(|| SoilCut::new(&self.scenario.soil)),
+                .as_ref()
+                .map_or(self.scenario.soil.density_kg_m3(), |l| {
+                    l.soil.params.loose_density_kg_m3()
+                }),
+            payload_box_m: PAYLOAD_BOX_M,
+            soil_uncut: self.soil.as_ref().map(|l| {
+                super::disturbance::SoilCut::from_grid(l.soil.grid(), l.soil.bucket.cut_width_m, 0.0)
+            }),
         })
     }
 
@@ -570,6 +604,10 @@ impl Twin {
             interrupted: false,
             failure: None,
             imstwin_version: env!("CARGO_PKG_VERSION").to_string(),
+            work: self
+                .soil
+                .as_ref()
+                .map(|l| l.metrics(ledger.pump_j, duration, &self.scenario.soil)),
         }
     }
 }
