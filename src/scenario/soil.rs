@@ -152,7 +152,12 @@ pub struct SoilConfig {
     pub wall_deg: Option<f64>,
     /// Surcharge on the soil surface from outside [Pa].
     pub surcharge_pa: f64,
-    /// Speed over which the resistance builds from standstill [m/s].
+    /// Speed over which the resistance builds from standstill [m/s]: the
+    /// draft is `P v / sqrt(|v|^2 + v_s^2)`, whose slope at standstill,
+    /// `P / v_s`, acts as a damper applied explicitly over the step; 0.05
+    /// m/s keeps it below `2 m_eff / dt` for resistances up to ~15 kN at the
+    /// tip's ~150 kg effective mass and 1 ms steps (and the draft at the
+    /// dig cycle's 0.2-0.3 m/s within 3-6 % of the equation's).
     pub velocity_scale_m_s: f64,
     /// Viscous resistance per metre of depth [N s/m^2], for a bucket held
     /// still in the soil (not in the earthmoving equation).
@@ -183,7 +188,7 @@ impl Default for SoilConfig {
             repose_deg: None,
             wall_deg: None,
             surcharge_pa: 0.0,
-            velocity_scale_m_s: 0.02,
+            velocity_scale_m_s: 0.05,
             damping_n_s_m2: 2.0e4,
             dump_time_constant_s: 0.2,
             relax_period_s: 0.01,

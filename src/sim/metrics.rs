@@ -216,7 +216,8 @@ pub struct CycleMetrics {
     pub payload_kg: f64,
     /// Payload (loose volume) over the rated heaped capacity [-].
     pub fill_factor: f64,
-    /// Soil the full bucket pushed ahead instead of taking [kg].
+    /// The most soil the full bucket pushed ahead of it instead of taking
+    /// (the heap in front of the edge) [kg].
     pub spill_kg: f64,
     /// Soil poured out of the bucket [kg].
     pub dumped_kg: f64,

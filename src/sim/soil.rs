@@ -328,7 +328,7 @@ impl SoilLink {
             match merged.last_mut() {
                 Some((m, _)) if c.payload_kg < negligible => {
                     m.dug_kg += c.dug_kg;
-                    m.spill_kg += c.spill_kg;
+                    m.spill_kg = m.spill_kg.max(c.spill_kg);
                     m.dumped_kg += c.dumped_kg;
                     m.payload_kg = m.payload_kg.max(c.payload_kg);
                 }

@@ -43,13 +43,16 @@ pub struct WedgeSoil {
 
 /// Smallest and largest rake angle the equation is evaluated at [rad]: a
 /// blade flatter than 10 deg makes a wedge longer than any bucket floor
-/// (`cot rho` grows without bound); the largest keeps `rho + delta + phi`
-/// below 180 deg (the wedge exists), see [`rake_limits`].
+/// (`cot rho` grows without bound); past 90 deg the blade leans over its
+/// wedge, which a bucket moving with its back first meets as a wall (90
+/// deg) rather than as an overhang (the wedge shrinks to nothing as `rho +
+/// delta + phi` nears 180 deg).
 pub const RAKE_MIN_RAD: f64 = 10.0 * std::f64::consts::PI / 180.0;
+pub const RAKE_MAX_RAD: f64 = std::f64::consts::FRAC_PI_2;
 
 /// The rake angles the equation is evaluated between for `soil` [rad].
 pub fn rake_limits(soil: &WedgeSoil) -> (f64, f64) {
-    let hi = (120.0f64.to_radians()).min(175.0f64.to_radians() - soil.delta_rad - soil.phi_rad);
+    let hi = RAKE_MAX_RAD.min(175.0f64.to_radians() - soil.delta_rad - soil.phi_rad);
     (RAKE_MIN_RAD, hi.max(RAKE_MIN_RAD))
 }
 
@@ -185,7 +188,7 @@ mod tests {
             delta_rad: 10f64.to_radians(),
         };
         for soil in [loam(), sand, clay] {
-            for rake_deg in [15.0, 30.0, 45.0, 60.0, 90.0, 110.0] {
+            for rake_deg in [15.0, 30.0, 45.0, 60.0, 75.0, 90.0] {
                 for (d, q) in [(0.05, 0.0), (0.2, 0.0), (0.4, 3.0e3)] {
                     let rho = f64::to_radians(rake_deg);
                     let got = resistance(&soil, rho, d, 0.7, q, g);

@@ -16,7 +16,7 @@
 //! 3. the cut soil enters the bucket up to its heaped capacity
 //!    ([`bucket`]); the rest is pushed ahead of the edge as a heap (its
 //!    weight loads the failure wedge) and laid on the terrain ahead when the
-//!    edge leaves the soil or turns back;
+//!    edge leaves the soil;
 //! 4. soil above what the bucket holds at its attitude pours over the rim
 //!    with a time constant (not while the mouth is in the soil: the soil
 //!    in front holds the fill in) and flies ([`flight`]); landed soil lies
@@ -265,9 +265,16 @@ pub struct EdgeState {
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Cycle {
     pub start_s: f64,
-    /// Soil removed from the terrain by the bucket [kg].
+    /// Soil taken out of the terrain [kg]: the largest net loss of the
+    /// terrain's mass since the cycle began (soil cut again after it fell
+    /// back counts once).
     pub dug_kg: f64,
-    /// Of it, what the full bucket pushed ahead instead of taking [kg].
+    /// All soil the bucket cut, again-cut soil included [kg].
+    pub cut_kg: f64,
+    /// The terrain's mass when the cycle began [kg].
+    pub terrain_start_kg: f64,
+    /// The most soil the full bucket pushed ahead of it instead of taking
+    /// (the heap in front) [kg].
     pub spill_kg: f64,
     /// Most soil in the bucket during the cycle [kg].
     pub payload_kg: f64,
@@ -642,18 +649,26 @@ impl Soil {
             self.bucket_kg += into;
             let spill = cut_kg - into;
             if spill > 0.0 {
-                if self.heap_kg > 0.0 && dir != self.heap_dir {
-                    self.release_heap(tip, y_c, width);
-                }
                 self.heap_kg += spill;
-                self.heap_dir = dir;
             }
-            self.count_cut(t, cut_kg, spill, was_empty);
+            self.count_cut(t, cut_kg, was_empty);
         }
-        // The heap stays in front while the edge is in the soil and
-        // moving on in its direction.
-        if self.heap_kg > 0.0 && (depth <= 0.0 || dir != self.heap_dir) {
-            self.release_heap(tip, y_c, width);
+        // The heap stays in front of the edge while it is in the soil (it
+        // goes where the edge goes) and is laid down in front of the bucket
+        // (beyond its profile, where the bucket does not cut it again at
+        // once) when the edge leaves.
+        if self.heap_kg > 0.0 {
+            self.heap_dir = dir;
+            if depth <= 0.0 {
+                let front = if dir < 0.0 { xmin } else { xmax };
+                let m = self.heap_kg;
+                self.heap_kg = 0.0;
+                self.deposit(front + dir * 0.5 * self.grid.h, y_c, width, m);
+            }
+        }
+        if let Some(c) = self.cycles.last_mut() {
+            c.spill_kg = c.spill_kg.max(self.heap_kg);
+            c.dug_kg = c.dug_kg.max(c.terrain_start_kg - self.terrain_kg);
         }
 
         // 4. The pour over the rim.
@@ -714,15 +729,7 @@ impl Soil {
         force
     }
 
-    /// Lay the heap pushed ahead of the edge on the terrain just ahead.
-    fn release_heap(&mut self, tip: [f64; 3], y: f64, width: f64) {
-        let m = self.heap_kg;
-        self.heap_kg = 0.0;
-        let x = tip[0] + self.heap_dir * self.grid.h;
-        self.deposit(x, y, width, m);
-    }
-
-    fn count_cut(&mut self, t: f64, cut_kg: f64, spill_kg: f64, was_empty: bool) {
+    fn count_cut(&mut self, t: f64, cut_kg: f64, was_empty: bool) {
         let empty_kg = EMPTY_SHARE * self.rated_kg();
         let new = match self.cycles.last() {
             None => true,
@@ -731,12 +738,13 @@ impl Soil {
         if new {
             self.cycles.push(Cycle {
                 start_s: t,
+                // Before this step's cut.
+                terrain_start_kg: self.terrain_kg + cut_kg,
                 ..Cycle::default()
             });
         }
         let c = self.cycles.last_mut().expect("a cycle");
-        c.dug_kg += cut_kg;
-        c.spill_kg += spill_kg;
+        c.cut_kg += cut_kg;
     }
 
     /// The resistance on the edge at `tip` moving at `v` with the cut
