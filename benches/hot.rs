@@ -1,6 +1,8 @@
 //! Hot parts of the step loop, timed in isolation (`cargo bench`): one
 //! hydraulic `advance` of the three-cylinder circuit over a 1 ms physics
-//! step, one C1 controller tick, and bare `mj_step` of the full model, the
+//! step, one C1 controller tick, the soil (terrain and cutting,
+//! `terrain::Soil::step`) replayed over the dig cycle's bucket poses with
+//! its heap allocations counted, and bare `mj_step` of the full model, the
 //! lean physics model (`Model::load_physics`), the lean model with its
 //! contact stage gated (skipped when no pair can touch, as the twin runs it)
 //! and with contacts off, each holding the front still at home. Prints ns per call;
@@ -11,8 +13,73 @@ use imstwin::control::{
 };
 use imstwin::hydraulics::{ActuatorParams, Circuit, CircuitParams, CylinderParams, ValveParams};
 use imstwin::mujoco::{Data, Model, ObjKind};
+use std::alloc::{GlobalAlloc, Layout, System};
 use std::hint::black_box;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
+
+/// The system allocator, counting allocations (the soil's step must make
+/// none).
+struct Counting;
+static ALLOCS: AtomicU64 = AtomicU64::new(0);
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// The dig cycle run once, recording the time and bucket pose of each
+/// step; then the soil replayed over them from its state at t = 0: ns per
+/// physics step (best of five) and the allocations inside the replay.
+fn soil_replay() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/dig-cycle.toml");
+    let loaded = imstwin::scenario::load(std::path::Path::new(path), &[]).expect("dig cycle");
+    let model = Model::load_physics(&loaded.mjcf_path).expect("lean model");
+    let sc = &loaded.scenario;
+    let mut twin = imstwin::sim::Twin::new(&model, sc, "c1", path).expect("twin");
+    let soil0 = twin.soil().cloned().expect("the dig cycle has soil");
+    let steps = (sc.duration / sc.sim.physics_dt).round() as usize;
+    let mut poses = Vec::with_capacity(steps);
+    for _ in 0..steps {
+        twin.step().expect("step");
+        poses.push(twin.soil_pose().expect("soil pose"));
+    }
+    let dt = sc.sim.physics_dt;
+    let mut best = f64::INFINITY;
+    let mut allocs = 0;
+    for _ in 0..5 {
+        let mut soil = soil0.clone();
+        let a0 = ALLOCS.load(Ordering::Relaxed);
+        let t0 = Instant::now();
+        for (t, pose) in &poses {
+            black_box(soil.step(*t, dt, pose));
+        }
+        best = best.min(t0.elapsed().as_secs_f64());
+        allocs = ALLOCS.load(Ordering::Relaxed) - a0;
+        assert_eq!(
+            soil.bucket_kg().to_bits(),
+            twin.soil().unwrap().bucket_kg().to_bits(),
+            "the replay left another soil than the run"
+        );
+    }
+    println!(
+        "{:<40} {:>10.1} ns/step ({} steps of the dig cycle, {} allocations in the replay)",
+        "soil: terrain + cutting, dig cycle",
+        best / steps as f64 * 1e9,
+        steps,
+        allocs
+    );
+}
 
 fn time(name: &str, iters: u64, mut f: impl FnMut(u64)) {
     // Warm up, then the best of five batches.
@@ -31,6 +98,7 @@ fn time(name: &str, iters: u64, mut f: impl FnMut(u64)) {
 }
 
 fn main() {
+    soil_replay();
     let mut params = CircuitParams::default();
     for (name, bore, rod) in [
         ("boom_cyl", 0.110, 0.060),

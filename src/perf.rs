@@ -63,6 +63,10 @@ pub struct BenchReport {
     /// and the rest: sample, metrics, ledgers, friction, sensors, reference
     /// [us].
     pub bookkeeping_us: f64,
+    /// The soil (terrain and cutting: `terrain::Soil::step`) replayed over
+    /// the run's bucket poses, per physics step averaged over the run [us]
+    /// (0 without soil); the replay ends in the run's soil bit for bit.
+    pub soil_us: f64,
     /// Share of the twin's steps whose contact stage was skipped (gated).
     pub contact_stage_skipped: f64,
     /// step_us / bare_mj_step_us.
@@ -246,6 +250,10 @@ impl JointController for Replay {
 
 /// What one recorded unlogged run gives the split.
 struct Recording {
+    /// The soil at t = 0 and, per step, the time and bucket pose it got.
+    soil0: Option<crate::terrain::Soil>,
+    soil_poses: Vec<(f64, crate::terrain::BucketPose)>,
+    soil_final: Option<(f64, f64, u64)>,
     /// Per step, per joint: piston position, speed [m, m/s].
     pistons: Vec<(f64, f64)>,
     /// Per tick step: the step index; per joint the command.
@@ -260,14 +268,22 @@ struct Recording {
 }
 
 /// Wall time [s], then (if recorded) per step and joint the piston
-/// position and speed, the tick steps, and per tick and joint the command.
-type RunTrace = (f64, Vec<(f64, f64)>, Vec<u64>, Vec<Command>);
+/// position and speed, the tick steps, per tick and joint the command, and
+/// per step the soil's time and bucket pose.
+type RunTrace = (
+    f64,
+    Vec<(f64, f64)>,
+    Vec<u64>,
+    Vec<Command>,
+    Vec<(f64, crate::terrain::BucketPose)>,
+);
 
 fn twin_run(twin: &mut Twin, steps: u64, record: bool, stop: &StopFlag) -> Result<RunTrace> {
     let n = twin.joints().len();
     let mut pistons = Vec::with_capacity(if record { steps as usize * n } else { 0 });
     let mut ticks = Vec::new();
     let mut commands = Vec::new();
+    let mut poses = Vec::new();
     let t0 = Instant::now();
     for k in 0..steps {
         if k % 4096 == 0 && stop.load(Ordering::Relaxed) {
@@ -285,9 +301,12 @@ fn twin_run(twin: &mut Twin, steps: u64, record: bool, stop: &StopFlag) -> Resul
                 ticks.push(k);
                 commands.extend(s.joints.iter().map(|j| j.command));
             }
+            if let Some(p) = twin.soil_pose() {
+                poses.push(p);
+            }
         }
     }
-    Ok((t0.elapsed().as_secs_f64(), pistons, ticks, commands))
+    Ok((t0.elapsed().as_secs_f64(), pistons, ticks, commands, poses))
 }
 
 fn record_run(
@@ -300,9 +319,15 @@ fn record_run(
     let file = loaded.path.display().to_string();
     let mut twin = Twin::new(lean, sc, &sc.controller.kind, &file)?;
     let circuit0 = twin.circuit().clone();
-    let (_, pistons, ticks, commands) = twin_run(&mut twin, steps, true, stop)?;
+    let soil0 = twin.soil().cloned();
+    let (_, pistons, ticks, commands, soil_poses) = twin_run(&mut twin, steps, true, stop)?;
     let n = twin.joints().len();
     Ok(Recording {
+        soil0,
+        soil_poses,
+        soil_final: twin
+            .soil()
+            .map(|s| (s.bucket_kg(), s.grid().mass_kg(), s.grid().revision)),
         pistons,
         ticks,
         commands,
@@ -352,6 +377,33 @@ fn replay_hydraulics(rec: &Recording, dt: f64, n: usize) -> Result<f64> {
             return Err(Error::Numerical {
                 time: steps as f64 * dt,
                 message: "bench: the hydraulic replay left other pressures than the run".into(),
+            });
+        }
+    }
+    Ok(wall)
+}
+
+/// The soil replayed over the recorded bucket poses; wall [s] (0 without
+/// soil). The replay must end where the run's soil did, bit for bit.
+fn replay_soil(rec: &Recording, dt: f64) -> Result<f64> {
+    let Some(soil0) = &rec.soil0 else {
+        return Ok(0.0);
+    };
+    let mut soil = soil0.clone();
+    let mut sink = [0.0; 3];
+    let t0 = Instant::now();
+    for (t, pose) in &rec.soil_poses {
+        let f = soil.step(*t, dt, pose);
+        sink[0] += f[0];
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    std::hint::black_box(&sink);
+    let got = (soil.bucket_kg(), soil.grid().mass_kg(), soil.grid().revision);
+    if let Some(want) = rec.soil_final {
+        if got.0.to_bits() != want.0.to_bits() || got.1.to_bits() != want.1.to_bits() || got.2 != want.2 {
+            return Err(Error::Numerical {
+                time: rec.soil_poses.last().map_or(0.0, |p| p.0),
+                message: "bench: the soil replay left another terrain than the run".into(),
             });
         }
     }
@@ -520,12 +572,15 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
     let n = rec.final_pressures.len();
     let mut hyd_best = f64::INFINITY;
     let mut replay_best = f64::INFINITY;
+    let mut soil_best = f64::INFINITY;
     for _ in 0..reps {
         check_stop()?;
         hyd_best = hyd_best.min(replay_hydraulics(&rec, dt, n)?);
+        soil_best = soil_best.min(replay_soil(&rec, dt)?);
         replay_best = replay_best.min(replay_control(&lean, &loaded, &rec, steps, &stop)?);
     }
     let hydraulics_us = hyd_best / steps as f64 * 1e6;
+    let soil_us = soil_best / steps as f64 * 1e6;
     let control_us = ((best - replay_best) / steps as f64 * 1e6).max(0.0);
     let contact_stage_skipped = if rec.gated.0 > 0 {
         rec.gated.1 as f64 / rec.gated.0 as f64
@@ -628,6 +683,7 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
         hydraulics_us,
         control_us,
         bookkeeping_us: twin_share_us - hydraulics_us - control_us,
+        soil_us,
         contact_stage_skipped,
         overhead_ratio: step_us / bare_us,
         realtime_factor_unlogged_run: sc.duration / unlogged_run_best,
@@ -685,7 +741,7 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
     } else {
         output::print(&format!(
             "{}: {:.0}x real time ({:.2} us/step: bare lean mj_step {:.2} (ungated {:.2}, full model {:.2}), \
-             hydraulics {:.2}, control {:.2}, bookkeeping {:.2}), logged {:.0}x (loop thread's CPU {:.0}x, \
+             hydraulics {:.2}, control {:.2}, bookkeeping {:.2}; soil {:.3}), logged {:.0}x (loop thread's CPU {:.0}x, \
              process CPU {:.0}x; inline writer {:.0}x), with snapshots {:.0}x \
              ({:.2} s wall); at 2 ms: {:.0}x ({:.0}x logged); peak RSS {:.1} MB unlogged, {:.1} logged, \
              {:.1} rendered ({}, load {:.2})\n",
@@ -698,6 +754,7 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
             report.hydraulics_us,
             report.control_us,
             report.bookkeeping_us,
+            report.soil_us,
             report.realtime_factor_logged,
             report.realtime_factor_logged_loop_cpu,
             report.realtime_factor_logged_process_cpu,

@@ -157,12 +157,17 @@ pub struct SoilLink {
     pub payload_body_pos: [f64; 3],
     /// The payload last put into the payload body.
     pub set: Payload,
-    /// Pump energy [J] when each cycle started (room reserved).
-    pub cycle_pump_j: Vec<f64>,
+    /// Pump energy [J] when each cycle started (the first
+    /// `n_cycle_pump`; fixed: the step allocates nothing).
+    pub cycle_pump_j: [f64; crate::terrain::MAX_CYCLES],
+    pub n_cycle_pump: usize,
     /// The terrain's centre row, for the pictures (`SoilCut`).
     pub cut: SoilCut,
     cut_revision: u64,
     pub class: String,
+    /// The last step's time [s] and pose handed to the soil (a bench
+    /// replays them).
+    pub last_pose: Option<(f64, BucketPose)>,
 }
 
 impl SoilLink {
@@ -189,11 +194,13 @@ impl SoilLink {
             payload_body_pos: model.body_pos()[payload],
             bucket_body,
             set: Payload::default(),
-            cycle_pump_j: Vec::with_capacity(64),
+            cycle_pump_j: [0.0; crate::terrain::MAX_CYCLES],
+            n_cycle_pump: 0,
             cut_revision: soil.grid().revision,
             cut,
             soil,
             class: cfg.class.name().to_string(),
+            last_pose: None,
         })
     }
 
@@ -324,7 +331,10 @@ impl SoilLink {
         let negligible = crate::terrain::EMPTY_SHARE * s.rated_kg();
         let mut merged: Vec<(crate::terrain::Cycle, f64)> = Vec::new();
         for (k, c) in s.cycles().iter().enumerate() {
-            let e0 = self.cycle_pump_j.get(k).copied().unwrap_or(0.0);
+            let e0 = self.cycle_pump_j[..self.n_cycle_pump]
+                .get(k)
+                .copied()
+                .unwrap_or(0.0);
             match merged.last_mut() {
                 Some((m, _)) if c.payload_kg < negligible => {
                     m.dug_kg += c.dug_kg;

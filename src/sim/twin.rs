@@ -114,6 +114,11 @@ impl Twin {
     pub fn soil(&self) -> Option<&crate::terrain::Soil> {
         self.soil.as_ref().map(|l| &l.soil)
     }
+    /// The time and bucket pose of the last step's soil update (a bench
+    /// replays them through a copy of the soil).
+    pub fn soil_pose(&self) -> Option<(f64, crate::terrain::BucketPose)> {
+        self.soil.as_ref().and_then(|l| l.last_pose)
+    }
 
     /// Advance one physics step from t to t + dt.
     pub fn step(&mut self) -> Result<()> {
@@ -259,11 +264,13 @@ impl Twin {
             // as it is, then the cut, the fill, the pour (terrain/mod.rs).
             let pose = link.pose(&self.data, self.tip_site)?; // wrap: checked id
             let f = link.soil.step(t, dt, &pose);
+            link.last_pose = Some((t, pose));
             let tip = self.data.site_xpos()[self.tip_site];
             let bucket = link.bucket_body;
             self.data.apply_force(f, tip, bucket)?; // wrap: checked id
-            if link.soil.cycles().len() > link.cycle_pump_j.len() {
-                link.cycle_pump_j.push(self.circuit.energy_ledger().pump_j);
+            if link.soil.cycles().len() > link.n_cycle_pump {
+                link.cycle_pump_j[link.n_cycle_pump] = self.circuit.energy_ledger().pump_j;
+                link.n_cycle_pump += 1;
             }
         }
         self.qvel_prev.copy_from_slice(self.data.qvel());

@@ -38,6 +38,8 @@ pub struct Flight {
     head: usize,
     len: usize,
     pour: Pour,
+    /// Mass of the parcels in the ring [kg] (kept as they come and go).
+    ring_kg: f64,
 }
 
 impl Default for Flight {
@@ -47,6 +49,7 @@ impl Default for Flight {
             head: 0,
             len: 0,
             pour: Pour::default(),
+            ring_kg: 0.0,
         }
     }
 }
@@ -54,11 +57,14 @@ impl Default for Flight {
 impl Flight {
     /// Mass in the air and in the pour [kg].
     pub fn mass_kg(&self) -> f64 {
-        let mut m = self.pour.mass_kg;
-        for k in 0..self.len {
-            m += self.ring[(self.head + k) % CAPACITY].mass_kg;
+        if self.len == 0 {
+            return self.pour.mass_kg;
         }
-        m
+        self.pour.mass_kg + self.ring_kg
+    }
+    /// The same summed parcel by parcel (the running total's check).
+    pub fn mass_summed_kg(&self) -> f64 {
+        self.pour.mass_kg + self.parcels().map(|p| p.mass_kg).sum::<f64>()
     }
     /// Parcels in flight.
     pub fn len(&self) -> usize {
@@ -132,6 +138,7 @@ impl Flight {
             self.ring[k] = parcel;
             self.len += 1;
         }
+        self.ring_kg += m;
         self.pour = Pour::default();
     }
 
@@ -150,6 +157,7 @@ impl Flight {
                 self.ring[idx] = self.ring[self.head];
                 self.head = (self.head + 1) % CAPACITY;
                 self.len -= 1;
+                self.ring_kg = if self.len == 0 { 0.0 } else { self.ring_kg - p.mass_kg };
                 return Some(p);
             }
         }
@@ -190,5 +198,6 @@ mod tests {
         }
         assert_eq!(f.len(), CAPACITY);
         assert!((f.mass_kg() - (CAPACITY + 10) as f64).abs() < 1e-9);
+        assert!((f.mass_summed_kg() - f.mass_kg()).abs() < 1e-9);
     }
 }

@@ -38,9 +38,10 @@ pub struct Grid {
     /// lowest minus 10 m; the front reaches about 2.2 m below its ground):
     /// the bank mass is `rho_bank A sum(bank - datum)`.
     pub datum: f64,
-    /// An upper bound of every surface height (raised by every deposit):
-    /// a bucket above it cannot touch the soil.
-    pub max_surface: f64,
+    /// Per column, an upper bound of its cells' surface heights (raised by
+    /// every deposit and by relaxation; a cut leaves it): a bucket above a
+    /// column's bound cannot touch that column.
+    pub col_max: Vec<f64>,
     /// Counts every change (pictures redraw when it moves).
     pub revision: u64,
     /// Cells changed since the relaxation last looked (None: none).
@@ -67,7 +68,9 @@ impl Grid {
             }
         }
         let lo = bank.iter().cloned().fold(f64::INFINITY, f64::min);
-        let hi = bank.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        let col_max = (0..nx)
+            .map(|i| (0..ny).map(|j| bank[j * nx + i]).fold(f64::NEG_INFINITY, f64::max))
+            .collect();
         Grid {
             nx,
             ny,
@@ -79,7 +82,7 @@ impl Grid {
             rho_bank,
             rho_loose,
             datum: lo - 10.0,
-            max_surface: hi,
+            col_max,
             revision: 0,
             dirty: None,
         }
@@ -171,10 +174,26 @@ impl Grid {
     #[inline]
     pub fn add_loose(&mut self, k: usize, volume_m3: f64) {
         self.loose[k] += volume_m3 / self.area();
+        self.raised(k);
+    }
+
+    /// Cell k's surface may have risen: keep its column's bound.
+    #[inline]
+    pub fn raised(&mut self, k: usize) {
         let s = self.bank[k] + self.loose[k];
-        if s > self.max_surface {
-            self.max_surface = s;
+        let c = &mut self.col_max[k % self.nx];
+        if s > *c {
+            *c = s;
         }
+    }
+
+    /// The largest column bound over columns `i0..=i1`.
+    #[inline]
+    pub fn max_over(&self, i0: usize, i1: usize) -> f64 {
+        self.col_max[i0..=i1]
+            .iter()
+            .cloned()
+            .fold(f64::NEG_INFINITY, f64::max)
     }
 
     /// Mark the cells `[i0, i1] x [j0, j1]` as changed.

@@ -326,11 +326,46 @@ pub struct Soil {
     /// Work the soil's force did on the bucket [J] (< 0: taken out).
     work_j: f64,
     edge: EdgeState,
-    cycles: Vec<Cycle>,
+    /// The cycles so far (the first `n_cycles`; the last takes in any
+    /// beyond [`MAX_CYCLES`]).
+    cycles: [Cycle; MAX_CYCLES],
+    n_cycles: usize,
+    /// The last attitude [rad] the holding was computed at and its result
+    /// [kg]; the pour's share per step for a step [s].
+    hold_cache: (f64, f64),
+    pour_share: (f64, f64),
 }
 
+/// The rows a band covers: the first and last with the share of their
+/// cells inside it (the rows between lie wholly inside).
+#[derive(Debug, Clone, Copy)]
+struct BandRows {
+    j0: usize,
+    j1: usize,
+    first: f64,
+    last: f64,
+}
+
+impl BandRows {
+    #[inline]
+    fn share(&self, j: usize) -> f64 {
+        if j == self.j0 {
+            self.first
+        } else if j == self.j1 {
+            self.last
+        } else {
+            1.0
+        }
+    }
+}
+
+/// The holding is computed again when the bucket has turned by this much
+/// [rad] (0.05 deg: the hold changes by well under 0.1 % of the struck
+/// capacity).
+const HOLD_ANGLE_TOL_RAD: f64 = 1e-3;
+
 /// Relaxation sweeps per call (what still moves waits for the next call).
-const RELAX_SWEEPS: usize = 4;
+const RELAX_SWEEPS: usize = 2;
 /// Height excess below which relaxation moves nothing [m].
 const RELAX_TOL_M: f64 = 1e-5;
 /// A bucket holding less than this share of its rated heaped load counts
@@ -343,8 +378,9 @@ pub const EMPTY_SHARE: f64 = 0.02;
 /// rim from pouring onto the soil it is about to cut again).
 pub const POUR_CLEARANCE_M: f64 = 0.1;
 
-/// Room kept for cycles so a run of up to this many allocates none.
-const CYCLES_RESERVED: usize = 64;
+/// Cycles a run counts apart (a fixed table: the step allocates nothing);
+/// any after these are counted into the last.
+pub const MAX_CYCLES: usize = 256;
 
 impl Soil {
     pub fn new(
@@ -394,7 +430,10 @@ impl Soil {
             last_force: [0.0; 3],
             work_j: 0.0,
             edge: EdgeState::default(),
-            cycles: Vec::with_capacity(CYCLES_RESERVED),
+            cycles: [Cycle::default(); MAX_CYCLES],
+            n_cycles: 0,
+            hold_cache: (f64::NAN, 0.0),
+            pour_share: (f64::NAN, 0.0),
         })
     }
 
@@ -415,7 +454,7 @@ impl Soil {
         &self.edge
     }
     pub fn cycles(&self) -> &[Cycle] {
-        &self.cycles
+        &self.cycles[..self.n_cycles]
     }
     /// Work the soil took out of the bucket so far [J] (>= 0 for
     /// resistance): minus the work its force did on the cutting edge.
@@ -484,6 +523,23 @@ impl Soil {
             rms_m: (sum2 / n as f64).sqrt(),
             max_abs_m: worst,
             mean_m: sum / n as f64,
+        }
+    }
+
+    /// The grid rows of the band of `width` centred on `y`.
+    fn band_rows(&self, y: f64, width: f64) -> BandRows {
+        let g = &self.grid;
+        let (lo, hi) = (y - 0.5 * width, y + 0.5 * width);
+        let (j0, j1) = (g.row(lo), g.row(hi - 1e-12));
+        let share = |j: usize| {
+            let (a, b) = (g.y0 + j as f64 * g.h, g.y0 + (j + 1) as f64 * g.h);
+            ((hi.min(b) - lo.max(a)) / g.h).clamp(0.0, 1.0)
+        };
+        BandRows {
+            j0,
+            j1,
+            first: share(j0),
+            last: share(j1),
         }
     }
 
@@ -595,45 +651,50 @@ impl Soil {
 
         // 2. The cut.
         let mut cut_kg = 0.0;
-        if zmin < self.grid.max_surface {
-            let gr = &self.grid;
-            let i0 = gr.col(xmin);
-            let i1 = gr.col(xmax);
-            let nx = gr.nx;
+        let (i0, i1) = (self.grid.col(xmin), self.grid.col(xmax));
+        if zmin < self.grid.max_over(i0, i1) {
+            let rows = self.band_rows(y_c, width);
+            let nx = self.grid.nx;
             let (mut vb, mut vl) = (0.0, 0.0);
-            let (mut ti0, mut ti1, mut tj0, mut tj1) = (usize::MAX, 0, usize::MAX, 0);
+            let (mut ti0, mut ti1) = (usize::MAX, 0);
             for i in i0..=i1 {
                 let xc = self.grid.xc(i);
-                if xc < xmin || xc > xmax {
+                let bound = self.grid.col_max[i];
+                if xc < xmin || xc > xmax || bound <= zmin {
                     continue;
                 }
                 let Some(z_env) = poly::chain_low_at(&outer[..no], xc) else {
                     continue;
                 };
-                let grid = &mut self.grid;
-                let (y0, h, ny) = (grid.y0, grid.h, grid.ny);
-                Self::band(y0, h, ny, y_c, width, |j, share| {
+                if z_env >= bound {
+                    continue;
+                }
+                let g = &mut self.grid;
+                let mut touched = false;
+                for j in rows.j0..=rows.j1 {
                     let k = j * nx + i;
-                    let top = grid.bank[k] + grid.loose[k];
+                    let top = g.bank[k] + g.loose[k];
                     if top <= z_env {
-                        return;
+                        continue;
                     }
-                    let to = if share >= 1.0 - 1e-12 {
+                    let share = rows.share(j);
+                    let to = if share >= 1.0 {
                         z_env
                     } else {
                         z_env + (1.0 - share) * (top - z_env)
                     };
-                    let (b, l) = grid.take(k, to);
+                    let (b, l) = g.take(k, to);
                     vb += b;
                     vl += l;
+                    touched = true;
+                }
+                if touched {
                     ti0 = ti0.min(i);
                     ti1 = ti1.max(i);
-                    tj0 = tj0.min(j);
-                    tj1 = tj1.max(j);
-                });
+                }
             }
             if ti0 != usize::MAX {
-                self.grid.touch(ti0, ti1, tj0, tj1);
+                self.grid.touch(ti0, ti1, rows.j0, rows.j1);
                 cut_kg = vb * self.grid.rho_bank + vl * self.grid.rho_loose;
             }
         }
@@ -666,9 +727,10 @@ impl Soil {
                 self.deposit(front + dir * 0.5 * self.grid.h, y_c, width, m);
             }
         }
-        if let Some(c) = self.cycles.last_mut() {
-            c.spill_kg = c.spill_kg.max(self.heap_kg);
-            c.dug_kg = c.dug_kg.max(c.terrain_start_kg - self.terrain_kg);
+        let (heap_kg, terrain_kg) = (self.heap_kg, self.terrain_kg);
+        if let Some(c) = self.current_cycle() {
+            c.spill_kg = c.spill_kg.max(heap_kg);
+            c.dug_kg = c.dug_kg.max(c.terrain_start_kg - terrain_kg);
         }
 
         // 4. The pour over the rim.
@@ -700,13 +762,25 @@ impl Soil {
             .max(self.grid.surface_at(rim[0] + dir * self.grid.h, rim[1]));
         let mouth_buried = rim[2] < ground + POUR_CLEARANCE_M;
         if self.bucket_kg > 0.0 && !mouth_buried {
-            let hold_kg = self.bucket.hold_m3(&inner, p.repose_rad) * self.grid.rho_loose;
+            // What the bucket holds depends on its attitude only (its
+            // rotation in the plane): kept while that turns less than
+            // `HOLD_ANGLE_TOL_RAD`.
+            let angle = pose.rot[6].atan2(pose.rot[0]);
+            if !((angle - self.hold_cache.0).abs() < HOLD_ANGLE_TOL_RAD) {
+                self.hold_cache = (
+                    angle,
+                    self.bucket.hold_m3(&inner, p.repose_rad) * self.grid.rho_loose,
+                );
+            }
+            let hold_kg = self.hold_cache.1;
             if self.bucket_kg > hold_kg {
-                let out =
-                    (self.bucket_kg - hold_kg) * (1.0 - (-dt / p.dump_time_constant_s).exp());
+                if dt != self.pour_share.0 {
+                    self.pour_share = (dt, 1.0 - (-dt / p.dump_time_constant_s).exp());
+                }
+                let out = (self.bucket_kg - hold_kg) * self.pour_share.1;
                 self.bucket_kg -= out;
                 self.flight.pour(t, out, rim, rim_vel);
-                if let Some(c) = self.cycles.last_mut() {
+                if let Some(c) = self.current_cycle() {
                     c.dumped_kg += out;
                 }
             }
@@ -717,8 +791,9 @@ impl Soil {
         while let Some(parcel) = self.flight.landed(t) {
             self.deposit(parcel.x, parcel.y, self.bucket.inner_width_m, parcel.mass_kg);
         }
-        if let Some(c) = self.cycles.last_mut() {
-            c.payload_kg = c.payload_kg.max(self.bucket_kg);
+        let bucket_kg = self.bucket_kg;
+        if let Some(c) = self.current_cycle() {
+            c.payload_kg = c.payload_kg.max(bucket_kg);
         }
 
         // 5. Relaxation.
@@ -729,22 +804,28 @@ impl Soil {
         force
     }
 
+    fn current_cycle(&mut self) -> Option<&mut Cycle> {
+        self.n_cycles.checked_sub(1).map(|k| &mut self.cycles[k])
+    }
+
     fn count_cut(&mut self, t: f64, cut_kg: f64, was_empty: bool) {
         let empty_kg = EMPTY_SHARE * self.rated_kg();
-        let new = match self.cycles.last() {
+        let new = match self.cycles().last() {
             None => true,
             Some(c) => was_empty && c.payload_kg >= empty_kg,
         };
-        if new {
-            self.cycles.push(Cycle {
+        if new && self.n_cycles < MAX_CYCLES {
+            self.cycles[self.n_cycles] = Cycle {
                 start_s: t,
                 // Before this step's cut.
                 terrain_start_kg: self.terrain_kg + cut_kg,
                 ..Cycle::default()
-            });
+            };
+            self.n_cycles += 1;
         }
-        let c = self.cycles.last_mut().expect("a cycle");
-        c.cut_kg += cut_kg;
+        if let Some(c) = self.current_cycle() {
+            c.cut_kg += cut_kg;
+        }
     }
 
     /// The resistance on the edge at `tip` moving at `v` with the cut

@@ -121,6 +121,7 @@ fn pair(g: &mut Grid, a: usize, b: usize, dist: f64, p: &RelaxParams, swell: f64
         let e = (0.5 * (diff - lim_loose)).min(g.loose[hi]);
         g.loose[hi] -= e;
         g.loose[lo] += e;
+        g.raised(lo);
         moved = true;
     }
     let wall = g.bank[hi] - (g.bank[lo] + g.loose[lo]);
@@ -128,6 +129,7 @@ fn pair(g: &mut Grid, a: usize, b: usize, dist: f64, p: &RelaxParams, swell: f64
         let e = (wall - lim_wall) / (1.0 + swell);
         g.bank[hi] -= e;
         g.loose[lo] += swell * e;
+        g.raised(lo);
         moved = true;
     }
     moved
