@@ -145,6 +145,62 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Replay a log of valve commands on the twin (open loop, or closed loop
+    /// on its reference) and report the fit per signal (docs/calibration.md).
+    Replay {
+        /// The log: CSV, Parquet or MCAP.
+        log: PathBuf,
+        /// Which column is what (MAP.toml).
+        #[arg(long)]
+        map: PathBuf,
+        /// Folder for replay.mcap, fit.json, fit.md and the overlay plots (created).
+        #[arg(long)]
+        out_dir: Option<PathBuf>,
+        /// Override a scenario key after the map's (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Compare from this time of the replay on [s].
+        #[arg(long, default_value_t = 0.0)]
+        from: f64,
+    },
+    /// Fit plant parameters (FIT.toml) to a log by replaying it; writes them
+    /// as a scenario fragment (docs/calibration.md).
+    Calibrate {
+        /// The log: CSV, Parquet or MCAP.
+        log: PathBuf,
+        #[arg(long)]
+        map: PathBuf,
+        /// The parameters to fit, their bounds, the signals.
+        #[arg(long)]
+        fit: PathBuf,
+        /// The scenario fragment to write (TOML).
+        #[arg(long)]
+        out: PathBuf,
+        /// The full report (estimates, uncertainty, correlations, fit before and after) as JSON.
+        #[arg(long)]
+        report: Option<PathBuf>,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// Run a scenario and write what a rig's logger records (commands,
+    /// sensor readings, reference) as CSV or Parquet, with its map.
+    RigLog {
+        scenario: PathBuf,
+        /// LOG.csv or LOG.parquet.
+        #[arg(long)]
+        out: PathBuf,
+        /// The map of the log to write (MAP.toml).
+        #[arg(long)]
+        map_out: Option<PathBuf>,
+        #[arg(long)]
+        controller: Option<String>,
+        /// The log's machine: overrides not repeated in the map.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// The map's initial averaging window [s] (the log starts at rest).
+        #[arg(long, default_value_t = 0.0)]
+        initial_average: f64,
+    },
     /// Parse and validate a scenario against its model, run nothing.
     Check {
         scenario: PathBuf,
@@ -154,6 +210,14 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // A write past `ulimit -f` fails with "File too large" (EFBIG) and is
+    // handled like a full disk (docs/errors.md), instead of the kernel's
+    // SIGXFSZ killing the process without a word.
+    // SAFETY: setting a standard signal's disposition to "ignore" before
+    // any thread is started.
+    unsafe {
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+    }
     let cli = Cli::parse();
     let stop = app::install_signal_handlers();
     // The environment's settings are input too: refused before any work.
@@ -259,13 +323,59 @@ fn command(cli: Cli, stop: app::StopFlag) -> Result<(), imstwin::Error> {
             stop,
         }),
         Command::Check { scenario, set } => app::check(&scenario, &set),
+        Command::Calibrate {
+            log,
+            map,
+            fit,
+            out,
+            report,
+            set,
+        } => imstwin::replay::calibrate(&imstwin::replay::CalibrateArgs {
+            log,
+            map,
+            fit,
+            out,
+            report,
+            set,
+        }),
+        Command::RigLog {
+            scenario,
+            out,
+            map_out,
+            controller,
+            set,
+            initial_average,
+        } => imstwin::replay::rig_log(&imstwin::replay::RigLogArgs {
+            scenario,
+            out,
+            map_out,
+            controller,
+            set,
+            initial_average_s: initial_average,
+            stop,
+        }),
+        Command::Replay {
+            log,
+            map,
+            out_dir,
+            set,
+            from,
+        } => imstwin::replay::replay(&imstwin::replay::ReplayArgs {
+            log,
+            map,
+            out_dir,
+            set,
+            from_s: from,
+            stop,
+        }),
         // export:
         Command::Export { file, format, out } => {
-            imstwin::export::export(&file, format, &out).map(|files| {
-                for f in files {
-                    println!("{}", f.display());
-                }
-            })
+            let files = imstwin::export::export(&file, format, &out)?;
+            let mut text = String::new();
+            for f in files {
+                text += &format!("{}\n", f.display());
+            }
+            output::print(&text)
         }
     }
 }

@@ -18,15 +18,15 @@
 //!   hydraulics and control: sample, metrics, ledgers, friction, sensors,
 //!   reference, bounds.
 
-use crate::app::{
-    find_shipped, load_model, load_physics_model, load_scenario, run_loaded_on, RunOptions,
-    StopFlag,
-};
+use crate::app::{find_shipped, load_model, load_physics_model, load_scenario};
 use crate::control::{Command, JointController, Measurement, Reference as PistonRef, Telemetry};
 use crate::error::{Error, Result};
 use crate::mujoco::{Data, Model};
 use crate::output;
-use crate::scenario::{LoadedScenario, JOINTS};
+use crate::run::{
+    run_scenario, Controllers, Machine, Products, Run, RunOptions, Sink, SinkOutput, StopFlag,
+};
+use crate::scenario::LoadedScenario;
 use crate::sim::{CylinderMap, JointIds, Twin};
 use serde::Serialize;
 use std::path::PathBuf;
@@ -72,7 +72,7 @@ pub struct BenchReport {
     /// step_us / bare_mj_step_us.
     pub overhead_ratio: f64,
     /// A whole run without logging through the same path as the logged
-    /// ones (`run_loaded_on`: twin built, run, metrics; best wall clock):
+    /// ones (`run::run_scenario`: twin built, run, metrics; best wall clock):
     /// the baseline the logged figures compare with.
     pub realtime_factor_unlogged_run: f64,
     /// Full MCAP logging (lean model steps, URDF from the full model),
@@ -250,9 +250,13 @@ impl JointController for Replay {
 
 /// What one recorded unlogged run gives the split.
 struct Recording {
+    /// The actuated joints, in the machine's order (the order of the
+    /// per-joint entries below).
+    joints: Vec<String>,
     /// The soil at t = 0 and, per step, the time and bucket pose it got.
     soil0: Option<crate::terrain::Soil>,
     soil_poses: Vec<(f64, crate::terrain::BucketPose)>,
+    /// The soil at the end: bucket and terrain mass [kg], terrain revision.
     soil_final: Option<(f64, f64, u64)>,
     /// Per step, per joint: piston position, speed [m, m/s].
     pistons: Vec<(f64, f64)>,
@@ -261,29 +265,17 @@ struct Recording {
     commands: Vec<Command>,
     circuit0: crate::hydraulics::Circuit,
     final_pressures: Vec<(f64, f64)>,
+    /// Piston positions after the last step [m] (the staggered coupling's
+    /// last interval ends there).
+    final_x: Vec<f64>,
     final_qpos: Vec<f64>,
     gated: (u64, u64),
     /// The scenario's coupling (the replay displaces the chambers as the run did).
     coupling: crate::scenario::Coupling,
 }
 
-/// Wall time [s], then (if recorded) per step and joint the piston
-/// position and speed, the tick steps, per tick and joint the command, and
-/// per step the soil's time and bucket pose.
-type RunTrace = (
-    f64,
-    Vec<(f64, f64)>,
-    Vec<u64>,
-    Vec<Command>,
-    Vec<(f64, crate::terrain::BucketPose)>,
-);
-
-fn twin_run(twin: &mut Twin, steps: u64, record: bool, stop: &StopFlag) -> Result<RunTrace> {
-    let n = twin.joints().len();
-    let mut pistons = Vec::with_capacity(if record { steps as usize * n } else { 0 });
-    let mut ticks = Vec::new();
-    let mut commands = Vec::new();
-    let mut poses = Vec::new();
+/// Wall time [s] of `steps` steps of `twin`.
+fn twin_run(twin: &mut Twin, steps: u64, stop: &StopFlag) -> Result<f64> {
     let t0 = Instant::now();
     for k in 0..steps {
         if k % 4096 == 0 && stop.load(Ordering::Relaxed) {
@@ -292,21 +284,48 @@ fn twin_run(twin: &mut Twin, steps: u64, record: bool, stop: &StopFlag) -> Resul
             ));
         }
         twin.step()?;
-        if record {
-            let s = twin.sample();
-            for j in &s.joints {
-                pistons.push((j.x_m, j.v_m_s));
-            }
-            if s.control_tick {
-                ticks.push(k);
-                commands.extend(s.joints.iter().map(|j| j.command));
-            }
-            if let Some(p) = twin.soil_pose() {
-                poses.push(p);
-            }
-        }
     }
-    Ok((t0.elapsed().as_secs_f64(), pistons, ticks, commands, poses))
+    Ok(t0.elapsed().as_secs_f64())
+}
+
+/// Per step and joint the piston position and speed, the tick steps, per
+/// tick and joint the command, and per step the soil's time and bucket
+/// pose: what the replays need of a run.
+#[derive(Default)]
+struct RecordingSink {
+    pistons: Vec<(f64, f64)>,
+    ticks: Vec<u64>,
+    commands: Vec<Command>,
+    soil_poses: Vec<(f64, crate::terrain::BucketPose)>,
+}
+
+impl Sink for RecordingSink {
+    fn name(&self) -> &'static str {
+        "bench recording"
+    }
+
+    fn step(&mut self, twin: &Twin) -> Result<()> {
+        let s = twin.sample();
+        for j in &s.joints {
+            self.pistons.push((j.x_m, j.v_m_s));
+        }
+        if s.control_tick {
+            self.ticks.push(twin.step_index() - 1);
+            self.commands.extend(s.joints.iter().map(|j| j.command));
+        }
+        if let Some(p) = twin.soil_pose() {
+            self.soil_poses.push(p);
+        }
+        Ok(())
+    }
+
+    fn finish(
+        &mut self,
+        _metrics: &crate::sim::Metrics,
+        _products: &Products,
+    ) -> Result<SinkOutput> {
+        Ok(SinkOutput::None)
+    }
 }
 
 fn record_run(
@@ -317,30 +336,67 @@ fn record_run(
 ) -> Result<Recording> {
     let sc = &loaded.scenario;
     let file = loaded.path.display().to_string();
-    let mut twin = Twin::new(lean, sc, &sc.controller.kind, &file)?;
+    let twin = Twin::new(lean, sc, &sc.controller.kind, &file)?;
     let circuit0 = twin.circuit().clone();
     let soil0 = twin.soil().cloned();
-    let (_, pistons, ticks, commands, soil_poses) = twin_run(&mut twin, steps, true, stop)?;
+    let coupling = sc.sim.coupling;
+    let mut rec = RecordingSink::default();
+    let mut run = Run::start(
+        twin,
+        vec![Box::new(&mut rec)],
+        &loaded.stem(),
+        Some(stop),
+        None,
+    );
+    run.to_end();
+    if let Some(e) = run.stopped() {
+        return Err(match e {
+            Error::Interrupted { .. } => Error::Stopped(
+                "bench stopped before its figures were complete; nothing printed".into(),
+            ),
+            other => Error::Numerical {
+                time: run.twin().time(),
+                message: other.to_string(),
+            },
+        });
+    }
+    debug_assert_eq!(run.twin().step_index(), steps);
+    let twin = run.twin();
     let n = twin.joints().len();
+    let final_pressures = (0..n)
+        .map(|j| {
+            let s = twin.circuit().actuator_state(j);
+            (s.p_a_pa, s.p_b_pa)
+        })
+        .collect();
+    let final_x = twin.piston_positions().to_vec();
+    let final_qpos = twin.data().qpos().to_vec();
+    let joints = twin.joints().iter().map(|j| j.name.clone()).collect();
+    let gated = twin.data().contact_gating_counts().unwrap_or((0, 0));
+    let soil_final = twin
+        .soil()
+        .map(|s| (s.bucket_kg(), s.grid().mass_kg(), s.grid().revision));
+    drop(run);
+    let RecordingSink {
+        pistons,
+        ticks,
+        commands,
+        soil_poses,
+    } = rec;
     Ok(Recording {
+        joints,
         soil0,
         soil_poses,
-        soil_final: twin
-            .soil()
-            .map(|s| (s.bucket_kg(), s.grid().mass_kg(), s.grid().revision)),
+        soil_final,
         pistons,
         ticks,
         commands,
         circuit0,
-        final_pressures: (0..n)
-            .map(|j| {
-                let s = twin.circuit().actuator_state(j);
-                (s.p_a_pa, s.p_b_pa)
-            })
-            .collect(),
-        final_qpos: twin.data().qpos().to_vec(),
-        gated: twin.data().contact_gating_counts().unwrap_or((0, 0)),
-        coupling: sc.sim.coupling,
+        final_pressures,
+        final_x,
+        final_qpos,
+        gated,
+        coupling,
     })
 }
 
@@ -362,12 +418,26 @@ fn replay_hydraulics(rec: &Recording, dt: f64, n: usize) -> Result<f64> {
             }
             tick += 1;
         }
-        for j in 0..n {
-            let prev = (k > 0).then(|| rec.pistons[(k - 1) * n + j].1);
-            (x[j], v[j]) = rec.pistons[k * n + j];
-            v_disp[j] = rec.coupling.displacement_m_s(v[j], prev);
+        if rec.coupling.trails() {
+            // The interval [t_k, t_k+1] MuJoCo took, as the twin displaces it.
+            for j in 0..n {
+                x[j] = rec.pistons[k * n + j].0;
+                let end = if k + 1 < steps {
+                    rec.pistons[(k + 1) * n + j].0
+                } else {
+                    rec.final_x[j]
+                };
+                v_disp[j] = (end - x[j]) / dt;
+            }
+            c.advance_with(dt, &x, &v_disp, &v_disp, &mut f);
+        } else {
+            for j in 0..n {
+                let prev = (k > 0).then(|| rec.pistons[(k - 1) * n + j].1);
+                (x[j], v[j]) = rec.pistons[k * n + j];
+                v_disp[j] = rec.coupling.displacement_m_s(v[j], prev);
+            }
+            c.advance_with(dt, &x, &v, &v_disp, &mut f);
         }
-        c.advance_with(dt, &x, &v, &v_disp, &mut f);
     }
     let wall = t0.elapsed().as_secs_f64();
     std::hint::black_box(&f);
@@ -398,9 +468,16 @@ fn replay_soil(rec: &Recording, dt: f64) -> Result<f64> {
     }
     let wall = t0.elapsed().as_secs_f64();
     std::hint::black_box(&sink);
-    let got = (soil.bucket_kg(), soil.grid().mass_kg(), soil.grid().revision);
+    let got = (
+        soil.bucket_kg(),
+        soil.grid().mass_kg(),
+        soil.grid().revision,
+    );
     if let Some(want) = rec.soil_final {
-        if got.0.to_bits() != want.0.to_bits() || got.1.to_bits() != want.1.to_bits() || got.2 != want.2 {
+        if got.0.to_bits() != want.0.to_bits()
+            || got.1.to_bits() != want.1.to_bits()
+            || got.2 != want.2
+        {
             return Err(Error::Numerical {
                 time: rec.soil_poses.last().map_or(0.0, |p| p.0),
                 message: "bench: the soil replay left another terrain than the run".into(),
@@ -421,10 +498,11 @@ fn replay_control(
     let sc = &loaded.scenario;
     let file = loaded.path.display().to_string();
     let n = rec.final_pressures.len();
-    let mut factory = |s: &crate::control::registry::Setup| {
-        let j = JOINTS
+    let mut factory = |s: &crate::registry::Setup| {
+        let j = rec
+            .joints
             .iter()
-            .position(|&name| name == s.joint)
+            .position(|name| name == s.joint)
             .ok_or_else(|| format!("bench replay: unknown joint {}", s.joint))?;
         let commands: Vec<Command> = rec.commands.iter().skip(j).step_by(n).copied().collect();
         Ok(Box::new(Replay {
@@ -432,7 +510,7 @@ fn replay_control(
         }) as Box<dyn JointController>)
     };
     let mut twin = Twin::with_controllers(lean, sc, &sc.controller.kind, &file, &mut factory)?;
-    let (wall, ..) = twin_run(&mut twin, steps, false, stop)?;
+    let wall = twin_run(&mut twin, steps, stop)?;
     if twin.data().qpos() != rec.final_qpos.as_slice() {
         return Err(Error::Numerical {
             time: twin.time(),
@@ -458,10 +536,7 @@ fn bare_step_us(
         d.private_model_mut()?.set_timestep(dt);
         d.set_contact_gating(gating);
         d.forward()?;
-        let ids: Vec<JointIds> = JOINTS
-            .iter()
-            .map(|j| JointIds::find(d.model(), j))
-            .collect::<std::result::Result<_, _>>()?;
+        let ids: Vec<JointIds> = crate::sim::discover_joints(d.model(), "the bench's model")?;
         for id in &ids {
             // four-bar: the holding force through the chain (the bucket
             // tendon spans the side link, not the bucket hinge).
@@ -482,7 +557,7 @@ fn bare_step_us(
     Ok(best / steps as f64 * 1e6)
 }
 
-/// Best wall time [s] of `reps` runs through `run_loaded_on`.
+/// Best wall time [s] of `reps` runs through `run::run_scenario`.
 fn timed_runs(
     lean: &Model,
     full: &Model,
@@ -494,7 +569,11 @@ fn timed_runs(
     let mut loop_rtf = 0.0f64;
     for _ in 0..reps {
         let t0 = Instant::now();
-        let out = run_loaded_on(lean, full, loaded, opts);
+        let machine = Machine {
+            physics: lean,
+            full,
+        };
+        let out = run_scenario(&machine, loaded, opts, Controllers::Registry);
         let out = match out {
             Ok(o) => o,
             Err(e) => {
@@ -563,7 +642,7 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
         check_stop()?;
         let file = loaded.path.display().to_string();
         let mut twin = Twin::new(&lean, sc, &sc.controller.kind, &file)?;
-        let (wall, ..) = twin_run(&mut twin, steps, false, &stop)?;
+        let wall = twin_run(&mut twin, steps, &stop)?;
         best = best.min(wall);
     }
     let step_us = best / steps as f64 * 1e6;
@@ -623,7 +702,7 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
         check_stop()?;
         let file = loaded2.path.display().to_string();
         let mut twin = Twin::new(&lean, &loaded2.scenario, &sc.controller.kind, &file)?;
-        let (wall, ..) = twin_run(&mut twin, steps2, false, &stop)?;
+        let wall = twin_run(&mut twin, steps2, &stop)?;
         best2 = best2.min(wall);
     }
     let bare_us_2ms = bare_step_us(&lean, 0.002, steps2, reps, true, &stop)?;
@@ -647,7 +726,7 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
     check_stop()?;
     // One snapshot: the first (context creation included) and the next.
     let (snapshot_first_ms, snapshot_ms) = {
-        let glyphs = crate::app::cylinder_glyphs(&full, sc)?;
+        let glyphs = crate::app::cylinder_glyphs(&full, &loaded.mjcf_path, sc)?;
         let t0 = Instant::now();
         let mut r =
             crate::mujoco::render::Renderer::new(&full, sc.snapshots.width, sc.snapshots.height)?;

@@ -369,7 +369,7 @@ const SWEEP_SET: [&str; 6] = [
     "--set",
     "sweep.payload_kg=[0.0, 300.0]",
     "--set",
-    "sweep.bulk_modulus_rel=0.2",
+    "machine.tolerances.valve_flow_rel=0.2",
     "--set",
     "sweep.noise_scale=[0.5, 2.0]",
 ];
@@ -572,8 +572,8 @@ fn a_sweep_whose_every_run_fails_exits_1() {
 [machine]
 mjcf = "{}"
 [machine.fluid]
-oil_bulk_modulus_pa = 1.0e12
-hose_bulk_modulus_pa = 1.0e12
+oil_bulk_modulus_pa = 1.0e10
+hose_bulk_modulus_pa = inf
 air_fraction = 0.0
 [machine.bucket.cylinder]
 dead_volume_a_m3 = 1.0e-6

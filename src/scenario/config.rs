@@ -2,7 +2,8 @@
 //! defaults, so a short file works; units are in the key names or the doc
 //! comments.
 
-use super::joints::{JointParams, Joints, DEFAULT_JOINTS, MACHINE_KEYS};
+use super::as_built::{Build, Drawer, Tolerances};
+use super::joints::{builtin_joints, JointParams, Joints, MACHINE_KEYS};
 use super::nominal::NominalConfig;
 use super::soil::SoilConfig;
 use super::Check;
@@ -16,11 +17,6 @@ use serde::de::{MapAccess, Visitor};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-
-/// The three joints of the shipped machine, in its order. Kept for the
-/// code that still holds arrays of three; the scenario's tables are maps
-/// keyed by joint name ([`DEFAULT_JOINTS`] are the ones with defaults).
-pub const JOINTS: [&str; 3] = ["boom", "arm", "bucket"];
 
 /// One experiment.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -78,6 +74,11 @@ pub struct MachineConfig {
     /// Which pin force goes to MuJoCo: end of step (symplectic) or mean.
     pub force_output: ForceOutput,
     pub fluid: FluidParams,
+    /// The plant as built to tolerance (`"as-built"`, default) or exactly
+    /// the values of this table (`"datasheet"`); see `as_built.rs`.
+    pub build: Build,
+    /// `[machine.tolerances]`: the ranges the as-built machine is drawn from.
+    pub tolerances: Tolerances,
     /// One actuator per joint, keyed by the joint's MJCF name.
     pub joints: BTreeMap<String, ActuatorConfig>,
 }
@@ -90,8 +91,9 @@ impl Default for MachineConfig {
             edge_linearisation: EdgeLinearisation::default(),
             force_output: ForceOutput::default(),
             fluid: FluidParams::default(),
-            joints: DEFAULT_JOINTS
-                .iter()
+            build: Build::default(),
+            tolerances: Tolerances::default(),
+            joints: builtin_joints()
                 .filter_map(|j| ActuatorConfig::defaults_of(j).map(|a| (j.to_string(), a)))
                 .collect(),
         }
@@ -110,9 +112,42 @@ impl MachineConfig {
                 message: format!(
                     "joint `{name}` has no [machine.{name}] table and no built-in defaults \
                  (joints with defaults: {})",
-                    DEFAULT_JOINTS.join(", ")
+                    builtin_joints().collect::<Vec<_>>().join(", ")
                 ),
             })
+    }
+}
+
+impl MachineConfig {
+    /// The plant the run simulates, from the scenario's `seed`: the fluid
+    /// and each joint's actuator as built (`build = "as-built"`, within
+    /// `[machine.tolerances]`), or the values of this table (`"datasheet"`).
+    /// The link masses are drawn where the MJCF is loaded (the builder),
+    /// with the same drawer.
+    pub fn built(&self, seed: u64) -> (FluidParams, BTreeMap<String, ActuatorConfig>) {
+        match self.build {
+            Build::Datasheet => (self.fluid.clone(), self.joints.clone()),
+            Build::AsBuilt => {
+                let d = self.drawer(seed);
+                (
+                    d.fluid(&self.fluid),
+                    self.joints
+                        .iter()
+                        .map(|(n, a)| (n.clone(), d.actuator(n, a)))
+                        .collect(),
+                )
+            }
+        }
+    }
+
+    /// The drawer of this machine's tolerances for `seed` (tolerances 0
+    /// under `build = "datasheet"`).
+    pub fn drawer(&self, seed: u64) -> Drawer {
+        let tol = match self.build {
+            Build::AsBuilt => self.tolerances.clone(),
+            Build::Datasheet => Tolerances::none(),
+        };
+        Drawer { seed, tol }
     }
 }
 
@@ -125,6 +160,8 @@ impl Serialize for MachineConfig {
         m.serialize_entry("edge_linearisation", &self.edge_linearisation)?;
         m.serialize_entry("force_output", &self.force_output)?;
         m.serialize_entry("fluid", &self.fluid)?;
+        m.serialize_entry("build", &self.build)?;
+        m.serialize_entry("tolerances", &self.tolerances)?;
         for (k, v) in &self.joints {
             m.serialize_entry(k, v)?;
         }
@@ -159,6 +196,8 @@ impl<'de> Deserialize<'de> for MachineConfig {
                         "edge_linearisation" => m.edge_linearisation = map.next_value()?,
                         "force_output" => m.force_output = map.next_value()?,
                         "fluid" => m.fluid = map.next_value()?,
+                        "build" => m.build = map.next_value()?,
+                        "tolerances" => m.tolerances = map.next_value()?,
                         _ => {
                             let a: ActuatorConfig = map.next_value()?;
                             m.joints.insert(k, a);
@@ -228,15 +267,26 @@ impl ActuatorConfig {
     }
 }
 
+/// The built-in hydraulic hardware of the shipped excavator front
+/// (`mjcf/scene.xml`), by the name of the joint it drives: a joint of one of
+/// these names takes it as its defaults; any other joint needs complete
+/// tables in the scenario.
+/// A joint's name and the constructor of its built-in hardware.
+type BuiltinActuator = (&'static str, fn() -> ActuatorConfig);
+
+pub(super) const BUILTIN_ACTUATORS: [BuiltinActuator; 3] = [
+    ("boom", ActuatorConfig::boom),
+    ("arm", ActuatorConfig::arm),
+    ("bucket", ActuatorConfig::bucket),
+];
+
 impl JointParams for ActuatorConfig {
     const KEY: &'static str = "machine";
     fn defaults_of(joint: &str) -> Option<Self> {
-        match joint {
-            "boom" => Some(Self::boom()),
-            "arm" => Some(Self::arm()),
-            "bucket" => Some(Self::bucket()),
-            _ => None,
-        }
+        BUILTIN_ACTUATORS
+            .iter()
+            .find(|(name, _)| *name == joint)
+            .map(|(_, make)| make())
     }
 }
 
@@ -254,36 +304,54 @@ pub struct SimConfig {
     pub tf_hz: f64,
     /// Largest hydraulic sub-step [s] inside one physics step.
     pub hydraulic_substep: f64,
-    /// Which piston speed displaces the chambers over a physics step
-    /// (docs/hydraulics.md, "Coupling").
+    /// How the hydraulics and MuJoCo share a physics step
+    /// (docs/hydraulics.md, "Coupling to MuJoCo").
     pub coupling: Coupling,
 }
 
-/// How the hydraulics see the piston's motion over one physics step.
+/// How the hydraulics and MuJoCo's semi-implicit Euler step share a
+/// physics step (docs/hydraulics.md, "Coupling to MuJoCo").
 ///
 /// MuJoCo's Euler step moves the pin with the velocity at the step's END
-/// (`x_n+1 = x_n + dt v_n+1`), so the velocity it reports at t_n is the
-/// velocity of the interval before, centred on `t_n - dt/2`. Displacing the
-/// chambers over `[t_n, t_n+1]` with it (`Held`) lags the oil spring's
-/// response by one step: a first-order coupling error (PID bucket MAE 1.6 %
-/// off at 1 ms). `Predicted` extrapolates the two last interval velocities
-/// linearly to the middle of this interval, `2 v_n - v_n-1`, which makes the
-/// displacement second order (a leapfrog); the seal friction stays
-/// linearised about `v_n` (friction.rs).
+/// (`x_n+1 = x_n + dt v_n+1`): velocities live on the half steps, positions
+/// and forces on the whole steps, a leapfrog. `Staggered` keeps that
+/// arrangement: the force over `[t_n, t_n+1]` is the pressure force at
+/// `t_n`, and the hydraulics integrate the interval MuJoCo has just taken
+/// with the displacement it integrated, so the chamber volumes are an exact
+/// function of the piston position and the oil spring is stepped
+/// symplectically (no numerical damping; frequency error `(w dt)^2 / 24`).
+/// `Predicted` and `Held` advance the hydraulics over `[t_n, t_n+1]` before
+/// MuJoCo's step and send the pressure force at `t_n+1`: a force one step
+/// early. With the chambers displaced at `2 v_n - v_n-1` (`Predicted`) that
+/// early force is the oil spring evaluated one step ahead, a damper of
+/// `k dt` (damping ratio `w dt / 2` on every closed-valve mode: 0.018 at
+/// 5.75 Hz, 0.094 at 30 Hz); with `v_n` (`Held`) the spring is in step but
+/// the valve flows run one step ahead of the displacement, a first-order
+/// error (PID bucket MAE 1.3 % between 1 ms and 0.25 ms).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Coupling {
-    /// `2 v_n - v_n-1` (default).
+    /// Hydraulics over the step MuJoCo has taken, force at the step's
+    /// start (default).
     #[default]
+    Staggered,
+    /// Hydraulics ahead, chambers displaced at `2 v_n - v_n-1`.
     Predicted,
-    /// `v_n` held over the step (the first landing's coupling).
+    /// Hydraulics ahead, chambers displaced at `v_n`.
     Held,
 }
 
 impl Coupling {
-    /// The speed the chambers are displaced with over a step [m/s], from
-    /// this step's piston speed `v` and the previous step's (`None` on the
-    /// first step, which holds `v`).
+    /// True if the hydraulics integrate the step MuJoCo has just taken
+    /// (`Staggered`), false if they run ahead of it.
+    pub fn trails(self) -> bool {
+        self == Coupling::Staggered
+    }
+
+    /// The speed the chambers are displaced with over a step that runs
+    /// ahead of MuJoCo [m/s], from this step's piston speed `v` and the
+    /// previous step's (`None` on the first step, which holds `v`). Not
+    /// used by `Staggered`, which displaces them by what MuJoCo integrated.
     pub fn displacement_m_s(self, v: f64, v_prev: Option<f64>) -> f64 {
         match (self, v_prev) {
             (Coupling::Predicted, Some(prev)) => 2.0 * v - prev,
@@ -333,9 +401,6 @@ impl Default for ControllerConfig {
         }
     }
 }
-
-/// The controller kinds `kind` may name.
-pub use crate::control::registry::CONTROLLERS;
 
 /// The reference motion.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
@@ -450,8 +515,11 @@ pub struct PayloadConfig {
     pub ramp_s: f64,
     /// Time it is dumped [s] (negative = never).
     pub dump_s: f64,
-    /// Centre of the load in the bucket's body frame [m].
-    pub point: [f64; 3],
+    /// Centre of the load in the bucket's body frame [m] (origin on the
+    /// bucket pivot, axes parallel to the world's at home); absent: where
+    /// the MJCF's `payload` body is (the centre of the heaped load, 0.36, 0,
+    /// -0.36 on the shipped machine). The mass and its box inertia act there.
+    pub point: Option<[f64; 3]>,
 }
 
 impl Default for PayloadConfig {
@@ -461,7 +529,7 @@ impl Default for PayloadConfig {
             start_s: 0.0,
             ramp_s: 0.0,
             dump_s: -1.0,
-            point: [0.0, 0.0, -0.3],
+            point: None,
         }
     }
 }
@@ -489,20 +557,14 @@ impl Default for SnapshotConfig {
     }
 }
 
-/// Distributions of the Monte-Carlo sweep: each a relative spread around
-/// the scenario's value (uniform in `[1 - s, 1 + s]`), or an absolute range
-/// for the payload.
+/// Distributions of the Monte-Carlo sweep beyond the machine (each run's
+/// machine is the as-built draw of its own seed, `[machine.tolerances]`):
+/// the payload as an absolute range, the sensor noise as a scale.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SweepConfig {
     /// Payload mass range [kg], uniform.
     pub payload_kg: [f64; 2],
-    /// Relative spread of the oil bulk modulus.
-    pub bulk_modulus_rel: f64,
-    /// Relative spread of cylinder friction (viscous and Coulomb).
-    pub friction_rel: f64,
-    /// Relative spread of the valves' rated flow (valve gain).
-    pub valve_gain_rel: f64,
     /// Sensor noise scale range, uniform (1 = the scenario's noise).
     pub noise_scale: [f64; 2],
 }
@@ -511,9 +573,6 @@ impl Default for SweepConfig {
     fn default() -> Self {
         SweepConfig {
             payload_kg: [0.0, 0.0],
-            bulk_modulus_rel: 0.0,
-            friction_rel: 0.0,
-            valve_gain_rel: 0.0,
             noise_scale: [1.0, 1.0],
         }
     }
@@ -554,6 +613,7 @@ impl Scenario {
             &m.fluid,
             m.tank_pressure_pa,
             &self.supply,
+            &self.sensors,
             &m.joints,
         );
     }
@@ -609,7 +669,7 @@ impl Scenario {
             message: format!(
                 "the MJCF's joint needs this table: it has no built-in defaults (joints with \
                  defaults: {}); give a complete [{key}] table",
-                DEFAULT_JOINTS.join(", ")
+                builtin_joints().collect::<Vec<_>>().join(", ")
             ),
         };
         for n in model_joints {
@@ -658,8 +718,30 @@ impl Scenario {
                 format!("must not exceed sim.control_dt = {}", s.control_dt),
             );
         }
+        if s.physics_dt.is_finite() && s.control_dt.is_finite() && s.physics_dt > 0.0 {
+            // The controller runs every k physics steps (as the builder
+            // checks too, with the same tolerance).
+            let ratio = s.control_dt / s.physics_dt;
+            c.require(
+                (ratio - ratio.round()).abs() <= 1e-6,
+                "sim.control_dt",
+                s.control_dt,
+                format!(
+                    "must be a whole multiple of sim.physics_dt = {}",
+                    s.physics_dt
+                ),
+            );
+        }
         c.range("sim.log_hz", s.log_hz, 1.0, 10_000.0);
         c.range("sim.tf_hz", s.tf_hz, 1.0, 1000.0);
+        // The logs sample every whole number of physics steps: a rate that
+        // does not divide the physics rate would be logged at another rate
+        // (channel by channel), so it is refused with the nearest rates.
+        for (key, hz) in [("sim.log_hz", s.log_hz), ("sim.tf_hz", s.tf_hz)] {
+            if let Some(allowed) = rate_not_dividing(hz, s.physics_dt) {
+                c.fail(key, hz, allowed);
+            }
+        }
         c.range("sim.hydraulic_substep", s.hydraulic_substep, 1e-6, 0.01);
         c.range(
             "machine.tank_pressure_pa",
@@ -667,12 +749,7 @@ impl Scenario {
             0.0,
             2.0e6,
         );
-        c.require(
-            CONTROLLERS.contains(&self.controller.kind.as_str()),
-            "controller.kind",
-            format!("\"{}\"", self.controller.kind),
-            format!("allowed: {}", CONTROLLERS.join(", ")),
-        );
+        self.machine.tolerances.validate(c);
         for (name, a) in &self.machine.joints {
             // The cylinder's and valve's own checks prefix their table names.
             hyd(c, &format!("machine.{name}"), a.cylinder.validate());
@@ -688,8 +765,9 @@ impl Scenario {
             ctl(c, p.validate_at(&format!("controller.open_loop.{name}")));
         }
         self.controller.nominal.validate(c);
-        hyd(c, "machine.fluid", self.machine.fluid.validate());
-        hyd(c, "supply", self.supply.validate());
+        // Their own checks name `fluid.<key>` and `supply.<key>`.
+        hyd(c, "machine", self.machine.fluid.validate());
+        hyd(c, "", self.supply.validate());
         ctl(c, self.sensors.validate_at("sensors"));
         self.validate_trajectory(c);
         if let Some(p) = &self.initial.pose_deg {
@@ -712,13 +790,13 @@ impl Scenario {
                 ),
             );
         }
-        for (i, v) in p.point.iter().enumerate() {
+        for (i, v) in p.point.iter().flatten().enumerate() {
             c.range(&format!("payload.point[{i}]"), *v, -2.0, 2.0);
         }
         self.soil.validate(c);
         if self.soil.enabled {
             c.require(
-                !(p.mass_kg > 0.0),
+                p.mass_kg <= 0.0,
                 "payload.mass_kg",
                 p.mass_kg,
                 "must be 0 with soil.enabled: the payload then comes from the dig (the scripted \
@@ -744,9 +822,6 @@ impl Scenario {
             w.payload_kg[0].max(0.0),
             5000.0,
         );
-        c.range("sweep.bulk_modulus_rel", w.bulk_modulus_rel, 0.0, 0.9);
-        c.range("sweep.friction_rel", w.friction_rel, 0.0, 0.9);
-        c.range("sweep.valve_gain_rel", w.valve_gain_rel, 0.0, 0.9);
         c.range("sweep.noise_scale[0]", w.noise_scale[0], 0.0, 100.0);
         c.range(
             "sweep.noise_scale[1]",
@@ -754,6 +829,8 @@ impl Scenario {
             w.noise_scale[0].max(0.0),
             100.0,
         );
+        // Every number against what a physical machine can have.
+        super::physical::check(self, c);
     }
 
     fn validate_trajectory(&self, c: &mut Check) {
@@ -825,26 +902,56 @@ fn sensors_without_seed<S: Serializer>(p: &SensorParams, s: S) -> Result<S::Ok, 
     v.serialize(s)
 }
 
-/// Fold a hydraulic parameter error into the check, under `prefix`.
+/// Fold a hydraulic parameter error into the check, under `prefix` (none
+/// when empty).
 fn hyd(c: &mut Check, prefix: &str, r: Result<(), ParamError>) {
+    let at = |key: &str| {
+        if prefix.is_empty() {
+            key.to_string()
+        } else {
+            format!("{prefix}.{key}")
+        }
+    };
     match r {
         Ok(()) => {}
         Err(ParamError::OutOfRange {
             key,
             value,
             allowed,
-        }) => c.fail(
-            &format!("{prefix}.{key}"),
-            value,
-            format!("allowed range is {allowed}"),
-        ),
-        Err(ParamError::Inconsistent { key, value, detail }) => {
-            c.fail(&format!("{prefix}.{key}"), value, detail)
-        }
-        Err(ParamError::Missing { key, detail }) => {
-            c.fail(&format!("{prefix}.{key}"), "(missing)", detail)
-        }
+        }) => c.fail(&at(&key), value, format!("allowed range is {allowed}")),
+        Err(ParamError::Inconsistent { key, value, detail }) => c.fail(&at(&key), value, detail),
+        Err(ParamError::Missing { key, detail }) => c.fail(&at(&key), "(missing)", detail),
     }
+}
+
+/// Why a log rate `hz` cannot be kept at physics step `dt`, or `None` when
+/// it divides the physics rate (or when either is out of its own range,
+/// which its own check reports).
+fn rate_not_dividing(hz: f64, dt: f64) -> Option<String> {
+    if !(hz.is_finite() && hz > 0.0 && dt.is_finite() && dt > 0.0) {
+        return None;
+    }
+    let physics_hz = 1.0 / dt;
+    let steps = physics_hz / hz;
+    let whole = steps.round();
+    if whole >= 1.0 && (steps - whole).abs() <= 1e-6 * steps {
+        return None;
+    }
+    let show = |k: f64| crate::numbers::shown((physics_hz / k * 1e6).round() / 1e6);
+    let nearest = if steps < 1.0 {
+        format!("at most the physics rate {} Hz", show(1.0))
+    } else {
+        format!(
+            "the nearest are {} and {} Hz",
+            show(steps.ceil()),
+            show(steps.floor())
+        )
+    };
+    Some(format!(
+        "must divide the physics rate {} Hz (sim.physics_dt = {dt}): samples are taken every \
+         whole number of physics steps; {nearest}",
+        show(1.0)
+    ))
 }
 
 /// Fold a controller or sensor parameter error into the check.

@@ -1,6 +1,7 @@
 //! `[soil]`: the terrain the bucket digs (`crate::terrain`). A soil class
 //! gives every soil property a default; any of them can be set on its own.
 //! Sources and the class table: docs/scenarios.md, "Soil model".
+#![allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0.0)` also rejects NaN, on purpose
 
 use super::Check;
 use crate::terrain::{SoilParams, Surface, Target, TerrainSpec};
@@ -259,11 +260,21 @@ impl SoilConfig {
         c.non_negative("soil.cohesion_pa", v.cohesion_pa, 1e6);
         c.non_negative("soil.adhesion_pa", v.adhesion_pa, 1e6);
         c.range("soil.repose_deg", v.repose_deg, 10.0, 60.0);
-        c.range("soil.wall_deg", v.wall_deg, v.repose_deg.clamp(10.0, 60.0), 90.0);
+        c.range(
+            "soil.wall_deg",
+            v.wall_deg,
+            v.repose_deg.clamp(10.0, 60.0),
+            90.0,
+        );
         c.non_negative("soil.surcharge_pa", self.surcharge_pa, 1e6);
         c.positive("soil.velocity_scale_m_s", self.velocity_scale_m_s, 1.0);
         c.non_negative("soil.damping_n_s_m2", self.damping_n_s_m2, 1e7);
-        c.range("soil.dump_time_constant_s", self.dump_time_constant_s, 1e-3, 10.0);
+        c.range(
+            "soil.dump_time_constant_s",
+            self.dump_time_constant_s,
+            1e-3,
+            10.0,
+        );
         c.range("soil.relax_period_s", self.relax_period_s, 1e-3, 1.0);
         let t = &self.terrain;
         c.range("soil.terrain.cell_m", t.cell_m, 0.01, 0.5);
@@ -275,7 +286,10 @@ impl SoilConfig {
                     r[1] - r[0] >= 3.0 * t.cell_m,
                     &format!("{key}[1]"),
                     r[1],
-                    format!("must be at least 3 cells (3 x soil.terrain.cell_m) above {key}[0] = {}", r[0]),
+                    format!(
+                        "must be at least 3 cells (3 x soil.terrain.cell_m) above {key}[0] = {}",
+                        r[0]
+                    ),
                 );
                 let cells = (r[1] - r[0]) / t.cell_m;
                 c.require(
@@ -319,8 +333,18 @@ impl SoilConfig {
                     );
                 }
                 for (i, p) in points.iter().enumerate() {
-                    c.range(&format!("soil.terrain.initial.points[{i}][0]"), p[0], -50.0, 50.0);
-                    c.range(&format!("soil.terrain.initial.points[{i}][1]"), p[1], -10.0, 10.0);
+                    c.range(
+                        &format!("soil.terrain.initial.points[{i}][0]"),
+                        p[0],
+                        -50.0,
+                        50.0,
+                    );
+                    c.range(
+                        &format!("soil.terrain.initial.points[{i}][1]"),
+                        p[1],
+                        -10.0,
+                        10.0,
+                    );
                     if i > 0 && !(p[0] > points[i - 1][0]) {
                         c.fail(
                             &format!("soil.terrain.initial.points[{i}][0]"),
@@ -338,7 +362,12 @@ impl SoilConfig {
             } => {
                 c.range("soil.terrain.initial.z_m", *z_m, -10.0, 10.0);
                 c.range("soil.terrain.initial.x_m[0]", x_m[0], -50.0, 50.0);
-                c.range("soil.terrain.initial.x_m[1]", x_m[1], x_m[0].clamp(-50.0, 50.0), 50.0);
+                c.range(
+                    "soil.terrain.initial.x_m[1]",
+                    x_m[1],
+                    x_m[0].clamp(-50.0, 50.0),
+                    50.0,
+                );
                 c.positive("soil.terrain.initial.width_m", *width_m, 20.0);
                 c.positive("soil.terrain.initial.depth_m", *depth_m, 5.0);
             }
@@ -347,9 +376,19 @@ impl SoilConfig {
             c.range("soil.target.z_m", g.z_m, -10.0, 10.0);
             c.range("soil.target.slope_deg", g.slope_deg, -45.0, 45.0);
             c.range("soil.target.x_m[0]", g.x_m[0], t.x_m[0], t.x_m[1]);
-            c.range("soil.target.x_m[1]", g.x_m[1], g.x_m[0].max(t.x_m[0]), t.x_m[1]);
+            c.range(
+                "soil.target.x_m[1]",
+                g.x_m[1],
+                g.x_m[0].max(t.x_m[0]),
+                t.x_m[1],
+            );
             c.range("soil.target.y_m[0]", g.y_m[0], t.y_m[0], t.y_m[1]);
-            c.range("soil.target.y_m[1]", g.y_m[1], g.y_m[0].max(t.y_m[0]), t.y_m[1]);
+            c.range(
+                "soil.target.y_m[1]",
+                g.y_m[1],
+                g.y_m[0].max(t.y_m[0]),
+                t.y_m[1],
+            );
         }
     }
 }

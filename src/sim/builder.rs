@@ -11,16 +11,17 @@ use super::disturbance::payload_mass;
 use super::friction::FrictionLinearisation;
 use super::kinematics::set_pose;
 use super::ledger::MechLedger;
-use super::machine::{actuated_joints, ActuatedJoint, MachineInfo};
+use super::machine::{actuated_joints, ActuatedJoint};
 use super::reference::Reference;
 use super::sample::{BodyPose, JointSample, Sample};
 use super::twin::{energy_of, piston_reference, set_payload, Twin};
-use crate::control::registry::{self, Setup};
 use crate::control::{JointController, JointSensors, JointState, Measurement, PlantNominal};
+use crate::description::MachineInfo;
 use crate::error::{Error, Result};
 use crate::hydraulics::{ActuatorParams, Circuit, CircuitParams};
 use crate::mujoco::{Data, Model, ObjKind};
-use crate::scenario::{ActuatorConfig, JointWaypoint, Scenario, TrajectoryConfig};
+use crate::registry::{self, Setup};
+use crate::scenario::{ActuatorConfig, JointWaypoint, MachineDraw, Scenario, TrajectoryConfig};
 use std::path::Path;
 
 // python: the type of [`Twin::with_controllers`]'s factory.
@@ -136,8 +137,35 @@ impl Twin {
             }
         }
 
+        // The machine as built: the link masses (mass and inertia scaled
+        // together, the centre of mass kept) on the private model the twin
+        // steps; the controllers' nominal keeps the MJCF's (`empty` below is
+        // made from the shared model).
+        let drawer = scenario.machine.drawer(scenario.seed);
+        let mut link_masses = Vec::new();
+        for b in 0..model.nbody() {
+            let m0 = model.body_mass()[b];
+            if model.body_jntnum()[b] <= 0 || m0.is_nan() || m0 <= 0.0 {
+                continue;
+            }
+            let name = model.name(ObjKind::Body, b);
+            let m = drawer.body_mass(&name, m0);
+            if m != m0 {
+                let s = m / m0;
+                let i0 = model.body_inertia()[b];
+                data.set_body_inertial(b, m, [i0[0] * s, i0[1] * s, i0[2] * s])?;
+            }
+            link_masses.push((name, m0, m));
+        }
+        let (fluid, built_joints) = scenario.machine.built(scenario.seed);
+
         // The initial state: payload present at t = 0 in the bucket first
-        // (so the holding pressures carry it), then the pose, at rest.
+        // (so the holding pressures carry it), then the pose, at rest. The
+        // payload body sits where the scenario puts the load's centre.
+        if let Some(point) = scenario.payload.point {
+            check_payload_parent(model, payload_body, &mjcf_file).map_err(inconsistent)?;
+            data.set_body_pos(payload_body, point)?;
+        }
         let payload_now_kg = payload_mass(&scenario.payload, 0.0);
         if payload_now_kg > 0.0 {
             set_payload(&mut data, payload_body, payload_now_kg)?;
@@ -157,12 +185,16 @@ impl Twin {
             max_substep_s: scenario.sim.hydraulic_substep,
             edge_linearisation: scenario.machine.edge_linearisation,
             force_output: scenario.machine.force_output,
-            fluid: scenario.machine.fluid.clone(),
+            fluid: fluid.clone(),
             supply: scenario.supply.clone(),
             actuators: Vec::with_capacity(n),
         };
         for joint in &joints {
-            let a = actuator_config(scenario, &joint.name).map_err(inconsistent)?;
+            let a = built_joints
+                .get(&joint.name)
+                .cloned()
+                .map_or_else(|| actuator_config(scenario, &joint.name), Ok)
+                .map_err(inconsistent)?;
             let mut cylinder = a.cylinder.clone();
             cylinder.stroke_m = joint.map.stroke_m;
             params.actuators.push(ActuatorParams {
@@ -228,13 +260,21 @@ impl Twin {
             );
         }
 
-        let mut info = MachineInfo::new(model, &joints);
+        let mut info = MachineInfo::new(data.model(), &joints);
+        let build = MachineDraw::record(
+            scenario.machine.build,
+            scenario.seed,
+            &fluid,
+            &built_joints,
+            &link_masses,
+        );
+        info.build = serde_json::to_value(&build).unwrap_or_default();
         // log: joint effort/velocity limits for the URDF, from the hydraulics.
         let maps: Vec<(&str, &crate::sim::CylinderMap)> =
             joints.iter().map(|j| (j.name.as_str(), &j.map)).collect();
-        crate::log::urdf::set_joint_limits(
+        crate::description::set_joint_limits(
             &mut info.bodies,
-            &crate::log::urdf::hydraulic_joint_limits(scenario, &maps),
+            &super::machine::hydraulic_joint_limits(scenario, &maps),
         );
         let sample = Sample {
             joints: vec![JointSample::default(); n],
@@ -244,17 +284,24 @@ impl Twin {
             ..Sample::default()
         };
         let soil = if scenario.soil.enabled {
-            Some(super::soil::SoilLink::new(model, &scenario.soil, gravity, file)?)
+            Some(super::soil::SoilLink::new(
+                model,
+                &scenario.soil,
+                gravity,
+                file,
+            )?)
         } else {
             None
         };
-        Ok(Twin {
+        let force = (0..n).map(|j| circuit.pin_force_n(j)).collect();
+        let mut twin = Twin {
             soil,
             qvel_prev: data.qvel().to_vec(),
             ledger: MechLedger::new(energy_of(&data)),
             friction: FrictionLinearisation::new(model.dof_damping().to_vec(), n),
             data,
             info,
+            build,
             reference,
             circuit,
             controllers,
@@ -273,15 +320,37 @@ impl Twin {
             ref_now,
             x_p: vec![0.0; n],
             v_p: vec![0.0; n],
+            x_p_prev: vec![0.0; n],
             v_p_prev: vec![0.0; n],
             v_disp: vec![0.0; n],
-            force: vec![0.0; n],
+            force,
             acc: MetricsAccumulator::new(n, scenario.sim.control_dt),
             sample,
             pending_tick: false,
             joints,
-        })
+        };
+        // The step loop starts with MuJoCo's kinematics at t = 0 (set_pose
+        // ran mj_forward) and the hydraulics there.
+        twin.read_pistons();
+        twin.x_p_prev.copy_from_slice(&twin.x_p);
+        Ok(twin)
     }
+}
+
+/// `payload.point` is in the bucket's body frame: the MJCF's `payload` body
+/// must be a child of `bucket` with no rotation of its own, so that its
+/// position in its parent's frame is that point.
+fn check_payload_parent(model: &Model, payload: usize, mjcf_file: &str) -> Result<(), String> {
+    let parent = model.body_parent()[payload] as usize;
+    let q = model.body_quat()[payload];
+    let unrotated = (q[0] - 1.0).abs() <= 1e-12 && q[1..].iter().all(|v| v.abs() <= 1e-12);
+    if model.name(ObjKind::Body, parent) != "bucket" || !unrotated {
+        return Err(format!(
+            "payload.point is in the bucket's frame, so the MJCF's `payload` body must be an unrotated child of `bucket`; in {mjcf_file} it is a child of `{}` with quat {q:?}",
+            model.name(ObjKind::Body, parent)
+        ));
+    }
+    Ok(())
 }
 
 /// The controller's nominal model of joint `joint`: the one place it is
@@ -327,6 +396,14 @@ pub fn nominal_for_joint(
         load_force_n: 0.0,
         air_fraction: ns.air_fraction,
         polytropic_index: ns.polytropic_index,
+        spool_damping: nj.spool_damping,
+        valve_transition_pressure_pa: nj.transition_pressure_pa,
+        valve_overlap_fraction: nj.overlap_fraction,
+        valve_overlap_compensation: nj.overlap_compensation,
+        valve_compensation_ramp: nj.compensation_ramp,
+        position_noise_sigma_m: ns.position_noise_sigma_m,
+        pressure_noise_sigma_pa: ns.pressure_noise_sigma_pa,
+        io_latency_s: ns.io_latency_s,
     })
 }
 

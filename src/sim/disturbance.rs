@@ -56,7 +56,10 @@ impl SoilCut {
         let j = grid.row(y_m);
         let surface_z_m: Vec<f64> = (0..grid.nx).map(|i| grid.surface(grid.idx(i, j))).collect();
         SoilCut {
-            ground_z_m: surface_z_m.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+            ground_z_m: surface_z_m
+                .iter()
+                .cloned()
+                .fold(f64::NEG_INFINITY, f64::max),
             width_m,
             y_m,
             x0_m: grid.x0,
@@ -92,6 +95,21 @@ impl SoilCut {
             .iter()
             .map(|z| self.ground_z_m - z)
             .fold(0.0, f64::max)
+    }
+
+    /// Soil removed [m^3]: the cut's cross-section integrated along x
+    /// times the band width.
+    pub fn volume_m3(&self) -> f64 {
+        self.surface_z_m
+            .iter()
+            .map(|z| (self.ground_z_m - z).max(0.0) * self.dx_m)
+            .sum::<f64>()
+            * self.width_m
+    }
+
+    /// The cut as the 3-D view and the pictures draw it.
+    pub fn drawing(&self) -> crate::drawing::SoilDrawing {
+        crate::drawing::SoilDrawing::new(self.ground_z_m, self.width_m, self.y_m, self.runs())
     }
 
     /// Runs of bins `(x_start, x_end, surface_z)` [m] with the same surface

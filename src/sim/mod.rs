@@ -12,10 +12,12 @@
 //! - `ledger`: the mechanical energy ledger;
 //! - `accumulator`: tracking and pressure statistics from samples;
 //! - `bounds`: physical bounds of the hydraulic state;
+//! - `limits`: every reported number finite and physically bounded;
 //! - `sample`: the per-step record;
 //! - `disturbance`: the scripted payload, the terrain's slice for pictures;
 //! - `soil`: the twin's side of `crate::terrain` (bucket geometry, pose,
-//!   payload body, work metrics); `metrics`: the metrics JSON.
+//!   payload body, work metrics); `metrics`: the metrics JSON;
+//! - `restart`: initial conditions set from outside (a replay's logged pressures).
 
 mod accumulator;
 mod bounds;
@@ -24,16 +26,19 @@ pub mod disturbance;
 mod friction;
 pub mod kinematics;
 mod ledger;
+pub mod limits;
 pub mod machine;
 pub mod metrics;
 pub mod reference;
+mod restart;
 pub mod sample;
 pub mod soil;
 mod twin;
 
+pub use crate::description::MachineInfo;
 pub use builder::{build_reference, nominal_for_joint, ControllerFactory}; // python: ControllerFactory
 pub use kinematics::{CylinderMap, JointIds};
-pub use machine::{actuated_joints, discover_joints, ActuatedJoint, MachineInfo};
+pub use machine::{actuated_joints, discover_joints, ActuatedJoint};
 pub use metrics::*;
 pub use reference::Reference;
 pub use sample::{

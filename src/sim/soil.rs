@@ -1,6 +1,7 @@
 //! The twin's side of the soil (`crate::terrain`, pure Rust): the bucket's
 //! geometry read from the model, its pose each physics step, the payload
 //! body following the fill, and the work metrics.
+#![allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0.0)` also rejects NaN, on purpose
 
 use super::disturbance::SoilCut;
 use super::ledger::MechLedger;
@@ -86,7 +87,11 @@ pub fn bucket_spec(model: &Model) -> std::result::Result<BucketSpec, String> {
         if contype == 0 && conaffinity == 0 || model.geom_shape(g) != GeomType::Box {
             continue;
         }
-        let (pos, q, size) = (model.geom_pos()[g], model.geom_quat()[g], model.geom_size()[g]);
+        let (pos, q, size) = (
+            model.geom_pos()[g],
+            model.geom_quat()[g],
+            model.geom_size()[g],
+        );
         let (long, thick, axis) = if size[0] >= size[2] {
             (size[0], size[2], rotate(q, [1.0, 0.0, 0.0]))
         } else {
@@ -114,9 +119,11 @@ pub fn bucket_spec(model: &Model) -> std::result::Result<BucketSpec, String> {
         };
         if let Some(v) = model.mesh_vertices(m) {
             let ext = |k: usize| {
-                let (lo, hi) = v.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), p| {
-                    (a.min(p[k]), b.max(p[k]))
-                });
+                let (lo, hi) = v
+                    .iter()
+                    .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), p| {
+                        (a.min(p[k]), b.max(p[k]))
+                    });
                 (hi - lo) as f64
             };
             side = side.max(ext(0).min(ext(1)).min(ext(2)));

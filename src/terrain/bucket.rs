@@ -6,6 +6,7 @@
 //!
 //! Frames: the bucket body's frame (x, z) in its plane of motion; the
 //! width is along its y.
+#![allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0.0)` also rejects NaN, on purpose
 
 use super::poly::{Moments, Poly};
 
@@ -197,7 +198,10 @@ impl BucketGeometry {
             out.push([centre[0][0] + n0[0] * t(0), centre[0][1] + n0[1] * t(0)]);
             for k in 1..n - 1 {
                 let (na, nb) = (normal(k - 1), normal(k));
-                let pa = [centre[k][0] + na[0] * t(k - 1), centre[k][1] + na[1] * t(k - 1)];
+                let pa = [
+                    centre[k][0] + na[0] * t(k - 1),
+                    centre[k][1] + na[1] * t(k - 1),
+                ];
                 let pb = [centre[k][0] + nb[0] * t(k), centre[k][1] + nb[1] * t(k)];
                 let (ua, ub) = (sub(centre[k], centre[k - 1]), sub(centre[k + 1], centre[k]));
                 out.push(intersect(pa, ua, pb, ub).unwrap_or(pa));
@@ -229,7 +233,10 @@ impl BucketGeometry {
         let area = inner.moments().a;
         let struck_m3 = area * inner_width_m;
         let heaped_m3 = struck_m3 + iso_heap_m3(opening_m, inner_width_m);
-        let u = [(lip_in[0] - tip_in[0]) / opening_m, (lip_in[1] - tip_in[1]) / opening_m];
+        let u = [
+            (lip_in[0] - tip_in[0]) / opening_m,
+            (lip_in[1] - tip_in[1]) / opening_m,
+        ];
         let mut n = [-u[1], u[0]];
         let c = inner.moments().centroid();
         if dot(n, sub(c, tip_in)) < 0.0 {
@@ -272,7 +279,7 @@ impl BucketGeometry {
             let y = 2.0 * extra / self.opening_m;
             let mid = [0.5 * (tip_in[0] + lip_in[0]), 0.5 * (tip_in[1] + lip_in[1])];
             let apex = [mid[0] - n[0] * y, mid[1] - n[1] * y];
-            return full.add(Poly::from_slice(&[tip_in, lip_in, apex]).moments());
+            return full + Poly::from_slice(&[tip_in, lip_in, apex]).moments();
         }
         // Depth s from the strike plane: the region {n.p >= base + s}.
         let s_max = self
@@ -306,7 +313,10 @@ impl BucketGeometry {
                 .points()
                 .iter()
                 .cloned()
-                .fold(self.inner.p[0], |a, p| if dot(n, p) > dot(n, a) { p } else { a });
+                .fold(
+                    self.inner.p[0],
+                    |a, p| if dot(n, p) > dot(n, a) { p } else { a },
+                );
             (deepest, [0.0; 3])
         };
         FillPoint {
@@ -347,7 +357,11 @@ impl BucketGeometry {
     pub fn hold_m3(&self, inner_w: &Poly, repose_rad: f64) -> f64 {
         let n = inner_w.n;
         let (tip, lip) = (inner_w.p[0], inner_w.p[n - 1]);
-        let (low, high) = if tip[1] <= lip[1] { (tip, lip) } else { (lip, tip) };
+        let (low, high) = if tip[1] <= lip[1] {
+            (tip, lip)
+        } else {
+            (lip, tip)
+        };
         let c = inner_w.moments().centroid();
         let dx = high[0] - low[0];
         let toward = if dx.abs() > 1e-9 {
@@ -464,9 +478,7 @@ pub(crate) mod tests {
             "inner {a_in} vs centre {a_centre}"
         );
         assert!((g.struck_m3 - a_in * 0.676).abs() < 1e-12);
-        assert!(
-            (g.heaped_m3 - g.struck_m3 - iso_heap_m3(g.opening_m, 0.676)).abs() < 1e-12
-        );
+        assert!((g.heaped_m3 - g.struck_m3 - iso_heap_m3(g.opening_m, 0.676)).abs() < 1e-12);
         assert!(g.heaped_m3 > 0.27 && g.heaped_m3 < 0.31, "{}", g.heaped_m3);
     }
 
@@ -542,10 +554,14 @@ pub(crate) mod tests {
         let a0 = -(lip[1] - tip[1]).atan2(lip[0] - tip[0]);
         let at_a0 = world(a0);
         let faces_down = at_a0.moments().centroid()[1] > at_a0.p[0][1];
-        let up_angle = if faces_down { a0 + std::f64::consts::PI } else { a0 };
+        let up_angle = if faces_down {
+            a0 + std::f64::consts::PI
+        } else {
+            a0
+        };
         let full = g.hold_m3(&world(up_angle), repose);
-        let expected = g.struck_m3
-            + g.opening_m * g.opening_m * repose.tan() / 4.0 * g.inner_width_m;
+        let expected =
+            g.struck_m3 + g.opening_m * g.opening_m * repose.tan() / 4.0 * g.inner_width_m;
         assert!((full - expected).abs() < 1e-9, "{full} vs {expected}");
         // Upside down: nothing.
         let down = g.hold_m3(&world(up_angle + std::f64::consts::PI), repose);
@@ -554,7 +570,10 @@ pub(crate) mod tests {
         for dir in [1.0, -1.0] {
             let mut last = full + 1e-12;
             for k in 1..=36 {
-                let v = g.hold_m3(&world(up_angle + dir * k as f64 * 5f64.to_radians()), repose);
+                let v = g.hold_m3(
+                    &world(up_angle + dir * k as f64 * 5f64.to_radians()),
+                    repose,
+                );
                 assert!(v <= last + 1e-9, "{dir} {k}: {v} > {last}");
                 last = v;
             }

@@ -254,7 +254,10 @@ mod tests {
         let r = resistance(&s, std::f64::consts::FRAC_PI_2, d, 1.0, 0.0, g);
         let kp = (45f64 + 15.0).to_radians().tan().powi(2);
         let expected = 0.5 * 2000.0 * g * d * d * kp;
-        assert!((r.p_n - expected).abs() < 1e-9 * expected, "{r:?} vs {expected}");
+        assert!(
+            (r.p_n - expected).abs() < 1e-9 * expected,
+            "{r:?} vs {expected}"
+        );
     }
 
     #[test]

@@ -4,6 +4,7 @@
 //! Poured soil is gathered into parcels of [`POUR_PERIOD_S`], each launched
 //! from its mass-weighted rim position and velocity; a fixed ring of
 //! parcels holds what is in flight (no allocation after construction).
+#![allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0.0)` also rejects NaN, on purpose
 
 /// Soil poured over this long is launched as one parcel [s]: 10 ms at a
 /// pour of 1-3 m/s over the rim spreads a parcel's landing by 1-3 cm,
@@ -157,7 +158,11 @@ impl Flight {
                 self.ring[idx] = self.ring[self.head];
                 self.head = (self.head + 1) % CAPACITY;
                 self.len -= 1;
-                self.ring_kg = if self.len == 0 { 0.0 } else { self.ring_kg - p.mass_kg };
+                self.ring_kg = if self.len == 0 {
+                    0.0
+                } else {
+                    self.ring_kg - p.mass_kg
+                };
                 return Some(p);
             }
         }

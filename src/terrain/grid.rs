@@ -51,6 +51,7 @@ pub struct Grid {
 impl Grid {
     /// A grid over `[x0, x0 + nx h) x [y0, y0 + ny h)` with bank surface
     /// `surface(x, y)` at each cell centre and no loose soil.
+    #[allow(clippy::too_many_arguments)] // the grid's extent, cell, densities and surface, all needed
     pub fn new(
         nx: usize,
         ny: usize,
@@ -64,12 +65,19 @@ impl Grid {
         let mut bank = Vec::with_capacity(nx * ny);
         for j in 0..ny {
             for i in 0..nx {
-                bank.push(surface(x0 + (i as f64 + 0.5) * h, y0 + (j as f64 + 0.5) * h));
+                bank.push(surface(
+                    x0 + (i as f64 + 0.5) * h,
+                    y0 + (j as f64 + 0.5) * h,
+                ));
             }
         }
         let lo = bank.iter().cloned().fold(f64::INFINITY, f64::min);
         let col_max = (0..nx)
-            .map(|i| (0..ny).map(|j| bank[j * nx + i]).fold(f64::NEG_INFINITY, f64::max))
+            .map(|i| {
+                (0..ny)
+                    .map(|j| bank[j * nx + i])
+                    .fold(f64::NEG_INFINITY, f64::max)
+            })
             .collect();
         Grid {
             nx,

@@ -27,6 +27,7 @@
 //! Mass: `terrain + bucket + heap + in the air = initial` at every step
 //! (the cut, the deposits and the pour move whole masses; relaxation moves
 //! soil between cells).
+#![allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0.0)` also rejects NaN, on purpose
 
 pub mod bucket;
 pub mod fee;
@@ -393,7 +394,9 @@ impl Soil {
         let nx = ((spec.x_m[1] - spec.x_m[0]) / h).round() as usize;
         let ny = ((spec.y_m[1] - spec.y_m[0]) / h).round() as usize;
         if nx < 3 || ny < 3 {
-            return Err(format!("the terrain grid needs at least 3 x 3 cells; {nx} x {ny}"));
+            return Err(format!(
+                "the terrain grid needs at least 3 x 3 cells; {nx} x {ny}"
+            ));
         }
         let grid = Grid::new(
             nx,
@@ -735,7 +738,10 @@ impl Soil {
 
         // 4. The pour over the rim.
         let rim = {
-            let (a, b) = (self.bucket.inner.p[0], self.bucket.inner.p[self.bucket.inner.n - 1]);
+            let (a, b) = (
+                self.bucket.inner.p[0],
+                self.bucket.inner.p[self.bucket.inner.n - 1],
+            );
             let (wa, wb) = (pose.world(a), pose.world(b));
             if wa[2] <= wb[2] {
                 wa
@@ -789,7 +795,12 @@ impl Soil {
         self.flight
             .launch(t, g, false, |x, y| grid.surface_at(x, y));
         while let Some(parcel) = self.flight.landed(t) {
-            self.deposit(parcel.x, parcel.y, self.bucket.inner_width_m, parcel.mass_kg);
+            self.deposit(
+                parcel.x,
+                parcel.y,
+                self.bucket.inner_width_m,
+                parcel.mass_kg,
+            );
         }
         let bucket_kg = self.bucket_kg;
         if let Some(c) = self.current_cycle() {

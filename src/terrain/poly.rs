@@ -34,8 +34,9 @@ pub struct Moments {
     pub xz: f64,
 }
 
-impl Moments {
-    pub fn add(self, o: Moments) -> Moments {
+impl std::ops::Add for Moments {
+    type Output = Moments;
+    fn add(self, o: Moments) -> Moments {
         Moments {
             a: self.a + o.a,
             sx: self.sx + o.sx,
@@ -45,6 +46,9 @@ impl Moments {
             xz: self.xz + o.xz,
         }
     }
+}
+
+impl Moments {
     /// Centroid (x, z).
     pub fn centroid(&self) -> [f64; 2] {
         if self.a.abs() < 1e-300 {

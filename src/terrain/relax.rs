@@ -110,7 +110,11 @@ fn sweep(g: &mut Grid, b: CellBox, p: &RelaxParams) -> Option<CellBox> {
 #[inline]
 fn pair(g: &mut Grid, a: usize, b: usize, dist: f64, p: &RelaxParams, swell: f64) -> bool {
     let (sa, sb) = (g.bank[a] + g.loose[a], g.bank[b] + g.loose[b]);
-    let (hi, lo, diff) = if sa >= sb { (a, b, sa - sb) } else { (b, a, sb - sa) };
+    let (hi, lo, diff) = if sa >= sb {
+        (a, b, sa - sb)
+    } else {
+        (b, a, sb - sa)
+    };
     let lim_loose = dist * p.tan_repose;
     let lim_wall = dist * p.tan_wall;
     if diff <= lim_loose + p.tol_m {
@@ -147,7 +151,11 @@ pub fn steepest(g: &Grid) -> (f64, f64) {
             let a = g.idx(i, j);
             let mut check = |b: usize, dist: f64| {
                 let (sa, sb) = (g.surface(a), g.surface(b));
-                let (hi, lo, diff) = if sa >= sb { (a, b, sa - sb) } else { (b, a, sb - sa) };
+                let (hi, lo, diff) = if sa >= sb {
+                    (a, b, sa - sb)
+                } else {
+                    (b, a, sb - sa)
+                };
                 if g.loose[hi] > 1e-9 {
                     loose = loose.max(diff / dist);
                 }
@@ -222,8 +230,16 @@ mod tests {
         relax(&mut g, &params());
         let (loose, wall) = steepest(&g);
         let p = params();
-        assert!(wall <= p.tan_wall + 2e-6 / 0.05, "wall {} deg", wall.atan().to_degrees());
-        assert!(loose <= p.tan_repose + 2e-6 / 0.05, "loose {} deg", loose.atan().to_degrees());
+        assert!(
+            wall <= p.tan_wall + 2e-6 / 0.05,
+            "wall {} deg",
+            wall.atan().to_degrees()
+        );
+        assert!(
+            loose <= p.tan_repose + 2e-6 / 0.05,
+            "loose {} deg",
+            loose.atan().to_degrees()
+        );
         assert!((g.mass_kg() - m0).abs() < 1e-9 * m0);
         assert!(g.loose.iter().sum::<f64>() > 0.0);
     }
@@ -231,7 +247,9 @@ mod tests {
     /// Nothing moves on ground already within both angles.
     #[test]
     fn gentle_ground_stays() {
-        let mut g = Grid::new(20, 20, 0.05, 0.0, 0.0, 1700.0, 1360.0, |x, y| 0.1 * x + 0.05 * y);
+        let mut g = Grid::new(20, 20, 0.05, 0.0, 0.0, 1700.0, 1360.0, |x, y| {
+            0.1 * x + 0.05 * y
+        });
         let before = g.bank.clone();
         g.touch(0, 19, 0, 19);
         assert_eq!(relax(&mut g, &params()), 0);

@@ -8,7 +8,7 @@ use super::super::ims_mode::ImsModeParams;
 use super::super::ppc::Funnel;
 use super::super::return_pressure::ReturnPressureParams;
 use super::super::valve_layer::ValveLayerParams;
-use super::super::ConfigError;
+use super::super::{ConfigError, PlantNominal};
 
 /// C1/C2 gains (key `controller.c1`; C2 uses the same table).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -20,10 +20,19 @@ pub struct C1Params {
     /// RK4 sub-steps of the observer per control period [-] (typical 10).
     pub observer_substeps: usize,
     /// Backstepping gains c1, c2, c3 [1/s] (default 5, 10, 20: the 10 ms loop with a
-    /// 25 Hz spool carries a pressure loop of ~c2 + c3 = 30 rad/s).
+    /// 25 Hz spool carries a pressure loop of ~c2 + c3 = 30 rad/s), for a loop
+    /// whose delays add up to at most `reference_delay_s`.
     pub c1: f64,
     pub c2: f64,
     pub c3: f64,
+    /// Delay budget the gains c1, c2, c3 are set for [s]: half a control
+    /// period (the hold) + the I/O latency + the spool's lag `2 zeta / w_n`
+    /// (default 0.024: the rig's 5 + 10 + 8.9 ms). Where the nominal loop's
+    /// delays are longer (a slower controller, more latency, a slower
+    /// spool), [`C1Params::with_nominal`] scales the three gains by
+    /// `reference_delay_s / delays`, so that the pressure loop keeps its
+    /// phase margin; shorter delays keep the gains.
+    pub reference_delay_s: f64,
     /// DSC filter time constants [s] (default 0.04 and 0.02; paper: tau2 = 0.05, its
     /// tau3 = 1500 is not a time constant).
     pub tau2_s: f64,
@@ -73,8 +82,10 @@ pub struct C1Params {
     /// `s1 = r0 e_y`, the literal C2 `s1 = e_y` in metres) [m].
     pub c2_error_scale_m: f64,
     /// First-surface transform: "ppc" (the funnel's G, C1) or "identity"
-    /// (`s1 = e_y` in piston metres, barrier gain 1, no `e F'/F` term: the
-    /// paper's C2 read literally). Variant `c2` forces "identity".
+    /// (the prescribed-performance transformation taken out: `s1 = e_y` in
+    /// piston metres, step 1 on the plain error with no funnel-dependent
+    /// normaliser, no `e F'/F` term: the paper's C2). Variant `c2` forces
+    /// "identity".
     pub transform: Transform,
     /// Return-pressure controller of the low chamber (default true). false: the
     /// low chamber's valve is held fully open to tank (`u = -1`) whenever that
@@ -85,11 +96,15 @@ pub struct C1Params {
     /// Fuzzy compensation W^T phi (default true). false: no fuzzy term and no
     /// adaptation. Variant `c1-no-fls`.
     pub fuzzy_enabled: bool,
-    /// Observer: "measured" (today's: K-filter on x1, x2 and the unknown load d,
-    /// the measured pressure force as known input, step 3 on the measured
-    /// pressure) or "paper" (position-only K-filter with the load-chamber
-    /// pressure as its third state, gains `paper_observer_gains`, step 3 on
-    /// the estimate).
+    /// Observer: "measured" (the default: K-filter on x1, x2 and the unknown
+    /// load d, the measured pressure force as known input, step 3 on the
+    /// measured pressure), "paper" (K-filter with the load-chamber pressure
+    /// as its third state, gains `paper_observer_gains`, step 3 on the
+    /// estimate, the surfaces still on the estimates) or "paper_output" (the
+    /// paper's position-only C1: the K-filters from the measured position
+    /// alone, the backstepping surfaces on the filter states, the control
+    /// driving the last filter state, sub-stepped `observer_substeps` times
+    /// per tick; variant `c1-output` with the paper's gains).
     pub observer: ObserverKind,
     /// Gains k1, k2, k3 of the paper's observer, in x1 [m], x2 [m/s],
     /// x3 [MPa], h = A_in/m [m/s^2 per MPa] (paper: 101, 9501, 2.2e5).
@@ -123,13 +138,18 @@ pub struct C1Params {
     /// `x2' = w F_meas / m + f2 + d` [-] in [0, 1]: 1 = the measured force is known and
     /// d is the load (gravity, soil, friction) over m; 0 = a kinematic observer, d the
     /// whole acceleration. Step 2 asks `F_d = (1 - w) F_meas + m (x2_d' - f2 - d)`.
-    /// Small reflected masses (bucket) and abrupt loads (soil) want 0: there a kN of
-    /// force error is tens of m/s^2 of observer transient (typical 1 boom, 0 bucket).
-    pub force_input_weight: f64,
-    /// Lead of the ports' velocity flow term [s]: `a (alpha2_bar + lead alpha2_bar')`,
-    /// for the spool's lag (`~2 zeta / w_n` = 9 ms at 25 Hz, 0.7) and the half
-    /// sample of the hold (typical 0.014; 0 = off).
-    pub flow_lead_s: f64,
+    /// "auto" (default): 1 where the transducers' noise, as acceleration
+    /// `sigma_p sqrt(A_A^2 + A_B^2) / m`, is below what the kinematic observer
+    /// makes of the position noise, `sigma_x |pole|^2` (the slowest observer
+    /// pole), else 0 (from the nominal model and its sensors,
+    /// [`C1Params::auto_force_input_weight`]): the boom and arm get 1, the
+    /// bucket (small reflected mass) 0.
+    pub force_input_weight: AutoOr<f64>,
+    /// Lead of the ports' velocity flow term [s]: `a (alpha2_bar + lead alpha2_bar')`.
+    /// "auto" (default): the spool's lag `2 zeta / w_n` of the nominal valve
+    /// (8.9 ms at 25 Hz, 0.7) plus half a control period (the hold):
+    /// 13.9 ms at 10 ms. 0 = off.
+    pub flow_lead_s: AutoOr<f64>,
     pub return_pressure: ReturnPressureParams,
     pub valve: ValveLayerParams,
     pub ims: ImsModeParams,
@@ -143,6 +163,7 @@ impl Default for C1Params {
             c1: 5.0,
             c2: 10.0,
             c3: 20.0,
+            reference_delay_s: 0.024,
             tau2_s: 0.04,
             tau3_s: 0.02,
             l0_m: AutoOr::Auto,
@@ -176,8 +197,8 @@ impl Default for C1Params {
             ppc_gain_filter_hz: 5.0,
             ppc_error_source: ErrorSource::Observer,
             flow_velocity: FlowVelocity::Desired,
-            flow_lead_s: 0.015,
-            force_input_weight: 1.0,
+            flow_lead_s: AutoOr::Auto,
+            force_input_weight: AutoOr::Auto,
             return_pressure: ReturnPressureParams::default(),
             valve: ValveLayerParams::default(),
             ims: ImsModeParams::default(),
@@ -213,6 +234,13 @@ impl C1Params {
         check(p, "c1", self.c1, self.c1 > 0.0, "> 0")?;
         check(p, "c2", self.c2, self.c2 > 0.0, "> 0")?;
         check(p, "c3", self.c3, self.c3 > 0.0, "> 0")?;
+        check(
+            p,
+            "reference_delay_s",
+            self.reference_delay_s,
+            self.reference_delay_s > 0.0 && self.reference_delay_s < 1.0,
+            "in (0, 1)",
+        )?;
         check(
             p,
             "tau2_s",
@@ -350,20 +378,24 @@ impl C1Params {
             self.saturation_relax_tau_s > 0.0 && self.saturation_relax_tau_s < 100.0,
             "in (0, 100)",
         )?;
-        check(
-            p,
-            "force_input_weight",
-            self.force_input_weight,
-            (0.0..=1.0).contains(&self.force_input_weight),
-            "in [0, 1]",
-        )?;
-        check(
-            p,
-            "flow_lead_s",
-            self.flow_lead_s,
-            (0.0..0.1).contains(&self.flow_lead_s),
-            "in [0, 0.1)",
-        )?;
+        if let AutoOr::Value(w) = self.force_input_weight {
+            check(
+                p,
+                "force_input_weight",
+                w,
+                (0.0..=1.0).contains(&w),
+                "\"auto\" or in [0, 1]",
+            )?;
+        }
+        if let AutoOr::Value(l) = self.flow_lead_s {
+            check(
+                p,
+                "flow_lead_s",
+                l,
+                (0.0..0.1).contains(&l),
+                "\"auto\" or in [0, 0.1)",
+            )?;
+        }
         check(
             p,
             "ppc_gain_cap",
@@ -383,6 +415,68 @@ impl C1Params {
         self.valve.validate_at(&format!("{p}.valve"))?;
         self.ims.validate_at(&format!("{p}.ims"))?;
         Ok(())
+    }
+
+    /// These gains for a controller on the plant `n` believes in, at the
+    /// control period `dt_s`: the facts of the valve in the valve layer
+    /// ([`ValveLayerParams::with_valve_of`]) and every "auto" that follows
+    /// from the nominal model resolved (`flow_lead_s`, `force_input_weight`).
+    /// `C1Controller::new` runs on this.
+    pub fn with_nominal(&self, n: &PlantNominal, dt_s: f64) -> C1Params {
+        let mut p = self.clone();
+        p.valve = self.valve.with_valve_of(n);
+        p.flow_lead_s = AutoOr::Value(self.flow_lead_s.resolve(|| n.spool_lag_s() + 0.5 * dt_s));
+        p.force_input_weight = AutoOr::Value(
+            self.force_input_weight
+                .resolve(|| self.auto_force_input_weight(n)),
+        );
+        let k = self.delay_scale(n, dt_s);
+        p.c1 *= k;
+        p.c2 *= k;
+        p.c3 *= k;
+        p
+    }
+
+    /// The factor on c1, c2, c3 for the nominal loop's delays at the
+    /// control period `dt_s`: `reference_delay_s / (dt_s / 2 + io latency +
+    /// spool lag)`, at most 1.
+    pub fn delay_scale(&self, n: &PlantNominal, dt_s: f64) -> f64 {
+        let delays = 0.5 * dt_s + n.io_latency_s + n.spool_lag_s();
+        if delays > self.reference_delay_s {
+            self.reference_delay_s / delays
+        } else {
+            1.0
+        }
+    }
+
+    /// The automatic `force_input_weight`: 1 when the measured pressure
+    /// force, divided by the nominal mass, is a less noisy acceleration
+    /// than the kinematic observer's (`sigma_x |pole|^2` at its slowest
+    /// pole), else 0. Without sensor noise in the nominal model: 1.
+    pub fn auto_force_input_weight(&self, n: &PlantNominal) -> f64 {
+        let force_noise = n.pressure_noise_sigma_pa
+            * (n.area_a_m2 * n.area_a_m2 + n.area_b_m2 * n.area_b_m2).sqrt()
+            / n.mass_eq_kg;
+        let pole = self
+            .observer_poles
+            .iter()
+            .fold(f64::INFINITY, |a, p| a.min(p.abs()));
+        let kinematic_noise = n.position_noise_sigma_m * pole * pole;
+        if force_noise > kinematic_noise && force_noise > 0.0 {
+            0.0
+        } else {
+            1.0
+        }
+    }
+
+    /// The flow lead [s] (resolved by [`C1Params::with_nominal`]; 0 before).
+    pub fn flow_lead(&self) -> f64 {
+        self.flow_lead_s.value().unwrap_or(0.0)
+    }
+
+    /// The force input weight [-] (resolved by [`C1Params::with_nominal`]; 1 before).
+    pub fn force_weight(&self) -> f64 {
+        self.force_input_weight.value().unwrap_or(1.0)
     }
 
     /// The funnel for an initial error `e0` [m] (resolves `l0_m = "auto"`).
@@ -421,9 +515,16 @@ pub enum ErrorSource {
 pub enum Variant {
     /// With the transform of `C1Params::transform` (PPC by default).
     C1,
-    /// The paper's C2 read literally: C1's code path with the identity
-    /// transform, `s1 = e_y` [m], every constant unchanged.
+    /// The paper's C2: C1's design with the prescribed-performance
+    /// transformation taken out, `s1 = e_y` [m] and step 1 on the plain
+    /// error, `v_fb = -(c1 e_y + W^T phi + rho(e_y))`: no funnel, no
+    /// funnel-dependent normaliser, every gain of the C1 table.
     C2,
+    /// The paper's C2 read literally against the twin's step 1: `s1 = e_y`
+    /// [m] but C1's normaliser `1/r0(t)` kept, so its position gain is
+    /// `c1 / r0(t)` (0.49 1/s at t = 0 on the paper's funnel, 0.005 1/s once
+    /// F has decayed): the ablation of that normaliser.
+    C2Literal,
     /// The gain-matched C2 (barrier ablation): `s1 = r0 e_y`, the PPC
     /// transform's linearisation at zero error, barrier gain 1.
     C2Matched,
@@ -431,7 +532,15 @@ pub enum Variant {
 
 impl Variant {
     /// Controller names built on `C1Controller`.
-    pub const NAMES: [&'static str; 5] = ["c1", "c2", "c2-matched", "c1-no-rp", "c1-no-fls"];
+    pub const NAMES: [&'static str; 7] = [
+        "c1",
+        "c2",
+        "c2-literal",
+        "c2-matched",
+        "c1-no-rp",
+        "c1-no-fls",
+        "c1-output",
+    ];
 
     /// The variant and the parameters a controller name stands for, from the
     /// C1 table `base`; None for a name that is not one of [`Variant::NAMES`].
@@ -440,6 +549,7 @@ impl Variant {
         let v = match name {
             "c1" => Variant::C1,
             "c2" => Variant::C2,
+            "c2-literal" => Variant::C2Literal,
             "c2-matched" => Variant::C2Matched,
             "c1-no-rp" => {
                 p.return_pressure_control = false;
@@ -447,6 +557,21 @@ impl Variant {
             }
             "c1-no-fls" => {
                 p.fuzzy_enabled = false;
+                Variant::C1
+            }
+            // The paper's position-only C1 with its Section 5 gains: c1 = c2
+            // = 1, c3 = 1000, tau2 = 0.05 s, its tau3 = 1500 read as a rate
+            // (1/tau3 = 1500 1/s), the filters and the law sub-stepped at
+            // 0.1 ms (10 ms tick) so that the c3 loop on the filter state is
+            // resolved. Every other key from the C1 table.
+            "c1-output" => {
+                p.observer = ObserverKind::PaperOutput;
+                p.c1 = 1.0;
+                p.c2 = 1.0;
+                p.c3 = 1000.0;
+                p.tau2_s = 0.05;
+                p.tau3_s = 1.0 / 1500.0;
+                p.observer_substeps = p.observer_substeps.max(100);
                 Variant::C1
             }
             _ => return None,
@@ -462,7 +587,8 @@ pub enum Transform {
     /// The funnel's G (prescribed performance).
     #[default]
     Ppc,
-    /// `s1 = e_y` [m], `r = 1`, no barrier.
+    /// `s1 = e_y` [m], `r = 1`, no barrier and no funnel-dependent
+    /// normaliser (the paper's C2).
     Identity,
 }
 
@@ -473,8 +599,12 @@ pub enum ObserverKind {
     /// x1, x2 and the unknown load d; measured load-chamber pressure.
     #[default]
     Measured,
-    /// Position only; x3 = the load-chamber pressure (the paper's).
+    /// Position only; x3 = the load-chamber pressure (the paper's filter),
+    /// the surfaces on the estimates.
     Paper,
+    /// The paper's position-only C1 throughout: surfaces on the filter
+    /// states, the control into the last filter state.
+    PaperOutput,
 }
 
 /// Which velocity the flow terms of the two ports use.
