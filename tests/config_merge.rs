@@ -547,6 +547,9 @@ fn fixed(path: &[String]) -> bool {
         // change of one alone breaks that relation.
         || (path[0] == "sim" && last != "hydraulic_substep" && last != "coupling")
         || path[0] == "trajectory"
+        // The terrain's extent is a whole number of its cells: a 5 %
+        // change of the cell or of one end alone breaks that relation.
+        || (path.len() >= 2 && path[0] == "soil" && path[1] == "terrain")
 }
 
 /// A change of a value that stays valid: numbers shrink by up to 5 %

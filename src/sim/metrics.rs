@@ -316,6 +316,7 @@ pub struct WorkMetrics {
     pub cycles: Vec<CycleMetrics>,
     pub total: WorkTotals,
     /// The surface against `soil.target` at the end (grading), if given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub target: Option<crate::terrain::Deviation>,
     pub mass: MassMetrics,
     /// Work the soil's resistance took out of the bucket [J].
