@@ -131,7 +131,8 @@ def main():
         os.makedirs(d, exist_ok=True)
         rng = random.Random(1000 + s)
         hidden, nuis = hidden_draw(rng, a.nuisance)
-        machine = sets(hidden) + sets(nuis)
+        # The hidden machine is exactly these values: no as-built draw on top.
+        machine = ["--set", 'machine.build="datasheet"'] + sets(hidden) + sets(nuis)
         exc, held = os.path.join(d, "excitation.csv"), os.path.join(d, "heldout.csv")
         run([exe, "rig-log", os.path.join(CAL, "excitation.toml"), "--out", exc,
              "--map-out", os.path.join(d, "excitation.map.toml"), "--initial-average", "0.9",

@@ -97,8 +97,9 @@ impl SoilDrawing {
     /// from [`SOIL_BED_DEPTH_M`] below the ground: two flanks at the ground
     /// height beside the cut band over [`SOIL_BED_X_M`], the band beyond
     /// the profile at the ground height, and per run of the band a box up
-    /// to the run's surface height, its top [`CUT_LAYER_M`] a
-    /// [`SoilPart::CutFloor`] where the run is below the ground.
+    /// to the run's surface height (above the ground where soil is heaped),
+    /// its top [`CUT_LAYER_M`] a [`SoilPart::CutFloor`] where the run is
+    /// below the ground.
     pub fn boxes(&self) -> Vec<([f64; 3], [f64; 3], SoilPart)> {
         let (Some(first), Some(last)) = (self.runs.first(), self.runs.last()) else {
             return Vec::new();
@@ -136,8 +137,10 @@ impl SoilDrawing {
         }
         for &(x0, x1, z) in &self.runs {
             let z_top = z.min(top);
-            if z_top >= top {
-                out.push(slab(x0, x1, bottom, top, SoilPart::Band));
+            if z >= top {
+                // Undisturbed, or soil heaped above the ground (a spoil
+                // heap, the soil pushed ahead of the bucket).
+                out.push(slab(x0, x1, bottom, z, SoilPart::Band));
             } else if z_top > bottom {
                 let floor = (z_top - CUT_LAYER_M).max(bottom);
                 if floor > bottom {

@@ -155,11 +155,14 @@ fn keys_of(text: &str) -> (Vec<(String, f64)>, Vec<String>) {
     (nums, tables)
 }
 
+/// Per base scenario: its numeric keys with their values, its tables.
+type BaseKeys = (Vec<(String, f64)>, Vec<String>);
+
 /// A generated scenario text and overrides.
 fn generate(
     rng: &mut ChaCha8Rng,
     bases: &[(String, String)],
-    keys: &[(Vec<(String, f64)>, Vec<String>)],
+    keys: &[BaseKeys],
 ) -> (String, Vec<String>) {
     let b = rng.random_range(0..bases.len());
     let (_, base) = &bases[b];

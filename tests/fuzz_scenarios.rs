@@ -203,22 +203,6 @@ fn numeric_keys_of_bases() -> Vec<(usize, Vec<String>)> {
     out
 }
 
-/// Every table path of the defaults and the bases (the root excluded).
-fn table_keys() -> Vec<String> {
-    static KEYS: std::sync::OnceLock<Vec<String>> = std::sync::OnceLock::new();
-    KEYS.get_or_init(table_keys_of_bases).clone()
-}
-
-fn table_keys_of_bases() -> Vec<String> {
-    let mut out = Vec::new();
-    for b in bases() {
-        out.extend(table_keys_of(&b));
-    }
-    out.sort();
-    out.dedup();
-    out
-}
-
 /// The tables of one scenario text, resolved (every default table too).
 fn table_keys_of(b: &str) -> Vec<String> {
     fn walk(t: &toml::Table, prefix: &str, out: &mut Vec<String>) {

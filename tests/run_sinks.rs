@@ -196,7 +196,7 @@ fn clean(s: &Setup, dir: &Path, render: bool) -> Clean {
     assert!(o.write_error.is_none() && o.failures.is_empty() && o.warnings.is_empty());
     assert!(o.metrics.failure.is_none(), "{:?}", o.metrics.failure);
     let (topics, _) = read_mcap(&dest);
-    assert_eq!(topics.get("/snapshot").is_some(), render, "{topics:?}");
+    assert_eq!(topics.contains_key("/snapshot"), render, "{topics:?}");
     // No sinks at all: the same metrics.
     let bare = s.run(Vec::new());
     assert_eq!(plain(&bare.metrics), plain(&o.metrics));
@@ -295,7 +295,7 @@ fn a_failing_trace_render_worker_or_progress_bar_leaves_the_mcap_and_the_metrics
             if kind == "render worker" {
                 sinks.push(wrap(kind, Box::new(s.render())));
             }
-            sinks.push(wrap("trace", Box::new(TraceSink::default())));
+            sinks.push(wrap("trace", Box::<TraceSink>::default()));
             sinks.push(wrap("progress bar", Box::new(ProgressSink::hidden(0.4))));
             let o = s.run(sinks);
             let what = format!("{kind} failing at {at:?}");

@@ -115,6 +115,7 @@ pub(super) fn copy_for_writer(dst: &mut Sample, s: &Sample) {
         payload_kg,
         tip_m,
         soil_cut: _,
+        soil,
         bodies,
         control_tick,
         energy,
@@ -127,6 +128,7 @@ pub(super) fn copy_for_writer(dst: &mut Sample, s: &Sample) {
     dst.payload_kg = *payload_kg;
     dst.tip_m = *tip_m;
     dst.soil_cut = None;
+    dst.soil = *soil;
     dst.bodies.clone_from(bodies);
     dst.control_tick = *control_tick;
     dst.energy = *energy;

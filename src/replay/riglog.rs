@@ -203,9 +203,11 @@ fn map_text(
         "# The map of {} (written by `imstwin rig-log {}`{}).\n\
          # One row per control tick: the valve commands, the sensors' readings\n\
          # (noise {:?}, latency {lat} s), the reference; the twin below is the\n\
-         # scenario as written (any --set of the log's machine is not repeated here).\n\n\
+         # scenario as written (any --set of the log's machine is not repeated here),\n\
+         # on the machine its values state (no as-built draw: the rig's own\n\
+         # tolerances are what a calibration finds).\n\n\
          [log]\ntime = {{ column = \"t_s\", unit = \"s\" }}\n\n\
-         [twin]\nscenario = {:?}\ncontroller = \"open-loop\"\npose = \"log\"\npressures = \"log\"\ninitial_average_s = {}\n",
+         [twin]\nscenario = {:?}\ncontroller = \"open-loop\"\npose = \"log\"\npressures = \"log\"\ninitial_average_s = {}\nset = [\"machine.build=datasheet\"]\n",
         log_rel.display(),
         a.scenario.display(),
         if a.set.is_empty() { String::new() } else { format!(" with {} overrides", a.set.len()) },

@@ -12,6 +12,7 @@ pub use include::included_files;
 mod joints;
 mod nominal;
 pub mod physical;
+mod soil;
 mod tree;
 
 pub use as_built::{
@@ -23,6 +24,7 @@ pub use joints::{builtin_joints, JointParams, Joints, MACHINE_KEYS, NOMINAL_KEYS
 pub use nominal::{
     nominal_supply_pa, NominalConfig, NominalJoint, NominalShared, NOMINAL_BULK_MODULUS_AT_PA,
 };
+pub use soil::{ClassValues, SoilClass, SoilConfig, TerrainConfig};
 
 use std::path::{Path, PathBuf};
 

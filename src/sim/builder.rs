@@ -283,8 +283,19 @@ impl Twin {
             bodies: vec![BodyPose::default(); model.nbody()],
             ..Sample::default()
         };
+        let soil = if scenario.soil.enabled {
+            Some(super::soil::SoilLink::new(
+                model,
+                &scenario.soil,
+                gravity,
+                file,
+            )?)
+        } else {
+            None
+        };
         let force = (0..n).map(|j| circuit.pin_force_n(j)).collect();
         let mut twin = Twin {
+            soil,
             qvel_prev: data.qvel().to_vec(),
             ledger: MechLedger::new(energy_of(&data)),
             friction: FrictionLinearisation::new(model.dof_damping().to_vec(), n),

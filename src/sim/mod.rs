@@ -14,7 +14,9 @@
 //! - `bounds`: physical bounds of the hydraulic state;
 //! - `limits`: every reported number finite and physically bounded;
 //! - `sample`: the per-step record;
-//! - `disturbance`: soil and payload; `metrics`: the metrics JSON;
+//! - `disturbance`: the scripted payload, the terrain's slice for pictures;
+//! - `soil`: the twin's side of `crate::terrain` (bucket geometry, pose,
+//!   payload body, work metrics); `metrics`: the metrics JSON;
 //! - `restart`: initial conditions set from outside (a replay's logged pressures).
 
 mod accumulator;
@@ -30,6 +32,7 @@ pub mod metrics;
 pub mod reference;
 mod restart;
 pub mod sample;
+pub mod soil;
 mod twin;
 
 pub use crate::description::MachineInfo;
