@@ -1,6 +1,7 @@
 //! The commands behind the CLI (kept out of main.rs so tests can call them).
 
 use crate::error::{Error, Result};
+use crate::log::recorder::LogOptions;
 use crate::log::{Recorder, Trace};
 use crate::mujoco::render::{CylinderGlyph, RenderSpec, RenderWorker, Renderer};
 use crate::mujoco::{Data, MjError, Model, ObjKind};
@@ -224,6 +225,15 @@ pub struct RunOptions<'a> {
     pub snapshots: bool,
 }
 
+/// How a run is logged and paced beyond [`RunOptions`]: the MCAP's encoding
+/// and live view ([`LogOptions`]), and `realtime`: the step loop held back
+/// to the wall clock (one simulated second per second, for watching).
+#[derive(Clone, Default)]
+pub struct RunExtras {
+    pub log: LogOptions,
+    pub realtime: bool,
+}
+
 /// How one run ended.
 pub struct RunOutcome {
     pub metrics: Metrics,
@@ -316,6 +326,27 @@ pub fn run_loaded_with_on(
     factory: &mut crate::sim::ControllerFactory<'_>,
     controller_failure: &dyn Fn() -> Option<String>,
 ) -> Result<RunOutcome> {
+    run_loaded_ext(
+        physics,
+        full,
+        loaded,
+        opts,
+        factory,
+        controller_failure,
+        &RunExtras::default(),
+    )
+}
+
+/// [`run_loaded_with_on`] logged and paced as `extras` say.
+pub fn run_loaded_ext(
+    physics: &Model,
+    full: &Model,
+    loaded: &LoadedScenario,
+    opts: &RunOptions,
+    factory: &mut crate::sim::ControllerFactory<'_>,
+    controller_failure: &dyn Fn() -> Option<String>,
+    extras: &RunExtras,
+) -> Result<RunOutcome> {
     let model = full;
     let same = std::ptr::eq(physics, full);
     if !same {
@@ -335,31 +366,40 @@ pub fn run_loaded_with_on(
     let mut write_error: Option<Error> = None;
     // perf: the URDF's geometry from the full model (the lean one lacks the
     // visual geoms); bodies, joints, limits and masses are the same.
-    let info = match (&partial, same) {
-        (Some(_), false) => Some(machine_info_for_logs(&twin, full)),
+    let logged = partial.is_some() || extras.log.live.is_some();
+    let info = match (logged, same) {
+        (true, false) => Some(machine_info_for_logs(&twin, full)),
         _ => None,
     };
-    let mut recorder = match &partial {
-        Some(p) => match Recorder::create(
-            p,
+    let mut recorder = if logged {
+        match Recorder::create_with_options(
+            partial.as_deref(),
             info.as_ref().unwrap_or(twin.machine_info()),
             loaded,
             &controller,
             &opts.command_line,
+            &extras.log,
         ) {
             Ok(r) => Some(r),
             Err(e) => {
-                write_error = Some(Error::output(p, e));
+                write_error = Some(Error::output(
+                    partial.as_deref().unwrap_or(Path::new("(live view)")),
+                    e,
+                ));
                 None
             }
-        },
-        None => None,
+        }
+    } else {
+        None
     };
     // The 3-D view and the pictures: cylinders, soil, cut, payload, path.
     let scene = twin.scene_setup()?;
-    if let (Some(r), Some(p)) = (recorder.as_mut(), &partial) {
+    if let Some(r) = recorder.as_mut() {
         if let Err(e) = r.set_scene(scene.clone()) {
-            write_error = Some(Error::output(p, e));
+            write_error = Some(Error::output(
+                partial.as_deref().unwrap_or(Path::new("(live view)")),
+                e,
+            ));
             recorder = None;
         }
     }
@@ -426,6 +466,13 @@ pub fn run_loaded_with_on(
         }
         if let Some(tr) = trace.as_mut() {
             tr.record(twin.sample());
+        }
+        if extras.realtime {
+            // Hold the loop to the wall clock: at most 1 ms ahead.
+            let ahead = t - started.elapsed().as_secs_f64();
+            if ahead > 1e-3 {
+                std::thread::sleep(std::time::Duration::from_secs_f64(ahead));
+            }
         }
         if let Some(b) = &bar {
             if k % 500 == 0 {
@@ -515,25 +562,36 @@ pub fn run_loaded_with_on(
     }
     let mut mcap_messages = 0;
     let mut mcap_partial = None;
-    if let (Some(r), Some(p), Some(dest)) = (recorder, &partial, opts.mcap) {
-        let finished = r
-            .finish(twin.time(), &metrics)
-            .map_err(|e| Error::output(p, e))
-            .and_then(|_| {
-                std::fs::rename(p, dest).map_err(|e| {
-                    Error::output(dest, format!("renaming {} onto it: {e}", p.display()))
-                })
-            });
-        match finished {
-            Ok(()) => mcap_messages = mcap_message_count(dest)?,
-            Err(e) => {
-                mark_write_failure(&mut metrics, &e);
-                write_error = Some(e);
-                mcap_partial = Some(p.clone());
+    match (recorder, &partial, opts.mcap) {
+        (Some(r), Some(p), Some(dest)) => {
+            let finished = r
+                .finish(twin.time(), &metrics)
+                .map_err(|e| Error::output(p, e))
+                .and_then(|_| {
+                    std::fs::rename(p, dest).map_err(|e| {
+                        Error::output(dest, format!("renaming {} onto it: {e}", p.display()))
+                    })
+                });
+            match finished {
+                Ok(()) => mcap_messages = mcap_message_count(dest)?,
+                Err(e) => {
+                    mark_write_failure(&mut metrics, &e);
+                    write_error = Some(e);
+                    mcap_partial = Some(p.clone());
+                }
             }
         }
-    } else if write_error.is_some() {
-        mcap_partial = partial.clone().filter(|p| p.exists());
+        (Some(r), None, _) => {
+            // A live view without a file: its closing line and metrics.
+            if let Err(e) = r.finish(twin.time(), &metrics) {
+                output::eprint(&format!("live view: {e}\n"));
+            }
+        }
+        _ => {
+            if write_error.is_some() {
+                mcap_partial = partial.clone().filter(|p| p.exists());
+            }
+        }
     }
     Ok(RunOutcome {
         metrics,
@@ -588,6 +646,24 @@ pub struct RunArgs {
     pub set: Vec<String>,
     pub progress: bool,
     pub stop: StopFlag,
+    /// The MCAP's encoding.
+    pub encoding: crate::log::Encoding,
+    /// Serve the run to Foxglove on this address (`host:port`).
+    pub live: Option<String>,
+    /// Pace the run to the wall clock.
+    pub realtime: bool,
+}
+
+/// Start the live view on `addr` (exit 2 if it cannot listen), saying
+/// where on stderr.
+pub fn start_live(addr: &str) -> Result<std::sync::Arc<crate::log::live::LiveHub>> {
+    let hub = crate::log::live::LiveHub::start(addr)
+        .map_err(|e| Error::Usage(format!("--live {addr}: {e}")))?;
+    output::eprint(&format!(
+        "live view: ws://{} (Foxglove: Open connection, Foxglove WebSocket)\n",
+        hub.addr()
+    ));
+    Ok(hub)
 }
 
 pub fn run(a: &RunArgs) -> Result<()> {
@@ -611,18 +687,30 @@ pub fn run(a: &RunArgs) -> Result<()> {
         .iter()
         .map(|(_, p)| OutputLock::acquire(p, &cmd))
         .collect::<Result<Vec<_>>>()?;
-    let outcome = run_loaded_on(
+    let live = a.live.as_deref().map(start_live).transpose()?;
+    let extras = RunExtras {
+        log: LogOptions {
+            encoding: a.encoding,
+            live: live.clone(),
+        },
+        realtime: a.realtime,
+    };
+    let kind = loaded.scenario.controller.kind.clone();
+    let outcome = run_loaded_ext(
         &physics,
         &model,
         &loaded,
         &RunOptions {
             mcap: a.out.as_deref(),
-            progress: a.progress,
+            progress: a.progress && live.is_none(),
             stop: Some(&a.stop),
             command_line: cmd.clone(),
             trace: false,
             snapshots: true,
         },
+        &mut |s| crate::control::registry::build(&kind, s),
+        &|| None,
+        &extras,
     )?;
     let metrics_written = match &a.metrics {
         Some(p) => write_json(p, &outcome.metrics),
@@ -737,6 +825,7 @@ pub fn summary_table(m: &Metrics) -> String {
     s
 }
 
+#[allow(clippy::too_many_arguments)]
 pub fn compare(
     scenario: &Path,
     controllers: &[String],
@@ -745,6 +834,7 @@ pub fn compare(
     progress: bool,
     stop: StopFlag,
     seeds: usize, // seeds: runs per controller on seeds base..base+N (1 = today's single run)
+    encoding: crate::log::Encoding,
 ) -> Result<()> {
     if seeds == 0 {
         // seeds:
@@ -822,7 +912,8 @@ pub fn compare(
     let mut per_seed = std::collections::BTreeMap::new(); // seeds:
     for (c, loaded) in &runs {
         let mcap = out_dir.join(format!("{c}.mcap"));
-        let outcome = run_loaded_on(
+        let kind = loaded.scenario.controller.kind.clone();
+        let outcome = run_loaded_ext(
             &physics,
             &model,
             loaded,
@@ -833,6 +924,15 @@ pub fn compare(
                 command_line: cmd.clone(),
                 trace: true,
                 snapshots: true,
+            },
+            &mut |s| crate::control::registry::build(&kind, s),
+            &|| None,
+            &RunExtras {
+                log: LogOptions {
+                    encoding,
+                    live: None,
+                },
+                realtime: false,
             },
         )?;
         output::print(&summary_table(&outcome.metrics))?;

@@ -52,6 +52,17 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Message encoding of the MCAP: protobuf (Foxglove's schemas),
+        /// json or ros2 (CDR, for ROS 2 tools).
+        #[arg(long, default_value = "protobuf")]
+        encoding: imstwin::log::Encoding,
+        /// Serve the run to Foxglove over its WebSocket protocol while it
+        /// runs (default address 127.0.0.1:8765; port 0 picks a free one).
+        #[arg(long, value_name = "HOST:PORT", num_args = 0..=1, default_missing_value = imstwin::log::live::DEFAULT_ADDR)]
+        live: Option<String>,
+        /// Pace the run to the wall clock (one simulated second per second).
+        #[arg(long)]
+        realtime: bool,
     },
     /// Run one scenario under several controllers; metrics, table and plots.
     Compare {
@@ -69,6 +80,9 @@ enum Command {
         /// Runs per controller on seeds base..base+N, with paired statistics (>= 1).
         #[arg(long, default_value_t = 1)] // seeds:
         seeds: usize, // seeds:
+        /// Message encoding of the MCAPs: protobuf, json or ros2.
+        #[arg(long, default_value = "protobuf")]
+        encoding: imstwin::log::Encoding,
     },
     /// Render a PNG of the machine headless (OSMesa), at home or at a time
     /// of a scenario.
@@ -191,6 +205,9 @@ fn command(cli: Cli, stop: app::StopFlag) -> Result<(), imstwin::Error> {
             metrics,
             set,
             quiet,
+            encoding,
+            live,
+            realtime,
         } => app::run(&app::RunArgs {
             scenario,
             controller,
@@ -199,6 +216,9 @@ fn command(cli: Cli, stop: app::StopFlag) -> Result<(), imstwin::Error> {
             set,
             progress: !quiet,
             stop,
+            encoding,
+            live,
+            realtime,
         }),
         Command::Compare {
             scenario,
@@ -207,7 +227,17 @@ fn command(cli: Cli, stop: app::StopFlag) -> Result<(), imstwin::Error> {
             set,
             quiet,
             seeds, // seeds:
-        } => app::compare(&scenario, &controllers, &out_dir, &set, !quiet, stop, seeds), // seeds:
+            encoding,
+        } => app::compare(
+            &scenario,
+            &controllers,
+            &out_dir,
+            &set,
+            !quiet,
+            stop,
+            seeds,
+            encoding,
+        ),
         Command::Snapshot {
             scenario,
             out,

@@ -332,6 +332,24 @@ pub fn number_object_schema(title: &str, fields: &[&str]) -> String {
     documented_object_schema(title, "", &docs)
 }
 
+/// The JSON Schema of a flat message type: numbers (`integer` for counts
+/// and codes), each `null` where absent, with the unit its name declares.
+pub fn flat_json_schema(f: &crate::log::encode::FlatSchema) -> String {
+    let properties: serde_json::Map<String, serde_json::Value> = f
+        .fields
+        .iter()
+        .map(|x| {
+            let unit = unit_of_field(x.name).unwrap_or("1");
+            let ty = if x.integer { "integer" } else { "number" };
+            (
+                x.name.to_string(),
+                serde_json::json!({ "type": [ty, "null"], "description": format!("{} [{unit}]", x.name) }),
+            )
+        })
+        .collect();
+    serde_json::json!({ "title": f.name, "type": "object", "properties": properties }).to_string()
+}
+
 /// As [`number_object_schema`], with a description of the message and of
 /// each field.
 pub fn documented_object_schema(title: &str, description: &str, fields: &[FieldDoc]) -> String {
@@ -967,8 +985,14 @@ pub fn path_scene(timestamp: Timestamp, points_m: &[[f64; 3]]) -> SceneUpdate {
 /// positions and sizes to [`precision::DRAWING_M`], quaternions and colours
 /// to [`precision::DRAWING_UNIT`].
 pub fn round_scene(scene: &mut SceneUpdate) {
-    let m = |x: &mut f64| *x = round_decimals(*x, precision::DRAWING_M);
-    let u = |x: &mut f64| *x = round_decimals(*x, precision::DRAWING_UNIT);
+    round_scene_with(scene, round_decimals);
+}
+
+/// As [`round_scene`], with `round(x, decimals)` (the encoding's rounding,
+/// [`crate::log::encode::rounder`]).
+pub fn round_scene_with(scene: &mut SceneUpdate, round: fn(f64, u32) -> f64) {
+    let m = |x: &mut f64| *x = round(*x, precision::DRAWING_M);
+    let u = |x: &mut f64| *x = round(*x, precision::DRAWING_UNIT);
     let v3 = |v: &mut Vector3| {
         m(&mut v.x);
         m(&mut v.y);

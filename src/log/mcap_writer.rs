@@ -140,19 +140,63 @@ impl McapLog {
         schema_name: &str,
         json_schema: &str,
     ) -> Result<ChannelId, LogError> {
+        self.channel_with(
+            topic,
+            schema_name,
+            SCHEMA_ENCODING,
+            json_schema.as_bytes(),
+            MESSAGE_ENCODING,
+        )
+    }
+
+    /// Registers a channel on `topic` with any schema and message encoding
+    /// (`protobuf`, `cdr`, ...; see [`crate::log::encode`]).
+    pub fn channel_with(
+        &mut self,
+        topic: &str,
+        schema_name: &str,
+        schema_encoding: &str,
+        schema: &[u8],
+        message_encoding: &str,
+    ) -> Result<ChannelId, LogError> {
         let schema_id = self
             .writer
-            .add_schema(schema_name, SCHEMA_ENCODING, json_schema.as_bytes())
+            .add_schema(schema_name, schema_encoding, schema)
             .map_err(|e| mcap_error(&self.path, format!("schema {schema_name}"), e))?;
         let id = self
             .writer
-            .add_channel(schema_id, topic, MESSAGE_ENCODING, &BTreeMap::new())
+            .add_channel(schema_id, topic, message_encoding, &BTreeMap::new())
             .map_err(|e| mcap_error(&self.path, format!("channel {topic}"), e))?;
         self.channels.entry(id).or_insert_with(|| ChannelState {
             topic: topic.to_string(),
             next_sequence: 0,
         });
         Ok(id)
+    }
+
+    /// Writes an encoded message on channel `ch` at `log_time_ns`.
+    pub fn write_bytes(&mut self, ch: ChannelId, log_time_ns: u64, data: &[u8]) -> Result<(), LogError> {
+        let Some(state) = self.channels.get_mut(&ch) else {
+            return Err(LogError::UnknownChannel {
+                path: self.path.clone(),
+                channel: ch,
+            });
+        };
+        let header = MessageHeader {
+            channel_id: ch,
+            sequence: state.next_sequence,
+            log_time: log_time_ns,
+            publish_time: log_time_ns,
+        };
+        state.next_sequence = state.next_sequence.wrapping_add(1);
+        self.writer
+            .write_to_known_channel(&header, data)
+            .map_err(|e| mcap_error(&self.path, format!("message on {}", state.topic), e))
+    }
+
+    /// The topic of channel `ch` (for errors).
+    pub fn topic(&self, ch: ChannelId) -> &str {
+        self.channels.get(&ch).map_or("", |c| c.topic.as_str())
     }
 
     /// Serializes `msg` to JSON and writes it on channel `ch` at

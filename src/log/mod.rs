@@ -13,8 +13,12 @@
 //! is the one the inline mode ([`WriteMode::Inline`],
 //! `IMSTWIN_MCAP_WRITER=inline`) writes, record for record.
 
+pub mod decode;
+pub mod encode;
 mod error;
 pub mod foxglove;
+pub mod live;
+pub mod sha256;
 mod mcap_writer;
 pub mod plot;
 pub mod urdf;
@@ -27,6 +31,7 @@ pub mod recorder;
 pub mod report;
 pub mod trace;
 
+pub use encode::Encoding;
 pub use foxglove::LogLevel;
 pub use recorder::{Recorder, WriteMode};
 pub use trace::Trace;

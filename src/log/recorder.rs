@@ -7,11 +7,14 @@
 //! here reads MuJoCo. Every numeric field name carries its unit.
 
 use super::foxglove::{
-    cylinder_scene, number_object_schema, path_scene, precision, round_decimals, round_scene,
-    work_scene, CompressedImage, CylinderDrawing, FoxgloveSchema, FrameTransform, FrameTransforms,
+    cylinder_scene, path_scene, precision, round_decimals, round_scene_with,
+    work_scene, CompressedImage, CylinderDrawing, FrameTransform, FrameTransforms,
     Log, LogLevel, Quaternion, RobotDescription, SceneUpdate, SoilDrawing, Timestamp, Vector3,
 };
+use super::encode::{self, Encoding, FlatField, FlatSchema, FlatValues, Kind, Msg};
+use super::live::LiveHub;
 use super::mcap_writer::{ChannelId, McapLog, McapSink};
+use std::sync::Arc;
 use super::urdf::{body_pose_in_parent, urdf_from_bodies};
 use super::writer_thread::{Serve, WriterThread};
 use super::LogError;
@@ -33,14 +36,14 @@ macro_rules! number_message {
     (
         $(#[$meta:meta])*
         pub struct $name:ident {
-            $( $(#[doc = $doc:literal])* $field:ident : $dec:expr, )*
+            $( $(#[doc = $doc:literal])* $field:ident : $dec:expr $(=> $int:ident)?, )*
         }
     ) => {
         $(#[$meta])*
         #[derive(Debug, Clone, Deserialize, Default, PartialEq)]
         #[serde(deny_unknown_fields)]
         pub struct $name {
-            $( $(#[doc = $doc])* pub $field: f64, )*
+            $( $(#[doc = $doc])* #[serde(deserialize_with = "null_is_nan")] pub $field: f64, )*
         }
 
         impl $name {
@@ -49,9 +52,39 @@ macro_rules! number_message {
             pub const DECIMALS: &'static [(&'static str, Option<u32>)] =
                 &[ $( (stringify!($field), $dec), )* ];
 
+            /// Fields that are whole numbers (counts, codes): integers on
+            /// the wire.
+            pub const INTEGERS: &'static [&'static str] =
+                &[ $( $( { let _ = stringify!($int); stringify!($field) }, )? )* ];
+
             /// `(field, value)` at full precision, in serialisation order.
             pub fn values(&self) -> Vec<(&'static str, f64)> {
                 vec![ $( (stringify!($field), self.$field), )* ]
+            }
+
+            /// The message type for the encoders, named `schema`
+            /// (`imstwin.Control`).
+            pub fn flat_schema(schema: &'static str) -> FlatSchema {
+                FlatSchema {
+                    name: schema,
+                    fields: Self::DECIMALS
+                        .iter()
+                        .map(|&(name, decimals)| FlatField {
+                            name,
+                            decimals,
+                            integer: Self::INTEGERS.contains(&name),
+                        })
+                        .collect(),
+                }
+            }
+        }
+
+        impl FlatValues for $name {
+            fn write_json(&self, out: &mut Vec<u8>) -> serde_json::Result<()> {
+                serde_json::to_writer(out, self)
+            }
+            fn flat_values(&self) -> Vec<f64> {
+                vec![ $( self.$field, )* ]
             }
         }
 
@@ -59,16 +92,19 @@ macro_rules! number_message {
             fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
                 use serde::ser::SerializeStruct;
                 let mut st = serializer.serialize_struct(stringify!($name), Self::DECIMALS.len())?;
-                $( st.serialize_field(stringify!($field), &Written(self.$field, $dec))?; )*
+                $( st.serialize_field(
+                    stringify!($field),
+                    &Written(self.$field, $dec, Self::INTEGERS.contains(&stringify!($field))),
+                )?; )*
                 st.end()
             }
         }
     };
 }
 
-/// A number as written: rounded to `Some(d)` decimals or in full; NaN and
-/// infinities as `null`.
-struct Written(f64, Option<u32>);
+/// A number as written: rounded to `Some(d)` decimals or in full, as an
+/// integer when the field is one; NaN and infinities as `null`.
+struct Written(f64, Option<u32>, bool);
 
 impl Serialize for Written {
     fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
@@ -76,12 +112,19 @@ impl Serialize for Written {
             Some(d) => round_decimals(self.0, d),
             None => self.0,
         };
-        if x.is_finite() {
-            serializer.serialize_f64(x)
-        } else {
+        if !x.is_finite() {
             serializer.serialize_none()
+        } else if self.2 {
+            serializer.serialize_i64(x as i64)
+        } else {
+            serializer.serialize_f64(x)
         }
     }
+}
+
+/// A JSON number, or `null` (the writer's NaN: absent) as NaN.
+fn null_is_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 const T: Option<u32> = Some(precision::TIME_S);
@@ -123,11 +166,11 @@ number_message! {
         /// First error surface (dimensionless for C1, m for C2).
         s1: Some(precision::SURFACE),
         /// IMS mode code (see `Telemetry::mode`).
-        mode: COUNT,
+        mode: COUNT => integer,
         return_setpoint_mpa: MPA,
         return_pressure_mpa: MPA,
         /// Count so far.
-        funnel_violations: COUNT,
+        funnel_violations: COUNT => integer,
     }
 }
 
@@ -311,15 +354,22 @@ struct Channels {
     log: ChannelId,
 }
 
-/// A channel of JSON objects of numbers, with the fields of `T`.
-fn number_channel<T: Serialize + Default>(
-    mcap: &mut McapLog,
-    topic: &str,
-    schema: &str,
-) -> Result<ChannelId, LogError> {
-    let f = fields::<T>();
-    let f: Vec<&str> = f.iter().map(|s| s.as_str()).collect();
-    mcap.channel(topic, schema, &number_object_schema(schema, &f))
+/// How a [`Recorder`] writes: the encoding of every channel and, for a live
+/// view, the server each message also goes to.
+#[derive(Clone)]
+pub struct LogOptions {
+    pub encoding: Encoding,
+    pub live: Option<Arc<LiveHub>>,
+}
+
+impl Default for LogOptions {
+    /// JSON, no live view (what [`Recorder::create`] writes).
+    fn default() -> Self {
+        LogOptions {
+            encoding: Encoding::Json,
+            live: None,
+        }
+    }
 }
 
 /// Where a [`Recorder`]'s messages are built, serialized, compressed and
@@ -385,6 +435,7 @@ pub struct Recorder {
     next_scene_t: f64,
     /// The text of the first error returned: every later call fails.
     failed: Option<String>,
+    encoding: Encoding,
 }
 
 enum Backend {
@@ -422,6 +473,69 @@ struct Writer {
     messages: u64,
     /// The 3-D scene channels, once the scene was set.
     scene: Option<WriterScene>,
+    encoding: Encoding,
+    live: Option<Arc<LiveHub>>,
+    /// Reused for every message.
+    buf: Vec<u8>,
+    schemas: std::sync::Arc<FlatSchemas>,
+}
+
+/// The twin's flat message types.
+struct FlatSchemas {
+    control: FlatSchema,
+    hydraulics: FlatSchema,
+    supply: FlatSchema,
+    energy: FlatSchema,
+}
+
+impl FlatSchemas {
+    fn new() -> Self {
+        FlatSchemas {
+            control: ControlMsg::flat_schema("imstwin.Control"),
+            hydraulics: HydraulicsMsg::flat_schema("imstwin.Hydraulics"),
+            supply: SupplyMsg::flat_schema("imstwin.Supply"),
+            energy: EnergyMsg::flat_schema("imstwin.Energy"),
+        }
+    }
+}
+
+/// Registers `topic` carrying `kind` in `encoding`.
+fn typed_channel(
+    mcap: &mut McapLog,
+    encoding: Encoding,
+    live: Option<&LiveHub>,
+    topic: &str,
+    kind: &Kind,
+) -> Result<ChannelId, LogError> {
+    let s = encode::schema(encoding, kind);
+    let id = mcap.channel_with(topic, &s.name, s.encoding, &s.data, s.message_encoding)?;
+    if let Some(l) = live {
+        l.advertise(id, topic, &s);
+    }
+    Ok(id)
+}
+
+/// Encodes `msg` in `encoding` (into `buf`) and writes it on `ch`.
+#[allow(clippy::too_many_arguments)]
+fn write_msg(
+    mcap: &mut McapLog,
+    encoding: Encoding,
+    live: Option<&LiveHub>,
+    buf: &mut Vec<u8>,
+    ch: ChannelId,
+    t_ns: u64,
+    msg: Msg<'_>,
+) -> Result<(), LogError> {
+    encode::encode(encoding, msg, buf).map_err(|message| LogError::Serialize {
+        path: PathBuf::new(),
+        topic: mcap.topic(ch).to_string(),
+        message,
+    })?;
+    mcap.write_bytes(ch, t_ns, buf)?;
+    if let Some(l) = live {
+        l.publish(ch, t_ns, buf);
+    }
+    Ok(())
 }
 
 /// `/cylinders`, `/scene` and what they draw.
@@ -502,8 +616,12 @@ fn run_metadata(
     loaded: &LoadedScenario,
     controller: &str,
     command_line: &str,
+    encoding: Encoding,
 ) -> BTreeMap<String, String> {
     let mut meta = BTreeMap::new();
+    meta.insert("encoding".into(), encoding.name().to_string());
+    meta.insert("scenario_sha256".into(), super::sha256::hex(loaded.text.as_bytes()));
+    meta.insert("duration_s".into(), loaded.scenario.duration.to_string());
     meta.insert(
         "imstwin_version".into(),
         env!("CARGO_PKG_VERSION").to_string(),
@@ -536,8 +654,49 @@ impl Recorder {
         controller: &str,
         command_line: &str,
     ) -> Result<Recorder, LogError> {
+        Self::create_encoded(path, machine, loaded, controller, command_line, Encoding::Json)
+    }
+
+    /// As [`Recorder::create`] (which writes JSON), in `encoding`.
+    pub fn create_encoded(
+        path: &Path,
+        machine: &MachineInfo,
+        loaded: &LoadedScenario,
+        controller: &str,
+        command_line: &str,
+        encoding: Encoding,
+    ) -> Result<Recorder, LogError> {
+        let options = LogOptions {
+            encoding,
+            live: None,
+        };
+        Self::create_with_options(Some(path), machine, loaded, controller, command_line, &options)
+    }
+
+    /// A recorder as `options` say: the MCAP at `path` (`None`: no file,
+    /// for a live view only), in its encoding, every message also to its
+    /// live view.
+    pub fn create_with_options(
+        path: Option<&Path>,
+        machine: &MachineInfo,
+        loaded: &LoadedScenario,
+        controller: &str,
+        command_line: &str,
+        options: &LogOptions,
+    ) -> Result<Recorder, LogError> {
         let mode = WriteMode::from_env()?;
-        Self::create_with(path, machine, loaded, controller, command_line, mode)
+        let meta = run_metadata(machine, loaded, controller, command_line, options.encoding);
+        let (mcap, name) = match path {
+            Some(p) => (McapLog::create(p, &meta)?, p.to_path_buf()),
+            None => {
+                let name = PathBuf::from("(live view)");
+                (
+                    McapLog::with_sink(Box::new(super::live::Discard::default()), &name, &meta)?,
+                    name,
+                )
+            }
+        };
+        Self::start_with(mcap, &name, machine, loaded, controller, mode, options)
     }
 
     /// As [`Recorder::create`], writing as `mode` says.
@@ -549,9 +708,9 @@ impl Recorder {
         command_line: &str,
         mode: WriteMode,
     ) -> Result<Recorder, LogError> {
-        let meta = run_metadata(machine, loaded, controller, command_line);
+        let meta = run_metadata(machine, loaded, controller, command_line, Encoding::Json);
         let mcap = McapLog::create(path, &meta)?;
-        Self::start(mcap, path, machine, loaded, controller, mode)
+        Self::start_with(mcap, path, machine, loaded, controller, mode, &LogOptions::default())
     }
 
     /// As [`Recorder::create_with`], into any sink; `path` only names it in
@@ -565,19 +724,22 @@ impl Recorder {
         command_line: &str,
         mode: WriteMode,
     ) -> Result<Recorder, LogError> {
-        let meta = run_metadata(machine, loaded, controller, command_line);
+        let meta = run_metadata(machine, loaded, controller, command_line, Encoding::Json);
         let mcap = McapLog::with_sink(sink, path, &meta)?;
-        Self::start(mcap, path, machine, loaded, controller, mode)
+        Self::start_with(mcap, path, machine, loaded, controller, mode, &LogOptions::default())
     }
 
-    fn start(
+    fn start_with(
         mut mcap: McapLog,
         path: &Path,
         machine: &MachineInfo,
         loaded: &LoadedScenario,
         controller: &str,
         mode: WriteMode,
+        options: &LogOptions,
     ) -> Result<Recorder, LogError> {
+        let encoding = options.encoding;
+        let live = options.live.clone();
         let mut messages = 0;
 
         // What the run was made of.
@@ -613,21 +775,22 @@ impl Recorder {
 
         let bodies = &machine.bodies;
         let urdf = urdf_from_bodies("excavator", bodies)?;
-        let rd = mcap.channel(
-            "/robot_description",
-            RobotDescription::NAME,
-            RobotDescription::JSON_SCHEMA,
+        let mut buf = Vec::with_capacity(4096);
+        let rd = typed_channel(&mut mcap, encoding, live.as_deref(), "/robot_description", &Kind::RobotDescription)?;
+        write_msg(
+            &mut mcap,
+            encoding,
+            live.as_deref(),
+            &mut buf,
+            rd,
+            0,
+            Msg::RobotDescription(&RobotDescription { data: urdf }),
         )?;
-        mcap.write(rd, 0, &RobotDescription { data: urdf })?;
         messages += 1;
 
         // Welded bodies: their transform in the parent is the model's own
         // body_pos/body_quat, for the whole run.
-        let tf_static = mcap.channel(
-            "/tf_static",
-            "foxglove.FrameTransforms",
-            FrameTransforms::JSON_SCHEMA,
-        )?;
+        let tf_static = typed_channel(&mut mcap, encoding, live.as_deref(), "/tf_static", &Kind::FrameTransforms)?;
         let statics: Vec<FrameTransform> = (1..bodies.len())
             .filter(|&b| machine.body_fixed[b])
             .map(|b| {
@@ -641,48 +804,56 @@ impl Recorder {
                 )
             })
             .collect();
-        mcap.write(
+        write_msg(
+            &mut mcap,
+            encoding,
+            live.as_deref(),
+            &mut buf,
             tf_static,
             0,
-            &FrameTransforms {
+            Msg::FrameTransforms(&FrameTransforms {
                 transforms: statics,
-            },
+            }),
         )?;
         messages += 1;
 
-        let tf = mcap.channel(
-            "/tf",
-            "foxglove.FrameTransforms",
-            FrameTransforms::JSON_SCHEMA,
-        )?;
-        let joint_states = mcap.channel(
-            "/joint_states",
-            JointStateMsg::NAME,
-            JointStateMsg::JSON_SCHEMA,
-        )?;
+        let tf = typed_channel(&mut mcap, encoding, live.as_deref(), "/tf", &Kind::FrameTransforms)?;
+        let joint_states = typed_channel(&mut mcap, encoding, live.as_deref(), "/joint_states", &Kind::JointState)?;
+        let schemas = std::sync::Arc::new(FlatSchemas::new());
         let mut control = Vec::new();
         let mut hydraulics = Vec::new();
         for (joint, cylinder) in machine.joint_names.iter().zip(&machine.cylinder_names) {
-            control.push(number_channel::<ControlMsg>(
+            control.push(typed_channel(
                 &mut mcap,
+                encoding,
+                live.as_deref(),
                 &format!("/control/{joint}"),
-                "imstwin.Control",
+                &Kind::Flat(schemas.control.clone()),
             )?);
-            hydraulics.push(number_channel::<HydraulicsMsg>(
+            hydraulics.push(typed_channel(
                 &mut mcap,
+                encoding,
+                live.as_deref(),
                 &format!("/hydraulics/{cylinder}"),
-                "imstwin.Hydraulics",
+                &Kind::Flat(schemas.hydraulics.clone()),
             )?);
         }
-        let supply =
-            number_channel::<SupplyMsg>(&mut mcap, "/hydraulics/supply", "imstwin.Supply")?;
-        let energy = number_channel::<EnergyMsg>(&mut mcap, "/energy", "imstwin.Energy")?;
-        let snapshot = mcap.channel(
-            "/snapshot",
-            "foxglove.CompressedImage",
-            CompressedImage::JSON_SCHEMA,
+        let supply = typed_channel(
+            &mut mcap,
+            encoding,
+            live.as_deref(),
+            "/hydraulics/supply",
+            &Kind::Flat(schemas.supply.clone()),
         )?;
-        let log = mcap.channel("/log", "foxglove.Log", Log::JSON_SCHEMA)?;
+        let energy = typed_channel(
+            &mut mcap,
+            encoding,
+            live.as_deref(),
+            "/energy",
+            &Kind::Flat(schemas.energy.clone()),
+        )?;
+        let snapshot = typed_channel(&mut mcap, encoding, live.as_deref(), "/snapshot", &Kind::CompressedImage)?;
+        let log = typed_channel(&mut mcap, encoding, live.as_deref(), "/log", &Kind::Log)?;
 
         let sim = &loaded.scenario.sim;
         let mut writer = Writer {
@@ -711,6 +882,10 @@ impl Recorder {
                 .collect(),
             messages,
             scene: None,
+            encoding,
+            live: live.clone(),
+            buf,
+            schemas,
         };
         writer.log(
             0.0,
@@ -744,6 +919,7 @@ impl Recorder {
             scene: None,
             next_scene_t: 0.0,
             failed: None,
+            encoding,
         })
     }
 
@@ -845,7 +1021,7 @@ impl Recorder {
             sc.setup.payload_box_m,
         );
         let mut msg = work_scene(timestamp, soil.as_ref(), size);
-        round_scene(&mut msg);
+        round_scene_with(&mut msg, encode::rounder(self.encoding));
         match &mut sc.last_inputs {
             Some((cut, kg)) => {
                 cut.clone_from(&s.soil_cut);
@@ -960,27 +1136,38 @@ impl Recorder {
 
 impl Writer {
     /// Write `msg` on `ch` at `t_ns` and count it.
-    fn put<T: Serialize>(&mut self, ch: ChannelId, t_ns: u64, msg: &T) -> Result<(), LogError> {
-        self.mcap.write(ch, t_ns, msg)?;
+    fn put(&mut self, ch: ChannelId, t_ns: u64, msg: Msg<'_>) -> Result<(), LogError> {
+        write_msg(
+            &mut self.mcap,
+            self.encoding,
+            self.live.as_deref(),
+            &mut self.buf,
+            ch,
+            t_ns,
+            msg,
+        )?;
         self.messages += 1;
         Ok(())
     }
 
+    /// Round a drawing as this file's encoding writes it.
+    fn round_scene(&self, msg: &mut SceneUpdate) {
+        round_scene_with(msg, encode::rounder(self.encoding));
+    }
+
     fn set_scene(&mut self, setup: SceneSetup) -> Result<(), LogError> {
-        let cylinders =
-            self.mcap
-                .channel("/cylinders", SceneUpdate::NAME, SceneUpdate::JSON_SCHEMA)?;
-        let scene = self
-            .mcap
-            .channel("/scene", SceneUpdate::NAME, SceneUpdate::JSON_SCHEMA)?;
-        let path = self.mcap.channel(
+        let cylinders = typed_channel(&mut self.mcap, self.encoding, self.live.as_deref(), "/cylinders", &Kind::SceneUpdate)?;
+        let scene = typed_channel(&mut self.mcap, self.encoding, self.live.as_deref(), "/scene", &Kind::SceneUpdate)?;
+        let path = typed_channel(
+            &mut self.mcap,
+            self.encoding,
+            self.live.as_deref(),
             "/reference_path",
-            SceneUpdate::NAME,
-            SceneUpdate::JSON_SCHEMA,
+            &Kind::SceneUpdate,
         )?;
         let mut msg = path_scene(Timestamp::from_ns(0), &setup.reference_tip_path_m);
-        round_scene(&mut msg);
-        self.put(path, 0, &msg)?;
+        self.round_scene(&mut msg);
+        self.put(path, 0, Msg::SceneUpdate(&msg))?;
         self.scene = Some(WriterScene {
             cylinders,
             scene,
@@ -999,11 +1186,13 @@ impl Writer {
             self.write_signals(s)?;
         }
         if let Some(e) = &s.energy {
-            self.put(self.ch.energy, ns(s.t_s), &EnergyMsg::from_sample(s.t_s, e))?;
+            let m = EnergyMsg::from_sample(s.t_s, e);
+            let schemas = self.schemas.clone();
+            self.put(self.ch.energy, ns(s.t_s), Msg::Flat(&schemas.energy, &m))?;
         }
         if let (Some(msg), Some(sc)) = (&due.scene, &self.scene) {
             let ch = sc.scene;
-            self.put(ch, ns(s.t_s), &**msg)?;
+            self.put(ch, ns(s.t_s), Msg::SceneUpdate(msg))?;
         }
         Ok(())
     }
@@ -1027,7 +1216,7 @@ impl Writer {
                 )
             })
             .collect();
-        self.put(self.ch.tf, ns(s.t_s), &FrameTransforms { transforms })?;
+        self.put(self.ch.tf, ns(s.t_s), Msg::FrameTransforms(&FrameTransforms { transforms }))?;
         if let Some(sc) = &self.scene {
             let drawings: Vec<CylinderDrawing> = sc
                 .setup
@@ -1047,9 +1236,9 @@ impl Writer {
                 })
                 .collect();
             let mut msg = cylinder_scene(timestamp, &drawings, sc.setup.p_max_pa);
-            round_scene(&mut msg);
             let ch = sc.cylinders;
-            self.put(ch, ns(s.t_s), &msg)?;
+            self.round_scene(&mut msg);
+            self.put(ch, ns(s.t_s), Msg::SceneUpdate(&msg))?;
         }
         Ok(())
     }
@@ -1083,22 +1272,28 @@ impl Writer {
                 .chain(s.passive_q_rad.iter().map(|_| 0.0))
                 .collect(),
         };
-        self.put(self.ch.joint_states, time_ns, &js)?;
+        self.put(self.ch.joint_states, time_ns, Msg::JointState(&js))?;
+        let schemas = self.schemas.clone();
+        self.write_flat(s, &schemas, time_ns)
+    }
+
+    /// The flat signal messages of `s`.
+    fn write_flat(&mut self, s: &Sample, schemas: &FlatSchemas, time_ns: u64) -> Result<(), LogError> {
+        let t = s.t_s;
         for (k, j) in s.joints.iter().enumerate() {
-            self.put(self.ch.control[k], time_ns, &ControlMsg::from_sample(t, j))?;
-            self.put(
-                self.ch.hydraulics[k],
-                time_ns,
-                &HydraulicsMsg::from_sample(t, j),
-            )?;
+            let m = ControlMsg::from_sample(t, j);
+            self.put(self.ch.control[k], time_ns, Msg::Flat(&schemas.control, &m))?;
+            let m = HydraulicsMsg::from_sample(t, j);
+            self.put(self.ch.hydraulics[k], time_ns, Msg::Flat(&schemas.hydraulics, &m))?;
         }
-        self.put(self.ch.supply, time_ns, &SupplyMsg::from_sample(s))
+        let m = SupplyMsg::from_sample(s);
+        self.put(self.ch.supply, time_ns, Msg::Flat(&schemas.supply, &m))
     }
 
     /// A snapshot picture and its /log line.
     fn snapshot(&mut self, t: f64, png: Vec<u8>) -> Result<(), LogError> {
         let msg = CompressedImage::png(Timestamp::from_ns(ns(t)), "overview", png);
-        self.put(self.ch.snapshot, ns(t), &msg)?;
+        self.put(self.ch.snapshot, ns(t), Msg::CompressedImage(&msg))?;
         self.log(t, LogLevel::Info, &format!("snapshot at t = {t:.3} s"))
     }
 
@@ -1111,7 +1306,7 @@ impl Writer {
             file: String::new(),
             line: 0,
         };
-        self.put(self.ch.log, ns(t), &msg)
+        self.put(self.ch.log, ns(t), Msg::Log(&msg))
     }
 }
 
