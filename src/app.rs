@@ -501,19 +501,14 @@ pub fn run_loaded_ext(
     let wall = started.elapsed().as_secs_f64();
     // render worker: collect the pictures (the wait is not in `wall`).
     let mut frames = Vec::new();
+    let mut render_note = None;
     if let Some(rend) = renderer {
         let (done, totals) = rend.finish()?;
         frames = done;
-        if let Some(rec) = recorder.as_mut() {
-            let t = twin.time();
-            let note = format!(
-                "snapshots: {} rendered off the step loop in {:.3} s (+{:.3} s context setup)",
-                totals.frames, totals.render_s, totals.setup_s
-            );
-            if let Err(e) = rec.log(t, crate::log::LogLevel::Info, &note) {
-                drop_log(&mut recorder, &mut write_error, partial.as_deref(), e);
-            }
-        }
+        render_note = Some(format!(
+            "snapshots: {} rendered off the step loop in {:.3} s (+{:.3} s context setup)",
+            totals.frames, totals.render_s, totals.setup_s
+        ));
     }
     // A picture that could not be made is said on stderr too (the run and
     // its other outputs stand): once, with how many failed.
@@ -542,6 +537,13 @@ pub fn run_loaded_ext(
                 drop_log(&mut recorder, &mut write_error, partial.as_deref(), e);
                 break;
             }
+        }
+    }
+    // After the pictures and their /log lines (at their earlier times):
+    // /log stays in time order.
+    if let (Some(rec), Some(note)) = (recorder.as_mut(), render_note) {
+        if let Err(e) = rec.log(twin.time(), crate::log::LogLevel::Info, &note) {
+            drop_log(&mut recorder, &mut write_error, partial.as_deref(), e);
         }
     }
     let mut metrics = twin.metrics(&loaded.stem(), wall);

@@ -148,7 +148,10 @@ fn schema_units(schema: &serde_json::Value, prefix: &str, out: &mut BTreeMap<Str
             } else {
                 format!("{prefix}.{name}")
             };
-            let d = sub.get("description").and_then(|d| d.as_str()).unwrap_or("");
+            let d = sub
+                .get("description")
+                .and_then(|d| d.as_str())
+                .unwrap_or("");
             let unit = match (d.rfind('['), d.rfind(']')) {
                 (Some(a), Some(b)) if b > a + 1 => Some(d[a + 1..b].trim().to_string()),
                 // `sensor_msgs/JointState`'s arrays: the description is the unit.
@@ -197,7 +200,10 @@ fn suffix_for_unit(unit: &str) -> Option<String> {
         "N m" => "n_m".to_string(),
         "m^2" => "m2".to_string(),
         "L/min" => "lpm".to_string(),
-        other => other.to_lowercase().replace(['/', ' '], "_").replace('^', ""),
+        other => other
+            .to_lowercase()
+            .replace(['/', ' '], "_")
+            .replace('^', ""),
     };
     Some(s)
 }
@@ -281,13 +287,13 @@ fn flatten(
 ) {
     match value {
         Node::Map(map) => {
-            let names: Option<Vec<&str>> = map
-                .iter()
-                .find(|(k, _)| k == "name")
-                .and_then(|(_, v)| match v {
-                    Node::List(l) => l.iter().map(Node::as_str).collect(),
-                    _ => None,
-                });
+            let names: Option<Vec<&str>> =
+                map.iter()
+                    .find(|(k, _)| k == "name")
+                    .and_then(|(_, v)| match v {
+                        Node::List(l) => l.iter().map(Node::as_str).collect(),
+                        _ => None,
+                    });
             for (key, sub) in map {
                 let sub_path = join(path, key);
                 let sub_schema = join(schema_path, key);
@@ -295,7 +301,9 @@ fn flatten(
                     (Node::List(items), Some(names))
                         if key != "name"
                             && items.len() == names.len()
-                            && items.iter().all(|v| !matches!(v, Node::Map(_) | Node::List(_))) =>
+                            && items
+                                .iter()
+                                .all(|v| !matches!(v, Node::Map(_) | Node::List(_))) =>
                     {
                         for (n, item) in names.iter().zip(items) {
                             let (col, unit) =
@@ -303,7 +311,16 @@ fn flatten(
                             row.push((col, leaf_cell(item), unit));
                         }
                     }
-                    _ => flatten(sub, &sub_path, &sub_schema, naming, table, keys, row, children),
+                    _ => flatten(
+                        sub,
+                        &sub_path,
+                        &sub_schema,
+                        naming,
+                        table,
+                        keys,
+                        row,
+                        children,
+                    ),
                 }
             }
         }
@@ -312,9 +329,9 @@ fn flatten(
                 .iter()
                 .map(|v| v.get("child_frame_id").and_then(Node::as_str))
                 .collect();
-            if let Some(frames) = frames.filter(|f| {
-                f.iter().collect::<std::collections::BTreeSet<_>>().len() == f.len()
-            }) {
+            if let Some(frames) = frames
+                .filter(|f| f.iter().collect::<std::collections::BTreeSet<_>>().len() == f.len())
+            {
                 for (f, item) in frames.iter().zip(items) {
                     flatten(
                         item,
@@ -338,7 +355,16 @@ fn flatten(
                     k.push((format!("{array}_id"), Cell::Text(id.to_string()), None));
                 }
                 let mut own = k.clone();
-                flatten(item, "", schema_path, naming, &child, &k, &mut own, children);
+                flatten(
+                    item,
+                    "",
+                    schema_path,
+                    naming,
+                    &child,
+                    &k,
+                    &mut own,
+                    children,
+                );
                 children.entry(child.clone()).or_default().push(own);
             }
         }
@@ -389,8 +415,8 @@ fn is_signal(topic: &str) -> bool {
 /// Reads every message of `bytes` (an MCAP) into tables.
 pub fn tables(bytes: &[u8], name: &str) -> Result<Export> {
     let bad_input = |what: String| Error::Usage(format!("{name}: {what}"));
-    let stream = mcap::MessageStream::new(bytes)
-        .map_err(|e| bad_input(format!("not an MCAP file: {e}")))?;
+    let stream =
+        mcap::MessageStream::new(bytes).map_err(|e| bad_input(format!("not an MCAP file: {e}")))?;
     let mut out: BTreeMap<String, Table> = BTreeMap::new();
     let mut decoders: BTreeMap<u16, (Decoder, Naming)> = BTreeMap::new();
     for message in stream {
@@ -430,10 +456,17 @@ pub fn tables(bytes: &[u8], name: &str) -> Result<Export> {
         }
         let (dec, naming) = &decoders[&ch.id];
         let value = dec.decode(&message.data).map_err(|e| {
-            bad_input(format!("channel {topic}, message {}: {e}", message.sequence))
+            bad_input(format!(
+                "channel {topic}, message {}: {e}",
+                message.sequence
+            ))
         })?;
         let keys: Keys = vec![
-            ("log_time_ns".into(), Cell::Int(message.log_time as i64), Some("ns".into())),
+            (
+                "log_time_ns".into(),
+                Cell::Int(message.log_time as i64),
+                Some("ns".into()),
+            ),
             (
                 "t_s".into(),
                 Cell::Float(message.log_time as f64 * 1e-9),
@@ -443,7 +476,16 @@ pub fn tables(bytes: &[u8], name: &str) -> Result<Export> {
         let stem = table_name(&topic);
         let mut row = keys[..1].to_vec();
         let mut children = BTreeMap::new();
-        flatten(&value, "", "", naming, &stem, &keys, &mut row, &mut children);
+        flatten(
+            &value,
+            "",
+            "",
+            naming,
+            &stem,
+            &keys,
+            &mut row,
+            &mut children,
+        );
         // The log time in s, unless the message has its own `t_s` (the
         // twin's flat messages: equal to it to 1 us).
         if !row.iter().any(|(c, _, _)| c == "t_s") {
@@ -499,7 +541,11 @@ fn signals_table(tables: &BTreeMap<String, Table>) -> Table {
             let row = by_time.entry(time).or_insert_with(|| {
                 vec![
                     ("log_time_ns".into(), Cell::Int(time), Some("ns".into())),
-                    ("t_s".into(), Cell::Float(time as f64 * 1e-9), Some("s".into())),
+                    (
+                        "t_s".into(),
+                        Cell::Float(time as f64 * 1e-9),
+                        Some("s".into()),
+                    ),
                 ]
             });
             for (c, col) in t.columns.iter().enumerate().skip(2) {
@@ -608,25 +654,29 @@ pub fn record_batch(table: &Table) -> Result<RecordBatch> {
     for (c, name) in table.columns.iter().enumerate() {
         let ty = column_type(table, c);
         let array: ArrayRef = match ty {
-            DataType::Int64 => Arc::new(Int64Array::from_iter((0..n).map(|r| {
-                match table.cell(r, c) {
+            DataType::Int64 => Arc::new(Int64Array::from_iter((0..n).map(
+                |r| match table.cell(r, c) {
                     Cell::Int(i) => Some(*i),
                     _ => None,
-                }
-            }))),
-            DataType::Float64 => Arc::new(Float64Array::from_iter((0..n).map(|r| {
-                match table.cell(r, c) {
-                    Cell::Float(x) => Some(*x),
-                    Cell::Int(i) => Some(*i as f64),
-                    _ => None,
-                }
-            }))),
-            DataType::Boolean => Arc::new(BooleanArray::from_iter((0..n).map(|r| {
-                match table.cell(r, c) {
-                    Cell::Bool(b) => Some(*b),
-                    _ => None,
-                }
-            }))),
+                },
+            ))),
+            DataType::Float64 => {
+                Arc::new(Float64Array::from_iter((0..n).map(
+                    |r| match table.cell(r, c) {
+                        Cell::Float(x) => Some(*x),
+                        Cell::Int(i) => Some(*i as f64),
+                        _ => None,
+                    },
+                )))
+            }
+            DataType::Boolean => {
+                Arc::new(BooleanArray::from_iter((0..n).map(
+                    |r| match table.cell(r, c) {
+                        Cell::Bool(b) => Some(*b),
+                        _ => None,
+                    },
+                )))
+            }
             _ => Arc::new(StringArray::from_iter(
                 (0..n).map(|r| text_of(table.cell(r, c))),
             )),
@@ -707,7 +757,11 @@ fn write_csv(path: &Path, table: &Table) -> Result<()> {
     writeln!(w, "{}", header.join(",")).map_err(|e| Error::output(path, e))?;
     for r in 0..table.rows.len() {
         let line: Vec<String> = (0..table.columns.len())
-            .map(|c| text_of(table.cell(r, c)).map(|s| quote(&s)).unwrap_or_default())
+            .map(|c| {
+                text_of(table.cell(r, c))
+                    .map(|s| quote(&s))
+                    .unwrap_or_default()
+            })
             .collect();
         writeln!(w, "{}", line.join(",")).map_err(|e| Error::output(path, e))?;
     }

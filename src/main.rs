@@ -52,9 +52,9 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
-        /// Message encoding of the MCAP: protobuf (Foxglove's schemas),
-        /// json or ros2 (CDR, for ROS 2 tools).
-        #[arg(long, default_value = "protobuf")]
+        /// Message encoding of the MCAP: json, protobuf (Foxglove's
+        /// schemas, 20 % smaller) or ros2 (CDR, for ROS 2 tools).
+        #[arg(long, default_value = "json")]
         encoding: imstwin::log::Encoding,
         /// Serve the run to Foxglove over its WebSocket protocol while it
         /// runs (default address 127.0.0.1:8765; port 0 picks a free one).
@@ -80,8 +80,8 @@ enum Command {
         /// Runs per controller on seeds base..base+N, with paired statistics (>= 1).
         #[arg(long, default_value_t = 1)] // seeds:
         seeds: usize, // seeds:
-        /// Message encoding of the MCAPs: protobuf, json or ros2.
-        #[arg(long, default_value = "protobuf")]
+        /// Message encoding of the MCAPs: json, protobuf or ros2.
+        #[arg(long, default_value = "json")]
         encoding: imstwin::log::Encoding,
     },
     /// Render a PNG of the machine headless (OSMesa), at home or at a time

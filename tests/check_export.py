@@ -39,7 +39,8 @@ def to_py(o):
         out = {}
         for f in o.DESCRIPTOR.fields:
             v = getattr(o, f.name)
-            if f.message_type is not None and f.label != f.LABEL_REPEATED and not o.HasField(f.name):
+            repeated = f.is_repeated if hasattr(f, "is_repeated") else f.label == f.LABEL_REPEATED
+            if f.message_type is not None and not repeated and not o.HasField(f.name):
                 out[f.name] = None
             else:
                 out[f.name] = to_py(v)
@@ -102,6 +103,11 @@ def same(got, want, where):
 
 checked = 0
 for topic, msgs in sorted(rows.items()):
+    # Written in time order, every channel (file order = log-time order).
+    in_file = [t for t, _, _ in msgs]
+    if in_file != sorted(in_file):
+        k = next(i for i in range(1, len(in_file)) if in_file[i] < in_file[i - 1])
+        fail(f"{topic}: message {k} at {in_file[k]} ns written after one at {in_file[k - 1]} ns")
     msgs.sort(key=lambda r: r[0])
     name = stem(topic)
     table = pq.read_table(pq_dir / f"{name}.parquet")
@@ -111,7 +117,7 @@ for topic, msgs in sorted(rows.items()):
         fail(f"{topic}: {len(msgs)} messages, parquet {len(df)} rows, csv {len(csv)} rows")
     if list(df["log_time_ns"]) != [t for t, _, _ in msgs]:
         fail(f"{topic}: log_time_ns differs from the MCAP log times")
-    kv = {k.decode(): v.decode() for k, v in (table.schema.metadata or {}).items()}
+    kv = {k.decode(): v.decode() for k, v in (pq.read_metadata(pq_dir / f"{name}.parquet").metadata or {}).items()}
     for key in ("scenario", "scenario_sha256", "seed", "controller", "imstwin_version", "command_line", "units", "channel"):
         if key not in kv:
             fail(f"{name}.parquet: no {key!r} in its key-value metadata ({sorted(kv)})")
@@ -165,9 +171,9 @@ if path_msgs:
             same(points[f"{c}_m"].iloc[i], p[c], f"reference path point {i}.{c}")
     print(f"/reference_path: {len(points)} points, one row each")
 scene = rows.get("/scene")
-if scene:
+want = sum(len(e["cubes"]) for _, m, _ in scene for e in m["entities"]) if scene else 0
+if want:
     cubes = pq.read_table(pq_dir / "scene.entities.cubes.parquet").to_pandas()
-    want = sum(len(e["cubes"]) for _, m, _ in scene for e in m["entities"])
     if len(cubes) != want or "entities_id" not in cubes.columns or "size.x_m" not in cubes.columns:
         fail(f"/scene: {want} boxes, the long table has {len(cubes)} rows, columns {list(cubes.columns)}")
     print(f"/scene: {len(cubes)} boxes, one row each")

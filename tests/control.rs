@@ -760,10 +760,11 @@ fn long_noisy_run_stays_finite_and_on_track() {
                     && cmd.u_b.abs() <= 1.0
             );
             assert!(cp.u_a.is_finite() && cp.u_b.is_finite());
-            assert!(
-                c.telemetry().all_finite() && pid.telemetry().all_finite(),
-                "t = {t}"
-            );
+            // The PID has no funnel: its edges are absent (NaN), the rest finite.
+            let mut tp = pid.telemetry();
+            assert!(tp.funnel_upper_m.is_nan() && tp.funnel_lower_m.is_nan());
+            (tp.funnel_upper_m, tp.funnel_lower_m) = (0.0, 0.0);
+            assert!(c.telemetry().all_finite() && tp.all_finite(), "t = {t}");
             if t >= 100.0 {
                 last_cycle.push((rig.x() - r.position_m).abs());
             }

@@ -51,7 +51,10 @@ fn export(mcap: &Path) -> (PathBuf, PathBuf) {
             out.to_str().unwrap(),
         ]);
         assert_eq!(code, 0, "export --format {format} failed: {err}");
-        assert!(stdout.contains("control.boom."), "lists its tables: {stdout}");
+        assert!(
+            stdout.contains("control.boom."),
+            "lists its tables: {stdout}"
+        );
     }
     (pq, csv)
 }
@@ -100,7 +103,11 @@ fn commands(pq: &Path, joint: &str) -> Vec<(i64, f64, f64)> {
     let mut out = Vec::new();
     for batch in reader {
         let b = batch.unwrap();
-        let col = |n: &str| b.column_by_name(n).unwrap_or_else(|| panic!("column {n}")).clone();
+        let col = |n: &str| {
+            b.column_by_name(n)
+                .unwrap_or_else(|| panic!("column {n}"))
+                .clone()
+        };
         let t = col("log_time_ns");
         let t = t.as_any().downcast_ref::<Int64Array>().unwrap();
         let (ua, ub) = (col("u_a"), col("u_b"));
@@ -134,7 +141,10 @@ fn an_exported_run_replays_bit_for_bit_from_its_parquet() {
         .unwrap();
     let want: serde_json::Value = serde_json::from_slice(&metrics.data).unwrap();
     // The commands at every tick (100 Hz log = the control rate).
-    let set = vec!["duration=2".to_string(), "snapshots.times=[1.0]".to_string()];
+    let set = vec![
+        "duration=2".to_string(),
+        "snapshots.times=[1.0]".to_string(),
+    ];
     let loaded = load_scenario(&common::scenario("flat-ground.toml"), &set, Some("c1")).unwrap();
     let model = load_model(&loaded.mjcf_path).unwrap();
     let mut twin = Twin::new(&model, &loaded.scenario, "c1", "flat-ground.toml").unwrap();
@@ -164,11 +174,21 @@ fn an_exported_run_replays_bit_for_bit_from_its_parquet() {
     let got = serde_json::to_value(twin.metrics("flat-ground", 0.0)).unwrap();
     // C1's own telemetry (funnel counts, saturation) is not replayed.
     let strip = |mut v: serde_json::Value| {
-        for k in ["wall_s", "realtime_factor", "controller", "failure", "interrupted"] {
+        for k in [
+            "wall_s",
+            "realtime_factor",
+            "controller",
+            "failure",
+            "interrupted",
+        ] {
             v.as_object_mut().unwrap().remove(k);
         }
         for jm in v["joints"].as_object_mut().unwrap().values_mut() {
-            for k in ["funnel_violations", "saturated_time_s", "saturated_violations"] {
+            for k in [
+                "funnel_violations",
+                "saturated_time_s",
+                "saturated_violations",
+            ] {
                 jm.as_object_mut().unwrap().remove(k);
             }
         }
@@ -176,7 +196,10 @@ fn an_exported_run_replays_bit_for_bit_from_its_parquet() {
     };
     let (got, want) = (strip(got), strip(want));
     assert!(want["joints"]["boom"]["mae_deg"].as_f64().unwrap() > 0.0);
-    assert_eq!(got["joints"], want["joints"], "tracking replayed bit for bit");
+    assert_eq!(
+        got["joints"], want["joints"],
+        "tracking replayed bit for bit"
+    );
     assert_eq!(got["energy"], want["energy"], "energy replayed bit for bit");
     assert_eq!(got["actuators"], want["actuators"]);
 }

@@ -22,7 +22,7 @@ fn a_live_run_is_watched_over_websocket() {
             "127.0.0.1:0",
             "--realtime",
             "--set",
-            "duration=4",
+            "duration=6",
             "--set",
             "snapshots.times=[]",
         ])
@@ -34,7 +34,10 @@ fn a_live_run_is_watched_over_websocket() {
     let mut line = String::new();
     let url = loop {
         line.clear();
-        assert!(stderr.read_line(&mut line).unwrap() > 0, "no live address on stderr");
+        assert!(
+            stderr.read_line(&mut line).unwrap() > 0,
+            "no live address on stderr"
+        );
         if let Some(rest) = line.split("live view: ").nth(1) {
             break rest.split_whitespace().next().unwrap().to_string();
         }
@@ -52,8 +55,12 @@ fn a_live_run_is_watched_over_websocket() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(status.success(), "the run: {status}");
-    // --realtime: 4 simulated seconds take at least 4 s.
-    assert!(started.elapsed().as_secs_f64() >= 4.0, "{:?}", started.elapsed());
+    // --realtime: 6 simulated seconds take at least 6 s.
+    assert!(
+        started.elapsed().as_secs_f64() >= 6.0,
+        "{:?}",
+        started.elapsed()
+    );
     println!("{text}");
 }
 

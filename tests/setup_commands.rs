@@ -79,10 +79,19 @@ fn the_readme_has_two_setup_commands_and_ci_runs_only_them() {
     // The build needs MuJoCo, OSMesa and libclang (bindgen); both commands
     // install them, so the test command also works on its own.
     for pkg in ["libmujoco-dev", "libosmesa6-dev", "libclang-dev"] {
-        assert!(apt_packages(main_job).iter().any(|p| p == pkg), "main command lacks {pkg}");
-        assert!(apt_packages(tests).iter().any(|p| p == pkg), "test command lacks {pkg}");
+        assert!(
+            apt_packages(main_job).iter().any(|p| p == pkg),
+            "main command lacks {pkg}"
+        );
+        assert!(
+            apt_packages(tests).iter().any(|p| p == pkg),
+            "test command lacks {pkg}"
+        );
     }
-    assert!(main_job.contains("imstwin run scenarios/"), "the main command runs a shipped scenario");
+    assert!(
+        main_job.contains("imstwin run scenarios/"),
+        "the main command runs a shipped scenario"
+    );
     assert!(
         tests.contains("pip install -r tests/requirements.txt"),
         "the test command installs the test requirements: {tests}"
@@ -94,11 +103,25 @@ fn the_readme_has_two_setup_commands_and_ci_runs_only_them() {
     let ci = read(&root().join(".ci/run"));
     for (n, line) in ci.lines().enumerate() {
         let code = line.split('#').next().unwrap_or("");
-        for word in ["apt-get", "apt ", "pip install", "pip3", "dpkg -i", "cargo install"] {
-            assert!(!code.contains(word), ".ci/run:{}: installs on its own: {line}", n + 1);
+        for word in [
+            "apt-get",
+            "apt ",
+            "pip install",
+            "pip3",
+            "dpkg -i",
+            "cargo install",
+        ] {
+            assert!(
+                !code.contains(word),
+                ".ci/run:{}: installs on its own: {line}",
+                n + 1
+            );
         }
     }
-    assert!(ci.contains("README.md"), ".ci/run reads its commands from the README");
+    assert!(
+        ci.contains("README.md"),
+        ".ci/run reads its commands from the README"
+    );
 }
 
 #[test]
@@ -113,19 +136,31 @@ fn every_debian_package_a_test_asks_for_is_installed_by_the_test_command() {
                     if w.is_empty() {
                         break;
                     }
-                    asked.push((f.file_name().unwrap().to_string_lossy().to_string(), w.to_string()));
+                    asked.push((
+                        f.file_name().unwrap().to_string_lossy().to_string(),
+                        w.to_string(),
+                    ));
                 }
             }
         }
     }
     assert!(!asked.is_empty(), "the Slurm test names its packages");
     for (file, pkg) in asked {
-        assert!(installed.contains(&pkg), "tests/{file} needs Debian's {pkg}; the README's test command does not install it");
+        assert!(
+            installed.contains(&pkg),
+            "tests/{file} needs Debian's {pkg}; the README's test command does not install it"
+        );
     }
 }
 
 /// Import names whose distribution is named otherwise.
-const DISTRIBUTION_OF: &[(&str, &str)] = &[("yaml", "pyyaml"), ("PIL", "pillow")];
+const DISTRIBUTION_OF: &[(&str, &str)] = &[
+    ("yaml", "pyyaml"),
+    ("PIL", "pillow"),
+    ("google", "protobuf"),
+    ("mcap_protobuf", "mcap-protobuf-support"),
+    ("mcap_ros2", "mcap-ros2-support"),
+];
 
 #[test]
 fn every_python_module_a_test_imports_is_installed_by_the_test_command() {
@@ -152,7 +187,12 @@ fn every_python_module_a_test_imports_is_installed_by_the_test_command() {
     for line in read(&root.join("tests/requirements.txt")).lines() {
         let l = line.split('#').next().unwrap().trim();
         if !l.is_empty() {
-            provided.push(l.split(|c: char| "<>=!~[; ".contains(c)).next().unwrap().to_lowercase());
+            provided.push(
+                l.split(|c: char| "<>=!~[; ".contains(c))
+                    .next()
+                    .unwrap()
+                    .to_lowercase(),
+            );
         }
     }
     let pyproject = read(&root.join("python/pyproject.toml"));
@@ -161,7 +201,12 @@ fn every_python_module_a_test_imports_is_installed_by_the_test_command() {
         .find(|l| l.starts_with("dependencies"))
         .expect("python/pyproject.toml lists its dependencies");
     for part in deps.split('"').skip(1).step_by(2) {
-        provided.push(part.split(|c: char| "<>=!~[; ".contains(c)).next().unwrap().to_lowercase());
+        provided.push(
+            part.split(|c: char| "<>=!~[; ".contains(c))
+                .next()
+                .unwrap()
+                .to_lowercase(),
+        );
     }
 
     // Python's own parser collects the top-level names imported.
@@ -195,7 +240,12 @@ print('\n'.join(sorted(n for n in names if n not in std and n not in local)))
         .spawn()
         .expect("python3 must be installed");
     use std::io::Write;
-    child.stdin.take().unwrap().write_all(inline.as_bytes()).unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(inline.as_bytes())
+        .unwrap();
     let out = child.wait_with_output().unwrap();
     assert!(
         out.status.success(),

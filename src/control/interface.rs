@@ -256,7 +256,8 @@ pub struct Telemetry {
     /// force input: gravity, soil, friction, mass error; kinematic observer: the
     /// whole m_eq x2'). 0 for PID and open loop.
     pub load_force_estimate_n: f64,
-    /// Upper funnel edge `+delta_hi*F(t)` on e_y [m] (C2/PID: reported, not enforced).
+    /// Upper funnel edge `+delta_hi*F(t)` on e_y [m] (C2: reported, not
+    /// enforced; NaN, absent, for a controller without a funnel: PID).
     pub funnel_upper_m: f64,
     /// Lower funnel edge `-delta_lo*F(t)` on e_y [m] (negative).
     pub funnel_lower_m: f64,

@@ -257,8 +257,9 @@ impl JointController for PidController {
         self.tel = Telemetry {
             velocity_estimate_m_s: fin(self.vel),
             pressure_estimate_pa: fin(p_drive),
-            funnel_upper_m: 0.0,
-            funnel_lower_m: 0.0,
+            // No funnel: absent (NaN, logged as null), not a zero-width one.
+            funnel_upper_m: f64::NAN,
+            funnel_lower_m: f64::NAN,
             s1: fin(-e),
             mode: if u >= 0.0 { 1 } else { -1 },
             return_setpoint_pa: 0.0,

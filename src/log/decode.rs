@@ -174,7 +174,8 @@ impl ProtoSchema {
             let repeated = f.label() == Label::Repeated;
             let mut items = Vec::new();
             if wire == 2 && repeated && packable(f.r#type()) {
-                let len = prost::encoding::decode_varint(&mut data).map_err(|e| e.to_string())? as usize;
+                let len =
+                    prost::encoding::decode_varint(&mut data).map_err(|e| e.to_string())? as usize;
                 let (mut packed, rest) = data.split_at(len.min(data.len()));
                 data = rest;
                 while !packed.is_empty() {
@@ -220,7 +221,8 @@ impl ProtoSchema {
             *data = b;
             Ok(a.to_vec())
         };
-        let varint = |data: &mut &[u8]| prost::encoding::decode_varint(data).map_err(|e| e.to_string());
+        let varint =
+            |data: &mut &[u8]| prost::encoding::decode_varint(data).map_err(|e| e.to_string());
         Ok(match (f.r#type(), wire) {
             (Type::Double, 1) => {
                 let b = take(data, 8)?;
@@ -228,7 +230,9 @@ impl ProtoSchema {
             }
             (Type::Float, 5) => {
                 let b = take(data, 4)?;
-                float(f64::from(f32::from_le_bytes(b.try_into().unwrap_or([0; 4]))))
+                float(f64::from(f32::from_le_bytes(
+                    b.try_into().unwrap_or([0; 4]),
+                )))
             }
             (Type::Sint32 | Type::Sint64, 0) => {
                 let u = varint(data)?;
@@ -246,7 +250,9 @@ impl ProtoSchema {
             }
             (Type::Fixed32 | Type::Sfixed32, 5) => {
                 let b = take(data, 4)?;
-                Node::Int(i64::from(i32::from_le_bytes(b.try_into().unwrap_or([0; 4]))))
+                Node::Int(i64::from(i32::from_le_bytes(
+                    b.try_into().unwrap_or([0; 4]),
+                )))
             }
             (Type::String, 2) => {
                 let n = varint(data)? as usize;
@@ -390,7 +396,10 @@ impl Ros2Schema {
         if data[1] != 0x01 {
             return Err("only little-endian CDR is read".into());
         }
-        let mut r = CdrReader { data: &data[4..], pos: 0 };
+        let mut r = CdrReader {
+            data: &data[4..],
+            pos: 0,
+        };
         self.read_type(&self.root, &mut r)
     }
 

@@ -302,13 +302,15 @@ fn serve_client(
         }
         Ok(resp)
     };
-    let mut ws: WebSocket<TcpStream> = tungstenite::accept_hdr(stream, callback).map_err(|e| match e {
-        tungstenite::HandshakeError::Failure(e) => e,
-        tungstenite::HandshakeError::Interrupted(_) => {
-            tungstenite::Error::Io(std::io::Error::from(ErrorKind::WouldBlock))
-        }
-    })?;
-    ws.get_ref().set_read_timeout(Some(Duration::from_millis(10)))?;
+    let mut ws: WebSocket<TcpStream> =
+        tungstenite::accept_hdr(stream, callback).map_err(|e| match e {
+            tungstenite::HandshakeError::Failure(e) => e,
+            tungstenite::HandshakeError::Interrupted(_) => {
+                tungstenite::Error::Io(std::io::Error::from(ErrorKind::WouldBlock))
+            }
+        })?;
+    ws.get_ref()
+        .set_read_timeout(Some(Duration::from_millis(10)))?;
     let info = serde_json::json!({
         "op": "serverInfo",
         "name": format!("imstwin {}", env!("CARGO_PKG_VERSION")),

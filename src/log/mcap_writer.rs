@@ -83,12 +83,22 @@ impl McapLog {
     /// metadata record named [`METADATA_NAME`] holding `metadata`
     /// (scenario name, controller, git revision, ...).
     pub fn create(path: &Path, metadata: &BTreeMap<String, String>) -> Result<Self, LogError> {
+        Self::create_with_profile(path, metadata, "")
+    }
+
+    /// As [`McapLog::create`], with the header's `profile` (`ros2` for a
+    /// ROS 2 bag).
+    pub fn create_with_profile(
+        path: &Path,
+        metadata: &BTreeMap<String, String>,
+        profile: &str,
+    ) -> Result<Self, LogError> {
         let file = File::create(path).map_err(|source| LogError::Io {
             path: path.to_path_buf(),
             action: "creating the MCAP file",
             source,
         })?;
-        Self::with_sink(Box::new(file), path, metadata)
+        Self::with_sink_profile(Box::new(file), path, metadata, profile)
     }
 
     /// As [`McapLog::create`], into any sink; `path` only names it in
@@ -98,6 +108,16 @@ impl McapLog {
         sink: Box<dyn McapSink>,
         path: &Path,
         metadata: &BTreeMap<String, String>,
+    ) -> Result<Self, LogError> {
+        Self::with_sink_profile(sink, path, metadata, "")
+    }
+
+    /// As [`McapLog::with_sink`], with the header's `profile`.
+    pub fn with_sink_profile(
+        sink: Box<dyn McapSink>,
+        path: &Path,
+        metadata: &BTreeMap<String, String>,
+        profile: &str,
     ) -> Result<Self, LogError> {
         // Single-threaded compression: no hidden worker threads next to the
         // step loop (and rayon in parameter sweeps). Compressing a 60 s run
@@ -110,6 +130,7 @@ impl McapLog {
             .compression_level(1)
             .chunk_size(Some(CHUNK_SIZE_BYTES))
             .compression_threads(0)
+            .profile(profile)
             .library(concat!("imstwin/", env!("CARGO_PKG_VERSION")));
         let writer = options
             .create(BufWriter::new(sink))
@@ -175,7 +196,12 @@ impl McapLog {
     }
 
     /// Writes an encoded message on channel `ch` at `log_time_ns`.
-    pub fn write_bytes(&mut self, ch: ChannelId, log_time_ns: u64, data: &[u8]) -> Result<(), LogError> {
+    pub fn write_bytes(
+        &mut self,
+        ch: ChannelId,
+        log_time_ns: u64,
+        data: &[u8],
+    ) -> Result<(), LogError> {
         let Some(state) = self.channels.get_mut(&ch) else {
             return Err(LogError::UnknownChannel {
                 path: self.path.clone(),

@@ -18,9 +18,9 @@ pub mod encode;
 mod error;
 pub mod foxglove;
 pub mod live;
-pub mod sha256;
 mod mcap_writer;
 pub mod plot;
+pub mod sha256;
 pub mod urdf;
 mod writer_thread;
 

@@ -6,15 +6,14 @@
 //! [`Sample`] (at its own instant) and, once, its [`MachineInfo`]; nothing
 //! here reads MuJoCo. Every numeric field name carries its unit.
 
-use super::foxglove::{
-    cylinder_scene, path_scene, precision, round_decimals, round_scene_with,
-    work_scene, CompressedImage, CylinderDrawing, FrameTransform, FrameTransforms,
-    Log, LogLevel, Quaternion, RobotDescription, SceneUpdate, SoilDrawing, Timestamp, Vector3,
-};
 use super::encode::{self, Encoding, FlatField, FlatSchema, FlatValues, Kind, Msg};
+use super::foxglove::{
+    cylinder_scene, path_scene, precision, round_decimals, round_scene_with, work_scene,
+    CompressedImage, CylinderDrawing, FrameTransform, FrameTransforms, Log, LogLevel, Quaternion,
+    RobotDescription, SceneUpdate, SoilDrawing, Timestamp, Vector3,
+};
 use super::live::LiveHub;
 use super::mcap_writer::{ChannelId, McapLog, McapSink};
-use std::sync::Arc;
 use super::urdf::{body_pose_in_parent, urdf_from_bodies};
 use super::writer_thread::{Serve, WriterThread};
 use super::LogError;
@@ -24,6 +23,7 @@ use crate::sim::{EnergySample, JointSample, MachineInfo, Metrics, Sample, SceneS
 use serde::{Deserialize, Serialize, Serializer};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 const M3S_TO_LPM: f64 = 60_000.0;
 
@@ -499,6 +499,14 @@ impl FlatSchemas {
     }
 }
 
+/// The MCAP profile of a file in `encoding`: `ros2` for a ROS 2 bag.
+fn profile(encoding: Encoding) -> &'static str {
+    match encoding {
+        Encoding::Ros2 => "ros2",
+        _ => "",
+    }
+}
+
 /// Registers `topic` carrying `kind` in `encoding`.
 fn typed_channel(
     mcap: &mut McapLog,
@@ -620,7 +628,10 @@ fn run_metadata(
 ) -> BTreeMap<String, String> {
     let mut meta = BTreeMap::new();
     meta.insert("encoding".into(), encoding.name().to_string());
-    meta.insert("scenario_sha256".into(), super::sha256::hex(loaded.text.as_bytes()));
+    meta.insert(
+        "scenario_sha256".into(),
+        super::sha256::hex(loaded.text.as_bytes()),
+    );
     meta.insert("duration_s".into(), loaded.scenario.duration.to_string());
     meta.insert(
         "imstwin_version".into(),
@@ -654,7 +665,14 @@ impl Recorder {
         controller: &str,
         command_line: &str,
     ) -> Result<Recorder, LogError> {
-        Self::create_encoded(path, machine, loaded, controller, command_line, Encoding::Json)
+        Self::create_encoded(
+            path,
+            machine,
+            loaded,
+            controller,
+            command_line,
+            Encoding::Json,
+        )
     }
 
     /// As [`Recorder::create`] (which writes JSON), in `encoding`.
@@ -670,7 +688,14 @@ impl Recorder {
             encoding,
             live: None,
         };
-        Self::create_with_options(Some(path), machine, loaded, controller, command_line, &options)
+        Self::create_with_options(
+            Some(path),
+            machine,
+            loaded,
+            controller,
+            command_line,
+            &options,
+        )
     }
 
     /// A recorder as `options` say: the MCAP at `path` (`None`: no file,
@@ -687,11 +712,19 @@ impl Recorder {
         let mode = WriteMode::from_env()?;
         let meta = run_metadata(machine, loaded, controller, command_line, options.encoding);
         let (mcap, name) = match path {
-            Some(p) => (McapLog::create(p, &meta)?, p.to_path_buf()),
+            Some(p) => (
+                McapLog::create_with_profile(p, &meta, profile(options.encoding))?,
+                p.to_path_buf(),
+            ),
             None => {
                 let name = PathBuf::from("(live view)");
                 (
-                    McapLog::with_sink(Box::new(super::live::Discard::default()), &name, &meta)?,
+                    McapLog::with_sink_profile(
+                        Box::new(super::live::Discard::default()),
+                        &name,
+                        &meta,
+                        profile(options.encoding),
+                    )?,
                     name,
                 )
             }
@@ -710,7 +743,15 @@ impl Recorder {
     ) -> Result<Recorder, LogError> {
         let meta = run_metadata(machine, loaded, controller, command_line, Encoding::Json);
         let mcap = McapLog::create(path, &meta)?;
-        Self::start_with(mcap, path, machine, loaded, controller, mode, &LogOptions::default())
+        Self::start_with(
+            mcap,
+            path,
+            machine,
+            loaded,
+            controller,
+            mode,
+            &LogOptions::default(),
+        )
     }
 
     /// As [`Recorder::create_with`], into any sink; `path` only names it in
@@ -726,7 +767,15 @@ impl Recorder {
     ) -> Result<Recorder, LogError> {
         let meta = run_metadata(machine, loaded, controller, command_line, Encoding::Json);
         let mcap = McapLog::with_sink(sink, path, &meta)?;
-        Self::start_with(mcap, path, machine, loaded, controller, mode, &LogOptions::default())
+        Self::start_with(
+            mcap,
+            path,
+            machine,
+            loaded,
+            controller,
+            mode,
+            &LogOptions::default(),
+        )
     }
 
     fn start_with(
@@ -776,7 +825,13 @@ impl Recorder {
         let bodies = &machine.bodies;
         let urdf = urdf_from_bodies("excavator", bodies)?;
         let mut buf = Vec::with_capacity(4096);
-        let rd = typed_channel(&mut mcap, encoding, live.as_deref(), "/robot_description", &Kind::RobotDescription)?;
+        let rd = typed_channel(
+            &mut mcap,
+            encoding,
+            live.as_deref(),
+            "/robot_description",
+            &Kind::RobotDescription,
+        )?;
         write_msg(
             &mut mcap,
             encoding,
@@ -790,7 +845,13 @@ impl Recorder {
 
         // Welded bodies: their transform in the parent is the model's own
         // body_pos/body_quat, for the whole run.
-        let tf_static = typed_channel(&mut mcap, encoding, live.as_deref(), "/tf_static", &Kind::FrameTransforms)?;
+        let tf_static = typed_channel(
+            &mut mcap,
+            encoding,
+            live.as_deref(),
+            "/tf_static",
+            &Kind::FrameTransforms,
+        )?;
         let statics: Vec<FrameTransform> = (1..bodies.len())
             .filter(|&b| machine.body_fixed[b])
             .map(|b| {
@@ -817,8 +878,20 @@ impl Recorder {
         )?;
         messages += 1;
 
-        let tf = typed_channel(&mut mcap, encoding, live.as_deref(), "/tf", &Kind::FrameTransforms)?;
-        let joint_states = typed_channel(&mut mcap, encoding, live.as_deref(), "/joint_states", &Kind::JointState)?;
+        let tf = typed_channel(
+            &mut mcap,
+            encoding,
+            live.as_deref(),
+            "/tf",
+            &Kind::FrameTransforms,
+        )?;
+        let joint_states = typed_channel(
+            &mut mcap,
+            encoding,
+            live.as_deref(),
+            "/joint_states",
+            &Kind::JointState,
+        )?;
         let schemas = std::sync::Arc::new(FlatSchemas::new());
         let mut control = Vec::new();
         let mut hydraulics = Vec::new();
@@ -852,7 +925,13 @@ impl Recorder {
             "/energy",
             &Kind::Flat(schemas.energy.clone()),
         )?;
-        let snapshot = typed_channel(&mut mcap, encoding, live.as_deref(), "/snapshot", &Kind::CompressedImage)?;
+        let snapshot = typed_channel(
+            &mut mcap,
+            encoding,
+            live.as_deref(),
+            "/snapshot",
+            &Kind::CompressedImage,
+        )?;
         let log = typed_channel(&mut mcap, encoding, live.as_deref(), "/log", &Kind::Log)?;
 
         let sim = &loaded.scenario.sim;
@@ -987,7 +1066,13 @@ impl Recorder {
     /// cut, payload; when they change, at most [`SCENE_HZ`]) and
     /// `/reference_path` (the reference tip path, once, at t = 0). Call
     /// before the first [`Recorder::record`].
+    ///
+    /// In [`Encoding::Ros2`] the 3-D scene is left out: ROS 2 has no
+    /// standard message for it, and every channel of a ROS 2 bag is CDR.
     pub fn set_scene(&mut self, setup: SceneSetup) -> Result<(), LogError> {
+        if self.encoding == Encoding::Ros2 {
+            return Ok(());
+        }
         self.dispatch(Command::SetScene(Box::new(setup.clone())))?;
         self.scene = Some(LoopScene {
             setup,
@@ -1156,8 +1241,20 @@ impl Writer {
     }
 
     fn set_scene(&mut self, setup: SceneSetup) -> Result<(), LogError> {
-        let cylinders = typed_channel(&mut self.mcap, self.encoding, self.live.as_deref(), "/cylinders", &Kind::SceneUpdate)?;
-        let scene = typed_channel(&mut self.mcap, self.encoding, self.live.as_deref(), "/scene", &Kind::SceneUpdate)?;
+        let cylinders = typed_channel(
+            &mut self.mcap,
+            self.encoding,
+            self.live.as_deref(),
+            "/cylinders",
+            &Kind::SceneUpdate,
+        )?;
+        let scene = typed_channel(
+            &mut self.mcap,
+            self.encoding,
+            self.live.as_deref(),
+            "/scene",
+            &Kind::SceneUpdate,
+        )?;
         let path = typed_channel(
             &mut self.mcap,
             self.encoding,
@@ -1216,7 +1313,11 @@ impl Writer {
                 )
             })
             .collect();
-        self.put(self.ch.tf, ns(s.t_s), Msg::FrameTransforms(&FrameTransforms { transforms }))?;
+        self.put(
+            self.ch.tf,
+            ns(s.t_s),
+            Msg::FrameTransforms(&FrameTransforms { transforms }),
+        )?;
         if let Some(sc) = &self.scene {
             let drawings: Vec<CylinderDrawing> = sc
                 .setup
@@ -1278,13 +1379,22 @@ impl Writer {
     }
 
     /// The flat signal messages of `s`.
-    fn write_flat(&mut self, s: &Sample, schemas: &FlatSchemas, time_ns: u64) -> Result<(), LogError> {
+    fn write_flat(
+        &mut self,
+        s: &Sample,
+        schemas: &FlatSchemas,
+        time_ns: u64,
+    ) -> Result<(), LogError> {
         let t = s.t_s;
         for (k, j) in s.joints.iter().enumerate() {
             let m = ControlMsg::from_sample(t, j);
             self.put(self.ch.control[k], time_ns, Msg::Flat(&schemas.control, &m))?;
             let m = HydraulicsMsg::from_sample(t, j);
-            self.put(self.ch.hydraulics[k], time_ns, Msg::Flat(&schemas.hydraulics, &m))?;
+            self.put(
+                self.ch.hydraulics[k],
+                time_ns,
+                Msg::Flat(&schemas.hydraulics, &m),
+            )?;
         }
         let m = SupplyMsg::from_sample(s);
         self.put(self.ch.supply, time_ns, Msg::Flat(&schemas.supply, &m))

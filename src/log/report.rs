@@ -119,15 +119,30 @@ pub fn plots(
             &series,
             (1200, 600),
         )?;
-        // Error against the funnel, one panel per controller.
+        // Error against the funnel, one panel per controller, then every
+        // controller's error together (the paper's Figures 7-8). The funnel
+        // starts wide (~100 mm) and closes to a bound of about a
+        // millimetre: drawn clipped to FUNNEL_CLIP times its steady bound,
+        // so the axis is the error's.
+        let clipped: Vec<(Vec<f64>, Vec<f64>)> = traces
+            .iter()
+            .map(|(_, tr)| {
+                let jt = &tr.joints[j];
+                (
+                    clip_funnel(&jt.funnel_upper_mm),
+                    clip_funnel(&jt.funnel_lower_mm),
+                )
+            })
+            .collect();
         let names: Vec<String> = traces
             .iter()
-            .map(|(c, _)| format!("{c}: piston error"))
+            .map(|(c, _)| format!("{c}: piston error (true - reference; funnel clipped at {FUNNEL_CLIP}x its steady bound)"))
             .collect();
-        let panels: Vec<Panel> = traces
+        let mut panels: Vec<Panel> = traces
             .iter()
             .zip(&names)
-            .map(|((_, tr), title)| {
+            .zip(&clipped)
+            .map(|(((_, tr), title), (upper, lower))| {
                 let jt = &tr.joints[j];
                 let mut series = vec![Series {
                     name: "error",
@@ -135,18 +150,23 @@ pub fn plots(
                     ys: &jt.error_mm,
                     dashed: false,
                 }];
-                // Controllers without a funnel (PID, open loop) report zeros.
-                if jt.funnel_upper_mm.iter().any(|v| *v != 0.0) {
+                // Controllers without a funnel (PID) report none (NaN);
+                // open loop reports zeros.
+                if jt
+                    .funnel_upper_mm
+                    .iter()
+                    .any(|v| v.is_finite() && *v != 0.0)
+                {
                     series.push(Series {
                         name: "funnel upper",
                         xs: &tr.t,
-                        ys: &jt.funnel_upper_mm,
+                        ys: upper,
                         dashed: true,
                     });
                     series.push(Series {
                         name: "funnel lower",
                         xs: &tr.t,
-                        ys: &jt.funnel_lower_mm,
+                        ys: lower,
                         dashed: true,
                     });
                 }
@@ -157,6 +177,19 @@ pub fn plots(
                 }
             })
             .collect();
+        panels.push(Panel {
+            title: "every controller's piston error",
+            y_label: "error [mm]",
+            series: traces
+                .iter()
+                .map(|(c, tr)| Series {
+                    name: c,
+                    xs: &tr.t,
+                    ys: &tr.joints[j].error_mm,
+                    dashed: false,
+                })
+                .collect(),
+        });
         stacked_line_plots(
             &dir.join(format!("error_funnel_{joint}.png")),
             &format!("{joint}: tracking error and funnel"),
@@ -240,6 +273,28 @@ pub fn plots(
         &terms,
         (1000, 700),
     )
+}
+
+/// How far the funnel is drawn: this many times its steady bound (its
+/// last value), enough to show it close in on the error.
+pub const FUNNEL_CLIP: f64 = 4.0;
+
+/// A funnel edge clipped to [`FUNNEL_CLIP`] times its last finite value
+/// (its steady bound), NaN kept.
+pub fn clip_funnel(edge: &[f64]) -> Vec<f64> {
+    let Some(last) = edge.iter().rev().find(|v| v.is_finite()).copied() else {
+        return edge.to_vec();
+    };
+    let bound = FUNNEL_CLIP * last.abs();
+    edge.iter()
+        .map(|v| {
+            if v.is_finite() {
+                v.clamp(-bound, bound)
+            } else {
+                *v
+            }
+        })
+        .collect()
 }
 
 /// The paper's Table 1 (flat ground), per joint and controller: MAE [deg],

@@ -69,9 +69,11 @@ pub struct Twin {
 }
 
 impl Twin {
-    /// Simulated time [s] (the end of the last step).
+    /// Simulated time [s] (the end of the last step): steps taken times the
+    /// step, not MuJoCo's accumulated `time` (which drifts by an ulp a
+    /// step: 11.999999999998789 after 12 s at 1 ms).
     pub fn time(&self) -> f64 {
-        self.data.time()
+        self.step_index as f64 * self.dt
     }
     pub fn data(&self) -> &Data<'static> {
         &self.data
@@ -115,7 +117,7 @@ impl Twin {
                 "step: a step begun by begin_tick waits for apply_commands".into(),
             ));
         }
-        let t = self.data.time();
+        let t = self.time();
 
         // 1.-3. The payload, mj_step1 and the reference at t.
         self.begin_step(t)?;
@@ -160,7 +162,7 @@ impl Twin {
                 "begin_tick: the step begun at this tick waits for apply_commands".into(),
             ));
         }
-        let t = self.data.time();
+        let t = self.time();
         self.begin_step(t)?;
         self.sense(t);
         let energy = self.step_index.is_multiple_of(self.energy_every);
@@ -185,7 +187,7 @@ impl Twin {
         for j in 0..n {
             self.actuate(j, commands[j], telemetry[j]);
         }
-        let t = self.data.time();
+        let t = self.time();
         self.finish_step(t, true)
     }
 
@@ -276,7 +278,7 @@ impl Twin {
                 |j| joints[j].ids.dof,
             )
             .map_err(|k| Error::Numerical {
-                time: self.data.time(),
+                time: self.time(),
                 message: format!("joint velocity of dof {k} is not finite"),
             })?;
         self.step_index += 1;
@@ -288,7 +290,7 @@ impl Twin {
     /// values stay. For the logs' last record; the metrics have counted
     /// every step already.
     pub fn final_sample(&mut self) -> Result<&Sample> {
-        let t = self.data.time();
+        let t = self.time();
         self.data
             .forward()
             .map_err(|e| self.numerical(format!("MuJoCo: {e}")))?;
@@ -324,7 +326,7 @@ impl Twin {
 
     fn numerical(&self, message: String) -> Error {
         Error::Numerical {
-            time: self.data.time(),
+            time: self.time(),
             message,
         }
     }
@@ -539,7 +541,7 @@ impl Twin {
         let mechanical = self
             .ledger
             .metrics(energy_of(&self.data), ledger.useful_work_j);
-        let duration = self.data.time();
+        let duration = self.time();
         Metrics {
             scenario: scenario_name.to_string(),
             controller: self.controller_name.clone(),

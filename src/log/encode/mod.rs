@@ -1,12 +1,13 @@
 //! How a run's messages are written on the wire: one [`Encoding`] per
 //! file, every channel in it.
 //!
-//! - [`Encoding::Protobuf`] (the CLI's default): Foxglove's own protobuf
+//! - [`Encoding::Protobuf`]: Foxglove's own protobuf
 //!   schemas for the `foxglove.*` channels (the `foxglove` crate's
 //!   messages and descriptors), protobuf schemas of the twin's own messages
 //!   (`imstwin.Control`, ...; [`protobuf`]) for the rest.
-//! - [`Encoding::Json`]: JSON messages with JSON Schemas (the shapes of
-//!   [`foxglove`](super::foxglove)); readable as text.
+//! - [`Encoding::Json`] (the CLI's and the library's default, which the
+//!   tests and the Python package read as JSON): JSON messages with JSON
+//!   Schemas (the shapes of [`foxglove`](super::foxglove)); readable as text.
 //! - [`Encoding::Ros2`]: the standard ROS 2 messages in CDR with `ros2msg`
 //!   schemas (`sensor_msgs/msg/JointState`, `tf2_msgs/msg/TFMessage`,
 //!   `std_msgs/msg/String`, `sensor_msgs/msg/CompressedImage`,

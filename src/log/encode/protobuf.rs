@@ -36,7 +36,13 @@ fn foxglove_schema(s: Option<foxglove::Schema>) -> SchemaSpec {
     }
 }
 
-fn field(name: &str, number: i32, label: Label, ty: Type, type_name: Option<&str>) -> FieldDescriptorProto {
+fn field(
+    name: &str,
+    number: i32,
+    label: Label,
+    ty: Type,
+    type_name: Option<&str>,
+) -> FieldDescriptorProto {
     FieldDescriptorProto {
         name: Some(name.to_string()),
         number: Some(number),
@@ -91,7 +97,11 @@ pub fn flat_descriptor(f: &FlatSchema) -> Vec<u8> {
         .iter()
         .enumerate()
         .map(|(k, x)| {
-            let ty = if x.integer { Type::Sint64 } else { Type::Double };
+            let ty = if x.integer {
+                Type::Sint64
+            } else {
+                Type::Double
+            };
             field(x.name, k as i32 + 1, Label::Optional, ty, None)
         })
         .collect();
@@ -115,8 +125,7 @@ pub fn schema(kind: &Kind) -> SchemaSpec {
             ),
         ),
         Kind::JointState => {
-            let repeated_double =
-                |n: &str, k| field(n, k, Label::Repeated, Type::Double, None);
+            let repeated_double = |n: &str, k| field(n, k, Label::Repeated, Type::Double, None);
             own(
                 "imstwin.JointState",
                 descriptor_set(
@@ -132,14 +141,26 @@ pub fn schema(kind: &Kind) -> SchemaSpec {
                         message(
                             "Header",
                             vec![
-                                field("stamp", 1, Label::Optional, Type::Message, Some(".imstwin.Time")),
+                                field(
+                                    "stamp",
+                                    1,
+                                    Label::Optional,
+                                    Type::Message,
+                                    Some(".imstwin.Time"),
+                                ),
                                 field("frame_id", 2, Label::Optional, Type::String, None),
                             ],
                         ),
                         message(
                             "JointState",
                             vec![
-                                field("header", 1, Label::Optional, Type::Message, Some(".imstwin.Header")),
+                                field(
+                                    "header",
+                                    1,
+                                    Label::Optional,
+                                    Type::Message,
+                                    Some(".imstwin.Header"),
+                                ),
                                 field("name", 2, Label::Repeated, Type::String, None),
                                 repeated_double("position", 3),
                                 repeated_double("velocity", 4),
@@ -324,6 +345,7 @@ fn put_packed(tag: u32, xs: &[f64], out: &mut Vec<u8>) {
 pub fn encode_flat(schema: &FlatSchema, values: &[f64], out: &mut Vec<u8>) {
     for (k, (f, &x)) in schema.fields.iter().zip(values).enumerate() {
         let tag = k as u32 + 1;
+        let x = f.decimals.map_or(x, |d| super::round_binary(x, d));
         if f.integer {
             if x.is_finite() && x != 0.0 {
                 encode_key(tag, WireType::Varint, out);
@@ -367,21 +389,27 @@ pub fn encode(msg: Msg<'_>, out: &mut Vec<u8>) -> Result<(), String> {
         Msg::SceneUpdate(m) => {
             prost::Message::encode(&scene_update(m), out).map_err(|e| e.to_string())?
         }
-        Msg::CompressedImage(m) => prost::Message::encode(&pb::CompressedImage {
-            timestamp: ts(m.timestamp),
-            frame_id: m.frame_id.clone(),
-            data: m.data.clone().into(),
-            format: m.format.clone(),
-        }, out)
+        Msg::CompressedImage(m) => prost::Message::encode(
+            &pb::CompressedImage {
+                timestamp: ts(m.timestamp),
+                frame_id: m.frame_id.clone(),
+                data: m.data.clone().into(),
+                format: m.format.clone(),
+            },
+            out,
+        )
         .map_err(|e| e.to_string())?,
-        Msg::Log(m) => prost::Message::encode(&pb::Log {
-            timestamp: ts(m.timestamp),
-            level: m.level as i32,
-            message: m.message.clone(),
-            name: m.name.clone(),
-            file: m.file.clone(),
-            line: m.line,
-        }, out)
+        Msg::Log(m) => prost::Message::encode(
+            &pb::Log {
+                timestamp: ts(m.timestamp),
+                level: m.level as i32,
+                message: m.message.clone(),
+                name: m.name.clone(),
+                file: m.file.clone(),
+                line: m.line,
+            },
+            out,
+        )
         .map_err(|e| e.to_string())?,
     }
     Ok(())

@@ -42,7 +42,13 @@ fn definition(main: &str, deps: &[(&str, &str)]) -> String {
 pub fn flat_definition(f: &FlatSchema) -> String {
     f.fields
         .iter()
-        .map(|x| format!("{} {}\n", if x.integer { "int64" } else { "float64" }, x.name))
+        .map(|x| {
+            format!(
+                "{} {}\n",
+                if x.integer { "int64" } else { "float64" },
+                x.name
+            )
+        })
         .collect()
 }
 
@@ -208,6 +214,7 @@ pub fn encode(msg: Msg<'_>, out: &mut Vec<u8>) -> Result<(), String> {
         }
         Msg::Flat(schema, m) => {
             for (f, x) in schema.fields.iter().zip(m.flat_values()) {
+                let x = f.decimals.map_or(x, |d| super::round_binary(x, d));
                 if f.integer {
                     // No NaN in an integer: a count that is not there is 0.
                     c.i64(if x.is_finite() { x as i64 } else { 0 });
