@@ -21,6 +21,8 @@ fn a_live_run_is_watched_over_websocket() {
             "--live",
             "127.0.0.1:0",
             "--realtime",
+            "--encoding",
+            "protobuf",
             "--set",
             "duration=6",
             "--set",
@@ -76,6 +78,8 @@ fn a_taken_port_is_bad_input() {
         &addr,
         "--set",
         "duration=0.1",
+        "--set",
+        "snapshots.times=[]",
     ]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains(&addr), "names the address: {err}");
