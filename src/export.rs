@@ -424,7 +424,7 @@ pub fn tables(bytes: &[u8], name: &str) -> Result<Export> {
             message.map_err(|e| bad_input(format!("not an MCAP file, or a damaged one: {e}")))?;
         let ch = &message.channel;
         let topic = ch.topic.clone();
-        if !decoders.contains_key(&ch.id) {
+        if let std::collections::btree_map::Entry::Vacant(slot) = decoders.entry(ch.id) {
             let schema = ch.schema.as_ref();
             let dec = Decoder::new(
                 &ch.message_encoding,
@@ -438,16 +438,13 @@ pub fn tables(bytes: &[u8], name: &str) -> Result<Export> {
                 }
             }
             let schema_name = schema.map(|s| s.name.clone()).unwrap_or_default();
-            decoders.insert(
-                ch.id,
-                (
-                    dec,
-                    Naming {
-                        schema: schema_name.clone(),
-                        json_units,
-                    },
-                ),
-            );
+            slot.insert((
+                dec,
+                Naming {
+                    schema: schema_name.clone(),
+                    json_units,
+                },
+            ));
             let t = out.entry(table_name(&topic)).or_default();
             t.source.insert("channel".into(), topic.clone());
             t.source.insert("schema".into(), schema_name);

@@ -9,7 +9,11 @@ use imstwin::sim::Twin;
 
 #[test]
 fn times_are_steps_times_the_step() {
-    let m = common::run_metrics("flat-ground.toml", &["duration=3", "snapshots.times=[]"], Some("pid"));
+    let m = common::run_metrics(
+        "flat-ground.toml",
+        &["duration=3", "snapshots.times=[]"],
+        Some("pid"),
+    );
     assert_eq!(m.duration_s, 3.0, "duration_s {:?}", m.duration_s);
     let loaded = load_scenario(&common::scenario("flat-ground.toml"), &[], None).unwrap();
     let model = load_model(&loaded.mjcf_path).unwrap();

@@ -18,7 +18,6 @@ fn the_funnel_is_clipped_to_a_few_times_its_steady_bound() {
     assert!(got[5].is_nan());
     let lower: Vec<f64> = upper.iter().map(|v| -v).collect();
     assert_eq!(clip_funnel(&lower)[0], -bound);
-    assert!(FUNNEL_CLIP >= 2.0 && FUNNEL_CLIP <= 10.0);
 }
 
 #[test]

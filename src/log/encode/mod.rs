@@ -38,9 +38,9 @@ use std::borrow::Cow;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Encoding {
     /// Protobuf (Foxglove's schemas for the `foxglove.*` channels).
-    #[default]
     Protobuf,
-    /// JSON with JSON Schemas.
+    /// JSON with JSON Schemas (the default).
+    #[default]
     Json,
     /// ROS 2 CDR with `ros2msg` schemas.
     Ros2,
@@ -232,7 +232,7 @@ mod tests {
     fn binary_rounding_is_within_half_the_decimal_step_and_short() {
         for d in 0..7u32 {
             let step = 10f64.powi(-(d as i32));
-            let mut x = 0.318_309_886_f64;
+            let mut x = 0.271_828_f64;
             for k in 0..500 {
                 x = (x * 7919.0 + 0.2713).fract();
                 let v = (x - 0.5) * 10f64.powi((k % 7) - 2);

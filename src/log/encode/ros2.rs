@@ -126,7 +126,7 @@ impl<'a> Cdr<'a> {
         Cdr { out }
     }
     fn align(&mut self, n: usize) {
-        while (self.out.len() - 4) % n != 0 {
+        while !(self.out.len() - 4).is_multiple_of(n) {
             self.out.push(0);
         }
     }
