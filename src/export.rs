@@ -583,13 +583,40 @@ fn read_metadata(bytes: &[u8]) -> BTreeMap<String, String> {
 /// Writes the tables of `mcap_path` into `out_dir` (created); returns the
 /// files written, in name order.
 pub fn export(mcap_path: &Path, format: Format, out_dir: &Path) -> Result<Vec<PathBuf>> {
-    let bad_input = |what: String| Error::Usage(format!("{}: {what}", mcap_path.display()));
-    let bytes = std::fs::read(mcap_path).map_err(|e| bad_input(format!("cannot read: {e}")))?;
+    // --out is a folder (or will be one): found before the MCAP is read.
+    if let Ok(m) = std::fs::metadata(out_dir) {
+        if !m.is_dir() {
+            return Err(Error::Usage(format!(
+                "--out {}: is {}, not a folder: export writes one table per channel into a folder",
+                out_dir.display(),
+                crate::input::kind_of(&m.file_type())
+            )));
+        }
+    }
+    let bytes = crate::input::read(mcap_path, crate::input::MAX_MCAP_BYTES)?;
     let export = tables(&bytes, &mcap_path.display().to_string())?;
+    // Every table against the input (an MCAP named like a table in the
+    // folder) and each other, locked, before any is written.
+    let paths: Vec<(String, PathBuf)> = export
+        .tables
+        .keys()
+        .map(|name| {
+            (
+                format!("table {name}"),
+                out_dir.join(format!("{name}.{}", format.extension())),
+            )
+        })
+        .collect();
+    let mut inputs = crate::input::Inputs::new();
+    inputs.add("the MCAP", mcap_path);
     std::fs::create_dir_all(out_dir).map_err(|e| Error::output(out_dir, e))?;
+    let outputs: Vec<(&str, &Path)> = paths
+        .iter()
+        .map(|(w, p)| (w.as_str(), p.as_path()))
+        .collect();
+    let _plan = crate::output::plan(&inputs, &outputs, &crate::app::command_line())?;
     let mut written = Vec::new();
-    for (name, table) in &export.tables {
-        let path = out_dir.join(format!("{name}.{}", format.extension()));
+    for (table, (_, path)) in export.tables.values().zip(paths) {
         match format {
             Format::Parquet => write_parquet(&path, table, &export.metadata)?,
             Format::Csv => write_csv(&path, table)?,
@@ -726,7 +753,8 @@ fn write_parquet(path: &Path, table: &Table, meta: &BTreeMap<String, String>) ->
             .set_dictionary_enabled(false)
             .set_statistics_enabled(EnabledStatistics::None);
     }
-    let file = std::fs::File::create(path).map_err(|e| Error::output(path, e))?;
+    let mut out = crate::output::AtomicFile::create(path)?;
+    let file = out.file().try_clone().map_err(|e| Error::output(path, e))?;
     let options = ArrowWriterOptions::new()
         .with_properties(props.build())
         .with_skip_arrow_metadata(small);
@@ -734,6 +762,7 @@ fn write_parquet(path: &Path, table: &Table, meta: &BTreeMap<String, String>) ->
         .map_err(|e| Error::output(path, e))?;
     writer.write(&batch).map_err(|e| Error::output(path, e))?;
     writer.close().map_err(|e| Error::output(path, e))?;
+    out.commit()?;
     Ok(())
 }
 
@@ -741,8 +770,8 @@ fn write_parquet(path: &Path, table: &Table, meta: &BTreeMap<String, String>) ->
 /// breaks quoted; null as an empty field; floats as the shortest text that
 /// reads back to the same double.
 fn write_csv(path: &Path, table: &Table) -> Result<()> {
-    let file = std::fs::File::create(path).map_err(|e| Error::output(path, e))?;
-    let mut w = std::io::BufWriter::new(file);
+    let mut out = crate::output::AtomicFile::create(path)?;
+    let mut w = std::io::BufWriter::new(out.file());
     let quote = |s: &str| {
         if s.contains([',', '"', '\n', '\r']) {
             format!("\"{}\"", s.replace('"', "\"\""))
@@ -762,5 +791,7 @@ fn write_csv(path: &Path, table: &Table) -> Result<()> {
             .collect();
         writeln!(w, "{}", line.join(",")).map_err(|e| Error::output(path, e))?;
     }
-    w.flush().map_err(|e| Error::output(path, e))
+    w.flush().map_err(|e| Error::output(path, e))?;
+    drop(w);
+    out.commit().map(|_| ())
 }

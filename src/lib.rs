@@ -14,14 +14,22 @@
 
 pub mod app;
 pub mod control;
+pub mod decimal;
+pub mod description;
+pub mod drawing;
 pub mod error;
 // export: MCAP -> Parquet/CSV tables (engineer LOG).
 pub mod export;
 pub mod hydraulics;
+pub mod identity;
+pub mod input;
 pub mod log;
 pub mod mujoco;
+pub mod numbers;
 pub mod output;
 pub mod perf;
+pub mod registry;
+pub mod run;
 pub mod scenario;
 pub mod sim;
 pub mod stats; // paired multi-seed statistics

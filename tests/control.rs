@@ -732,7 +732,12 @@ fn long_noisy_run_stays_finite_and_on_track() {
         JointProfile::MinimumJerk,
     )
     .unwrap();
-    for variant in [Variant::C1, Variant::C2Matched, Variant::C2] {
+    for variant in [
+        Variant::C1,
+        Variant::C2Matched,
+        Variant::C2,
+        Variant::C2Literal,
+    ] {
         let mut c = C1Controller::new(&params, &nom, DT, variant).unwrap();
         let mut pid = PidController::new(&PidParams::default(), &nom, DT).unwrap();
         let mut rig = HydRig::new(&cfg);
@@ -778,7 +783,7 @@ fn long_noisy_run_stays_finite_and_on_track() {
         );
         // The literal C2's loop is r0 (~640 1/m here) times weaker in step 1:
         // it tracks, but only to about a millimetre (measured 0.95 mm).
-        let bound = if variant == Variant::C2 {
+        let bound = if variant == Variant::C2Literal {
             2.0e-3
         } else {
             0.2e-3
@@ -1242,7 +1247,7 @@ fn literal_and_matched_c2_differ_by_r0_in_step_1_and_the_fuzzy_drive() {
         position_m: 0.15,
         ..Reference::default()
     };
-    let mut lit = C1Controller::new(&p, &nom, DT, Variant::C2).unwrap();
+    let mut lit = C1Controller::new(&p, &nom, DT, Variant::C2Literal).unwrap();
     let mut mat = C1Controller::new(&p, &nom, DT, Variant::C2Matched).unwrap();
     for k in 0..5 {
         let m = meas(k as f64 * DT, 0.153);
@@ -1261,8 +1266,70 @@ fn literal_and_matched_c2_differ_by_r0_in_step_1_and_the_fuzzy_drive() {
         // Matched: near zero error the feedback is C1's linear c1 e.
         assert!(rel(b.feedback_m_s, p.c1 * 0.003) < 1e-12);
     }
-    assert_eq!(lit.name(), "c2");
+    assert_eq!(lit.name(), "c2-literal");
     assert_eq!(mat.name(), "c2-matched");
+}
+
+#[test]
+fn paper_c2_closes_step_1_on_the_plain_error_with_the_constant_gain_c1() {
+    // The paper's C2 is C1 with the prescribed-performance transformation
+    // taken out: s1 = e [m] and step 1 on it with no funnel-dependent
+    // normaliser, so its position gain is c1 + X^2/eps (the robust term's
+    // slope, its smooth sign being 0.2 m wide on metres) at every time. The
+    // literal reading keeps C1's 1/r0(t): its gain falls with the funnel,
+    // from c1 / r0(0) to c1 / r0(inf) (0.49 and 0.005 1/s on the paper's
+    // funnel, F from 1 m to 0.01 m).
+    let nom = HydRig::nominal(&HydRigConfig::default());
+    let p = C1Params {
+        ppc_error_source: ErrorSource::Measured,
+        l0_m: AutoOr::Value(1.0),
+        l_inf_m: 0.01,
+        fuzzy_enabled: false,
+        ..C1Params::default()
+    };
+    let r = Reference {
+        position_m: 0.15,
+        ..Reference::default()
+    };
+    let e = 0.5e-3;
+    let gain = p.c1 + p.robust_gain * p.robust_gain / p.smooth_eps;
+    for t_probe in [0.0f64, 12.0] {
+        let mut paper = C1Controller::new(&p, &nom, DT, Variant::C2).unwrap();
+        let mut lit = C1Controller::new(&p, &nom, DT, Variant::C2Literal).unwrap();
+        // Start at rest on the reference, then the probe error at t_probe.
+        for m in [meas(0.0, 0.15), meas(t_probe.max(DT), 0.15 + e)] {
+            paper.update(&m, &r);
+            lit.update(&m, &r);
+        }
+        let (a, b) = (paper.step1(), lit.step1());
+        assert_eq!(a.normaliser_per_m, 1.0);
+        assert_eq!(a.barrier_gain, 1.0);
+        let rho = |s1: f64| {
+            s1 * p.robust_gain.powi(2)
+                / (s1 * s1 * p.robust_gain.powi(2) + p.smooth_eps.powi(2)).sqrt()
+        };
+        assert!((a.feedback_m_s - p.c1 * e).abs() < 1e-15, "{a:?}");
+        assert!((a.robust_m_s - rho(e)).abs() < 1e-15, "{a:?}");
+        // (the smooth sign is linear to 3e-6 at 0.5 mm of a 0.2 m width)
+        assert!(((a.feedback_m_s + a.robust_m_s) / e - gain).abs() < 1e-5 * gain);
+        assert!((a.velocity_feedback_m_s + p.c1 * e + rho(e)).abs() < 1e-12);
+        // The literal C2: the same s1 under 1/r0(t).
+        let f =
+            (p.l0_m.resolve(|| 0.0) - p.l_inf_m) * (-p.kappa * t_probe.max(DT)).exp() + p.l_inf_m;
+        let r0 = (1.0 / p.delta_lo + 1.0 / p.delta_hi) / (2.0 * f);
+        assert!((b.normaliser_per_m - r0).abs() < 1e-9 * r0);
+        assert!((b.feedback_m_s - p.c1 * e / r0).abs() < 1e-12);
+    }
+    assert_eq!(
+        C1Controller::named("c2", &p, &nom, DT).unwrap().name(),
+        "c2"
+    );
+    assert_eq!(
+        C1Controller::named("c2-literal", &p, &nom, DT)
+            .unwrap()
+            .name(),
+        "c2-literal"
+    );
 }
 
 #[test]
@@ -1368,25 +1435,55 @@ fn saturation_keeps_c1_finite_inside_a_relaxed_funnel_and_no_worse_than_matched_
     );
     assert_eq!(tel.numeric_resets, 0);
     // The observer's error (what the funnel constrains) inside the funnel as
-    // relaxed, at every tick; the relaxed funnel wider than the nominal F(t).
+    // relaxed, `delta (F + R)`, at every tick: the barrier never acts on an
+    // error beyond its edge. The violations are counted against the
+    // prescribed F(t) itself (the telemetry's edges, before any relaxation):
+    // recount them here from the error and those edges, tick by tick.
     let f = c1.funnel();
-    let mut relaxed = 0;
+    let p_ = &p;
+    let (mut outside_prescribed, mut relaxed_ticks, mut max_r) = (0u64, 0u64, 0.0f64);
     for k in &log {
         assert!(k.tel.all_finite(), "t = {}", k.t);
         let e = k.tel.position_estimate_m - k.r.position_m;
+        let r = k.tel.funnel_relaxation_m;
         assert!(
-            e > k.tel.funnel_lower_m && e < k.tel.funnel_upper_m,
-            "t = {}: error {e} outside [{}, {}]",
+            (k.tel.funnel_upper_m - f.upper(k.t)).abs() < 1e-12,
+            "t = {}: reported edge {} is not the prescribed {}",
             k.t,
-            k.tel.funnel_lower_m,
-            k.tel.funnel_upper_m
+            k.tel.funnel_upper_m,
+            f.upper(k.t)
         );
-        if k.tel.funnel_upper_m > 1.001 * f.upper(k.t) {
-            relaxed += 1;
+        let (lo, hi) = (
+            k.tel.funnel_lower_m - p_.delta_lo * r,
+            k.tel.funnel_upper_m + p_.delta_hi * r,
+        );
+        assert!(
+            e > lo && e < hi,
+            "t = {}: error {e} outside the relaxed [{lo}, {hi}]",
+            k.t
+        );
+        if e >= k.tel.funnel_upper_m || e <= k.tel.funnel_lower_m {
+            outside_prescribed += 1;
         }
+        if r > 0.0 {
+            relaxed_ticks += 1;
+        }
+        max_r = max_r.max(r);
     }
-    assert!(relaxed > 0, "the funnel was never relaxed");
-    assert_eq!(tel.funnel_violations, 0);
+    println!(
+        "fast path: {outside_prescribed} ticks outside F(t), relaxed {:.2} s, largest relaxation {:.1} mm",
+        tel.relaxed_time_s,
+        tel.max_funnel_relaxation_m * 1e3
+    );
+    assert!(relaxed_ticks > 0, "the funnel was never relaxed");
+    // The saturated error leaves the prescribed funnel: counted, every tick.
+    assert!(outside_prescribed > 10);
+    assert_eq!(tel.funnel_violations, outside_prescribed);
+    assert!(tel.saturated_violations > 0 && tel.saturated_violations <= tel.funnel_violations);
+    // Nothing outside the relaxed funnel, and the relaxation reported apart.
+    assert_eq!(tel.relaxed_funnel_violations, 0);
+    assert!((tel.relaxed_time_s - relaxed_ticks as f64 * DT).abs() < 1e-9);
+    assert_eq!(tel.max_funnel_relaxation_m, max_r);
     // Without the handling the saturated error runs out of the fixed funnel.
     let mut raw = C1Controller::c1(
         &C1Params {

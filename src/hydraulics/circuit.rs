@@ -14,7 +14,8 @@
 //!
 //! `Q_leak = c_leak (p_A - p_B)`, `Q_in = orifice(K_v a_in, p_s - p)`,
 //! `Q_out = orifice(K_v a_out, p - p_T)`. (`A v` is applied as `dV/h` of the
-//! clamped positions, so no displacement flow is booked past an end stop.)
+//! positions; past an end stop the volume follows the piston,
+//! `CylinderParams::volumes_m3`.)
 //!
 //! ## Integration: linearised backward Euler (Rosenbrock-Euler)
 //!
@@ -565,10 +566,10 @@ impl Circuit {
 
     /// [`Circuit::advance`] with the chambers displaced at
     /// `displacement_m_s\[i\]` over the step while the seal friction sees
-    /// `velocities_m_s\[i\]`. The twin passes the piston speed predicted at
-    /// the step's middle there (`sim.coupling = "predicted"`,
-    /// docs/hydraulics.md "Coupling"); with both slices equal this is
-    /// `advance`.
+    /// `velocities_m_s\[i\]`. The twin's staggered coupling passes the
+    /// interval speed MuJoCo integrated in both; the predicted coupling the
+    /// speed it extrapolates for the chambers (docs/hydraulics.md, "Coupling
+    /// to MuJoCo"). With both slices equal this is `advance`.
     pub fn advance_with(
         &mut self,
         dt_s: f64,
@@ -710,9 +711,8 @@ impl Circuit {
         let mut schur = 0.0; // sum r . yc
         let mut rhs_corr = 0.0; // sum r . yb
         for a in &mut self.actuators {
-            let stroke = a.cylinder.stroke_m;
-            let x0 = (a.x_start + a.v_disp * t0).clamp(0.0, stroke);
-            let x1 = (a.x_start + a.v_disp * (t0 + h)).clamp(0.0, stroke);
+            let x0 = a.x_start + a.v_disp * t0;
+            let x1 = a.x_start + a.v_disp * (t0 + h);
             let vol0 = a.cylinder.volumes_m3(x0);
             let vol1 = a.cylinder.volumes_m3(x1);
             a.vol1 = [vol1.0, vol1.1];

@@ -317,7 +317,7 @@ fn serve_client(
         "capabilities": ["time"],
         "supportedEncodings": [],
         "metadata": {},
-        "sessionId": format!("{}", super::foxglove::unix_ns(std::time::SystemTime::now())),
+        "sessionId": format!("{}", super::meta::unix_ns(std::time::SystemTime::now())),
     });
     ws.send(Message::text(info.to_string()))?;
     if !channels.is_empty() {

@@ -4,15 +4,41 @@
 use super::plot::{bar_chart, line_plot, stacked_line_plots, Panel, Series};
 use super::trace::Trace;
 use super::LogError;
-use crate::scenario::JOINTS;
 use crate::sim::Metrics;
 use std::collections::BTreeMap;
 use std::fmt::Write;
 use std::path::Path;
 
+/// The return-pressure set points the C1-family controllers were given, per
+/// joint [MPa]: inputs of the run (`controller.c1.<joint>.return_pressure.setpoint_pa`),
+/// printed beside Table 2 so that a pressure held at its own set point is
+/// not read as a result.
+pub type Setpoints = BTreeMap<String, f64>;
+
+/// The plots `plots` draws per joint, as file name prefixes
+/// (`tracking_JOINT.png`, ...).
+pub const JOINT_PLOTS: [&str; 3] = ["tracking", "error_funnel", "pressures"];
+
 /// The paper's Table 1 (tracking) and Table 2 (return pressure) for each
 /// controller, then the energy ledger.
 pub fn table_markdown(all: &BTreeMap<String, Metrics>) -> String {
+    table_markdown_with(all, None)
+}
+
+/// C1-family controller names (the ones that take `controller.c1` and its
+/// return-pressure set points).
+fn takes_c1_table(c: &str) -> bool {
+    c.starts_with("c1") || c.starts_with("c2")
+}
+
+/// Where a set point comes from, for the tables.
+pub const SETPOINT_NOTE: &str = "Set points are inputs: `controller.c1.<joint>.return_pressure.setpoint_pa` (default 0.15 MPa; the shipped files give the arm 0.10 MPa), both copied from the paper's Table 2 results, so C1 reaching them is C1 tracking its own set point, not a reproduced figure. The paper's Table 2 is the rod chamber over the whole cycle (`avg_rod_pressure_mpa`); the emptied chamber while the cylinder drives its load is `avg_return_pressure_mpa`.";
+
+/// [`table_markdown`] with the set points given to the C1-family controllers.
+pub fn table_markdown_with(
+    all: &BTreeMap<String, Metrics>,
+    setpoints: Option<&Setpoints>,
+) -> String {
     let mut s = String::new();
     let scenario = all
         .values()
@@ -22,36 +48,49 @@ pub fn table_markdown(all: &BTreeMap<String, Metrics>) -> String {
     let _ = writeln!(s, "# {scenario}: controller comparison\n");
     let _ = writeln!(s, "Tracking from the true joint angles (the twin knows them); measured = what the controller saw.\n");
     let _ = writeln!(s, "## Table 1: tracking\n");
+    let _ = writeln!(s, "Funnel violations are control ticks with the controller's error outside the prescribed F(t), before any relaxation; the true error against the same edges beside them; then the relaxation C1 applied while saturated (time, largest R added to F, ticks outside the relaxed funnel).\n");
     let _ = writeln!(
         s,
-        "| joint | controller | MAE [deg] | STD [deg] | ITAE [deg s] | max [deg] | funnel violations | measured MAE [deg] |"
+        "| joint | controller | MAE [deg] | STD [deg] | ITAE [deg s] | max [deg] | funnel violations | true-error violations | relaxed [s] / largest [mm] / outside relaxed | measured MAE [deg] |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
-    for j in JOINTS {
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
+    let (joints, actuators) = names(all.values());
+    for j in &joints {
         for (c, m) in all {
-            let jm = &m.joints[j];
+            let Some(jm) = m.joints.get(j) else {
+                continue;
+            };
             let _ = writeln!(
                 s,
-                "| {j} | {c} | {:.4} | {:.4} | {:.3} | {:.4} | {} | {:.4} |",
+                "| {j} | {c} | {:.4} | {:.4} | {:.3} | {:.4} | {} | {} | {:.2} / {:.1} / {} | {:.4} |",
                 jm.mae_deg,
                 jm.std_deg,
                 jm.itae_deg_s,
                 jm.max_abs_deg,
                 jm.funnel_violations,
+                jm.true_funnel_violations,
+                jm.relaxed_time_s,
+                jm.max_funnel_relaxation_mm,
+                jm.relaxed_funnel_violations,
                 jm.measured_mae_deg
             );
         }
     }
     let _ = writeln!(s, "\n## Table 2: average return pressure\n");
-    let _ = writeln!(s, "| actuator | controller | avg return pressure [MPa] | peak pressure [MPa] | return-edge throttle loss [kJ] |");
-    let _ = writeln!(s, "|---|---|---|---|---|");
-    for j in JOINTS {
-        let a = format!("{j}_cyl");
+    let _ = writeln!(s, "{SETPOINT_NOTE}\n");
+    let _ = writeln!(s, "| actuator | controller | set point [MPa] (input) | rod chamber, whole cycle [MPa] | return chamber while driving [MPa] | peak pressure [MPa] | return-edge throttle loss [kJ] |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+    // The joints and their cylinders pair up in the machine's order.
+    for (j, a) in joints.iter().zip(&actuators) {
         for (c, m) in all {
-            let am = &m.actuators[&a];
+            let Some(am) = m.actuators.get(a) else {
+                continue;
+            };
             let _ = writeln!(
                 s,
-                "| {a} | {c} | {:.3} | {:.2} | {:.2} |",
+                "| {a} | {c} | {} | {:.3} | {:.3} | {:.2} | {:.2} |",
+                setpoint_cell(setpoints, c, j),
+                am.avg_rod_pressure_mpa,
                 am.avg_return_pressure_mpa,
                 am.peak_pressure_mpa,
                 am.return_throttle_loss_j / 1e3
@@ -84,30 +123,70 @@ pub fn table_markdown(all: &BTreeMap<String, Metrics>) -> String {
     s
 }
 
+/// The set point cell of controller `c` for `joint`: the input it was given
+/// (C1 family, not `c1-no-rp`, which holds its return valve open), "-" otherwise.
+fn setpoint_cell(setpoints: Option<&Setpoints>, c: &str, joint: &str) -> String {
+    match setpoints.and_then(|sp| sp.get(joint)) {
+        Some(v) if takes_c1_table(c) && c != "c1-no-rp" => format!("{v:.2}"),
+        _ => "-".into(),
+    }
+}
+
+/// The joints and the actuators of the machine the metrics are of, in
+/// its order (the first metrics' order; names only some have come after).
+fn names<'a>(metrics: impl Iterator<Item = &'a Metrics>) -> (Vec<String>, Vec<String>) {
+    let (mut joints, mut actuators) = (Vec::new(), Vec::new());
+    for m in metrics {
+        for j in m.joints.keys() {
+            if !joints.contains(j) {
+                joints.push(j.clone());
+            }
+        }
+        for a in m.actuators.keys() {
+            if !actuators.contains(a) {
+                actuators.push(a.clone());
+            }
+        }
+    }
+    (joints, actuators)
+}
+
 /// Tracking per joint, error against the funnel, chamber and return
-/// pressures, and energy per controller, as PNGs in `dir`.
+/// pressures, and energy per controller, as PNGs in `dir`: per joint of
+/// the traces (by name, in the first trace's order) `tracking_JOINT.png`,
+/// `error_funnel_JOINT.png`, `pressures_JOINT.png` ([`JOINT_PLOTS`]), and
+/// `energy.png`.
 pub fn plots(
     dir: &Path,
     traces: &[(String, Trace)],
     all: &BTreeMap<String, Metrics>,
 ) -> Result<(), LogError> {
     let size = (1200, 900);
-    for (j, joint) in JOINTS.iter().enumerate() {
+    let joints: Vec<String> = traces
+        .first()
+        .map(|(_, tr)| tr.names.clone())
+        .unwrap_or_default();
+    for joint in &joints {
+        // Each controller's signals of this joint.
+        let of: Vec<(&String, &Trace, &super::trace::JointTrace)> = traces
+            .iter()
+            .filter_map(|(c, tr)| tr.joint(joint).map(|jt| (c, tr, jt)))
+            .collect();
         // Tracking: the reference once, then each controller.
         let mut series = Vec::new();
-        if let Some((_, tr)) = traces.first() {
+        if let Some((_, tr, jt)) = of.first() {
             series.push(Series {
                 name: "reference",
                 xs: &tr.t,
-                ys: &tr.joints[j].q_ref_deg,
+                ys: &jt.q_ref_deg,
                 dashed: true,
             });
         }
-        for (c, tr) in traces {
+        for (c, tr, jt) in &of {
             series.push(Series {
                 name: c,
                 xs: &tr.t,
-                ys: &tr.joints[j].q_deg,
+                ys: &jt.q_deg,
                 dashed: false,
             });
         }
@@ -124,26 +203,24 @@ pub fn plots(
         // starts wide (~100 mm) and closes to a bound of about a
         // millimetre: drawn clipped to FUNNEL_CLIP times its steady bound,
         // so the axis is the error's.
-        let clipped: Vec<(Vec<f64>, Vec<f64>)> = traces
+        let clipped: Vec<(Vec<f64>, Vec<f64>)> = of
             .iter()
-            .map(|(_, tr)| {
-                let jt = &tr.joints[j];
+            .map(|(_, _, jt)| {
                 (
                     clip_funnel(&jt.funnel_upper_mm),
                     clip_funnel(&jt.funnel_lower_mm),
                 )
             })
             .collect();
-        let names: Vec<String> = traces
+        let titles: Vec<String> = of
             .iter()
-            .map(|(c, _)| format!("{c}: piston error (true - reference; funnel clipped at {FUNNEL_CLIP}x its steady bound)"))
+            .map(|(c, _, _)| format!("{c}: piston error (true - reference; funnel clipped at {FUNNEL_CLIP}x its steady bound)"))
             .collect();
-        let mut panels: Vec<Panel> = traces
+        let mut panels: Vec<Panel> = of
             .iter()
-            .zip(&names)
+            .zip(&titles)
             .zip(&clipped)
-            .map(|(((_, tr), title), (upper, lower))| {
-                let jt = &tr.joints[j];
+            .map(|(((_, tr, jt), title), (upper, lower))| {
                 let mut series = vec![Series {
                     name: "error",
                     xs: &tr.t,
@@ -180,12 +257,12 @@ pub fn plots(
         panels.push(Panel {
             title: "every controller's piston error",
             y_label: "error [mm]",
-            series: traces
+            series: of
                 .iter()
-                .map(|(c, tr)| Series {
+                .map(|(c, tr, jt)| Series {
                     name: c,
                     xs: &tr.t,
-                    ys: &tr.joints[j].error_mm,
+                    ys: &jt.error_mm,
                     dashed: false,
                 })
                 .collect(),
@@ -197,27 +274,27 @@ pub fn plots(
             size,
         )?;
         // Pressures: chambers per controller, and the return side together.
-        let titles: Vec<String> = traces
+        let titles: Vec<String> = of
             .iter()
-            .map(|(c, _)| format!("{c}: chamber pressures"))
+            .map(|(c, _, _)| format!("{c}: chamber pressures"))
             .collect();
-        let mut panels: Vec<Panel> = traces
+        let mut panels: Vec<Panel> = of
             .iter()
             .zip(&titles)
-            .map(|((_, tr), title)| Panel {
+            .map(|((_, tr, jt), title)| Panel {
                 title,
                 y_label: "p [MPa]",
                 series: vec![
                     Series {
                         name: "p_A (cap)",
                         xs: &tr.t,
-                        ys: &tr.joints[j].p_a_mpa,
+                        ys: &jt.p_a_mpa,
                         dashed: false,
                     },
                     Series {
                         name: "p_B (rod)",
                         xs: &tr.t,
-                        ys: &tr.joints[j].p_b_mpa,
+                        ys: &jt.p_b_mpa,
                         dashed: false,
                     },
                 ],
@@ -226,24 +303,33 @@ pub fn plots(
         panels.push(Panel {
             title: "return-side pressure while moving",
             y_label: "p [MPa]",
-            series: traces
+            series: of
                 .iter()
-                .map(|(c, tr)| Series {
+                .map(|(c, tr, jt)| Series {
                     name: c,
                     xs: &tr.t,
-                    ys: &tr.joints[j].p_return_mpa,
+                    ys: &jt.p_return_mpa,
                     dashed: false,
                 })
                 .collect(),
         });
         stacked_line_plots(
             &dir.join(format!("pressures_{joint}.png")),
-            &format!("{joint}_cyl: pressures"),
+            &format!(
+                "{}: pressures",
+                traces
+                    .first()
+                    .and_then(|(_, tr)| tr.cylinder(joint))
+                    .unwrap_or(joint)
+            ),
             &panels,
             size,
         )?;
     }
-    // Energy per controller.
+    // Energy per controller (when there are metrics to draw).
+    if all.is_empty() {
+        return Ok(());
+    }
     let groups: Vec<&str> = all.keys().map(|s| s.as_str()).collect();
     let terms: Vec<(&str, Vec<f64>)> = vec![
         (
@@ -352,7 +438,10 @@ fn path_kind(scenario: &str) -> &'static str {
 /// `compare --seeds N`: per metric the mean with its 95 % t-interval over the
 /// seeds, the paper's values beside them, and the paired differences of every
 /// controller against the first one given (`c1` if present).
-pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
+pub fn seeds_markdown(
+    per_seed: &BTreeMap<String, Vec<Metrics>>,
+    setpoints: Option<&Setpoints>,
+) -> String {
     use crate::stats::{paired_difference, paired_improvement_pct, Interval};
     let mut s = String::new();
     let Some(first) = per_seed.values().next().and_then(|v| v.first()) else {
@@ -376,7 +465,8 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
     let _ = writeln!(s, "STD of |e| is the paper's STD as its own table reads (docs/reproduction.md, \"Which STD\"): compare the paper's STD with it.\n");
     let _ = writeln!(s, "| joint | controller | signal | MAE [deg] | STD of e [deg] | STD of \\|e\\| [deg] | ITAE [deg s] | max [deg] | paper MAE / STD / ITAE |");
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
-    for j in JOINTS {
+    let (joints, actuators) = names(per_seed.values().flatten());
+    for j in &joints {
         for (c, runs) in per_seed {
             for (sig, idx) in [("measured", [0, 1, 8, 2, 3]), ("true", [4, 5, 9, 6, 7])] {
                 let iv: Vec<String> = idx
@@ -389,7 +479,7 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
                 let paper = PAPER_TABLE1
                     .iter()
                     .find(|(pj, pc, _)| {
-                        *pj == j
+                        pj == j
                             && *pc == c
                             && sig == "measured"
                             && path_kind(&first.scenario) == "flat"
@@ -421,7 +511,7 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|");
     let b = &per_seed[&base];
-    for j in JOINTS {
+    for j in &joints {
         for (c, runs) in per_seed {
             if *c == base {
                 continue;
@@ -444,7 +534,7 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
                     .unwrap_or_else(|| "n/a".into());
                 let paper = PAPER_TABLE1
                     .iter()
-                    .filter(|(pj, _, _)| *pj == j)
+                    .filter(|(pj, _, _)| pj == j)
                     .map(|(_, _, v)| *v)
                     .collect::<Vec<_>>();
                 let paper = match col {
@@ -468,32 +558,69 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
         s,
         "\n### Table 2 with intervals: average return pressure [MPa] ({kind} path)\n"
     );
+    let _ = writeln!(s, "{SETPOINT_NOTE}\n");
     let _ = writeln!(
         s,
-        "| actuator | controller | avg return pressure | paper (C1 / without pressure control) |"
+        "| actuator | controller | set point (input) | rod chamber, whole cycle | return chamber while driving | paper (C1 / without pressure control) |"
     );
-    let _ = writeln!(s, "|---|---|---|---|");
-    for j in JOINTS {
-        let a = format!("{j}_cyl");
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    // The joints and their cylinders pair up in the machine's order.
+    for (j, a) in joints.iter().zip(&actuators) {
         for (c, runs) in per_seed {
             let x: Vec<f64> = runs
                 .iter()
-                .map(|m| m.actuators[&a].avg_return_pressure_mpa)
+                .map(|m| m.actuators[a].avg_return_pressure_mpa)
+                .collect();
+            let rod: Vec<f64> = runs
+                .iter()
+                .map(|m| m.actuators[a].avg_rod_pressure_mpa)
                 .collect();
             let paper = PAPER_TABLE2
                 .iter()
-                .find(|(pj, pk, _, _)| *pj == j && *pk == kind)
+                .find(|(pj, pk, _, _)| pj == j && *pk == kind)
                 .map(|(_, _, p1, p0)| match c.as_str() {
                     "c1" => format!("{p1}"),
                     "c1-no-rp" => format!("≈{p0}"),
                     _ => String::new(),
                 })
                 .unwrap_or_default();
-            let _ = writeln!(s, "| {a} | {c} | {} | {paper} |", Interval::of(&x).fmt(3));
+            let _ = writeln!(
+                s,
+                "| {a} | {c} | {} | {} | {} | {paper} |",
+                setpoint_cell(setpoints, c, j),
+                Interval::of(&rod).fmt(3),
+                Interval::of(&x).fmt(3)
+            );
+        }
+    }
+    // The funnel: violations against the prescribed F(t), the relaxation apart.
+    let _ = writeln!(
+        s,
+        "\n### Funnel: violations against the prescribed F(t) and the relaxation\n"
+    );
+    let _ = writeln!(s, "Violations: control ticks with the controller's error outside `[-delta_lo F(t), delta_hi F(t)]`, before any relaxation (per run, mean ± interval); true: the twin's error against the same edges; relaxed: what C1's barrier used while saturated, `F + R`.\n");
+    let _ = writeln!(s, "| joint | controller | violations | of which saturated | true-error violations | outside the relaxed funnel | relaxed time [s] | largest relaxation R [mm] |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+    for j in &joints {
+        for (c, runs) in per_seed {
+            let col = |f: &dyn Fn(&crate::sim::JointMetrics) -> f64, d: usize| {
+                let x: Vec<f64> = runs.iter().map(|m| f(&m.joints[j])).collect();
+                Interval::of(&x).fmt(d)
+            };
+            let _ = writeln!(
+                s,
+                "| {j} | {c} | {} | {} | {} | {} | {} | {} |",
+                col(&|m| m.funnel_violations as f64, 1),
+                col(&|m| m.saturated_violations as f64, 1),
+                col(&|m| m.true_funnel_violations as f64, 1),
+                col(&|m| m.relaxed_funnel_violations as f64, 1),
+                col(&|m| m.relaxed_time_s, 2),
+                col(&|m| m.max_funnel_relaxation_mm, 1)
+            );
         }
     }
     let _ = writeln!(s, "\n### Energy [kJ] and saturation\n");
-    let _ = writeln!(s, "| controller | pump | efficiency [%] | mean supply pressure [MPa] | pump saturated [s] | throttle loss | return-edge loss (boom+arm+bucket) | valve saturated time boom/arm/bucket [s] | violations while saturated (total) |");
+    let _ = writeln!(s, "| controller | pump | efficiency [%] | mean supply pressure [MPa] | pump saturated [s] | throttle loss | return-edge loss ({}) | valve saturated time {} [s] | violations while saturated (total) |", joints.join("+"), joints.join("/"));
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
     for (c, runs) in per_seed {
         let pump: Vec<f64> = runs.iter().map(|m| m.energy.pump_j / 1e3).collect();
@@ -517,10 +644,10 @@ pub fn seeds_markdown(per_seed: &BTreeMap<String, Vec<Metrics>>) -> String {
                     / 1e3
             })
             .collect();
-        let sat: Vec<String> = JOINTS
+        let sat: Vec<String> = joints
             .iter()
             .map(|j| {
-                let x: Vec<f64> = runs.iter().map(|m| m.joints[*j].saturated_time_s).collect();
+                let x: Vec<f64> = runs.iter().map(|m| m.joints[j].saturated_time_s).collect();
                 format!("{:.2}", Interval::of(&x).mean)
             })
             .collect();
@@ -553,10 +680,11 @@ pub fn seeds_json(per_seed: &BTreeMap<String, Vec<Metrics>>) -> serde_json::Valu
     } else {
         per_seed.keys().next().cloned().unwrap_or_default()
     };
+    let (joints, _) = names(per_seed.values().flatten());
     let mut out = serde_json::Map::new();
     for (c, runs) in per_seed {
         let mut jm = serde_json::Map::new();
-        for j in JOINTS {
+        for j in &joints {
             let mut mm = serde_json::Map::new();
             for (k, (name, _)) in joint_metrics(&runs[0].joints[j]).iter().enumerate() {
                 let x = samples(runs, j, k);

@@ -4,15 +4,20 @@
 //! rejected with the file, the key path, the value and the allowed range.
 //! `--set key.path=value` overrides any key before validation.
 
+mod as_built;
 mod check;
 mod config;
 mod joints;
 mod nominal;
+pub mod physical;
 mod tree;
 
+pub use as_built::{
+    unit_draw, BodyDraw, Build, Drawer, FluidDraw, JointDraw, MachineDraw, Tolerances,
+};
 pub use check::Check;
 pub use config::*;
-pub use joints::{JointParams, Joints, DEFAULT_JOINTS, MACHINE_KEYS, NOMINAL_KEYS};
+pub use joints::{builtin_joints, JointParams, Joints, MACHINE_KEYS, NOMINAL_KEYS};
 pub use nominal::{
     nominal_supply_pa, NominalConfig, NominalJoint, NominalShared, NOMINAL_BULK_MODULUS_AT_PA,
 };
@@ -45,6 +50,9 @@ pub enum ScenarioError {
         arg: String,
         message: String,
     },
+    /// SIGINT or SIGTERM while waiting for a FIFO's writer (exit 130).
+    #[error("{file}: interrupted by signal while waiting to read it; nothing was run")]
+    Interrupted { file: String },
     /// A joint looked up by name that has no table (after
     /// [`Scenario::check_joints`] has passed this cannot happen).
     #[error("key `{key}`: {message}")]
@@ -78,10 +86,14 @@ impl LoadedScenario {
 /// Read, parse, override and validate a scenario file.
 pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedScenario, ScenarioError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Read {
-        file: file.clone(),
-        message: e.to_string(),
-    })?;
+    let text =
+        crate::input::read_text(path, crate::input::MAX_TEXT_BYTES).map_err(|e| match e {
+            crate::input::InputError::Interrupted { file } => ScenarioError::Interrupted { file },
+            crate::input::InputError::Bad { message, .. } => ScenarioError::Read {
+                file: file.clone(),
+                message,
+            },
+        })?;
     let scenario = parse(&text, &file, overrides)?;
     let base = path.parent().unwrap_or(Path::new("."));
     let mjcf_path = if scenario.machine.mjcf.is_absolute() {
@@ -192,6 +204,7 @@ pub fn parse(text: &str, file: &str, overrides: &[String]) -> Result<Scenario, S
         })
         .transpose()?;
     let mut merged = defaults_tree();
+    not_a_table(tree::shape_conflict(&merged, &user), "", file)?;
     tree::merge(&mut merged, &user);
     let mut scenario = typed(merged).map_err(|(path, e)| located(&path, e))?;
     // (4) The nominal: the plant as it is now, then the file's table on it.
@@ -207,6 +220,11 @@ pub fn parse(text: &str, file: &str, overrides: &[String]) -> Result<Scenario, S
             }
         }
         let mut base = to_table(&scenario.controller.nominal, file)?;
+        not_a_table(
+            tree::shape_conflict(&base, &nu),
+            "controller.nominal.",
+            file,
+        )?;
         tree::merge(&mut base, &nu);
         scenario.controller.nominal = serde_path_to_error::deserialize(toml::Value::Table(base))
             .map_err(|e| {
@@ -218,8 +236,10 @@ pub fn parse(text: &str, file: &str, overrides: &[String]) -> Result<Scenario, S
             c.insert("nominal".into(), toml::Value::Table(nu));
         }
     }
-    // (5) Nothing the file says may be dropped on the way.
+    // (5) Nothing the file says may be dropped on the way, and every
+    // table of the result was written as a table.
     let out = to_table(&scenario, file)?;
+    not_a_table(tree::shape_conflict(&out, &user), "", file)?;
     for (path, _) in tree::leaves(&user) {
         if tree::get(&out, &path).is_none() {
             let key = tree::dotted(&path);
@@ -240,9 +260,39 @@ pub fn parse(text: &str, file: &str, overrides: &[String]) -> Result<Scenario, S
     }
     // (6)
     let mut check = Check::new(file);
+    check.set_user_keys(
+        tree::leaves(&user)
+            .into_iter()
+            .map(|(p, _)| tree::dotted(&p))
+            .collect(),
+    );
     scenario.validate(&mut check);
     check.finish()?;
     Ok(scenario)
+}
+
+/// A table written as something else (an array, a number) is refused:
+/// read by position it would set the table's first keys silently.
+fn not_a_table(
+    conflict: Option<(Vec<String>, &'static str)>,
+    prefix: &str,
+    file: &str,
+) -> Result<(), ScenarioError> {
+    match conflict {
+        None => Ok(()),
+        Some((path, found)) => {
+            let key = format!("{prefix}{}", crate::numbers::dotted(&path));
+            Err(ScenarioError::Key {
+                file: file.to_string(),
+                message: format!(
+                    "is a table, written as {} {found}: write its keys, [{key}] with `name = value` \
+                     lines or `{{ name = value, ... }}` (a table is never read by position)",
+                    if found.starts_with(['a', 'i']) { "an" } else { "a" }
+                ),
+                key,
+            })
+        }
+    }
 }
 
 /// The scenario as a TOML table, in the layout of the file (what `parse`
@@ -288,6 +338,44 @@ fn refuse(user: &toml::Table, file: &str) -> Result<(), ScenarioError> {
             "the sensors' noise streams are seeded from the top-level `seed`; remove this key"
                 .into(),
         ));
+    }
+    // The sweep's machine is the as-built draw of each run's seed.
+    if let Some(sw) = tree::table(user, &["sweep"]) {
+        for (key, tol) in [
+            ("bulk_modulus_rel", "oil_bulk_modulus_rel"),
+            ("friction_rel", "coulomb_rel and viscous_rel"),
+            ("valve_gain_rel", "valve_flow_rel"),
+        ] {
+            if sw.contains_key(key) {
+                return Err(err(
+                    format!("sweep.{key}"),
+                    format!(
+                        "each sweep run draws an as-built machine from its seed within \
+                         [machine.tolerances] ({tol}; docs/as-built.md); remove this key"
+                    ),
+                ));
+            }
+        }
+    }
+    // Facts of the valve are the nominal model's, not the C1 table's.
+    if let Some(c1) = tree::table(user, &["controller", "c1"]) {
+        for (name, jt) in c1 {
+            let Some(valve) = jt.as_table().and_then(|j| tree::table(j, &["valve"])) else {
+                continue;
+            };
+            for (key, from) in FACT_KEYS_OF_THE_VALVE_LAYER {
+                if valve.contains_key(*key) {
+                    return Err(err(
+                        format!("controller.c1.{name}.valve.{key}"),
+                        format!(
+                            "a fact of the valve, not a gain: it follows from \
+                             [controller.nominal.{name}] {from} (default: the machine's valve); \
+                             remove this key"
+                        ),
+                    ));
+                }
+            }
+        }
     }
     // Joint tables: shared keys aside, every entry is a joint and must be
     // a table; a joint without defaults must be complete.
@@ -348,7 +436,7 @@ fn refuse(user: &toml::Table, file: &str) -> Result<(), ScenarioError> {
                     ));
                 }
             }
-            if DEFAULT_JOINTS.contains(&name.as_str()) {
+            if builtin_joints().any(|j| j == name) {
                 continue;
             }
             if let Some(full) = &complete {
@@ -359,7 +447,7 @@ fn refuse(user: &toml::Table, file: &str) -> Result<(), ScenarioError> {
                             format!(
                                 "missing: joint `{name}` has no built-in defaults (joints with defaults: {}), \
                                  so [{key}] must give every key",
-                                DEFAULT_JOINTS.join(", ")
+                                builtin_joints().collect::<Vec<_>>().join(", ")
                             ),
                         ));
                     }
@@ -369,6 +457,17 @@ fn refuse(user: &toml::Table, file: &str) -> Result<(), ScenarioError> {
     }
     Ok(())
 }
+
+/// The valve layer's facts and the `[controller.nominal.<joint>]` keys
+/// they follow from.
+const FACT_KEYS_OF_THE_VALVE_LAYER: &[(&str, &str)] = &[
+    (
+        "command_deadband",
+        "overlap_fraction and overlap_compensation, (lap - jump)/(1 - jump)",
+    ),
+    ("transition_pressure_pa", "transition_pressure_pa"),
+    ("deadband_ramp", "compensation_ramp"),
+];
 
 /// Every key of a type's table (from a value of it).
 fn type_leaves<T: serde::Serialize>(v: &T) -> Option<toml::Table> {

@@ -1,8 +1,7 @@
 //! The metrics JSON: the contract other tools read (see the scenarios
 //! issue and `docs/metrics.md`), and the accumulators behind it.
 
-use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 /// Running statistics of a tracking error signal e(t), sampled every
 /// physics step of length `dt`.
@@ -123,15 +122,35 @@ pub struct JointMetrics {
     pub std_abs_deg: f64,
     #[serde(default)]
     pub measured_std_abs_deg: f64,
+    /// C1: control ticks with the error outside the funnel as relaxed, the
+    /// one its barrier acted on (`funnel_violations` counts against the
+    /// prescribed F(t) before any relaxation).
+    #[serde(default)]
+    pub relaxed_funnel_violations: u64,
+    /// C1: time with the funnel relaxed [s] and the largest relaxation R
+    /// added to F(t) [mm of piston travel].
+    #[serde(default)]
+    pub relaxed_time_s: f64,
+    #[serde(default)]
+    pub max_funnel_relaxation_mm: f64,
+    /// Control ticks at which the true piston error (the twin's, not the
+    /// controller's) lay outside the prescribed funnel `[-delta_lo F(t),
+    /// delta_hi F(t)]`; 0 for controllers without a funnel.
+    #[serde(default)]
+    pub true_funnel_violations: u64,
 }
 
 /// One cylinder's pressures and energy.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct ActuatorMetrics {
     /// Mean gauge pressure of the chamber being emptied while the cylinder
-    /// drives its load (|v| > 2 mm/s and pressure force along v): the
-    /// paper's "average return pressure" [MPa].
+    /// drives its load (|v| > 2 mm/s and pressure force along v) [MPa].
     pub avg_return_pressure_mpa: f64,
+    /// Mean gauge pressure of the rod chamber (B) over the whole run, every
+    /// physics step [MPa]: the paper's Table 2 ("the rod cavity pressure
+    /// ... in the whole operation cycle").
+    #[serde(default)]
+    pub avg_rod_pressure_mpa: f64,
     /// Mean gauge pressure of the chamber being emptied whenever the piston
     /// moves, overrunning phases included (there it holds the load) [MPa].
     pub avg_outlet_pressure_mpa: f64,
@@ -148,16 +167,44 @@ pub struct ActuatorMetrics {
     pub leakage_loss_j: f64,
 }
 
-/// The hydraulic energy ledger [J].
+/// The hydraulic energy ledger [J]: `pump = useful_work + throttle_loss +
+/// relief_loss + makeup_loss + leakage_loss + stored_change - transport +
+/// cavitation` (docs/hydraulics.md, "Energy ledger"); every term is here, so
+/// the balance can be recomputed from the file.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct EnergyMetrics {
     pub pump_j: f64,
     pub useful_work_j: f64,
+    /// Edge throttling, all edges and the return line.
     pub throttle_loss_j: f64,
+    /// Supply relief plus the port reliefs.
     pub relief_loss_j: f64,
+    /// Piston seals plus the pump's internal leakage.
     pub leakage_loss_j: f64,
     pub stored_change_j: f64,
-    /// (pump - work - losses - stored change) / pump.
+    /// Anti-cavitation make-up throttling from the tank line.
+    #[serde(default)]
+    pub makeup_loss_j: f64,
+    /// Compression energy carried in and out with the displaced volume.
+    #[serde(default)]
+    pub transport_j: f64,
+    /// Energy removed by the cavitation clamp.
+    #[serde(default)]
+    pub cavitation_j: f64,
+    /// Shares of the totals above: the return line's of `throttle_loss_j`,
+    /// the supply's and the port reliefs' of `relief_loss_j`, the pump's of
+    /// `leakage_loss_j`; the seals' friction inside `useful_work_j`.
+    #[serde(default)]
+    pub return_line_loss_j: f64,
+    #[serde(default)]
+    pub supply_relief_loss_j: f64,
+    #[serde(default)]
+    pub port_relief_loss_j: f64,
+    #[serde(default)]
+    pub pump_leakage_loss_j: f64,
+    #[serde(default)]
+    pub friction_loss_j: f64,
+    /// (pump - right-hand side) / max(|pump|, |useful_work|, 1 J).
     pub balance_error: f64,
     /// Time-mean supply pressure over the run [MPa] (the pump's outlet, or
     /// the constant source's pressure): a load-following supply draws less.
@@ -191,13 +238,17 @@ pub struct MechanicalMetrics {
     pub end_stop_work_j: f64,
     /// Energy brought in by payload mass entering the bucket [J].
     pub payload_energy_j: f64,
-    /// The same work as the hydraulic ledger books it (pressures within the
-    /// step, the step's starting pin velocity): `energy.useful_work_j` [J].
+    /// The same work as the hydraulic ledger books it (`p dV` with the
+    /// sub-steps' mid pressures and the chambers' displacement):
+    /// `energy.useful_work_j` [J].
     pub hydraulic_work_j: f64,
     /// (hydraulic_work - cylinder_work) / max of both: the energy error of
-    /// the explicit hydraulic-mechanical coupling; first order in the step.
+    /// the hydraulic-mechanical split (staggered coupling: the pressure's
+    /// curvature inside a step and the half step at each end of the run).
     pub coupling_error: f64,
-    /// Residual as a fraction of the cylinder work (absolute value scale).
+    /// Residual of `cylinder_work = friction + kinetic + potential +
+    /// external + joint_damping + end_stop - payload` over the largest of
+    /// |cylinder_work|, |potential_change|, |friction_loss| and 1 J.
     pub balance_error: f64,
 }
 
@@ -209,8 +260,10 @@ pub struct Metrics {
     pub seed: u64,
     pub duration_s: f64,
     pub sim: SimMetrics,
-    pub joints: BTreeMap<String, JointMetrics>,
-    pub actuators: BTreeMap<String, ActuatorMetrics>,
+    /// By joint name, in the machine's order (the MJCF's actuated joints).
+    pub joints: Named<JointMetrics>,
+    /// By cylinder (actuator) name, in the same order.
+    pub actuators: Named<ActuatorMetrics>,
     pub energy: EnergyMetrics,
     pub mechanical: MechanicalMetrics,
     pub wall_s: f64,
@@ -220,6 +273,14 @@ pub struct Metrics {
     /// Set when the run stopped on a numerical failure (what, where, when).
     pub failure: Option<String>,
     pub imstwin_version: String,
+    /// The machine the run simulated: `build` ("as-built" or "datasheet"),
+    /// the seed of the draw and every drawn value (docs/as-built.md).
+    #[serde(default)]
+    pub machine: crate::scenario::MachineDraw,
+    /// What produced the run (scenario content, model, controller, seed,
+    /// overrides, version); set by the command that ran it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub identity: Option<crate::identity::Identity>,
 }
 
 impl Metrics {
@@ -231,6 +292,126 @@ impl Metrics {
             realtime_factor: 0.0,
             ..self.clone()
         }
+    }
+}
+
+/// Values by name, kept in the order they were inserted (the machine's
+/// order of its joints); written as a JSON object in that order and read
+/// back in the order of the text.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Named<T>(Vec<(String, T)>);
+
+impl<T> Default for Named<T> {
+    fn default() -> Self {
+        Named(Vec::new())
+    }
+}
+
+impl<T> Named<T> {
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Set `name`'s value (in place if it has one, else at the end).
+    pub fn insert(&mut self, name: String, value: T) {
+        match self.0.iter_mut().find(|(n, _)| *n == name) {
+            Some(slot) => slot.1 = value,
+            None => self.0.push((name, value)),
+        }
+    }
+    pub fn get(&self, name: &str) -> Option<&T> {
+        self.0.iter().find(|(n, _)| n == name).map(|(_, v)| v)
+    }
+    pub fn contains_key(&self, name: &str) -> bool {
+        self.get(name).is_some()
+    }
+    /// `(name, value)` in order.
+    pub fn iter(&self) -> impl Iterator<Item = (&String, &T)> {
+        self.0.iter().map(|(n, v)| (n, v))
+    }
+    pub fn keys(&self) -> impl Iterator<Item = &String> {
+        self.0.iter().map(|(n, _)| n)
+    }
+    pub fn values(&self) -> impl Iterator<Item = &T> {
+        self.0.iter().map(|(_, v)| v)
+    }
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+}
+
+impl<T> std::ops::Index<&str> for Named<T> {
+    type Output = T;
+    fn index(&self, name: &str) -> &T {
+        self.get(name)
+            .unwrap_or_else(|| panic!("no entry named `{name}`"))
+    }
+}
+
+impl<T> std::ops::Index<&String> for Named<T> {
+    type Output = T;
+    fn index(&self, name: &String) -> &T {
+        &self[name.as_str()]
+    }
+}
+
+impl<T> FromIterator<(String, T)> for Named<T> {
+    fn from_iter<I: IntoIterator<Item = (String, T)>>(iter: I) -> Self {
+        let mut m = Named::new();
+        for (n, v) in iter {
+            m.insert(n, v);
+        }
+        m
+    }
+}
+
+impl<'a, T> IntoIterator for &'a Named<T> {
+    type Item = (&'a String, &'a T);
+    type IntoIter = std::iter::Map<
+        std::slice::Iter<'a, (String, T)>,
+        fn(&'a (String, T)) -> (&'a String, &'a T),
+    >;
+    fn into_iter(self) -> Self::IntoIter {
+        self.0.iter().map(|(n, v)| (n, v))
+    }
+}
+
+impl<T: Serialize> Serialize for Named<T> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut m = s.serialize_map(Some(self.0.len()))?;
+        for (n, v) in &self.0 {
+            m.serialize_entry(n, v)?;
+        }
+        m.end()
+    }
+}
+
+impl<'de, T: Deserialize<'de>> Deserialize<'de> for Named<T> {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V<T>(std::marker::PhantomData<T>);
+        impl<'de, T: Deserialize<'de>> serde::de::Visitor<'de> for V<T> {
+            type Value = Named<T>;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a map of names to values")
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                mut a: A,
+            ) -> Result<Named<T>, A::Error> {
+                let mut m = Named::new();
+                while let Some((k, v)) = a.next_entry::<String, T>()? {
+                    if m.contains_key(&k) {
+                        return Err(serde::de::Error::custom(format!("`{k}` is given twice")));
+                    }
+                    m.0.push((k, v));
+                }
+                Ok(m)
+            }
+        }
+        d.deserialize_map(V(std::marker::PhantomData))
     }
 }
 

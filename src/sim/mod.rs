@@ -12,6 +12,7 @@
 //! - `ledger`: the mechanical energy ledger;
 //! - `accumulator`: tracking and pressure statistics from samples;
 //! - `bounds`: physical bounds of the hydraulic state;
+//! - `limits`: every reported number finite and physically bounded;
 //! - `sample`: the per-step record;
 //! - `disturbance`: soil and payload; `metrics`: the metrics JSON.
 
@@ -22,15 +23,17 @@ pub mod disturbance;
 mod friction;
 pub mod kinematics;
 mod ledger;
+pub mod limits;
 pub mod machine;
 pub mod metrics;
 pub mod reference;
 pub mod sample;
 mod twin;
 
+pub use crate::description::MachineInfo;
 pub use builder::{build_reference, nominal_for_joint, ControllerFactory}; // python: ControllerFactory
 pub use kinematics::{CylinderMap, JointIds};
-pub use machine::{actuated_joints, discover_joints, ActuatedJoint, MachineInfo};
+pub use machine::{actuated_joints, discover_joints, ActuatedJoint};
 pub use metrics::*;
 pub use reference::Reference;
 pub use sample::{

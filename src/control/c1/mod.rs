@@ -17,6 +17,7 @@
 //! construction and helpers), `tick.rs` (one control tick along its numbered
 //! steps, and the `JointController` impl).
 
+mod output;
 mod params;
 mod tick;
 
@@ -87,18 +88,39 @@ pub struct C1Controller {
     relax_m: f64,
     saturated_time_s: f64,
     saturated_violations: u64,
+    /// Ticks with the error outside the funnel as relaxed (the one the barrier used).
+    relaxed_violations: u64,
+    /// Time with the funnel relaxed [s] and the largest relaxation [m].
+    relaxed_time_s: f64,
+    max_relax_m: f64,
     step1: Step1,
     /// Low-pass of the error for the barrier's nonlinear part [m].
     err_lpf: LowPass,
+    /// Position-only C1: restart alpha3's DSC filter at the next sub-step
+    /// (after a load-chamber swap).
+    out_reset3: bool,
 }
 
-/// The first surface as built: C1's funnel, the identity (literal C2) or the
+/// The first surface as built: C1's funnel, the plain error (the paper's
+/// C2), the plain error under C1's normaliser `1/r0` (literal C2) or the
 /// funnel's linearisation `r0 e` (matched C2).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Surface {
     Ppc,
-    Identity,
+    Plain,
+    Literal,
     Linear,
+}
+
+/// The run's counts that survive a numeric reset.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Counts {
+    pub violations: u64,
+    pub saturated_time_s: f64,
+    pub saturated_violations: u64,
+    pub relaxed_violations: u64,
+    pub relaxed_time_s: f64,
+    pub max_relax_m: f64,
 }
 
 /// Step 1 of the last tick, term by term (for tests and the docs).
@@ -108,17 +130,21 @@ pub struct Step1 {
     pub error_m: f64,
     /// First surface s1 [-] (C1, matched C2) or [m] (literal C2).
     pub s1: f64,
-    /// The step-1 normaliser r0 = r(e = 0, t) of C1's funnel [1/m].
+    /// The transform's slope at zero error r0 = r(e = 0, t) of C1's funnel [1/m].
     pub r0_per_m: f64,
+    /// Step 1's normaliser: the feedback is `(c1 s1 g + W^T phi + rho) /
+    /// normaliser` [1/m]: r0 for C1 and the literal and matched C2, 1 for
+    /// the paper's C2 (s1 in metres, no funnel).
+    pub normaliser_per_m: f64,
     /// Barrier gain g = r/r0 as used (1 without the funnel) [-].
     pub barrier_gain: f64,
-    /// Feedback term `c1 s1 g / r0` [m/s].
+    /// Feedback term `c1 s1 g / normaliser` [m/s].
     pub feedback_m_s: f64,
-    /// Fuzzy output `W^T phi / r0` [m/s].
+    /// Fuzzy output `W^T phi / normaliser` [m/s].
     pub fuzzy_m_s: f64,
     /// Drive of the fuzzy adaptation (`s1` times the drive clip) [unit of s1].
     pub fuzzy_drive: f64,
-    /// Robust term over r0 [m/s].
+    /// Robust term over the normaliser [m/s].
     pub robust_m_s: f64,
     /// Velocity feedback v_fb before the limits [m/s].
     pub velocity_feedback_m_s: f64,
@@ -137,6 +163,8 @@ impl C1Controller {
     ) -> Result<Self, ControlError> {
         params.validate()?;
         super::interface::check_plant_and_period(nominal, dt_control)?;
+        // The facts of the machine in the gains come from the nominal model.
+        let params = &params.with_nominal(nominal, dt_control);
         // RK4 stability of the observer sub-steps.
         let pmax = params
             .observer_poles
@@ -175,21 +203,29 @@ impl C1Controller {
         )?;
         let kf = KFilter::new(params.observer_poles, OBS_H, params.observer_substeps);
         let surface = match (variant, params.transform) {
-            (Variant::C2, _) | (Variant::C1, Transform::Identity) => Surface::Identity,
+            (Variant::C2, _) | (Variant::C1, Transform::Identity) => Surface::Plain,
+            (Variant::C2Literal, _) => Surface::Literal,
             (Variant::C2Matched, _) => Surface::Linear,
             (Variant::C1, Transform::Ppc) => Surface::Ppc,
         };
         // The paper's observer: A0 must be Hurwitz for both load chambers
         // (s^3 + k1 s^2 + k2 s + h k3, Routh: k1 k2 > h k3), and the RK4 sub-steps stable.
-        let paper_kf = if params.observer == ObserverKind::Paper {
+        let paper_kf = if params.observer != ObserverKind::Measured {
             let mut first = None;
             for load in [Chamber::A, Chamber::B] {
                 let (k, h) = Self::paper_gains(params, nominal, load);
                 lyapunov_certificate(&a0_matrix(&k, h)).map_err(|detail| {
                     ControlError::ObserverUnstable {
                         detail: format!(
-                            "observer = \"paper\", load chamber {load:?}: h = {h:.4} m/s^2/MPa, \
-                             k = {k:?}: {detail}"
+                            "observer = \"{}\", load chamber {load:?}: h = {h:.4} m/s^2/MPa, \
+                             k = {k:?} (Routh: k1 k2 = {:.4e} must exceed h k3 = {:.4e}): {detail}",
+                            if params.observer == ObserverKind::Paper {
+                                "paper"
+                            } else {
+                                "paper_output"
+                            },
+                            k[0] * k[1],
+                            h * k[2]
                         ),
                     }
                 })?;
@@ -216,6 +252,26 @@ impl C1Controller {
                     (kmax * dt_control / 1.5).ceil()
                 ),
             )?;
+            if params.observer == ObserverKind::PaperOutput {
+                // The filters and the law run in explicit sub-steps inside the
+                // tick: each must be resolved, the filter's fastest gain k1
+                // and the last surface's decay rate c3 + |h|/2.
+                let h_max = [Chamber::A, Chamber::B]
+                    .iter()
+                    .map(|l| Self::paper_gains(params, nominal, *l).1.abs())
+                    .fold(0.0, f64::max);
+                let rate = kmax.max(params.c3 + 0.5 * h_max);
+                check(
+                    C1Params::PREFIX,
+                    "observer_substeps",
+                    params.observer_substeps as f64,
+                    rate * dt_control / (params.observer_substeps as f64) <= 0.5,
+                    &format!(
+                        ">= {:.0} for observer = \"paper_output\" (max(k1, c3 + |h|/2) * dt / substeps <= 0.5)",
+                        (rate * dt_control / 0.5).ceil()
+                    ),
+                )?;
+            }
             Some(kf)
         } else {
             None
@@ -262,8 +318,12 @@ impl C1Controller {
             relax_m: 0.0,
             saturated_time_s: 0.0,
             saturated_violations: 0,
+            relaxed_violations: 0,
+            relaxed_time_s: 0.0,
+            max_relax_m: 0.0,
             step1: Step1::default(),
             err_lpf: LowPass::new(params.ppc_gain_filter_hz),
+            out_reset3: false,
         })
     }
 
@@ -395,7 +455,7 @@ impl C1Controller {
     fn known_accel(&self) -> f64 {
         let n = &self.nominal;
         let (pa, pb, _) = self.filtered();
-        self.params.force_input_weight * MM * (n.area_a_m2 * pa - n.area_b_m2 * pb) / n.mass_eq_kg
+        self.params.force_weight() * MM * (n.area_a_m2 * pa - n.area_b_m2 * pb) / n.mass_eq_kg
             + MM * n.load_force_n / n.mass_eq_kg
     }
 
@@ -469,7 +529,10 @@ impl C1Controller {
     }
 
     /// Start the paper observer at rest on the measured position, the load
-    /// chamber at its measured pressure `p_c` [Pa] (the first sample only).
+    /// chamber at its measured pressure `p_c` [Pa] (the first sample only);
+    /// the position-only C1 at the pressure its own model rests at, the
+    /// known forces balanced (`h x3 + f2 = 0`, the low chamber at its set
+    /// point): no transducer.
     fn init_paper_observer(&mut self, y_m: f64, p_a: f64) {
         let load = self.modes.load;
         let (k, h) = Self::paper_gains(&self.params, &self.nominal, load);
@@ -478,10 +541,15 @@ impl C1Controller {
         } else {
             self.lp_b.get()
         };
+        let x3 = if self.params.observer == ObserverKind::PaperOutput {
+            -self.output_known_accel(self.low_target()).0 / h
+        } else {
+            p_c * MPA
+        };
         if let Some(kf) = self.paper_kf.as_mut() {
             kf.k = k;
             kf.h = h;
-            kf.reset_to(Vector3::new(y_m, 0.0, p_c * MPA));
+            kf.reset_to(Vector3::new(y_m, 0.0, x3));
         }
     }
 
@@ -505,12 +573,42 @@ impl C1Controller {
         // Paper observer: x3 now means the other chamber; restart it on that
         // chamber's transducer (the return-pressure loop's), position and velocity kept.
         let (k, h) = Self::paper_gains(&self.params, &self.nominal, self.modes.load);
+        // Position-only C1: the new load chamber was the low one, held at its
+        // set point; the filter states the surfaces use (lambda) and omega
+        // are kept, xi takes the rest, so x_hat stays continuous.
+        let output = self.params.observer == ObserverKind::PaperOutput;
+        let p_was_low = self.tel.return_setpoint_pa * MPA;
         if let Some(kf) = self.paper_kf.as_mut() {
             let x = kf.estimate();
             kf.k = k;
             kf.h = h;
-            kf.reset_to(Vector3::new(x[0], x[1], p_new));
+            if output {
+                kf.xi = Vector3::new(x[0], x[1], p_was_low) - kf.lambda - kf.omega;
+            } else {
+                kf.reset_to(Vector3::new(x[0], x[1], p_new));
+            }
         }
+        self.out_reset3 = output;
+    }
+
+    pub(crate) fn counts(&self) -> Counts {
+        Counts {
+            violations: self.violations,
+            saturated_time_s: self.saturated_time_s,
+            saturated_violations: self.saturated_violations,
+            relaxed_violations: self.relaxed_violations,
+            relaxed_time_s: self.relaxed_time_s,
+            max_relax_m: self.max_relax_m,
+        }
+    }
+
+    pub(crate) fn restore_counts(&mut self, c: Counts) {
+        self.violations = c.violations;
+        self.saturated_time_s = c.saturated_time_s;
+        self.saturated_violations = c.saturated_violations;
+        self.relaxed_violations = c.relaxed_violations;
+        self.relaxed_time_s = c.relaxed_time_s;
+        self.max_relax_m = c.max_relax_m;
     }
 
     fn states_finite(&self) -> bool {

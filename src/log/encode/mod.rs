@@ -31,7 +31,7 @@ pub mod ros2;
 use super::foxglove::{
     CompressedImage, FoxgloveSchema, FrameTransforms, Log, RobotDescription, SceneUpdate,
 };
-use super::recorder::JointStateMsg;
+use super::messages::JointStateMsg;
 use std::borrow::Cow;
 
 /// The wire format of every channel of one file.
@@ -219,7 +219,7 @@ pub fn round_binary(x: f64, decimals: u32) -> f64 {
 /// The rounding each encoding applies to a number written with `decimals`.
 pub fn rounder(encoding: Encoding) -> fn(f64, u32) -> f64 {
     match encoding {
-        Encoding::Json => super::foxglove::round_decimals,
+        Encoding::Json => super::precision::round_decimals,
         Encoding::Protobuf | Encoding::Ros2 => round_binary,
     }
 }
