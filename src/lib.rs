@@ -29,6 +29,7 @@ pub mod numbers;
 pub mod output;
 pub mod perf;
 pub mod registry;
+pub mod replay; // replay and calibration against logs (docs/calibration.md)
 pub mod run;
 pub mod scenario;
 pub mod sim;

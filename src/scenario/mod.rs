@@ -7,6 +7,8 @@
 mod as_built;
 mod check;
 mod config;
+mod include;
+pub use include::included_files;
 mod joints;
 mod nominal;
 pub mod physical;
@@ -83,18 +85,44 @@ impl LoadedScenario {
     }
 }
 
-/// Read, parse, override and validate a scenario file.
+/// The text of the file at `path` (bounded, through the input layer).
+fn read_own_text(path: &Path) -> Result<String, ScenarioError> {
+    let file = path.display().to_string();
+    crate::input::read_text(path, crate::input::MAX_TEXT_BYTES).map_err(|e| match e {
+        crate::input::InputError::Interrupted { file } => ScenarioError::Interrupted { file },
+        crate::input::InputError::Bad { message, .. } => ScenarioError::Read {
+            file: file.clone(),
+            message,
+        },
+    })
+}
+
+/// The text of the scenario file at `path`, with the files its top-level
+/// `include` names merged in (`include.rs`).
+pub fn read_text(path: &Path) -> Result<String, ScenarioError> {
+    let text = read_own_text(path)?;
+    include::resolve(path, &text)
+}
+
+/// Read, parse, override and validate a scenario file (its `include`s
+/// merged in first; `LoadedScenario::text` is then the merged scenario).
 pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedScenario, ScenarioError> {
     let file = path.display().to_string();
-    let text =
-        crate::input::read_text(path, crate::input::MAX_TEXT_BYTES).map_err(|e| match e {
-            crate::input::InputError::Interrupted { file } => ScenarioError::Interrupted { file },
-            crate::input::InputError::Bad { message, .. } => ScenarioError::Read {
-                file: file.clone(),
-                message,
+    let text = read_text(path)?;
+    let included = toml::from_str::<toml::Table>(&text).is_ok_and(|t| !t.contains_key("include"))
+        && read_own_text(path).is_ok_and(|own| own != text);
+    let scenario = parse(&text, &file, overrides).map_err(|e| match e {
+        // Lines and columns of the merged text would point nowhere in the files.
+        ScenarioError::Key { file, key, message } if included => ScenarioError::Key {
+            file,
+            key,
+            message: match message.rfind(" (line ") {
+                Some(i) => message[..i].to_string(),
+                None => message,
             },
-        })?;
-    let scenario = parse(&text, &file, overrides)?;
+        },
+        other => other,
+    })?;
     let base = path.parent().unwrap_or(Path::new("."));
     let mjcf_path = if scenario.machine.mjcf.is_absolute() {
         scenario.machine.mjcf.clone()
