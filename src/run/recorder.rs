@@ -268,3 +268,45 @@ pub fn mcap_message_count(path: &Path) -> Result<u64> {
         .ok_or_else(|| Error::output(path, "the finished MCAP has no statistics record"))?;
     Ok(summary.message_count)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame(time: f64) -> Frame {
+        Frame {
+            time,
+            png: Ok(Vec::new()),
+            render_s: 0.0,
+        }
+    }
+
+    #[test]
+    fn pictures_and_notes_go_to_the_log_in_time_order() {
+        let pictures = [frame(1.0), frame(3.0)];
+        let notes = [
+            (3.0, LogLevel::Info, "summary".to_string()),
+            (0.0, LogLevel::Warning, "start".to_string()),
+            (2.0, LogLevel::Info, "middle".to_string()),
+            (3.0, LogLevel::Info, "after the summary".to_string()),
+        ];
+        let order: Vec<String> = in_time_order(&pictures, &notes)
+            .into_iter()
+            .map(|p| match p {
+                Product::Picture(f) => format!("picture {}", f.time),
+                Product::Note(t, _, s) => format!("{s} {t}"),
+            })
+            .collect();
+        assert_eq!(
+            order,
+            [
+                "start 0",
+                "picture 1",
+                "middle 2",
+                "picture 3",
+                "summary 3",
+                "after the summary 3"
+            ]
+        );
+    }
+}
