@@ -5,10 +5,10 @@ use super::{
     write_json, RunOptions, RunOutcome, StopFlag,
 };
 use crate::error::{Error, Result};
-use crate::input::Inputs;
 use crate::log::live::LiveHub;
 use crate::log::recorder::LogOptions;
 use crate::output;
+use crate::output::Inputs;
 use crate::run::{run_scenario, Controllers, Machine};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;

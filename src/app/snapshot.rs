@@ -5,10 +5,10 @@ use super::{
     model_error, StopFlag,
 };
 use crate::error::{Error, Result};
-use crate::input::Inputs;
 use crate::mujoco::render::Renderer;
 use crate::mujoco::{Data, ObjKind};
 use crate::output;
+use crate::output::Inputs;
 use crate::run::{build_twin, Controllers, Machine, Run};
 use crate::scenario::Scenario;
 use std::path::PathBuf;
