@@ -630,6 +630,8 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
         command_line: "imstwin bench".into(),
         trace: false,
         snapshots: false,
+        log: Default::default(),
+        realtime: false,
     };
     let peak_rss_reset = reset_peak_rss();
     // The host check: the bare step now, again in the middle and at the end.

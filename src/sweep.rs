@@ -385,6 +385,8 @@ fn one_run(
             command_line: String::new(),
             trace: false,
             snapshots: false,
+            log: Default::default(),
+            realtime: false,
         },
     )?;
     if out.metrics.interrupted {

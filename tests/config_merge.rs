@@ -454,6 +454,8 @@ fn c1_sees_the_nominal_not_the_plant() {
         command_line: String::new(),
         trace: false,
         snapshots: false,
+        log: Default::default(),
+        realtime: false,
     };
     let run = |l: &scenario::LoadedScenario| {
         let model = load_model(&l.mjcf_path).unwrap();

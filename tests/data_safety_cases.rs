@@ -716,6 +716,8 @@ fn inputs_no_machine_has_are_refused_and_a_run_that_leaves_physics_fails() {
         command_line: String::new(),
         trace: false,
         snapshots: false,
+        log: Default::default(),
+        realtime: false,
     };
     let good = load_scenario(&dir.join(sc), &[], Some("pid")).unwrap();
     let model = load_model(&good.mjcf_path).unwrap();

@@ -129,6 +129,8 @@ fn run_c1(loaded: &LoadedScenario, seed: u64) -> imstwin::sim::Metrics {
             command_line: String::new(),
             trace: false,
             snapshots: false,
+            log: Default::default(),
+            realtime: false,
         },
     )
     .unwrap();

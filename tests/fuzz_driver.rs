@@ -259,6 +259,8 @@ fn opts() -> RunOptions<'static> {
         command_line: String::new(),
         trace: false,
         snapshots: false,
+        log: Default::default(),
+        realtime: false,
     }
 }
 

@@ -234,6 +234,8 @@ fn twin_metrics_are_identical_on_the_lean_model() {
             command_line: String::new(),
             trace: false,
             snapshots: false,
+            log: Default::default(),
+            realtime: false,
         };
         let a = run_loaded(&full, &loaded, &opts).unwrap();
         let b = run_loaded(&lean, &loaded, &opts).unwrap();

@@ -265,6 +265,8 @@ fn the_trace_carries_each_joint_by_name() {
             command_line: String::new(),
             trace: true,
             snapshots: false,
+            log: Default::default(),
+            realtime: false,
         },
         Controllers::Registry,
     )

@@ -154,7 +154,13 @@ fn every_debian_package_a_test_asks_for_is_installed_by_the_test_command() {
 }
 
 /// Import names whose distribution is named otherwise.
-const DISTRIBUTION_OF: &[(&str, &str)] = &[("yaml", "pyyaml"), ("PIL", "pillow")];
+const DISTRIBUTION_OF: &[(&str, &str)] = &[
+    ("yaml", "pyyaml"),
+    ("PIL", "pillow"),
+    ("google", "protobuf"),
+    ("mcap_protobuf", "mcap-protobuf-support"),
+    ("mcap_ros2", "mcap-ros2-support"),
+];
 
 #[test]
 fn every_python_module_a_test_imports_is_installed_by_the_test_command() {

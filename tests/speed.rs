@@ -198,6 +198,8 @@ fn logged_runs_on_the_lean_model_describe_the_full_machine() {
             command_line: String::new(),
             trace: false,
             snapshots: false,
+            log: Default::default(),
+            realtime: false,
         }
     }
     let a = run_loaded(&full, &loaded, &opts(&a_path)).unwrap();

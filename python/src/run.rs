@@ -278,6 +278,8 @@ fn run_one(
             command_line: command_line.to_string(),
             trace,
             snapshots: true,
+            log: Default::default(),
+            realtime: false,
         };
         let machine = Machine {
             physics: &lean,
@@ -438,6 +440,7 @@ pub(crate) fn compare_json(
             },
             entries,
             &CompareOptions {
+                encoding: Default::default(),
                 out_dir: out_dir.as_deref(),
                 seeds: 1,
                 progress: false,

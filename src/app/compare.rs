@@ -16,6 +16,7 @@ use std::path::Path;
 /// Most seeds `compare --seeds` runs per controller.
 pub const MAX_SEEDS: usize = 1000;
 
+#[allow(clippy::too_many_arguments)]
 pub fn compare(
     scenario: &Path,
     controllers: &[String],
@@ -24,6 +25,7 @@ pub fn compare(
     progress: bool,
     stop: StopFlag,
     seeds: usize,
+    encoding: crate::log::Encoding,
 ) -> Result<()> {
     if seeds == 0 || seeds > MAX_SEEDS {
         return Err(Error::Usage(format!(
@@ -84,6 +86,7 @@ pub fn compare(
             progress,
             stop: Some(&stop),
             command_line: cmd.clone(),
+            encoding,
             stop_at_failure: true,
         },
         &mut |_, o, written| {

@@ -4,11 +4,14 @@ use super::{
     check_model, command_line, load_model, load_physics_model, load_scenario, summary_table,
     write_json, RunOptions, RunOutcome, StopFlag,
 };
-use crate::error::Result;
+use crate::error::{Error, Result};
+use crate::log::live::LiveHub;
+use crate::log::recorder::LogOptions;
 use crate::output;
 use crate::output::Inputs;
 use crate::run::{run_scenario, Controllers, Machine};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 pub struct RunArgs {
     pub scenario: PathBuf,
@@ -18,6 +21,23 @@ pub struct RunArgs {
     pub set: Vec<String>,
     pub progress: bool,
     pub stop: StopFlag,
+    /// The MCAP's encoding.
+    pub encoding: crate::log::Encoding,
+    /// Serve the run to Foxglove on this address (`host:port`).
+    pub live: Option<String>,
+    /// Pace the run to the wall clock.
+    pub realtime: bool,
+}
+
+/// Start the live view on `addr` (exit 2 if it cannot listen), saying
+/// where on stderr.
+pub fn start_live(addr: &str) -> Result<Arc<LiveHub>> {
+    let hub = LiveHub::start(addr).map_err(|e| Error::Usage(format!("--live {addr}: {e}")))?;
+    output::eprint(&format!(
+        "live view: ws://{} (Foxglove: Open connection, Foxglove WebSocket)\n",
+        hub.addr()
+    ));
+    Ok(hub)
 }
 
 pub fn run(a: &RunArgs) -> Result<()> {
@@ -36,6 +56,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
     check_model(&model, &loaded)?;
     // The lean model steps; the full one describes the machine.
     let physics = load_physics_model(&loaded.mjcf_path)?;
+    let live = a.live.as_deref().map(start_live).transpose()?;
     let outcome = run_scenario(
         &Machine {
             physics: &physics,
@@ -44,11 +65,17 @@ pub fn run(a: &RunArgs) -> Result<()> {
         &loaded,
         &RunOptions {
             mcap: a.out.as_deref(),
-            progress: a.progress,
+            // The bar and a live view's address share stderr: no bar.
+            progress: a.progress && live.is_none(),
             stop: Some(&a.stop),
             command_line: cmd.clone(),
             trace: false,
             snapshots: true,
+            log: LogOptions {
+                encoding: a.encoding,
+                live,
+            },
+            realtime: a.realtime,
         },
         Controllers::Registry,
     )?;

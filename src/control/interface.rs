@@ -361,7 +361,8 @@ pub struct Telemetry {
     /// whole m_eq x2'). 0 for PID and open loop.
     pub load_force_estimate_n: f64,
     /// Upper funnel edge `+delta_hi*F(t)` on e_y [m], the prescribed F(t)
-    /// before any relaxation (C1; 0 for the controllers without a funnel).
+    /// before any relaxation (C1; 0 in open loop; NaN, absent, for PID,
+    /// which has no funnel).
     pub funnel_upper_m: f64,
     /// Lower funnel edge `-delta_lo*F(t)` on e_y [m] (negative).
     pub funnel_lower_m: f64,

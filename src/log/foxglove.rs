@@ -329,6 +329,24 @@ pub fn number_object_schema(title: &str, fields: &[&str]) -> String {
     documented_object_schema(title, "", &docs)
 }
 
+/// The JSON Schema of a flat message type: numbers (`integer` for counts
+/// and codes), each `null` where absent, with the unit its name declares.
+pub fn flat_json_schema(f: &crate::log::encode::FlatSchema) -> String {
+    let properties: serde_json::Map<String, serde_json::Value> = f
+        .fields
+        .iter()
+        .map(|x| {
+            let unit = unit_of_field(x.name).unwrap_or("1");
+            let ty = if x.integer { "integer" } else { "number" };
+            (
+                x.name.to_string(),
+                serde_json::json!({ "type": [ty, "null"], "description": format!("{} [{unit}]", x.name) }),
+            )
+        })
+        .collect();
+    serde_json::json!({ "title": f.name, "type": "object", "properties": properties }).to_string()
+}
+
 /// As [`number_object_schema`], with a description of the message and of
 /// each field.
 pub fn documented_object_schema(title: &str, description: &str, fields: &[FieldDoc]) -> String {

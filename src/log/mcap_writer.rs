@@ -83,12 +83,22 @@ impl McapLog {
     /// metadata record named [`METADATA_NAME`] holding `metadata`
     /// (scenario name, controller, git revision, ...).
     pub fn create(path: &Path, metadata: &BTreeMap<String, String>) -> Result<Self, LogError> {
+        Self::create_with_profile(path, metadata, "")
+    }
+
+    /// As [`McapLog::create`], with the header's `profile` (`ros2` for a
+    /// ROS 2 bag).
+    pub fn create_with_profile(
+        path: &Path,
+        metadata: &BTreeMap<String, String>,
+        profile: &str,
+    ) -> Result<Self, LogError> {
         let file = File::create(path).map_err(|source| LogError::Io {
             path: path.to_path_buf(),
             action: "creating the MCAP file",
             source,
         })?;
-        Self::with_sink(Box::new(file), path, metadata)
+        Self::with_sink_profile(Box::new(file), path, metadata, profile)
     }
 
     /// As [`McapLog::create`], into any sink; `path` only names it in
@@ -98,6 +108,16 @@ impl McapLog {
         sink: Box<dyn McapSink>,
         path: &Path,
         metadata: &BTreeMap<String, String>,
+    ) -> Result<Self, LogError> {
+        Self::with_sink_profile(sink, path, metadata, "")
+    }
+
+    /// As [`McapLog::with_sink`], with the header's `profile`.
+    pub fn with_sink_profile(
+        sink: Box<dyn McapSink>,
+        path: &Path,
+        metadata: &BTreeMap<String, String>,
+        profile: &str,
     ) -> Result<Self, LogError> {
         // Single-threaded compression: no hidden worker threads next to the
         // step loop (and rayon in parameter sweeps). Compressing a 60 s run
@@ -110,6 +130,7 @@ impl McapLog {
             .compression_level(1)
             .chunk_size(Some(CHUNK_SIZE_BYTES))
             .compression_threads(0)
+            .profile(profile)
             .library(concat!("imstwin/", env!("CARGO_PKG_VERSION")));
         let writer = options
             .create(BufWriter::new(sink))
@@ -140,19 +161,68 @@ impl McapLog {
         schema_name: &str,
         json_schema: &str,
     ) -> Result<ChannelId, LogError> {
+        self.channel_with(
+            topic,
+            schema_name,
+            SCHEMA_ENCODING,
+            json_schema.as_bytes(),
+            MESSAGE_ENCODING,
+        )
+    }
+
+    /// Registers a channel on `topic` with any schema and message encoding
+    /// (`protobuf`, `cdr`, ...; see [`crate::log::encode`]).
+    pub fn channel_with(
+        &mut self,
+        topic: &str,
+        schema_name: &str,
+        schema_encoding: &str,
+        schema: &[u8],
+        message_encoding: &str,
+    ) -> Result<ChannelId, LogError> {
         let schema_id = self
             .writer
-            .add_schema(schema_name, SCHEMA_ENCODING, json_schema.as_bytes())
+            .add_schema(schema_name, schema_encoding, schema)
             .map_err(|e| mcap_error(&self.path, format!("schema {schema_name}"), e))?;
         let id = self
             .writer
-            .add_channel(schema_id, topic, MESSAGE_ENCODING, &BTreeMap::new())
+            .add_channel(schema_id, topic, message_encoding, &BTreeMap::new())
             .map_err(|e| mcap_error(&self.path, format!("channel {topic}"), e))?;
         self.channels.entry(id).or_insert_with(|| ChannelState {
             topic: topic.to_string(),
             next_sequence: 0,
         });
         Ok(id)
+    }
+
+    /// Writes an encoded message on channel `ch` at `log_time_ns`.
+    pub fn write_bytes(
+        &mut self,
+        ch: ChannelId,
+        log_time_ns: u64,
+        data: &[u8],
+    ) -> Result<(), LogError> {
+        let Some(state) = self.channels.get_mut(&ch) else {
+            return Err(LogError::UnknownChannel {
+                path: self.path.clone(),
+                channel: ch,
+            });
+        };
+        let header = MessageHeader {
+            channel_id: ch,
+            sequence: state.next_sequence,
+            log_time: log_time_ns,
+            publish_time: log_time_ns,
+        };
+        state.next_sequence = state.next_sequence.wrapping_add(1);
+        self.writer
+            .write_to_known_channel(&header, data)
+            .map_err(|e| mcap_error(&self.path, format!("message on {}", state.topic), e))
+    }
+
+    /// The topic of channel `ch` (for errors).
+    pub fn topic(&self, ch: ChannelId) -> &str {
+        self.channels.get(&ch).map_or("", |c| c.topic.as_str())
     }
 
     /// Serializes `msg` to JSON and writes it on channel `ch` at

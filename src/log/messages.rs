@@ -3,6 +3,7 @@
 //! `/joint_states`, each built from a [`Sample`] and written with the
 //! decimal places its signal carries.
 
+use super::encode::{FlatField, FlatSchema, FlatValues};
 use super::foxglove::Timestamp;
 use super::precision::{self, round_decimals};
 use crate::sim::{EnergySample, JointSample, Sample};
@@ -19,14 +20,14 @@ macro_rules! number_message {
     (
         $(#[$meta:meta])*
         pub struct $name:ident {
-            $( $(#[doc = $doc:literal])* $field:ident : $dec:expr, )*
+            $( $(#[doc = $doc:literal])* $field:ident : $dec:expr $(=> $int:ident)?, )*
         }
     ) => {
         $(#[$meta])*
         #[derive(Debug, Clone, Deserialize, Default, PartialEq)]
         #[serde(deny_unknown_fields)]
         pub struct $name {
-            $( $(#[doc = $doc])* pub $field: f64, )*
+            $( $(#[doc = $doc])* #[serde(deserialize_with = "null_is_nan")] pub $field: f64, )*
         }
 
         impl $name {
@@ -35,9 +36,39 @@ macro_rules! number_message {
             pub const DECIMALS: &'static [(&'static str, Option<u32>)] =
                 &[ $( (stringify!($field), $dec), )* ];
 
+            /// Fields that are whole numbers (counts, codes): integers on
+            /// the wire.
+            pub const INTEGERS: &'static [&'static str] =
+                &[ $( $( { let _ = stringify!($int); stringify!($field) }, )? )* ];
+
             /// `(field, value)` at full precision, in serialisation order.
             pub fn values(&self) -> Vec<(&'static str, f64)> {
                 vec![ $( (stringify!($field), self.$field), )* ]
+            }
+
+            /// The message type for the encoders, named `schema`
+            /// (`imstwin.Control`).
+            pub fn flat_schema(schema: &'static str) -> FlatSchema {
+                FlatSchema {
+                    name: schema,
+                    fields: Self::DECIMALS
+                        .iter()
+                        .map(|&(name, decimals)| FlatField {
+                            name,
+                            decimals,
+                            integer: Self::INTEGERS.contains(&name),
+                        })
+                        .collect(),
+                }
+            }
+        }
+
+        impl FlatValues for $name {
+            fn write_json(&self, out: &mut Vec<u8>) -> serde_json::Result<()> {
+                serde_json::to_writer(out, self)
+            }
+            fn flat_values(&self) -> Vec<f64> {
+                vec![ $( self.$field, )* ]
             }
         }
 
@@ -45,16 +76,19 @@ macro_rules! number_message {
             fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
                 use serde::ser::SerializeStruct;
                 let mut st = serializer.serialize_struct(stringify!($name), Self::DECIMALS.len())?;
-                $( st.serialize_field(stringify!($field), &Written(self.$field, $dec))?; )*
+                $( st.serialize_field(
+                    stringify!($field),
+                    &Written(self.$field, $dec, Self::INTEGERS.contains(&stringify!($field))),
+                )?; )*
                 st.end()
             }
         }
     };
 }
 
-/// A number as written: rounded to `Some(d)` decimals or in full; NaN and
-/// infinities as `null`.
-struct Written(f64, Option<u32>);
+/// A number as written: rounded to `Some(d)` decimals or in full, as an
+/// integer when the field is one; NaN and infinities as `null`.
+struct Written(f64, Option<u32>, bool);
 
 impl Serialize for Written {
     fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
@@ -62,12 +96,19 @@ impl Serialize for Written {
             Some(d) => round_decimals(self.0, d),
             None => self.0,
         };
-        if x.is_finite() {
-            serializer.serialize_f64(x)
-        } else {
+        if !x.is_finite() {
             serializer.serialize_none()
+        } else if self.2 {
+            serializer.serialize_i64(x as i64)
+        } else {
+            serializer.serialize_f64(x)
         }
     }
+}
+
+/// A JSON number, or `null` (the writer's NaN: absent) as NaN.
+fn null_is_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 const T: Option<u32> = Some(precision::TIME_S);
@@ -109,11 +150,11 @@ number_message! {
         /// First error surface (dimensionless for C1, m for C2).
         s1: Some(precision::SURFACE),
         /// IMS mode code (see `Telemetry::mode`).
-        mode: COUNT,
+        mode: COUNT => integer,
         return_setpoint_mpa: MPA,
         return_pressure_mpa: MPA,
         /// Count so far (against the prescribed F(t), before any relaxation).
-        funnel_violations: COUNT,
+        funnel_violations: COUNT => integer,
         /// Relaxation R added to F(t) now [mm] (the barrier's edges are
         /// delta (F + R)), and the time so far with R > 0 [s].
         funnel_relaxation_mm: MM,

@@ -8,6 +8,10 @@
 //!   writer thread (`writer_thread`);
 //! - `writer`: builds the messages (`messages`, `scene`) and writes them
 //!   with `mcap_writer` ([`McapLog`]);
+//! - `encode`: the wire format of every channel of a file ([`Encoding`]:
+//!   JSON, protobuf with Foxglove's schemas, ROS 2 CDR); `decode`: every
+//!   encoding read back exactly (the export); `live`: the same messages
+//!   served to Foxglove over its WebSocket protocol while the run goes;
 //! - `foxglove`: the wire types and their JSON schemas; `precision`: the
 //!   decimal places each signal is written with; `meta`: the build's and
 //!   the run's metadata;
@@ -23,8 +27,11 @@
 //! is the one the inline mode ([`WriteMode::Inline`],
 //! `IMSTWIN_MCAP_WRITER=inline`) writes, record for record.
 
+pub mod decode;
+pub mod encode;
 mod error;
 pub mod foxglove;
+pub mod live;
 mod mcap_writer;
 pub mod messages;
 pub mod meta;
@@ -43,6 +50,7 @@ pub mod recorder;
 pub mod report;
 pub mod trace;
 
+pub use encode::Encoding;
 pub use foxglove::LogLevel;
 pub use recorder::{Recorder, WriteMode};
 pub use trace::Trace;

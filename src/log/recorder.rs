@@ -6,18 +6,25 @@
 //! [`Sample`] (at its own instant) and, once, its [`MachineInfo`]; nothing
 //! here reads MuJoCo. Every numeric field name carries its unit.
 
+use super::encode::{self, Encoding};
 use super::foxglove::LogLevel;
+use super::live::LiveHub;
 use super::mcap_writer::{McapLog, McapSink};
 use super::messages::ns;
 use super::meta::unix_ns;
 use super::scene_schedule::SceneSchedule;
-use super::writer::{copy_for_writer, run_metadata, Command, Due, Writer};
+use super::writer::{copy_for_writer, profile, run_metadata, Command, Due, Writer};
 use super::writer_thread::{Serve, WriterThread};
 use super::LogError;
 use crate::description::MachineInfo;
 use crate::scenario::LoadedScenario;
 use crate::sim::{Metrics, Sample, SceneSetup};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// The name of a recorder's log that goes to a live view only (no file),
+/// in its errors.
+pub const LIVE_ONLY: &str = "(live view)";
 
 /// Where a [`Recorder`]'s messages are built, serialized, compressed and
 /// written.
@@ -46,6 +53,24 @@ impl WriteMode {
             Some(Err(raw)) => Err(LogError::WriterMode {
                 value: format!("{} (not UTF-8)", raw.to_string_lossy()),
             }),
+        }
+    }
+}
+
+/// How a [`Recorder`] writes: the encoding of every channel and, for a live
+/// view, the server each message also goes to.
+#[derive(Clone)]
+pub struct LogOptions {
+    pub encoding: Encoding,
+    pub live: Option<Arc<LiveHub>>,
+}
+
+impl Default for LogOptions {
+    /// JSON, no live view (what [`Recorder::create`] writes).
+    fn default() -> Self {
+        LogOptions {
+            encoding: Encoding::Json,
+            live: None,
         }
     }
 }
@@ -85,6 +110,7 @@ pub struct Recorder {
     scene: Option<SceneSchedule>,
     /// The text of the first error returned: every later call fails.
     failed: Option<String>,
+    encoding: Encoding,
 }
 
 enum Backend {
@@ -104,8 +130,48 @@ impl Recorder {
         controller: &str,
         command_line: &str,
     ) -> Result<Recorder, LogError> {
+        Self::create_with_options(
+            Some(path),
+            machine,
+            loaded,
+            controller,
+            command_line,
+            &LogOptions::default(),
+        )
+    }
+
+    /// A recorder as `options` say: the MCAP at `path` (`None`: no file,
+    /// for a live view only), in its encoding, every message also to its
+    /// live view; written as [`WriteMode::from_env`] says.
+    pub fn create_with_options(
+        path: Option<&Path>,
+        machine: &MachineInfo,
+        loaded: &LoadedScenario,
+        controller: &str,
+        command_line: &str,
+        options: &LogOptions,
+    ) -> Result<Recorder, LogError> {
         let mode = WriteMode::from_env()?;
-        Self::create_with(path, machine, loaded, controller, command_line, mode)
+        let meta = run_metadata(machine, loaded, controller, command_line, options.encoding);
+        let (mcap, name) = match path {
+            Some(p) => (
+                McapLog::create_with_profile(p, &meta, profile(options.encoding))?,
+                p.to_path_buf(),
+            ),
+            None => {
+                let name = PathBuf::from(LIVE_ONLY);
+                (
+                    McapLog::with_sink_profile(
+                        Box::new(super::live::Discard::default()),
+                        &name,
+                        &meta,
+                        profile(options.encoding),
+                    )?,
+                    name,
+                )
+            }
+        };
+        Self::start(mcap, &name, machine, loaded, controller, mode, options)
     }
 
     /// As [`Recorder::create`], writing as `mode` says.
@@ -117,9 +183,10 @@ impl Recorder {
         command_line: &str,
         mode: WriteMode,
     ) -> Result<Recorder, LogError> {
-        let meta = run_metadata(machine, loaded, controller, command_line);
+        let meta = run_metadata(machine, loaded, controller, command_line, Encoding::Json);
         let mcap = McapLog::create(path, &meta)?;
-        Self::start(mcap, path, machine, loaded, controller, mode)
+        let json = LogOptions::default();
+        Self::start(mcap, path, machine, loaded, controller, mode, &json)
     }
 
     /// As [`Recorder::create_with`], into any sink; `path` only names it in
@@ -133,9 +200,10 @@ impl Recorder {
         command_line: &str,
         mode: WriteMode,
     ) -> Result<Recorder, LogError> {
-        let meta = run_metadata(machine, loaded, controller, command_line);
+        let meta = run_metadata(machine, loaded, controller, command_line, Encoding::Json);
         let mcap = McapLog::with_sink(sink, path, &meta)?;
-        Self::start(mcap, path, machine, loaded, controller, mode)
+        let json = LogOptions::default();
+        Self::start(mcap, path, machine, loaded, controller, mode, &json)
     }
 
     fn start(
@@ -145,8 +213,9 @@ impl Recorder {
         loaded: &LoadedScenario,
         controller: &str,
         mode: WriteMode,
+        options: &LogOptions,
     ) -> Result<Recorder, LogError> {
-        let writer = Writer::open(mcap, machine, loaded, controller)?;
+        let writer = Writer::open(mcap, machine, loaded, controller, options)?;
         let sim = &loaded.scenario.sim;
         let backend = match mode {
             WriteMode::Inline => Backend::Inline(Box::new(writer)),
@@ -167,6 +236,7 @@ impl Recorder {
             tf_period: 1.0 / sim.tf_hz,
             scene: None,
             failed: None,
+            encoding: options.encoding,
         })
     }
 
@@ -234,9 +304,15 @@ impl Recorder {
     /// cut, payload; when they change, at most [`SCENE_HZ`](super::scene_schedule::SCENE_HZ)) and
     /// `/reference_path` (the reference tip path, once, at t = 0). Call
     /// before the first [`Recorder::record`].
+    ///
+    /// In [`Encoding::Ros2`] the 3-D scene is left out: ROS 2 has no
+    /// standard message for it, and every channel of a ROS 2 bag is CDR.
     pub fn set_scene(&mut self, setup: SceneSetup) -> Result<(), LogError> {
+        if self.encoding == Encoding::Ros2 {
+            return Ok(());
+        }
         self.dispatch(Command::SetScene(Box::new(setup.clone())))?;
-        self.scene = Some(SceneSchedule::new(setup));
+        self.scene = Some(SceneSchedule::new(setup, encode::rounder(self.encoding)));
         Ok(())
     }
 

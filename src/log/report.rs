@@ -198,33 +198,52 @@ pub fn plots(
             &series,
             (1200, 600),
         )?;
-        // Error against the funnel, one panel per controller.
+        // Error against the funnel, one panel per controller, then every
+        // controller's error together (the paper's Figures 7-8). The funnel
+        // starts wide (~100 mm) and closes to a bound of about a
+        // millimetre: drawn clipped to FUNNEL_CLIP times its steady bound,
+        // so the axis is the error's.
+        let clipped: Vec<(Vec<f64>, Vec<f64>)> = of
+            .iter()
+            .map(|(_, _, jt)| {
+                (
+                    clip_funnel(&jt.funnel_upper_mm),
+                    clip_funnel(&jt.funnel_lower_mm),
+                )
+            })
+            .collect();
         let titles: Vec<String> = of
             .iter()
-            .map(|(c, _, _)| format!("{c}: piston error"))
+            .map(|(c, _, _)| format!("{c}: piston error (true - reference; funnel clipped at {FUNNEL_CLIP}x its steady bound)"))
             .collect();
-        let panels: Vec<Panel> = of
+        let mut panels: Vec<Panel> = of
             .iter()
             .zip(&titles)
-            .map(|((_, tr, jt), title)| {
+            .zip(&clipped)
+            .map(|(((_, tr, jt), title), (upper, lower))| {
                 let mut series = vec![Series {
                     name: "error",
                     xs: &tr.t,
                     ys: &jt.error_mm,
                     dashed: false,
                 }];
-                // Controllers without a funnel (PID, open loop) report zeros.
-                if jt.funnel_upper_mm.iter().any(|v| *v != 0.0) {
+                // Controllers without a funnel (PID) report none (NaN);
+                // open loop reports zeros.
+                if jt
+                    .funnel_upper_mm
+                    .iter()
+                    .any(|v| v.is_finite() && *v != 0.0)
+                {
                     series.push(Series {
                         name: "funnel upper",
                         xs: &tr.t,
-                        ys: &jt.funnel_upper_mm,
+                        ys: upper,
                         dashed: true,
                     });
                     series.push(Series {
                         name: "funnel lower",
                         xs: &tr.t,
-                        ys: &jt.funnel_lower_mm,
+                        ys: lower,
                         dashed: true,
                     });
                 }
@@ -235,6 +254,19 @@ pub fn plots(
                 }
             })
             .collect();
+        panels.push(Panel {
+            title: "every controller's piston error",
+            y_label: "error [mm]",
+            series: of
+                .iter()
+                .map(|(c, tr, jt)| Series {
+                    name: c,
+                    xs: &tr.t,
+                    ys: &jt.error_mm,
+                    dashed: false,
+                })
+                .collect(),
+        });
         stacked_line_plots(
             &dir.join(format!("error_funnel_{joint}.png")),
             &format!("{joint}: tracking error and funnel"),
@@ -327,6 +359,28 @@ pub fn plots(
         &terms,
         (1000, 700),
     )
+}
+
+/// How far the funnel is drawn: this many times its steady bound (its
+/// last value), enough to show it close in on the error.
+pub const FUNNEL_CLIP: f64 = 4.0;
+
+/// A funnel edge clipped to [`FUNNEL_CLIP`] times its last finite value
+/// (its steady bound), NaN kept.
+pub fn clip_funnel(edge: &[f64]) -> Vec<f64> {
+    let Some(last) = edge.iter().rev().find(|v| v.is_finite()).copied() else {
+        return edge.to_vec();
+    };
+    let bound = FUNNEL_CLIP * last.abs();
+    edge.iter()
+        .map(|v| {
+            if v.is_finite() {
+                v.clamp(-bound, bound)
+            } else {
+                *v
+            }
+        })
+        .collect()
 }
 
 /// The paper's Table 1 (flat ground), per joint and controller: MAE [deg],

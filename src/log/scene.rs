@@ -262,8 +262,14 @@ pub fn path_scene(timestamp: Timestamp, points_m: &[[f64; 3]]) -> SceneUpdate {
 /// positions and sizes to [`precision::DRAWING_M`], quaternions and colours
 /// to [`precision::DRAWING_UNIT`].
 pub fn round_scene(scene: &mut SceneUpdate) {
-    let m = |x: &mut f64| *x = round_decimals(*x, precision::DRAWING_M);
-    let u = |x: &mut f64| *x = round_decimals(*x, precision::DRAWING_UNIT);
+    round_scene_with(scene, round_decimals);
+}
+
+/// As [`round_scene`], with `round(x, decimals)` (the encoding's rounding,
+/// [`crate::log::encode::rounder`]).
+pub fn round_scene_with(scene: &mut SceneUpdate, round: fn(f64, u32) -> f64) {
+    let m = |x: &mut f64| *x = round(*x, precision::DRAWING_M);
+    let u = |x: &mut f64| *x = round(*x, precision::DRAWING_UNIT);
     let v3 = |v: &mut Vector3| {
         m(&mut v.x);
         m(&mut v.y);

@@ -3,7 +3,7 @@
 
 use super::foxglove::{SceneUpdate, Timestamp};
 use super::messages::ns;
-use super::scene::{round_scene, work_scene};
+use super::scene::{round_scene_with, work_scene};
 use crate::sim::disturbance::{payload_box_m, SoilCut};
 use crate::sim::{Sample, SceneSetup};
 
@@ -23,15 +23,19 @@ pub(super) struct SceneSchedule {
     last_inputs: Option<(Option<SoilCut>, f64)>,
     /// When the next `/scene` may be written [s].
     next_t: f64,
+    /// How the file's encoding rounds a drawn number
+    /// ([`crate::log::encode::rounder`]).
+    round: fn(f64, u32) -> f64,
 }
 
 impl SceneSchedule {
-    pub(super) fn new(setup: SceneSetup) -> SceneSchedule {
+    pub(super) fn new(setup: SceneSetup, round: fn(f64, u32) -> f64) -> SceneSchedule {
         SceneSchedule {
             setup,
             last_scene: None,
             last_inputs: None,
             next_t: 0.0,
+            round,
         }
     }
 
@@ -58,7 +62,7 @@ impl SceneSchedule {
             self.setup.payload_box_m,
         );
         let mut msg = work_scene(timestamp, soil.as_ref(), size);
-        round_scene(&mut msg);
+        round_scene_with(&mut msg, self.round);
         match &mut self.last_inputs {
             Some((cut, kg)) => {
                 cut.clone_from(&s.soil_cut);

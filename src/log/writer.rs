@@ -3,25 +3,26 @@
 //! them, on whichever thread the recorder runs it (the same code either
 //! way, so the file is the same).
 
+use super::encode::{self, Encoding, FlatSchema, Kind, Msg};
 use super::foxglove::{
-    number_object_schema, CompressedImage, FoxgloveSchema, FrameTransform, FrameTransforms, Log,
-    LogLevel, Quaternion, RobotDescription, SceneUpdate, Timestamp, Vector3,
+    CompressedImage, FrameTransform, FrameTransforms, Log, LogLevel, Quaternion, RobotDescription,
+    SceneUpdate, Timestamp, Vector3,
 };
+use super::live::LiveHub;
 use super::mcap_writer::{ChannelId, McapLog};
-use super::messages::{
-    fields, ns, ControlMsg, EnergyMsg, Header, HydraulicsMsg, JointStateMsg, SupplyMsg,
-};
+use super::messages::{ns, ControlMsg, EnergyMsg, Header, HydraulicsMsg, JointStateMsg, SupplyMsg};
 use super::meta::{git_revision, mujoco_version_text, unix_ns, utc_rfc3339};
-use super::scene::{cylinder_scene, path_scene, round_scene, CylinderDrawing};
+use super::recorder::LogOptions;
+use super::scene::{cylinder_scene, path_scene, round_scene_with, CylinderDrawing};
 use super::urdf::{body_pose_in_parent, urdf_from_bodies};
 use super::writer_thread::Serve;
 use super::LogError;
 use crate::description::MachineInfo;
 use crate::scenario::LoadedScenario;
 use crate::sim::{Sample, SceneSetup};
-use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 struct Channels {
     tf: ChannelId,
@@ -34,21 +35,77 @@ struct Channels {
     log: ChannelId,
 }
 
-/// A channel of JSON objects of numbers, with the fields of `T`.
-fn number_channel<T: Serialize + Default>(
-    mcap: &mut McapLog,
-    topic: &str,
-    schema: &str,
-) -> Result<ChannelId, LogError> {
-    let f = fields::<T>();
-    let f: Vec<&str> = f.iter().map(|s| s.as_str()).collect();
-    mcap.channel(topic, schema, &number_object_schema(schema, &f))
+/// The twin's flat message types.
+struct FlatSchemas {
+    control: FlatSchema,
+    hydraulics: FlatSchema,
+    supply: FlatSchema,
+    energy: FlatSchema,
+}
+
+impl FlatSchemas {
+    fn new() -> Self {
+        FlatSchemas {
+            control: ControlMsg::flat_schema("imstwin.Control"),
+            hydraulics: HydraulicsMsg::flat_schema("imstwin.Hydraulics"),
+            supply: SupplyMsg::flat_schema("imstwin.Supply"),
+            energy: EnergyMsg::flat_schema("imstwin.Energy"),
+        }
+    }
+}
+
+/// The MCAP profile of a file in `encoding`: `ros2` for a ROS 2 bag.
+pub(super) fn profile(encoding: Encoding) -> &'static str {
+    match encoding {
+        Encoding::Ros2 => "ros2",
+        _ => "",
+    }
+}
+
+/// Where a writer's messages go and how: the file, its encoding, the live
+/// view, a reused buffer.
+struct Out {
+    mcap: McapLog,
+    encoding: Encoding,
+    live: Option<Arc<LiveHub>>,
+    buf: Vec<u8>,
+}
+
+impl Out {
+    /// Registers `topic` carrying `kind` (and advertises it live).
+    fn channel(&mut self, topic: &str, kind: &Kind) -> Result<ChannelId, LogError> {
+        let s = encode::schema(self.encoding, kind);
+        let id = self
+            .mcap
+            .channel_with(topic, &s.name, s.encoding, &s.data, s.message_encoding)?;
+        if let Some(l) = &self.live {
+            l.advertise(id, topic, &s);
+        }
+        Ok(id)
+    }
+
+    /// Encodes `msg` and writes it on `ch` (and publishes it live).
+    fn write(&mut self, ch: ChannelId, t_ns: u64, msg: Msg<'_>) -> Result<(), LogError> {
+        encode::encode(self.encoding, msg, &mut self.buf).map_err(|message| {
+            LogError::Serialize {
+                path: PathBuf::new(),
+                topic: self.mcap.topic(ch).to_string(),
+                message,
+            }
+        })?;
+        self.mcap.write_bytes(ch, t_ns, &self.buf)?;
+        if let Some(l) = &self.live {
+            l.publish(ch, t_ns, &self.buf);
+        }
+        Ok(())
+    }
 }
 
 /// The messages and the MCAP of a run: everything that builds, serializes
 /// and writes, on whichever thread [`Recorder`] runs it.
 pub(super) struct Writer {
-    mcap: McapLog,
+    out: Out,
+    schemas: FlatSchemas,
     ch: Channels,
     joint_names: Vec<String>,
     body_names: Vec<String>,
@@ -140,8 +197,20 @@ pub(super) fn run_metadata(
     loaded: &LoadedScenario,
     controller: &str,
     command_line: &str,
+    encoding: Encoding,
 ) -> BTreeMap<String, String> {
     let mut meta = BTreeMap::new();
+    meta.insert("encoding".into(), encoding.name().to_string());
+    // The run's identity's hashes (as in its metrics' `identity`).
+    meta.insert(
+        "scenario_sha256".into(),
+        crate::identity::scenario_sha256(&loaded.scenario),
+    );
+    meta.insert(
+        "model_sha256".into(),
+        crate::identity::model_sha256(&loaded.mjcf_path),
+    );
+    meta.insert("duration_s".into(), loaded.scenario.duration.to_string());
     meta.insert(
         "imstwin_version".into(),
         env!("CARGO_PKG_VERSION").to_string(),
@@ -174,6 +243,7 @@ impl Writer {
         machine: &MachineInfo,
         loaded: &LoadedScenario,
         controller: &str,
+        options: &LogOptions,
     ) -> Result<Writer, LogError> {
         let mut messages = 0;
 
@@ -201,21 +271,23 @@ impl Writer {
 
         let bodies = &machine.bodies;
         let urdf = urdf_from_bodies("excavator", bodies)?;
-        let rd = mcap.channel(
-            "/robot_description",
-            RobotDescription::NAME,
-            RobotDescription::JSON_SCHEMA,
+        let mut out = Out {
+            mcap,
+            encoding: options.encoding,
+            live: options.live.clone(),
+            buf: Vec::with_capacity(4096),
+        };
+        let rd = out.channel("/robot_description", &Kind::RobotDescription)?;
+        out.write(
+            rd,
+            0,
+            Msg::RobotDescription(&RobotDescription { data: urdf }),
         )?;
-        mcap.write(rd, 0, &RobotDescription { data: urdf })?;
         messages += 1;
 
         // Welded bodies: their transform in the parent is the model's own
         // body_pos/body_quat, for the whole run.
-        let tf_static = mcap.channel(
-            "/tf_static",
-            "foxglove.FrameTransforms",
-            FrameTransforms::JSON_SCHEMA,
-        )?;
+        let tf_static = out.channel("/tf_static", &Kind::FrameTransforms)?;
         let statics: Vec<FrameTransform> = (1..bodies.len())
             .filter(|&b| machine.body_fixed[b])
             .map(|b| {
@@ -229,52 +301,39 @@ impl Writer {
                 )
             })
             .collect();
-        mcap.write(
+        out.write(
             tf_static,
             0,
-            &FrameTransforms {
+            Msg::FrameTransforms(&FrameTransforms {
                 transforms: statics,
-            },
+            }),
         )?;
         messages += 1;
 
-        let tf = mcap.channel(
-            "/tf",
-            "foxglove.FrameTransforms",
-            FrameTransforms::JSON_SCHEMA,
-        )?;
-        let joint_states = mcap.channel(
-            "/joint_states",
-            JointStateMsg::NAME,
-            JointStateMsg::JSON_SCHEMA,
-        )?;
+        let tf = out.channel("/tf", &Kind::FrameTransforms)?;
+        let joint_states = out.channel("/joint_states", &Kind::JointState)?;
+        let schemas = FlatSchemas::new();
         let mut control = Vec::new();
         let mut hydraulics = Vec::new();
         for (joint, cylinder) in machine.joint_names.iter().zip(&machine.cylinder_names) {
-            control.push(number_channel::<ControlMsg>(
-                &mut mcap,
+            control.push(out.channel(
                 &format!("/control/{joint}"),
-                "imstwin.Control",
+                &Kind::Flat(schemas.control.clone()),
             )?);
-            hydraulics.push(number_channel::<HydraulicsMsg>(
-                &mut mcap,
+            hydraulics.push(out.channel(
                 &format!("/hydraulics/{cylinder}"),
-                "imstwin.Hydraulics",
+                &Kind::Flat(schemas.hydraulics.clone()),
             )?);
         }
-        let supply =
-            number_channel::<SupplyMsg>(&mut mcap, "/hydraulics/supply", "imstwin.Supply")?;
-        let energy = number_channel::<EnergyMsg>(&mut mcap, "/energy", "imstwin.Energy")?;
-        let snapshot = mcap.channel(
-            "/snapshot",
-            "foxglove.CompressedImage",
-            CompressedImage::JSON_SCHEMA,
-        )?;
-        let log = mcap.channel("/log", "foxglove.Log", Log::JSON_SCHEMA)?;
+        let supply = out.channel("/hydraulics/supply", &Kind::Flat(schemas.supply.clone()))?;
+        let energy = out.channel("/energy", &Kind::Flat(schemas.energy.clone()))?;
+        let snapshot = out.channel("/snapshot", &Kind::CompressedImage)?;
+        let log = out.channel("/log", &Kind::Log)?;
 
         let sim = &loaded.scenario.sim;
         let mut writer = Writer {
-            mcap,
+            out,
+            schemas,
             ch: Channels {
                 tf,
                 joint_states,
@@ -318,27 +377,24 @@ impl Writer {
 
 impl Writer {
     /// Write `msg` on `ch` at `t_ns` and count it.
-    fn put<T: Serialize>(&mut self, ch: ChannelId, t_ns: u64, msg: &T) -> Result<(), LogError> {
-        self.mcap.write(ch, t_ns, msg)?;
+    fn put(&mut self, ch: ChannelId, t_ns: u64, msg: Msg<'_>) -> Result<(), LogError> {
+        self.out.write(ch, t_ns, msg)?;
         self.messages += 1;
         Ok(())
     }
 
+    /// Round a drawing as this file's encoding writes it.
+    fn round_scene(&self, msg: &mut SceneUpdate) {
+        round_scene_with(msg, encode::rounder(self.out.encoding));
+    }
+
     fn set_scene(&mut self, setup: SceneSetup) -> Result<(), LogError> {
-        let cylinders =
-            self.mcap
-                .channel("/cylinders", SceneUpdate::NAME, SceneUpdate::JSON_SCHEMA)?;
-        let scene = self
-            .mcap
-            .channel("/scene", SceneUpdate::NAME, SceneUpdate::JSON_SCHEMA)?;
-        let path = self.mcap.channel(
-            "/reference_path",
-            SceneUpdate::NAME,
-            SceneUpdate::JSON_SCHEMA,
-        )?;
+        let cylinders = self.out.channel("/cylinders", &Kind::SceneUpdate)?;
+        let scene = self.out.channel("/scene", &Kind::SceneUpdate)?;
+        let path = self.out.channel("/reference_path", &Kind::SceneUpdate)?;
         let mut msg = path_scene(Timestamp::from_ns(0), &setup.reference_tip_path_m);
-        round_scene(&mut msg);
-        self.put(path, 0, &msg)?;
+        self.round_scene(&mut msg);
+        self.put(path, 0, Msg::SceneUpdate(&msg))?;
         self.scene = Some(WriterScene {
             cylinders,
             scene,
@@ -357,11 +413,15 @@ impl Writer {
             self.write_signals(s)?;
         }
         if let Some(e) = &s.energy {
-            self.put(self.ch.energy, ns(s.t_s), &EnergyMsg::from_sample(s.t_s, e))?;
+            let m = EnergyMsg::from_sample(s.t_s, e);
+            let ch = self.ch.energy;
+            self.out
+                .write(ch, ns(s.t_s), Msg::Flat(&self.schemas.energy, &m))?;
+            self.messages += 1;
         }
         if let (Some(msg), Some(sc)) = (&due.scene, &self.scene) {
             let ch = sc.scene;
-            self.put(ch, ns(s.t_s), &**msg)?;
+            self.put(ch, ns(s.t_s), Msg::SceneUpdate(msg))?;
         }
         Ok(())
     }
@@ -385,7 +445,11 @@ impl Writer {
                 )
             })
             .collect();
-        self.put(self.ch.tf, ns(s.t_s), &FrameTransforms { transforms })?;
+        self.put(
+            self.ch.tf,
+            ns(s.t_s),
+            Msg::FrameTransforms(&FrameTransforms { transforms }),
+        )?;
         if let Some(sc) = &self.scene {
             let drawings: Vec<CylinderDrawing> = sc
                 .setup
@@ -405,9 +469,9 @@ impl Writer {
                 })
                 .collect();
             let mut msg = cylinder_scene(timestamp, &drawings, sc.setup.p_max_pa);
-            round_scene(&mut msg);
             let ch = sc.cylinders;
-            self.put(ch, ns(s.t_s), &msg)?;
+            self.round_scene(&mut msg);
+            self.put(ch, ns(s.t_s), Msg::SceneUpdate(&msg))?;
         }
         Ok(())
     }
@@ -441,22 +505,26 @@ impl Writer {
                 .chain(s.passive_q_rad.iter().map(|_| 0.0))
                 .collect(),
         };
-        self.put(self.ch.joint_states, time_ns, &js)?;
+        self.put(self.ch.joint_states, time_ns, Msg::JointState(&js))?;
+        let (out, sc, ch) = (&mut self.out, &self.schemas, &self.ch);
         for (k, j) in s.joints.iter().enumerate() {
-            self.put(self.ch.control[k], time_ns, &ControlMsg::from_sample(t, j))?;
-            self.put(
-                self.ch.hydraulics[k],
-                time_ns,
-                &HydraulicsMsg::from_sample(t, j),
-            )?;
+            let m = ControlMsg::from_sample(t, j);
+            out.write(ch.control[k], time_ns, Msg::Flat(&sc.control, &m))?;
+            self.messages += 1;
+            let m = HydraulicsMsg::from_sample(t, j);
+            out.write(ch.hydraulics[k], time_ns, Msg::Flat(&sc.hydraulics, &m))?;
+            self.messages += 1;
         }
-        self.put(self.ch.supply, time_ns, &SupplyMsg::from_sample(s))
+        let m = SupplyMsg::from_sample(s);
+        out.write(ch.supply, time_ns, Msg::Flat(&sc.supply, &m))?;
+        self.messages += 1;
+        Ok(())
     }
 
     /// A snapshot picture and its /log line.
     fn snapshot(&mut self, t: f64, png: Vec<u8>) -> Result<(), LogError> {
         let msg = CompressedImage::png(Timestamp::from_ns(ns(t)), "overview", png);
-        self.put(self.ch.snapshot, ns(t), &msg)?;
+        self.put(self.ch.snapshot, ns(t), Msg::CompressedImage(&msg))?;
         self.log(t, LogLevel::Info, &format!("snapshot at t = {t:.3} s"))
     }
 
@@ -469,7 +537,7 @@ impl Writer {
             file: String::new(),
             line: 0,
         };
-        self.put(self.ch.log, ns(t), &msg)
+        self.put(self.ch.log, ns(t), Msg::Log(&msg))
     }
 }
 
@@ -494,13 +562,14 @@ impl Serve for Writer {
                 log_time_ns,
                 create_time_ns,
             } => self
+                .out
                 .mcap
                 .attach(&name, media_type, &data, log_time_ns, create_time_ns),
         }
     }
 
     fn finish(self) -> Result<(), LogError> {
-        self.mcap.finish()
+        self.out.mcap.finish()
     }
 
     fn written(&self) -> u64 {

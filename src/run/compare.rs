@@ -33,6 +33,8 @@ pub struct CompareOptions<'a> {
     pub progress: bool,
     pub stop: Option<&'a StopFlag>,
     pub command_line: String,
+    /// The MCAPs' encoding.
+    pub encoding: crate::log::Encoding,
     /// End the comparison at the first run that stopped early (a
     /// numerical failure, a signal); else only at a signal.
     pub stop_at_failure: bool,
@@ -181,6 +183,11 @@ pub fn compare(
                 command_line: opts.command_line.clone(),
                 trace: opts.out_dir.is_some(),
                 snapshots: true,
+                log: crate::log::recorder::LogOptions {
+                    encoding: opts.encoding,
+                    live: None,
+                },
+                realtime: false,
             },
             controllers,
         );
@@ -239,6 +246,8 @@ pub fn compare(
                     command_line: opts.command_line.clone(),
                     trace: false,
                     snapshots: false,
+                    log: Default::default(),
+                    realtime: false,
                 },
                 Controllers::Registry,
             )?;

@@ -12,6 +12,7 @@
 
 mod compare;
 mod progress;
+mod realtime;
 mod recorder;
 mod render;
 mod sink;
@@ -22,12 +23,14 @@ pub use compare::{
     CompareOptions, CompareOutcome, OnRun,
 };
 pub use progress::ProgressSink;
-pub use recorder::{machine_info_for_logs, mcap_message_count, RecorderSink, MCAP_SINK};
+pub use realtime::RealtimeSink;
+pub use recorder::{machine_info_for_logs, mcap_message_count, RecorderSink, LIVE_SINK, MCAP_SINK};
 pub use render::{cylinder_glyphs, RenderSink};
 pub use sink::{Products, Sink, SinkFailure, SinkOutput};
 pub use trace::TraceSink;
 
 use crate::error::{Error, Result};
+use crate::log::recorder::LogOptions;
 use crate::log::{LogLevel, Trace};
 use crate::mujoco::{MjError, Model};
 use crate::output;
@@ -90,8 +93,15 @@ pub struct RunOptions<'a> {
     pub command_line: String,
     /// Keep a decimated trace in memory for plots.
     pub trace: bool,
-    /// Render the scenario's snapshots (needs an MCAP to carry them).
+    /// Render the scenario's snapshots (needs an MCAP or a live view to
+    /// carry them).
     pub snapshots: bool,
+    /// The MCAP's encoding and the live view its messages also go to (with
+    /// a live view and no `mcap`, the log goes to the live view only).
+    pub log: LogOptions,
+    /// Hold the step loop to the wall clock (one simulated second per
+    /// second), for watching it live.
+    pub realtime: bool,
 }
 
 /// How one run ended.
@@ -174,24 +184,33 @@ pub fn model_error(mjcf: &Path, e: Error) -> Error {
 }
 
 /// The sinks `opts` asks for, in the order they are fed: the MCAP
-/// recorder, the render worker (the scenario's snapshots, when there is an
-/// MCAP to carry them), the trace, the progress bar. Input that cannot
-/// work (a snapshot size beyond the model's buffer) is an `Err` here,
-/// before anything is written.
+/// recorder (or, with a live view and no MCAP, the live view's), the
+/// render worker (the scenario's snapshots, when there is a log to carry
+/// them), the trace, the progress bar, the realtime pacing. Input that
+/// cannot work (a snapshot size beyond the model's buffer) is an `Err`
+/// here, before anything is written.
 pub fn sinks_for<'s>(
     machine: &Machine<'s>,
     loaded: &'s LoadedScenario,
     opts: &RunOptions,
 ) -> Result<Vec<Box<dyn Sink + 's>>> {
     let mut sinks: Vec<Box<dyn Sink + 's>> = Vec::new();
-    if let Some(dest) = opts.mcap {
-        let full = (!machine.same()).then_some(machine.full);
-        sinks.push(Box::new(RecorderSink::new(
-            dest,
+    let full = (!machine.same()).then_some(machine.full);
+    let recorder = match (opts.mcap, &opts.log.live) {
+        (Some(dest), _) => Some(
+            RecorderSink::new(dest, loaded, full, &opts.command_line)
+                .with_options(opts.log.clone()),
+        ),
+        (None, Some(_)) => Some(RecorderSink::live_only(
             loaded,
             full,
             &opts.command_line,
-        )));
+            opts.log.clone(),
+        )),
+        (None, None) => None,
+    };
+    if let Some(recorder) = recorder {
+        sinks.push(Box::new(recorder));
         if opts.snapshots && !loaded.scenario.snapshots.times.is_empty() {
             sinks.push(Box::new(RenderSink::new(machine.full, loaded)?));
         }
@@ -203,6 +222,9 @@ pub fn sinks_for<'s>(
         if let Some(bar) = ProgressSink::on_terminal(loaded.scenario.duration) {
             sinks.push(Box::new(bar));
         }
+    }
+    if opts.realtime {
+        sinks.push(Box::new(RealtimeSink::default()));
     }
     Ok(sinks)
 }

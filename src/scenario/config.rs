@@ -267,14 +267,14 @@ impl ActuatorConfig {
     }
 }
 
+/// The defaults of one built-in actuator.
+type BuiltinActuator = fn() -> ActuatorConfig;
+
 /// The built-in hydraulic hardware of the shipped excavator front
 /// (`mjcf/scene.xml`), by the name of the joint it drives: a joint of one of
 /// these names takes it as its defaults; any other joint needs complete
 /// tables in the scenario.
-/// A joint's name and the constructor of its built-in hardware.
-type BuiltinActuator = (&'static str, fn() -> ActuatorConfig);
-
-pub(super) const BUILTIN_ACTUATORS: [BuiltinActuator; 3] = [
+pub(super) const BUILTIN_ACTUATORS: [(&str, BuiltinActuator); 3] = [
     ("boom", ActuatorConfig::boom),
     ("arm", ActuatorConfig::arm),
     ("bucket", ActuatorConfig::bucket),

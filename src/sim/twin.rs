@@ -79,9 +79,11 @@ pub struct Twin {
 }
 
 impl Twin {
-    /// Simulated time [s] (the end of the last step).
+    /// Simulated time [s] (the end of the last step): steps taken times the
+    /// step, not MuJoCo's accumulated `time` (which drifts by an ulp a
+    /// step: 11.999999999998789 after 12 s at 1 ms).
     pub fn time(&self) -> f64 {
-        self.data.time()
+        self.step_index as f64 * self.dt
     }
     pub fn data(&self) -> &Data<'static> {
         &self.data
@@ -138,7 +140,7 @@ impl Twin {
                 "step: a step begun by begin_tick waits for apply_commands".into(),
             ));
         }
-        let t = self.data.time();
+        let t = self.time();
 
         // 1. The reference at t. MuJoCo's kinematics (mj_step1) and the
         //    hydraulics are at t already: the last step (or the builder)
@@ -185,7 +187,7 @@ impl Twin {
                 "begin_tick: the step begun at this tick waits for apply_commands".into(),
             ));
         }
-        let t = self.data.time();
+        let t = self.time();
         self.begin_step(t)?;
         self.sense(t);
         let energy = self.step_index.is_multiple_of(self.energy_every);
@@ -210,7 +212,7 @@ impl Twin {
         for j in 0..n {
             self.actuate(j, commands[j], telemetry[j]);
         }
-        let t = self.data.time();
+        let t = self.time();
         self.finish_step(t, true)
     }
 
@@ -303,7 +305,7 @@ impl Twin {
                 |j| data.ten_moment_dot(joints[j].ids.tendon, data.qvel()),
             )
             .map_err(|k| Error::Numerical {
-                time: self.data.time(),
+                time: self.time(),
                 message: format!("joint velocity of dof {k} is not finite"),
             })?;
         self.step_index += 1;
@@ -311,7 +313,7 @@ impl Twin {
         // 8. The payload for t + dt (it changes the mass matrix), then
         //    mj_step1: kinematics, tendon lengths and velocities at t + dt.
         self.x_p_prev.copy_from_slice(&self.x_p);
-        self.update_payload(self.data.time())?;
+        self.update_payload(self.time())?;
         self.data
             .step1()
             .map_err(|e| self.numerical(format!("MuJoCo: {e}")))?;
@@ -356,7 +358,7 @@ impl Twin {
     /// values stay. For the logs' last record; the metrics have counted
     /// every step already.
     pub fn final_sample(&mut self) -> Result<&Sample> {
-        let t = self.data.time();
+        let t = self.time();
         self.data
             .forward()
             .map_err(|e| self.numerical(format!("MuJoCo: {e}")))?;
@@ -397,7 +399,7 @@ impl Twin {
 
     fn numerical(&self, message: String) -> Error {
         Error::Numerical {
-            time: self.data.time(),
+            time: self.time(),
             message,
         }
     }
@@ -639,7 +641,7 @@ impl Twin {
         let mechanical = self
             .ledger
             .metrics(energy_of(&self.data), ledger.useful_work_j);
-        let duration = self.data.time();
+        let duration = self.time();
         Metrics {
             scenario: scenario_name.to_string(),
             controller: self.controller_name.clone(),

@@ -77,6 +77,8 @@ pub fn run_metrics(name: &str, set: &[&str], controller: Option<&str>) -> imstwi
             command_line: String::new(),
             trace: false,
             snapshots: false,
+            log: Default::default(),
+            realtime: false,
         },
     )
     .unwrap();
