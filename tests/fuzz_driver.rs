@@ -317,10 +317,14 @@ fn in_process(
         return Ok(());
     }
     let name = loaded.path.display().to_string();
+    // As `check` does: every controller is built (none may panic), the
+    // scenario's own must build; another may refuse the machine
+    // (c1-output's observer on the bucket, by its Routh condition).
+    let own = loaded.scenario.controller.kind.clone();
     for c in imstwin::registry::CONTROLLERS {
         let mut sc = loaded.scenario.clone();
         sc.controller.kind = c.to_string();
-        if imstwin::sim::Twin::new(model, &sc, c, &name).is_err() {
+        if imstwin::sim::Twin::new(model, &sc, c, &name).is_err() && *c == own {
             tally.rejected += 1;
             return Ok(());
         }
@@ -769,4 +773,15 @@ fn fuzz_generated_scenarios_overrides_special_files_and_shards() {
         t0.elapsed().as_secs_f64()
     );
     assert!(failures.is_empty(), "{}", failures.join("\n\n"));
+    // A fuzz whose every case is refused tests the refusals only: the
+    // plausible mutations (a key's own value scaled up to 100x, a line
+    // dropped) must give runs. 5 % is a floor far under the ~20 % they give;
+    // 0 accepted is what a refusal of every scenario (one controller that
+    // cannot run anywhere, say) looks like.
+    assert!(
+        tally.accepted * 20 >= tally.in_process,
+        "only {} of {} in-process cases were accepted and run",
+        tally.accepted,
+        tally.in_process
+    );
 }

@@ -115,4 +115,9 @@ def test_python_pid_gives_the_builtin_pid_metrics():
     want = without_wall_clock(imstwin.run(FLAT, "pid", o))
     got = without_wall_clock(imstwin.run(FLAT, Pid(gains), o))
     assert got.pop("controller") == "pypid" and want.pop("controller") == "pid"
+    # The identities name the controller too; the rest of them is the same
+    # experiment.
+    gi, wi = got.pop("identity"), want.pop("identity")
+    assert gi.pop("controller") == "pypid" and wi.pop("controller") == "pid"
+    assert gi == wi
     close(got, want, 1e-9)

@@ -17,7 +17,10 @@ from test_pid import Pid, close
 UNSTABLE = dict(
     SHORT,
     **{
-        "machine.fluid.oil_bulk_modulus_pa": 1.0e12,
+        # The stiffest oil the scenario accepts (10 GPa, its physical bound)
+        # in rigid lines and 1 mL dead volumes: an explicit 5 ms step
+        # cannot follow the oil column, the run fails as a numerical one.
+        "machine.fluid.oil_bulk_modulus_pa": 1.0e10,
         "machine.fluid.hose_bulk_modulus_pa": 1.0e12,
         "machine.fluid.air_fraction": 0.0,
         "machine.bucket.cylinder.dead_volume_a_m3": 1.0e-6,
