@@ -390,6 +390,8 @@ impl SimCore {
             )));
         }
         let mut run = Run::start(twin, sinks, &inner.loaded.stem(), None, None);
+        // Its metrics say what produced it, as a run's do.
+        run.set_identity(imstwin::identity::Identity::of(&inner.loaded));
         run.add_wall_s(started.elapsed().as_secs_f64());
         inner.run = Some(run);
         inner.open = true;

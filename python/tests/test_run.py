@@ -63,6 +63,11 @@ def test_dict_scenario_is_the_file(tmp_path, monkeypatch):
     got = imstwin.run(d, "c1", SHORT)
     want = imstwin.run(FLAT, "c1", SHORT)
     got.pop("scenario"), want.pop("scenario")
+    # The identities agree on what was run (content, model, controller,
+    # seed); only the name of the scenario differs, as above.
+    gi, wi = got.pop("identity"), want.pop("identity")
+    gi.pop("scenario"), wi.pop("scenario")
+    assert gi == wi
     assert without_wall_clock(got) == without_wall_clock(want)
 
 
@@ -171,16 +176,18 @@ def test_tick_sees_the_sampled_sensors_and_the_reference():
 
 
 def test_trace_is_the_run_decimated():
-    """The 50 Hz trace is a subset of the steps the metrics count: its
-    largest tracking error cannot exceed the metrics' max_abs_deg, and its
-    times are the 50 Hz grid from 0 to the end."""
+    """The 50 Hz trace is the steps the metrics count (t_0 .. t_{N-1}) plus
+    the final state at t_N, which the metrics do not count (a step's sample
+    is taken at its start): below the end its largest tracking error cannot
+    exceed the metrics' max_abs_deg, and its times are the 50 Hz grid from 0
+    to the end."""
     m, tr = imstwin.run(FLAT, "c1", SHORT, trace=True)
     t = list(tr["t_s"])
     assert t[0] == 0.0 and len(t) == 2.0 * 50 + 1
     assert all(math.isclose(b - a, 0.02, abs_tol=1.5e-3) for a, b in zip(t, t[1:]))
     assert sorted(tr["joints"]) == ["arm", "boom", "bucket"]
     for j, sig in tr["joints"].items():
-        worst = max(abs(a - b) for a, b in zip(sig["q_deg"], sig["q_ref_deg"]))
+        worst = max(abs(a - b) for a, b in zip(sig["q_deg"][:-1], sig["q_ref_deg"][:-1]))
         assert 0.0 < worst <= m["joints"][j]["max_abs_deg"] * (1 + 1e-12), j
     # Without trace the result is the metrics alone, the same numbers.
     assert without_wall_clock(imstwin.run(FLAT, "c1", SHORT)) == without_wall_clock(m)
