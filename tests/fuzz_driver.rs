@@ -316,18 +316,10 @@ fn in_process(
         tally.rejected += 1;
         return Ok(());
     }
-    let name = loaded.path.display().to_string();
-    // As `check` does: every controller is built (none may panic), the
-    // scenario's own must build; another may refuse the machine
-    // (c1-output's observer on the bucket, by its Routh condition).
-    let own = loaded.scenario.controller.kind.clone();
-    for c in imstwin::registry::CONTROLLERS {
-        let mut sc = loaded.scenario.clone();
-        sc.controller.kind = c.to_string();
-        if imstwin::sim::Twin::new(model, &sc, c, &name).is_err() && *c == own {
-            tally.rejected += 1;
-            return Ok(());
-        }
+    // As `check` does: every controller built, the scenario's own must build.
+    if imstwin::app::check_controllers(model, &loaded).is_err() {
+        tally.rejected += 1;
+        return Ok(());
     }
     tally.accepted += 1;
     let out = match run_loaded(model, &loaded, &opts()) {
