@@ -1,15 +1,22 @@
 #!/usr/bin/env python3
 """Metrics of two imstwin binaries, number for number.
 
-Runs every shipped scenario (scenarios/*.toml, scenarios/paper/*.toml)
-through `imstwin run --metrics` (the scenario's own controller) and
-`imstwin compare` (every built-in controller, its metrics.json), with each
-binary, and compares the metrics JSON leaf by leaf: every number must have
-the same bits (floats compared as IEEE doubles, so -0.0 != 0.0 and NaN is
-only equal to NaN), every string and flag must be equal, and both sides
-must have the same keys. Key order is not compared (JSON objects are
-unordered). The wall clock fields (`wall_s`, `realtime_factor`) differ from
-run to run and are skipped.
+Runs every shipped scenario (scenarios/*.toml, scenarios/paper/*.toml,
+scenarios/heldout/*.toml and the calibration's two scenarios) through
+`imstwin run --metrics` (the scenario's own controller) and `imstwin
+compare` (every built-in controller, its metrics.json), with each binary,
+and compares the metrics JSON leaf by leaf: every number must have the same
+bits (floats compared as IEEE doubles, so -0.0 != 0.0 and NaN is only equal
+to NaN), every string and flag must be equal, and both sides must have the
+same keys. Then the files byte for byte, but for the wall clock fields
+(`wall_s`, `realtime_factor`), which differ from run to run and are skipped
+in both comparisons.
+
+It also runs the replay and the rig log of flat-ground: `replay` of the
+run's own MCAP through scenarios/calibration/twin-mcap.map.toml (its
+fit.json byte for byte, its replay.mcap as the runs' MCAPs are compared
+below, the metrics attachment included) and `rig-log` (the CSV and the
+map byte for byte).
 
     python3 scripts/metrics_identity.py --base BIN_OF_MAIN --new target/release/imstwin
     python3 scripts/metrics_identity.py --record DIR --new BIN      # keep a baseline
@@ -44,7 +51,14 @@ CONTROLLERS = "c1,c2,c2-matched,c1-no-rp,c1-no-fls,pid,open-loop"
 
 
 def scenarios() -> list[Path]:
-    return sorted((ROOT / "scenarios").glob("*.toml")) + sorted((ROOT / "scenarios" / "paper").glob("*.toml"))
+    sc = ROOT / "scenarios"
+    calibration = [sc / "calibration" / "excitation.toml", sc / "calibration" / "heldout.toml"]
+    return (
+        sorted(sc.glob("*.toml"))
+        + sorted((sc / "paper").glob("*.toml"))
+        + sorted((sc / "heldout").glob("*.toml"))
+        + calibration
+    )
 
 
 def key_of(s: Path) -> str:
@@ -71,6 +85,31 @@ def record(binary: Path, out: Path, mcap: bool = False) -> None:
                 check=True, stdout=subprocess.DEVNULL, env=env,
             )
             shutil.copy(Path(d) / "metrics.json", out / f"{k}.compare.json")
+    record_replay(binary, out)
+
+
+def record_replay(binary: Path, out: Path) -> None:
+    """The replay of flat-ground's own MCAP (OUT/replay.fit.json,
+    OUT/replay.mcap) and its rig log (OUT/riglog.csv, OUT/riglog.map.txt),
+    made in a scratch folder under names relative to it (the fit and the map
+    name their inputs as given)."""
+    env = dict(os.environ, IMSTWIN_HOME=str(ROOT))
+    flat = ROOT / "scenarios" / "flat-ground.toml"
+    with tempfile.TemporaryDirectory() as d:
+        d = Path(d)
+
+        def run(*args: str) -> None:
+            subprocess.run([str(binary.resolve()), *args], check=True, stdout=subprocess.DEVNULL, env=env, cwd=d)
+
+        run("run", str(flat), "--quiet", "--out", "run.mcap", "--set", "snapshots.times=[]")
+        run("replay", "run.mcap", "--map", str(ROOT / "scenarios" / "calibration" / "twin-mcap.map.toml"),
+            "--out-dir", "replay")
+        shutil.copy(d / "replay" / "fit.json", out / "replay.fit.json")
+        shutil.copy(d / "replay" / "replay.mcap", out / "replay.mcap")
+        run("rig-log", str(flat), "--out", "riglog.csv", "--map-out", "riglog.map.toml")
+        shutil.copy(d / "riglog.csv", out / "riglog.csv")
+        # The map names the log and the scenario relative to itself; kept as text.
+        shutil.copy(d / "riglog.map.toml", out / "riglog.map.txt")
 
 
 def bits(x: float) -> int:
@@ -138,8 +177,18 @@ def compare_mcaps(base: Path, new: Path, name: str) -> list[str]:
     return out
 
 
+def without_wall_clock(text: str) -> bytes:
+    """The file but for its wall clock lines (`"wall_s": ...`, `"realtime_factor": ...`)."""
+    keep = [l for l in text.splitlines(keepends=True) if l.strip().split(":")[0].strip('"') not in SKIP]
+    return "".join(keep).encode()
+
+
 def compare_dirs(base: Path, new: Path) -> int:
     problems = 0
+    for name in sorted(p.name for p in base.iterdir() if p.suffix in (".csv", ".txt")):
+        same = (new / name).exists() and (base / name).read_bytes() == (new / name).read_bytes()
+        problems += not same
+        print(f"{name}: {'identical (bytes)' if same else 'differs'}")
     for name in sorted(p.name for p in base.glob("*.mcap")):
         if not (new / name).exists():
             print(f"{name}: missing in new")
@@ -163,8 +212,11 @@ def compare_dirs(base: Path, new: Path) -> int:
         diff(json.loads((base / name).read_text()), json.loads((new / name).read_text()), "", out)
         for line in out:
             print(f"{name}: {line}")
+        same_bytes = without_wall_clock((base / name).read_text()) == without_wall_clock((new / name).read_text())
+        if not same_bytes:
+            out.append("the files differ byte for byte (wall clock lines left out)")
         problems += len(out)
-        print(f"{name}: {'identical' if not out else f'{len(out)} difference(s)'}")
+        print(f"{name}: {'identical (numbers and bytes)' if not out else f'{len(out)} difference(s)'}")
     return 0 if problems == 0 else 1
 
 

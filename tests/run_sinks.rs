@@ -404,3 +404,79 @@ fn an_mcap_whose_count_cannot_be_read_back_is_a_warning_not_a_lost_run() {
     same_trace(o.trace.as_ref().unwrap(), &c.trace);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The replay (`imstwin replay`, docs/calibration.md) runs on the same
+/// `Run`: its MCAP recorder failing at any phase leaves the replayed
+/// signals and the metrics those of a replay without an MCAP, bit for bit,
+/// the metrics marked; for real, on the command line, an MCAP that cannot
+/// be made still leaves fit.json, fit.md, the plots and metrics.json
+/// (the failure named; a folder where the file goes is bad input, exit 2).
+#[test]
+fn a_failing_mcap_recorder_of_a_replay_leaves_its_signals_fit_and_metrics() {
+    use imstwin::replay::command::read_inputs;
+    use imstwin::replay::drive::Replayer;
+    let mcap = common::run_to_mcap("sinks-replay", "flat-ground.toml", "0.3", "[]");
+    let dir = mcap.parent().unwrap().to_path_buf();
+    let map = common::root().join("scenarios/calibration/twin-mcap.map.toml");
+    let (map_file, log, mjcf) = read_inputs(&mcap, &map, &[]).unwrap();
+    let lean = load_physics_model(&mjcf).unwrap();
+    let full = load_model(&mjcf).unwrap();
+    let rep = Replayer::new(map_file, log, &lean).unwrap();
+    let loaded = rep.scenario(&[]).unwrap();
+    let (clean_sim, clean) = rep.replay_with(&loaded, rep.twin(&loaded).unwrap(), Vec::new(), None);
+    assert!(clean.stopped.is_none() && clean_sim.failure.is_none());
+    assert!(clean_sim.t.len() > 250, "{} samples", clean_sim.t.len());
+    for at in PHASES {
+        let dest = dir.join(format!("replay-{at:?}.mcap"));
+        let recorder = RecorderSink::new(&dest, &loaded, Some(&full), "test");
+        let (sim, o) = rep.replay_with(
+            &loaded,
+            rep.twin(&loaded).unwrap(),
+            vec![Box::new(faulty(recorder, at))],
+            None,
+        );
+        assert_eq!(sim.t, clean_sim.t, "{at:?}");
+        assert_eq!(sim.x, clean_sim.x, "{at:?}");
+        assert_eq!(sim.p_a, clean_sim.p_a, "{at:?}");
+        assert_eq!(sim.p_s, clean_sim.p_s, "{at:?}");
+        assert!(sim.failure.is_none(), "{at:?}: {:?}", sim.failure);
+        assert_eq!(plain(&o.metrics), plain(&clean.metrics), "{at:?}");
+        let e = o
+            .write_error
+            .as_ref()
+            .expect("the MCAP failure is the write error");
+        assert!(e.to_string().contains("injected failure"), "{at:?}: {e}");
+        let f = o.metrics.failure.as_deref().unwrap_or_default();
+        assert!(f.starts_with("writing the MCAP failed: "), "{at:?}: {f}");
+        assert!(!dest.exists(), "{at:?}");
+    }
+    // The command: the twin's MCAP's place in the output folder is taken
+    // by a folder, so the recorder fails at its start.
+    let out = dir.join("replay-out");
+    std::fs::create_dir_all(out.join("replay.twin.mcap")).unwrap();
+    let (code, stdout, stderr) = common::run_cli(&[
+        "replay",
+        mcap.to_str().unwrap(),
+        "--map",
+        map.to_str().unwrap(),
+        "--out-dir",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2, "{stdout}\n{stderr}");
+    assert!(
+        stderr.contains("writing the MCAP failed") && stderr.contains("metrics.json"),
+        "{stderr}"
+    );
+    assert!(!out.join("replay.mcap").exists());
+    for f in ["fit.json", "fit.md", "overlay_boom.png", "metrics.json"] {
+        assert!(out.join(f).is_file(), "{f} missing: {stderr}");
+    }
+    let m: Metrics =
+        serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(plain(&m), plain(&clean.metrics));
+    assert!(m.failure.unwrap().starts_with("writing the MCAP failed: "));
+    let fit: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("fit.json")).unwrap()).unwrap();
+    assert!(fit["failure"].is_null() && fit["signals"].as_array().unwrap().len() > 3);
+    let _ = std::fs::remove_dir_all(&dir);
+}

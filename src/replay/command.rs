@@ -8,8 +8,8 @@ use super::map::Map;
 use super::output::{self, FitReport};
 use crate::app::{self, StopFlag};
 use crate::error::{Error, Result};
-use crate::log::Recorder;
-use crate::output::{check_distinct, partial_path, OutputLock};
+use crate::output::{check_distinct, OutputLock};
+use crate::run::{RecorderSink, Sink};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -83,6 +83,11 @@ pub fn replay(a: &ReplayArgs) -> Result<()> {
                 ("--out-dir's replay.mcap".to_string(), d.join("replay.mcap")),
                 ("--out-dir's fit.json".to_string(), d.join("fit.json")),
                 ("--out-dir's fit.md".to_string(), d.join("fit.md")),
+                // Written only when replay.mcap cannot be (docs/data-safety.md).
+                (
+                    "--out-dir's metrics.json".to_string(),
+                    d.join("metrics.json"),
+                ),
             ];
             let mut groups: Vec<String> = log.joints.iter().map(|j| j.name.clone()).collect();
             if log.supply_pressure.is_some() {
@@ -119,24 +124,27 @@ pub fn replay(a: &ReplayArgs) -> Result<()> {
         .filter(|(_, p)| p.extension().is_some_and(|e| e != "png"))
         .map(|(_, p)| OutputLock::acquire(p, &cmd))
         .collect::<Result<Vec<_>>>()?;
-    let mut twin = rep.twin(&loaded)?;
-    let started = std::time::Instant::now();
-    let mut recorder = None;
-    let mut twin_mcap = None;
-    if let Some(d) = &a.out_dir {
+    let twin = rep.twin(&loaded)?;
+    // The twin's MCAP (combined with the log's signals into replay.mcap
+    // below) is a sink of the replay's run: if it fails, the run, the fit
+    // and the metrics go on without it.
+    let twin_mcap = a.out_dir.as_ref().map(|d| d.join("replay.twin.mcap"));
+    let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
+    if let (Some(d), Some(tmp)) = (&a.out_dir, &twin_mcap) {
         std::fs::create_dir_all(d).map_err(|e| Error::output(d, e))?;
         let full = app::load_model(&mjcf)?;
-        let info = app::machine_info_for_logs(&twin, &full);
-        let tmp = partial_path(&d.join("replay.twin.mcap"));
-        let mut r = Recorder::create(&tmp, &info, &loaded, &rep.map.file.twin.controller, &cmd)
-            .map_err(|e| Error::output(&tmp, e))?;
-        r.set_scene(twin.scene_setup()?)
-            .map_err(|e| Error::output(&tmp, e))?;
-        recorder = Some(r);
-        twin_mcap = Some(tmp);
+        sinks.push(Box::new(RecorderSink::new(tmp, &loaded, Some(&full), &cmd)));
     }
-    let sim = rep.simulate(&loaded, &mut twin, recorder.as_mut(), Some(&a.stop))?;
-    let wall = started.elapsed().as_secs_f64();
+    let (sim, outcome) = rep.replay_with(&loaded, twin, sinks, Some(&a.stop));
+    if let Some(Error::Interrupted { time }) = outcome.stopped {
+        if outcome.write_error.is_none() {
+            if let Some(tmp) = &twin_mcap {
+                let _ = std::fs::remove_file(tmp);
+            }
+        }
+        return Err(Error::Interrupted { time });
+    }
+    outcome.print_warnings();
     let (pairs, signals) = fits(&rep, &sim, a.from_s);
     let report = FitReport {
         log: a.log.display().to_string(),
@@ -151,28 +159,44 @@ pub fn replay(a: &ReplayArgs) -> Result<()> {
         failure: sim.failure.clone(),
         notes: rep.log.notes.clone(),
     };
-    if let (Some(d), Some(r), Some(tmp)) = (&a.out_dir, recorder, &twin_mcap) {
-        let mut metrics = twin.metrics(&loaded.stem(), wall);
-        if let Some(f) = &sim.failure {
-            metrics.failure = Some(f.clone());
+    let mut metrics_written = None;
+    if let (Some(d), Some(tmp)) = (&a.out_dir, &twin_mcap) {
+        if outcome.write_error.is_none() {
+            let mut meta = BTreeMap::new();
+            meta.insert("log".into(), a.log.display().to_string());
+            meta.insert("map".into(), a.map.display().to_string());
+            meta.insert("command_line".into(), cmd.clone());
+            output::combined_mcap(&d.join("replay.mcap"), tmp, &rep, &pairs, &report, &meta)?;
+        } else {
+            // The metrics the MCAP would have carried, marked with its failure.
+            metrics_written = Some(crate::output::write_json(
+                &d.join("metrics.json"),
+                &outcome.metrics,
+            ));
         }
-        r.finish(twin.time(), &metrics)
-            .map_err(|e| Error::output(tmp, e))?;
-        let mut meta = BTreeMap::new();
-        meta.insert("log".into(), a.log.display().to_string());
-        meta.insert("map".into(), a.map.display().to_string());
-        meta.insert("command_line".into(), cmd.clone());
-        output::combined_mcap(&d.join("replay.mcap"), tmp, &rep, &pairs, &report, &meta)?;
         crate::output::write_json(&d.join("fit.json"), &report)?;
         crate::output::write_atomic(&d.join("fit.md"), output::markdown(&report).as_bytes())?;
         output::plots(d, &rep, &pairs, "overlay_")?;
     }
     crate::output::print(&output::table(&report))?;
     if let Some(d) = &a.out_dir {
-        crate::output::print(&format!(
-            "wrote {}/{{replay.mcap, fit.json, fit.md, overlay_*.png}}\n",
-            d.display()
-        ))?;
+        match &outcome.write_error {
+            None => crate::output::print(&format!(
+                "wrote {}/{{replay.mcap, fit.json, fit.md, overlay_*.png}}\n",
+                d.display()
+            ))?,
+            Some(_) => crate::output::print(&format!(
+                "wrote {}/{{metrics.json, fit.json, fit.md, overlay_*.png}} (no replay.mcap)\n",
+                d.display()
+            ))?,
+        }
+    }
+    if let (Some(d), Some(written)) = (&a.out_dir, metrics_written) {
+        app::report_write_failure(&outcome, Some(&d.join("metrics.json")), written.is_ok());
+        written?;
+    }
+    if let Some(e) = outcome.write_error {
+        return Err(e);
     }
     match sim.failure {
         Some(f) => Err(Error::Numerical {

@@ -9,11 +9,11 @@ use super::map::{InitialPose, InitialPressures, Map};
 use super::units::Quantity;
 use crate::control::{Command, JointController, Measurement, Reference, Telemetry};
 use crate::error::{Error, Result};
-use crate::log::Recorder;
 use crate::mujoco::Model;
 use crate::registry;
+use crate::run::{Products, Run, RunOutcome, Sink, SinkOutput, StopFlag};
 use crate::scenario::{self, LoadedScenario, TrajectoryConfig};
-use crate::sim::{ActuatedJoint, Sample, Twin};
+use crate::sim::{ActuatedJoint, Metrics, Sample, Twin};
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -132,6 +132,33 @@ pub struct Simulated {
     pub p_s: Vec<f64>,
     /// Why the simulation stopped before the log's end, if it did.
     pub failure: Option<String>,
+}
+
+/// The replay's signals as a sink of its run: the sample at every step's
+/// start and the state at the end.
+#[derive(Default)]
+struct SimulatedSink {
+    sim: Simulated,
+}
+
+impl Sink for SimulatedSink {
+    fn name(&self) -> &'static str {
+        "replay's signals"
+    }
+
+    fn step(&mut self, twin: &Twin) -> Result<()> {
+        self.sim.push(twin.sample());
+        Ok(())
+    }
+
+    fn last(&mut self, sample: &Sample) -> Result<()> {
+        self.sim.push(sample);
+        Ok(())
+    }
+
+    fn finish(&mut self, _metrics: &Metrics, _products: &Products) -> Result<SinkOutput> {
+        Ok(SinkOutput::None)
+    }
 }
 
 impl Simulated {
@@ -507,49 +534,40 @@ impl<'m> Replayer<'m> {
         Ok(twin)
     }
 
-    /// Replay the log on the twin of `loaded` (built by [`Replayer::twin`]);
-    /// every step's sample goes to `recorder` too when there is one.
-    pub fn simulate(
+    /// Replay the log on the twin of `loaded` (built by [`Replayer::twin`])
+    /// through the one [`Run`], with `sinks` beside the simulated signals
+    /// (the replay's MCAP recorder): the signals at every step and at the
+    /// end, and the run's outcome. A sink that fails is the outcome's
+    /// (`write_error`, `failures`); the signals and the metrics are complete
+    /// without it. `stop` ends the run as interrupted.
+    pub fn replay_with<'s>(
         &self,
         loaded: &LoadedScenario,
-        twin: &mut Twin,
-        mut recorder: Option<&mut Recorder>,
-        stop: Option<&crate::app::StopFlag>,
-    ) -> Result<Simulated> {
-        let dt = loaded.scenario.sim.physics_dt;
-        let steps = (loaded.scenario.duration / dt).round() as u64;
-        let mut sim = Simulated::default();
-        let write =
-            |e: crate::log::LogError| Error::output(std::path::Path::new("the replay's MCAP"), e);
-        for _ in 0..steps {
-            if stop.is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed)) {
-                return Err(Error::Interrupted { time: twin.time() });
-            }
-            if let Err(e) = twin.step() {
-                sim.failure = Some(e.to_string());
-                break;
-            }
-            sim.push(twin.sample());
-            if let Some(r) = recorder.as_deref_mut() {
-                r.record(twin.sample()).map_err(write)?;
-            }
-        }
-        if sim.failure.is_none() {
-            if let Ok(last) = twin.final_sample() {
-                sim.push(last);
-                if let Some(r) = recorder {
-                    r.record(last).map_err(write)?;
-                }
-            }
-        }
-        Ok(sim)
+        twin: Twin,
+        sinks: Vec<Box<dyn Sink + 's>>,
+        stop: Option<&'s StopFlag>,
+    ) -> (Simulated, RunOutcome) {
+        let mut signals = SimulatedSink::default();
+        let outcome = {
+            let mut all: Vec<Box<dyn Sink + '_>> = vec![Box::new(&mut signals)];
+            all.extend(sinks);
+            let mut run = Run::start(twin, all, &loaded.stem(), stop, None);
+            run.to_end();
+            run.finish()
+        };
+        let mut sim = signals.sim;
+        sim.failure = match &outcome.stopped {
+            None | Some(Error::Interrupted { .. }) => None,
+            Some(e) => Some(e.to_string()),
+        };
+        (sim, outcome)
     }
 
     /// Build the twin for `extra` overrides and replay the log on it
     /// (no logs written): what the calibration evaluates.
     pub fn run(&self, extra: &[String]) -> Result<Simulated> {
         let loaded = self.scenario(extra)?;
-        let mut twin = self.twin(&loaded)?;
-        self.simulate(&loaded, &mut twin, None, None)
+        let twin = self.twin(&loaded)?;
+        Ok(self.replay_with(&loaded, twin, Vec::new(), None).0)
     }
 }

@@ -11,7 +11,8 @@ use crate::app::{self, StopFlag};
 use crate::control::NoiseShape;
 use crate::error::{Error, Result};
 use crate::output::{check_distinct, OutputLock};
-use crate::sim::Twin;
+use crate::run::{Products, Run, Sink, SinkOutput};
+use crate::sim::{Metrics, Twin};
 use std::path::{Component, Path, PathBuf};
 use std::sync::Arc;
 
@@ -37,6 +38,50 @@ impl Columns {
         for (c, v) in self.values.iter_mut().zip(row) {
             c.push(*v);
         }
+    }
+}
+
+/// The rig's logger as a sink of the run: one row per control tick.
+struct RowSink {
+    cols: Columns,
+    row: Vec<f64>,
+}
+
+impl Sink for RowSink {
+    fn name(&self) -> &'static str {
+        "rig log"
+    }
+
+    fn step(&mut self, twin: &Twin) -> Result<()> {
+        let s = twin.sample();
+        if !s.control_tick {
+            return Ok(());
+        }
+        let row = &mut self.row;
+        row.clear();
+        row.push(s.t_s);
+        for js in &s.joints {
+            let m = &js.measurement;
+            row.extend([
+                js.command.u_a,
+                js.command.u_b,
+                m.position_m * 1e3,
+                m.p_a_pa * 1e-6,
+                m.p_b_pa * 1e-6,
+                js.controller_reference.position_m * 1e3,
+            ]);
+        }
+        row.push(
+            s.joints
+                .first()
+                .map_or(f64::NAN, |j| j.measurement.p_s_pa * 1e-6),
+        );
+        self.cols.push_row(row);
+        Ok(())
+    }
+
+    fn finish(&mut self, _metrics: &Metrics, _products: &Products) -> Result<SinkOutput> {
+        Ok(SinkOutput::None)
     }
 }
 
@@ -93,7 +138,7 @@ pub fn rig_log(a: &RigLogArgs) -> Result<()> {
         .collect::<Result<Vec<_>>>()?;
     let sc = &loaded.scenario;
     let file = loaded.path.display().to_string();
-    let mut twin = Twin::new(&physics, sc, &sc.controller.kind, &file)
+    let twin = Twin::new(&physics, sc, &sc.controller.kind, &file)
         .map_err(|e| app::model_error(&loaded.mjcf_path, e))?;
     let names: Vec<String> = twin.joints().iter().map(|j| j.name.clone()).collect();
     let mut cols = Columns {
@@ -114,44 +159,24 @@ pub fn rig_log(a: &RigLogArgs) -> Result<()> {
     }
     cols.names.push("p_s_mpa".into());
     cols.values = vec![Vec::new(); cols.names.len()];
-    let steps = (sc.duration / sc.sim.physics_dt).round() as u64;
-    let mut row = Vec::with_capacity(cols.names.len());
-    let mut failure = None;
-    for _ in 0..steps {
-        if a.stop.load(std::sync::atomic::Ordering::Relaxed) {
-            return Err(Error::Interrupted { time: twin.time() });
-        }
-        if let Err(e) = twin.step() {
-            failure = Some(e);
-            break;
-        }
-        let s = twin.sample();
-        if !s.control_tick {
-            continue;
-        }
-        row.clear();
-        row.push(s.t_s);
-        for js in &s.joints {
-            let m = &js.measurement;
-            row.extend([
-                js.command.u_a,
-                js.command.u_b,
-                m.position_m * 1e3,
-                m.p_a_pa * 1e-6,
-                m.p_b_pa * 1e-6,
-                js.controller_reference.position_m * 1e3,
-            ]);
-        }
-        row.push(
-            s.joints
-                .first()
-                .map_or(f64::NAN, |j| j.measurement.p_s_pa * 1e-6),
-        );
-        cols.push_row(&row);
-    }
-    if let Some(e) = failure {
+    let mut rows = RowSink {
+        row: Vec::with_capacity(cols.names.len()),
+        cols,
+    };
+    let mut run = Run::start(
+        twin,
+        vec![Box::new(&mut rows)],
+        &loaded.stem(),
+        Some(&a.stop),
+        None,
+    );
+    run.to_end();
+    let outcome = run.finish();
+    // A log cut short is not a rig's log: nothing is written.
+    if let Some(e) = outcome.stopped {
         return Err(e);
     }
+    let cols = rows.cols;
     match ext.as_str() {
         "csv" => write_csv(&a.out, &cols)?,
         _ => write_parquet(&a.out, &cols)?,
