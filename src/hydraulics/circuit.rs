@@ -73,6 +73,11 @@ struct Port {
     u: f64,
     /// Command after the hysteresis play \[-\].
     u_held: f64,
+    /// `valve.spool_setpoint(u_held)` and `valve.commanded_meter_in_opening(u_held)`,
+    /// computed when `u_held` changes (once per advance; both are 0 at
+    /// `u_held` = 0).
+    s_set: f64,
+    meter_in_open: f64,
     spool: SpoolState,
     /// Pressure [Pa gauge].
     p: f64,
@@ -117,6 +122,10 @@ struct Actuator {
     fric: FrictionState,
     /// Position at the end of the last advance \[m\] (volumes).
     x_m: f64,
+    /// The last position whose chamber volumes were computed, and those
+    /// volumes (a sub-step starts where the last one ended).
+    vol_at_x: f64,
+    vol_at: (f64, f64),
     // Per-advance inputs.
     x_start: f64,
     /// Piston speed the seal friction sees (held at the step's start) \[m/s\].
@@ -165,6 +174,8 @@ impl Actuator {
             ports: [port.clone(), port],
             fric: FrictionState::default(),
             x_m: 0.0,
+            vol_at_x: f64::NAN,
+            vol_at: (0.0, 0.0),
             x_start: 0.0,
             v: 0.0,
             v_disp: 0.0,
@@ -180,6 +191,16 @@ impl Actuator {
             energy: ActuatorEnergy::default(),
             stored_at_reset: 0.0,
         }
+    }
+
+    /// Chamber volumes at `x_m` (`CylinderParams::volumes_m3`), reusing the
+    /// last position's when `x_m` is the same number.
+    fn volumes_m3(&mut self, x_m: f64) -> (f64, f64) {
+        if x_m != self.vol_at_x {
+            self.vol_at = self.cylinder.volumes_m3(x_m);
+            self.vol_at_x = x_m;
+        }
+        self.vol_at
     }
 
     fn stored_energy(&self, fluid: &Fluid) -> f64 {
@@ -608,7 +629,12 @@ impl Circuit {
             a.force_sum = 0.0;
             let w = a.valve.hysteresis_fraction;
             for port in &mut a.ports {
-                port.u_held = play(port.u_held, port.u, w);
+                let held = play(port.u_held, port.u, w);
+                if held.to_bits() != port.u_held.to_bits() {
+                    port.u_held = held;
+                    port.s_set = a.valve.spool_setpoint(held);
+                    port.meter_in_open = a.valve.commanded_meter_in_opening(held);
+                }
             }
         }
         for k in 0..n_sub {
@@ -634,7 +660,7 @@ impl Circuit {
         let mut p_ls: Option<f64> = None;
         for a in &self.actuators {
             for port in &a.ports {
-                if a.valve.commanded_meter_in_opening(port.u_held) > 0.0 {
+                if port.meter_in_open > 0.0 {
                     p_ls = Some(p_ls.map_or(port.p, |m: f64| m.max(port.p)));
                 }
             }
@@ -643,7 +669,7 @@ impl Circuit {
         let mut demand = 0.0;
         for a in &self.actuators {
             for port in &a.ports {
-                let open = a.valve.commanded_meter_in_opening(port.u_held);
+                let open = port.meter_in_open;
                 if open > 0.0 {
                     let dp = (target - port.p).max(0.0);
                     demand += super::valve::orifice_flow(a.k_v * open, dp, a.p_cr).0;
@@ -677,7 +703,7 @@ impl Circuit {
         for a in &mut self.actuators {
             let lap = a.valve.overlap_fraction;
             for port in &mut a.ports {
-                let mut s_set = a.valve.spool_setpoint(port.u_held);
+                let mut s_set = port.s_set;
                 if share < 1.0 && s_set > lap {
                     s_set = lap + share * (s_set - lap);
                 }
@@ -713,8 +739,14 @@ impl Circuit {
         for a in &mut self.actuators {
             let x0 = a.x_start + a.v_disp * t0;
             let x1 = a.x_start + a.v_disp * (t0 + h);
-            let vol0 = a.cylinder.volumes_m3(x0);
-            let vol1 = a.cylinder.volumes_m3(x1);
+            // Where the last advance ended (the volume jump below).
+            let old = if k == 0 {
+                a.volumes_m3(a.x_m)
+            } else {
+                (0.0, 0.0)
+            };
+            let vol0 = a.volumes_m3(x0);
+            let vol1 = a.volumes_m3(x1);
             a.vol1 = [vol1.0, vol1.1];
             a.dvol = [vol1.0 - vol0.0, vol1.1 - vol0.1];
             let pv = &a.ports_params;
@@ -727,7 +759,6 @@ impl Circuit {
                     // Volume jump between calls (the caller's position
                     // differs from where the last advance ended) at
                     // unchanged pressure: book its compression energy.
-                    let old = a.cylinder.volumes_m3(a.x_m);
                     let old = if j == 0 { old.0 } else { old.1 };
                     let new = if j == 0 { vol0.0 } else { vol0.1 };
                     a.energy.transport_j += port.g0 * (new - old);

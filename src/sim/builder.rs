@@ -323,6 +323,7 @@ impl Twin {
             x_p_prev: vec![0.0; n],
             v_p_prev: vec![0.0; n],
             v_disp: vec![0.0; n],
+            moment: vec![0.0; n],
             force,
             acc: MetricsAccumulator::new(n, scenario.sim.control_dt),
             sample,

@@ -42,7 +42,7 @@ pub const POWER_LIMIT_W: f64 = 1.0e9;
 pub const SPEED_LIMIT_M_S: f64 = 100.0;
 
 fn outside(what: &str, v: f64, unit: &str, bound: f64) -> Option<String> {
-    if v.is_finite() && v.abs() <= bound {
+    if within(v, bound) {
         None
     } else {
         Some(format!(
@@ -53,9 +53,46 @@ fn outside(what: &str, v: f64, unit: &str, bound: f64) -> Option<String> {
     }
 }
 
+#[inline(always)]
+fn within(v: f64, bound: f64) -> bool {
+    v.is_finite() && v.abs() <= bound
+}
+
+/// Whether every check of [`check_sample`] passes: the same conditions
+/// without the messages, for the step loop (the messages are built only
+/// when one fails).
+fn sample_within(s: &Sample) -> bool {
+    let joints = s.joints.iter().all(|js| {
+        within(js.flow_a_m3_s, FLOW_LIMIT_M3_S)
+            && within(js.flow_b_m3_s, FLOW_LIMIT_M3_S)
+            && within(js.pressure_force_n, FORCE_LIMIT_N)
+            && within(js.friction_n, FORCE_LIMIT_N)
+            && within(js.force_n, FORCE_LIMIT_N)
+            && within(js.v_m_s, SPEED_LIMIT_M_S)
+            && js.effort_n_m.is_finite()
+    });
+    let sup = &s.supply;
+    let supply = within(sup.pump_flow_m3_s, FLOW_LIMIT_M3_S)
+        && within(sup.relief_flow_m3_s, FLOW_LIMIT_M3_S);
+    let energy = s.energy.as_ref().is_none_or(|e| {
+        let bound = POWER_LIMIT_W * (s.t_s.max(0.0) + 1.0);
+        within(e.pump_j, bound)
+            && within(e.useful_work_j, bound)
+            && within(e.throttle_loss_j, bound)
+            && within(e.relief_loss_j, bound)
+            && within(e.leakage_loss_j, bound)
+            && within(e.stored_change_j, bound)
+            && e.balance_error.is_finite()
+    });
+    joints && supply && energy
+}
+
 /// Check one sample (module doc); `cylinder(j)` names joint `j`'s cylinder
 /// (called only for the message).
 pub fn check_sample(s: &Sample, cylinder: impl Fn(usize) -> String) -> Result<(), String> {
+    if sample_within(s) {
+        return Ok(());
+    }
     for (j, js) in s.joints.iter().enumerate() {
         let checks = [
             ("chamber A flow", js.flow_a_m3_s, "m^3/s", FLOW_LIMIT_M3_S),

@@ -65,6 +65,9 @@ pub struct Twin {
     pub(super) v_p_prev: Vec<f64>,
     /// Piston speeds the chambers are displaced with this step [m/s].
     pub(super) v_disp: Vec<f64>,
+    /// dL/dq of each cylinder through its chain at the sample's angle
+    /// [m/rad] (the sample's joint torque and the step's friction use it).
+    pub(super) moment: Vec<f64>,
     /// Pin force of each cylinder from the last hydraulic advance [N].
     pub(super) force: Vec<f64>,
     pub(super) qvel_prev: Vec<f64>,
@@ -254,8 +257,9 @@ impl Twin {
             let ids = &self.joints[j].ids;
             let (dof, actuator) = (ids.dof, ids.actuator);
             // four-bar: dL/dq through the chain (the bucket tendon spans the
-            // side link only, not the bucket hinge).
-            let moment = self.joints[j].map.piston(self.data.qpos()[ids.qpos]).1;
+            // side link only, not the bucket hinge), at the angle of t, as
+            // the sample of phase 3 computed it.
+            let moment = self.moment[j];
             let ctrl = self.friction.apply(
                 &mut self.data,
                 j,
@@ -503,7 +507,9 @@ impl Twin {
             js.friction_n = st.friction_n;
             js.force_n = js.pressure_force_n - js.friction_n;
             // four-bar: the joint torque through the chain, F dL/dq.
-            js.effort_n_m = js.force_n * joint.map.piston(js.q_rad).1;
+            let moment = joint.map.piston(js.q_rad).1;
+            self.moment[j] = moment;
+            js.effort_n_m = js.force_n * moment;
             js.barrel_pin_m = site_xpos[joint.ids.barrel_site];
             js.rod_pin_m = site_xpos[joint.ids.rod_site];
             (js.return_pressure_pa, js.outlet_pressure_pa) =
