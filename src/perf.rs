@@ -43,7 +43,8 @@ pub struct BenchReport {
     /// Simulated seconds per wall second, full twin on the lean model,
     /// logging off.
     pub realtime_factor: f64,
-    /// Wall time of one full twin step [us].
+    /// Wall time of one full twin step, the one `Run` stepping it without
+    /// sinks [us].
     pub step_us: f64,
     /// One bare `mj_step` of the lean physics model the twin steps, holding
     /// the front still, contact gating on as in the twin [us].
@@ -274,18 +275,35 @@ struct Recording {
     coupling: crate::scenario::Coupling,
 }
 
-/// Wall time [s] of `steps` steps of `twin`.
-fn twin_run(twin: &mut Twin, steps: u64, stop: &StopFlag) -> Result<f64> {
+/// Wall time [s] of `twin`'s run to its end (`steps` steps) on the one
+/// [`Run`], without sinks: the step as every command steps it. `check`
+/// gets the twin after its last step.
+fn twin_run(
+    twin: Twin,
+    steps: u64,
+    stop: &StopFlag,
+    check: impl FnOnce(&Twin) -> Result<()>,
+) -> Result<f64> {
+    let mut run = Run::start(twin, Vec::new(), "bench", Some(stop), None);
+    debug_assert_eq!(run.steps(), steps);
     let t0 = Instant::now();
-    for k in 0..steps {
-        if k % 4096 == 0 && stop.load(Ordering::Relaxed) {
+    run.to_end();
+    let wall = t0.elapsed().as_secs_f64();
+    match run.stopped() {
+        None => {}
+        Some(Error::Interrupted { .. }) => {
             return Err(Error::Stopped(
                 "bench stopped before its figures were complete; nothing printed".into(),
-            ));
+            ))
         }
-        twin.step()?;
+        Some(_) => {
+            // The twin's own failure, as the step returned it.
+            let e = run.finish().stopped;
+            return Err(e.unwrap_or_else(|| Error::Stopped("bench: the twin failed".into())));
+        }
     }
-    Ok(t0.elapsed().as_secs_f64())
+    check(run.twin())?;
+    Ok(wall)
 }
 
 /// Per step and joint the piston position and speed, the tick steps, per
@@ -509,15 +527,16 @@ fn replay_control(
             commands: commands.into_iter(),
         }) as Box<dyn JointController>)
     };
-    let mut twin = Twin::with_controllers(lean, sc, &sc.controller.kind, &file, &mut factory)?;
-    let wall = twin_run(&mut twin, steps, stop)?;
-    if twin.data().qpos() != rec.final_qpos.as_slice() {
-        return Err(Error::Numerical {
-            time: twin.time(),
-            message: "bench: the run replaying the commands left the run's trajectory".into(),
-        });
-    }
-    Ok(wall)
+    let twin = Twin::with_controllers(lean, sc, &sc.controller.kind, &file, &mut factory)?;
+    twin_run(twin, steps, stop, |twin| {
+        if twin.data().qpos() != rec.final_qpos.as_slice() {
+            return Err(Error::Numerical {
+                time: twin.time(),
+                message: "bench: the run replaying the commands left the run's trajectory".into(),
+            });
+        }
+        Ok(())
+    })
 }
 
 /// Bare `mj_step` [us] of `model` at `dt`, holding the front still with
@@ -643,8 +662,8 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
     for _ in 0..reps {
         check_stop()?;
         let file = loaded.path.display().to_string();
-        let mut twin = Twin::new(&lean, sc, &sc.controller.kind, &file)?;
-        let wall = twin_run(&mut twin, steps, &stop)?;
+        let twin = Twin::new(&lean, sc, &sc.controller.kind, &file)?;
+        let wall = twin_run(twin, steps, &stop, |_| Ok(()))?;
         best = best.min(wall);
     }
     let step_us = best / steps as f64 * 1e6;
@@ -703,8 +722,8 @@ pub fn bench(scenario: Option<PathBuf>, reps: usize, json: bool, stop: StopFlag)
     for _ in 0..reps {
         check_stop()?;
         let file = loaded2.path.display().to_string();
-        let mut twin = Twin::new(&lean, &loaded2.scenario, &sc.controller.kind, &file)?;
-        let wall = twin_run(&mut twin, steps2, &stop)?;
+        let twin = Twin::new(&lean, &loaded2.scenario, &sc.controller.kind, &file)?;
+        let wall = twin_run(twin, steps2, &stop, |_| Ok(()))?;
         best2 = best2.min(wall);
     }
     let bare_us_2ms = bare_step_us(&lean, 0.002, steps2, reps, true, &stop)?;
