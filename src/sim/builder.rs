@@ -318,6 +318,7 @@ impl Twin {
             payload_now_kg,
             gravity,
             ref_now,
+            ref_memo: None,
             x_p: vec![0.0; n],
             v_p: vec![0.0; n],
             x_p_prev: vec![0.0; n],

@@ -8,6 +8,7 @@
 //! Each joint's `axis_y` (+1 or -1) converts: `q_ik = axis_y q_mjcf`.
 
 use super::machine::ActuatedJoint;
+use crate::control::trajectory::TipState;
 use crate::control::{JointProfile, JointState, JointTrajectory, PlanarArm, TipPath};
 use crate::control::{TipPose, TipSegment, VelocityProfile, Waypoint};
 use crate::scenario::TipWaypoint;
@@ -105,6 +106,43 @@ impl Reference {
         self.len() == 0
     }
 
+    /// As [`Reference::sample_into`], keeping in `memo` the last tip state
+    /// and the joint states its inverse kinematics gave: where the tip path
+    /// holds still it samples the same state (every number the same) step
+    /// after step, and the IK is not redone.
+    pub fn sample_into_memo(
+        &self,
+        t: f64,
+        out: &mut [JointState],
+        memo: &mut Option<(TipState, [JointState; 3])>,
+    ) -> Result<(), String> {
+        let Reference::Tip { path, arm, axis_y } = self else {
+            return self.sample_into(t, out);
+        };
+        let s = path.sample(t);
+        let js = match memo {
+            Some((last, js)) if same_bits(last, &s) => *js,
+            _ => {
+                let js = arm.joint_states(&s).map_err(|e| {
+                    format!(
+                        "tip path at t = {t:.3} s, tip ({:.3}, {:.3}) m: {e}",
+                        s.pose.x_m, s.pose.z_m
+                    )
+                })?;
+                *memo = Some((s, js));
+                js
+            }
+        };
+        for ((o, j), sign) in out.iter_mut().zip(js).zip(axis_y) {
+            *o = JointState {
+                q: sign * j.q,
+                qd: sign * j.qd,
+                qdd: sign * j.qdd,
+            };
+        }
+        Ok(())
+    }
+
     /// Angle, rate and acceleration of every joint at `t` into `out`
     /// (MJCF signs). No allocation.
     pub fn sample_into(&self, t: f64, out: &mut [JointState]) -> Result<(), String> {
@@ -142,4 +180,23 @@ impl Reference {
         }
         Ok(())
     }
+}
+
+/// Whether two tip states are the same numbers, bit for bit.
+fn same_bits(a: &TipState, b: &TipState) -> bool {
+    let bits = |s: &TipState| {
+        [
+            s.pose.x_m,
+            s.pose.z_m,
+            s.pose.phi_rad,
+            s.vel[0],
+            s.vel[1],
+            s.acc[0],
+            s.acc[1],
+            s.phid,
+            s.phidd,
+        ]
+        .map(f64::to_bits)
+    };
+    bits(a) == bits(b)
 }

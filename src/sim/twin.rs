@@ -56,6 +56,8 @@ pub struct Twin {
     pub(super) gravity: f64,
     // Per step, one entry per joint (allocated once).
     pub(super) ref_now: Vec<JointState>,
+    /// The tip path's last sampled state and its IK (`Reference::sample_into_memo`).
+    pub(super) ref_memo: Option<(crate::control::trajectory::TipState, [JointState; 3])>,
     /// Piston positions and speeds at MuJoCo's present kinematics (t) [m, m/s].
     pub(super) x_p: Vec<f64>,
     pub(super) v_p: Vec<f64>,
@@ -222,7 +224,7 @@ impl Twin {
     /// Phase 1 of a step at t: the reference.
     fn begin_step(&mut self, t: f64) -> Result<()> {
         self.reference
-            .sample_into(t, &mut self.ref_now)
+            .sample_into_memo(t, &mut self.ref_now, &mut self.ref_memo)
             .map_err(|e| self.numerical(format!("reference: {e}")))
     }
 
