@@ -104,7 +104,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
 }
 
 /// Say on stderr where the data of a run whose MCAP failed went.
-pub fn report_write_failure(outcome: &RunOutcome, metrics: Option<&Path>, metrics_ok: bool) {
+pub(crate) fn report_write_failure(outcome: &RunOutcome, metrics: Option<&Path>, metrics_ok: bool) {
     let Some(e) = &outcome.write_error else {
         return;
     };
