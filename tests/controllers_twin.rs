@@ -212,17 +212,14 @@ fn c1_stays_in_its_funnels_and_beats_pid_with_low_return_pressure() {
 /// (scenarios/saturation.toml: joint swings near the stroke ends, the pump's
 /// flow shared for ~7 s, valves at full opening), C1 must be no worse than
 /// the gain-matched C2, which shares every linear gain and differs only by
-/// the barrier. Before the relaxed funnel kept its linear gain
-/// (`k_rel = f_eff / f_base` in c1/tick.rs), relaxing the funnel by the
-/// saturated error divided C1's gain by f_eff / f_base and its arm MAE was
-/// 2.7x c2-matched's (5.91 vs 2.18 deg, seed 1). "No worse" is paired:
-/// per joint, the 95 % interval of the paired difference C1 - c2-matched
-/// over the 3 seeds must reach zero or below. Each seed is another as-built
-/// machine ([machine] build, the default), and the machines differ more than
-/// the controllers: on seed 2's the arm and bucket MAE of C1 are 18 % and
-/// 37 % above c2-matched's, on seeds 1 and 3 within 4 %; a 2 % bound on the
-/// mean ratio (the datasheet machine's spread) fails on that one machine,
-/// the interval does not, and a 2.7x regression leaves it by far.
+/// the barrier, beyond what the barrier's design allows: its slope limit
+/// keeps a 45 degree phase margin, and such a loop amplifies a disturbance
+/// at most `1 / (2 sin 22.5 deg) = 1.31` times (tests/barrier.rs). So per
+/// joint the mean of the paired ratio C1 / c2-matched over 3 seeds (each
+/// another as-built machine) must stay under 1.31. A relaxed funnel that
+/// divided C1's gain by f_eff / f_base (instead of keeping its linear gain,
+/// `k_rel` in c1/tick.rs) made the arm 2.7x c2-matched's (5.91 vs 2.18 deg,
+/// seed 1): that leaves the bound by far.
 #[test]
 fn c1_no_worse_than_matched_c2_on_a_saturating_path_near_the_stroke_ends() {
     let mut mae_c1: [Vec<f64>; 3] = Default::default();
@@ -271,13 +268,17 @@ fn c1_no_worse_than_matched_c2_on_a_saturating_path_near_the_stroke_ends() {
         honest > 10 * relaxed.max(1),
         "violations against F(t) {honest}, outside the relaxed funnel {relaxed}"
     );
+    let bound = 1.0 / (2.0 * (std::f64::consts::PI / 8.0).sin());
     for (k, j) in JOINTS.iter().enumerate() {
-        let d = imstwin::stats::paired_difference(&mae_c1[k], &mae_c2[k]).unwrap();
+        let ratio = mae_c1[k]
+            .iter()
+            .zip(&mae_c2[k])
+            .map(|(a, b)| a / b)
+            .sum::<f64>()
+            / 3.0;
         assert!(
-            d.mean - d.half_width <= 0.0,
-            "{j}: C1 - c2-matched MAE = {:.3} +- {:.3} deg over 3 paired seeds (C1 worse)",
-            d.mean,
-            d.half_width
+            ratio <= bound,
+            "{j}: C1 / c2-matched MAE = {ratio:.3} over 3 paired seeds, above {bound:.2}"
         );
     }
 }

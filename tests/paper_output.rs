@@ -452,7 +452,7 @@ fn c1_output_on_the_twins_joints_eigenvalues_and_noise() {
     assert!(paper_h.is_err());
     let mut unstable = 0;
     for (k, joint) in twin.joints().iter().enumerate() {
-        let n = nominal_for_joint(twin.data(), &loaded.scenario, joint).unwrap();
+        let n = nominal_for_joint(twin.data(), twin.data(), &loaded.scenario, joint).unwrap();
         let js = &sample.joints[k];
         // The load chamber at the start pose: the one holding the higher force.
         let (a, v, p_hold) = if n.area_a_m2 * js.p_a_pa >= n.area_b_m2 * js.p_b_pa {

@@ -35,6 +35,10 @@ pub struct PlantNominal {
     pub tank_pressure_pa: f64,
     /// Load mass seen at the piston, nominal [kg].
     pub mass_eq_kg: f64,
+    /// Load mass seen at the piston with the rated payload in the bucket
+    /// [kg]: the slowest oil column the controller's margins are made for
+    /// (a value below `mass_eq_kg` counts as `mass_eq_kg`).
+    pub mass_eq_rated_kg: f64,
     /// Viscous friction coefficient [N s/m].
     pub viscous_n_s_per_m: f64,
     /// Spool bandwidth [Hz] (informative; the controllers do not invert it).
@@ -93,6 +97,7 @@ impl Default for PlantNominal {
             supply_pressure_pa: 16.0e6,
             tank_pressure_pa: 0.0,
             mass_eq_kg: 5000.0,
+            mass_eq_rated_kg: 5000.0,
             viscous_n_s_per_m: 5.0e3,
             spool_bandwidth_hz: 30.0,
             load_force_n: 0.0,
@@ -223,6 +228,7 @@ impl PlantNominal {
             self.mass_eq_kg > 0.0,
             "> 0",
         )?;
+
         check(
             prefix,
             "viscous_n_s_per_m",

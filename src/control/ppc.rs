@@ -92,6 +92,46 @@ impl Funnel {
         (k * self.delta_hi - self.delta_lo) / (1.0 + k)
     }
 
+    /// The normalised errors `(eps_lo, eps_hi)` at which the transform's
+    /// slope `r` reaches `kappa` times its value at zero error, `r0 =
+    /// (1/delta_lo + 1/delta_hi) / (2F)` (`kappa >= 1`). From `r(eps) =
+    /// kappa r0`: `eps = c +- sqrt(((delta_lo + delta_hi)/2)^2 - (delta_lo +
+    /// delta_hi) / R)` with `c = (delta_hi - delta_lo)/2`, `R = kappa
+    /// (1/delta_lo + 1/delta_hi)`; at `kappa = 1` the roots are 0 and `2c`
+    /// (r is symmetric about `c`), towards the edges as `kappa` grows.
+    pub fn slope_knees(&self, kappa: f64) -> (f64, f64) {
+        let (dl, dh) = (self.delta_lo, self.delta_hi);
+        let big_r = kappa.max(1.0) * (1.0 / dl + 1.0 / dh);
+        let c = 0.5 * (dh - dl);
+        let half = 0.5 * (dl + dh);
+        let w = (half * half - (dl + dh) / big_r).max(0.0).sqrt();
+        let (a, b) = (c - w, c + w);
+        // The knee on each side of zero (at kappa = 1 one root is 0 itself).
+        let lo = a.min(0.0).max(-dl * (1.0 - self.edge_margin));
+        let hi = b.max(0.0).min(dh * (1.0 - self.edge_margin));
+        (lo, hi)
+    }
+
+    /// The transform with its slope limited to `kappa r0`: `G(e/F)` between
+    /// the knees of [`Funnel::slope_knees`], continued beyond them as a
+    /// straight line of slope `kappa r0` (defined for any error, inside the
+    /// funnel or not). Returns the value [-] and its slope [1/m].
+    pub fn slope_limited(&self, e_y: f64, f: f64, kappa: f64) -> (f64, f64) {
+        let f = f.max(1e-12);
+        let (lo, hi) = self.slope_knees(kappa);
+        let eps = if e_y.is_finite() { e_y / f } else { 0.0 };
+        let r_at = |x: f64| (0.5 / f) * (1.0 / (self.delta_lo + x) + 1.0 / (self.delta_hi - x));
+        if eps > hi {
+            let k = r_at(hi);
+            (self.g(hi) + k * (eps - hi) * f, k)
+        } else if eps < lo {
+            let k = r_at(lo);
+            (self.g(lo) + k * (eps - lo) * f, k)
+        } else {
+            (self.g(eps), r_at(eps))
+        }
+    }
+
     /// Transform the error `e_y` [m] at time `t` [s].
     pub fn transform(&self, e_y: f64, t: f64) -> PpcOut {
         self.transform_at(e_y, self.value(t), self.rate(t))
@@ -117,5 +157,59 @@ impl Funnel {
             e_used: eps * f,
             violated,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper() -> Funnel {
+        Funnel {
+            l0: 1.0,
+            l_inf: 0.01,
+            kappa: 0.5,
+            delta_lo: 0.1,
+            delta_hi: 0.095,
+            edge_margin: 0.01,
+        }
+    }
+
+    #[test]
+    fn slope_limit_caps_the_slope_at_kappa_r0_and_is_continuous() {
+        let fu = paper();
+        let f = 0.016;
+        let r0 = (0.5 / f) * (1.0 / fu.delta_lo + 1.0 / fu.delta_hi);
+        for kappa in [1.0, 1.3, 2.0, 5.0] {
+            let (lo, hi) = fu.slope_knees(kappa);
+            assert!(lo <= 0.0 && hi >= 0.0, "{kappa}: {lo} {hi}");
+            // At the knees the transform's own slope is kappa r0 (the roots
+            // of r = kappa r0), unless a knee is zero itself.
+            for x in [lo, hi] {
+                if x != 0.0 {
+                    let r = fu.transform_at(x * f, f, 0.0).r;
+                    assert!((r / (kappa * r0) - 1.0).abs() < 1e-9, "{kappa} {x}: {r}");
+                }
+            }
+            // The slope never exceeds kappa r0 (checked by differences, so a
+            // wrong branch or a jump shows), and S is G inside the knees.
+            let n = 4000;
+            let mut prev = fu.slope_limited(-2.0 * f, f, kappa).0;
+            for i in 1..=n {
+                let e = -2.0 * f + 4.0 * f * i as f64 / n as f64;
+                let h = 4.0 * f / n as f64;
+                let (s, k) = fu.slope_limited(e, f, kappa);
+                assert!((s - prev) / h <= kappa * r0 * (1.0 + 1e-6), "{kappa} {e}");
+                assert!(k <= kappa * r0 * (1.0 + 1e-9));
+                let x = e / f;
+                if x > lo && x < hi {
+                    assert!((s - fu.g(x)).abs() < 1e-12);
+                }
+                prev = s;
+            }
+        }
+        // A large limit gives the transform itself well inside the funnel.
+        let (s, _) = fu.slope_limited(0.05 * f, f, 1e6);
+        assert!((s - fu.g(0.05)).abs() < 1e-12);
     }
 }

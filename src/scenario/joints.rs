@@ -32,7 +32,7 @@ pub const MACHINE_KEYS: [&str; 7] = [
 ];
 
 /// Keys of `[controller.nominal]` that are not joints.
-pub const NOMINAL_KEYS: [&str; 8] = [
+pub const NOMINAL_KEYS: [&str; 9] = [
     "bulk_modulus_pa",
     "air_fraction",
     "polytropic_index",
@@ -41,6 +41,7 @@ pub const NOMINAL_KEYS: [&str; 8] = [
     "position_noise_sigma_m",
     "pressure_noise_sigma_pa",
     "io_latency_s",
+    "rated_payload_kg",
 ];
 
 /// A type that is kept per joint, with its table's key and the defaults

@@ -22,7 +22,8 @@ pub use check::Check;
 pub use config::*;
 pub use joints::{builtin_joints, JointParams, Joints, MACHINE_KEYS, NOMINAL_KEYS};
 pub use nominal::{
-    nominal_supply_pa, NominalConfig, NominalJoint, NominalShared, NOMINAL_BULK_MODULUS_AT_PA,
+    nominal_supply_pa, rated_payload_density_kg_m3, NominalConfig, NominalJoint, NominalShared,
+    NOMINAL_BULK_MODULUS_AT_PA,
 };
 pub use soil::{ClassValues, SoilClass, SoilConfig, TerrainConfig};
 

@@ -314,8 +314,25 @@ pub struct NominalConfig {
     pub pressure_noise_sigma_pa: Option<f64>,
     /// I/O latency the controllers assume [s] (default: `sensors.latency_s`).
     pub io_latency_s: Option<f64>,
+    /// The rated payload the controllers' margins are made for [kg]
+    /// (default, `None`: the bucket's heaped capacity from the MJCF, ISO 7451 /
+    /// SAE J296, filled with the densest loose soil class,
+    /// [`rated_payload_density_kg_m3`]; 0 without a bucket).
+    pub rated_payload_kg: Option<f64>,
     /// Per joint.
     pub joints: BTreeMap<String, NominalJoint>,
+}
+
+/// The density of the rated payload [kg/m^3]: the densest loose soil of
+/// the soil classes (`[soil] class`), bank density over swell.
+pub fn rated_payload_density_kg_m3() -> f64 {
+    super::soil::SoilClass::ALL
+        .iter()
+        .map(|c| {
+            let v = c.values();
+            v.density_kg_m3 / v.swell
+        })
+        .fold(0.0, f64::max)
 }
 
 /// The supply pressure a controller assumes from the supply's settings [Pa].
@@ -439,6 +456,9 @@ impl NominalConfig {
             1.0e7,
         );
         opt(c, "io_latency_s", self.io_latency_s, 0.0, 0.1);
+        if let Some(v) = self.rated_payload_kg {
+            c.range(&format!("{p}.rated_payload_kg"), v, 0.0, 1.0e5);
+        }
         for (name, j) in &self.joints {
             j.validate_at(c, &format!("{p}.{name}"));
         }
@@ -458,6 +478,7 @@ impl Serialize for NominalConfig {
             ("position_noise_sigma_m", self.position_noise_sigma_m),
             ("pressure_noise_sigma_pa", self.pressure_noise_sigma_pa),
             ("io_latency_s", self.io_latency_s),
+            ("rated_payload_kg", self.rated_payload_kg),
         ] {
             if let Some(v) = v {
                 m.serialize_entry(k, &v)?;
@@ -494,6 +515,7 @@ impl<'de> Deserialize<'de> for NominalConfig {
                         "position_noise_sigma_m" => &mut n.position_noise_sigma_m,
                         "pressure_noise_sigma_pa" => &mut n.pressure_noise_sigma_pa,
                         "io_latency_s" => &mut n.io_latency_s,
+                        "rated_payload_kg" => &mut n.rated_payload_kg,
                         _ => {
                             let j: NominalJoint = map.next_value()?;
                             n.joints.insert(k, j);

@@ -533,6 +533,12 @@ pub const RANGES: &[Range] = &[
         "believed orifice law transition",
     ),
     r(
+        "controller.nominal.rated_payload_kg",
+        0.0,
+        1.0e5,
+        "believed rated payload",
+    ),
+    r(
         "controller.nominal.io_latency_s",
         0.0,
         1.0,

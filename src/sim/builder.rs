@@ -231,10 +231,23 @@ impl Twin {
         let mut empty = Data::new(model)?;
         empty.qpos_mut().copy_from_slice(data.qpos());
         empty.forward()?;
+        // The same machine with the rated payload in the bucket: the
+        // heaviest load the controllers' margins are made for.
+        let rated_kg = rated_payload_kg(model, scenario);
+        let mut rated = Data::with_private_model(model)?;
+        if rated_kg > 0.0 {
+            if let Some(point) = scenario.payload.point {
+                rated.set_body_pos(payload_body, point)?;
+            }
+            set_payload(&mut rated, payload_body, rated_kg)?;
+        }
+        rated.qpos_mut().copy_from_slice(data.qpos());
+        rated.forward()?;
         let mut controllers = Vec::with_capacity(n);
         let mut sensors = Vec::with_capacity(n);
         for (j, joint) in joints.iter().enumerate() {
-            let nominal = nominal_for_joint(&empty, scenario, joint).map_err(inconsistent)?;
+            let nominal =
+                nominal_for_joint(&empty, &rated, scenario, joint).map_err(inconsistent)?;
             // What the controller will see first (noise-free) and is asked.
             let st = circuit.actuator_state(j);
             let first = Measurement {
@@ -353,15 +366,35 @@ fn check_payload_parent(model: &Model, payload: usize, mjcf_file: &str) -> Resul
     Ok(())
 }
 
+/// The rated payload of the nominal model [kg]: `[controller.nominal]
+/// rated_payload_kg`, or the heaped capacity of the MJCF's bucket (ISO 7451
+/// / SAE J296, [`crate::terrain::bucket::BucketGeometry`]) filled with the densest
+/// loose soil class; 0 for a model whose bucket the soil cannot read.
+pub fn rated_payload_kg(model: &Model, scenario: &Scenario) -> f64 {
+    scenario
+        .controller
+        .nominal
+        .rated_payload_kg
+        .unwrap_or_else(|| {
+            super::soil::bucket_spec(model)
+                .and_then(|spec| crate::terrain::bucket::BucketGeometry::new(&spec))
+                .map_or(0.0, |g| {
+                    g.heaped_m3 * crate::scenario::rated_payload_density_kg_m3()
+                })
+        })
+}
+
 /// The controller's nominal model of joint `joint`: the one place it is
 /// made. What the controller believes comes from the scenario's
 /// `[controller.nominal]` table (frozen from the unperturbed plant when the
 /// scenario was loaded, so a sweep's perturbation of the plant never reaches
 /// it); the stroke from the MJCF; the inertia from `data` (the empty machine
 /// at the start pose) seen at the piston, `M_jj / (dL/dq)^2`, times the
-/// table's mass factor.
+/// table's mass factor; the rated mass the same from `rated` (the machine
+/// with the rated payload in the bucket, same pose).
 pub fn nominal_for_joint(
     data: &Data<'_>,
+    rated: &Data<'_>,
     scenario: &Scenario,
     joint: &ActuatedJoint,
 ) -> Result<PlantNominal, String> {
@@ -379,6 +412,7 @@ pub fn nominal_for_joint(
     let moment = joint.map.piston(data.qpos()[joint.ids.qpos]).1;
     // four-bar: the chain's reduced inertia, not the hinge's own entry.
     let inertia = joint.map.reduced_inertia(data, dof, &data.full_inertia());
+    let inertia_rated = joint.map.reduced_inertia(rated, dof, &rated.full_inertia());
     Ok(PlantNominal {
         area_a_m2: nj.area_a_m2(),
         area_b_m2: nj.area_b_m2(),
@@ -391,6 +425,7 @@ pub fn nominal_for_joint(
         supply_pressure_pa: ns.supply_pressure_pa,
         tank_pressure_pa: ns.tank_pressure_pa,
         mass_eq_kg: nj.mass_factor * inertia / (moment * moment),
+        mass_eq_rated_kg: nj.mass_factor * inertia_rated / (moment * moment),
         viscous_n_s_per_m: nj.viscous_believed_n_s_per_m(),
         spool_bandwidth_hz: nj.spool_frequency_hz,
         load_force_n: 0.0,

@@ -36,7 +36,7 @@ pub mod soil;
 mod twin;
 
 pub use crate::description::MachineInfo;
-pub use builder::{build_reference, nominal_for_joint, ControllerFactory}; // python: ControllerFactory
+pub use builder::{build_reference, nominal_for_joint, rated_payload_kg, ControllerFactory}; // python: ControllerFactory
 pub use kinematics::{CylinderMap, JointIds};
 pub use machine::{actuated_joints, discover_joints, ActuatedJoint};
 pub use metrics::*;

@@ -124,9 +124,20 @@ pub struct C1Params {
     pub saturation_threshold: f64,
     /// Time constant of the funnel relaxation's decay after saturation [s] (typical 0.5).
     pub saturation_relax_tau_s: f64,
-    /// Cap on the barrier gain r/r0 in step 1 [-] (>= 1; default 2). Unbounded in the
-    /// continuous-time proof; a sampled loop with noisy measurements needs a bound.
+    /// Cap on the barrier gain r/r0 that multiplies step 1's surface [-]
+    /// (> 0; default 1: no multiplication, the surface's own slope is
+    /// bounded by `barrier_slope_limit`; below 1 it weakens the barrier's
+    /// part). Above 1 the loop's gain near the edge grows as `cap r/r0`,
+    /// past what the delays allow.
     pub ppc_gain_cap: f64,
+    /// Limit on the slope of step 1's surface as a multiple of its slope at
+    /// zero error [-] (>= 1): the transform G is continued as a straight line
+    /// where its slope r reaches `limit r0`, so the position loop's local gain
+    /// never exceeds `c1 limit`. "auto" (default): the largest gain that
+    /// keeps a 45 degree phase margin behind the loop's lags at the rated
+    /// payload, `limit = max(1, (pi/4) / (c1 T))` with `T` the lag sum of
+    /// [`C1Params::loop_lag_s`] ([`C1Params::auto_barrier_slope_limit`]).
+    pub barrier_slope_limit: AutoOr<f64>,
     /// Cut-off of the low-pass on the barrier gain [Hz] (typical 5).
     pub ppc_gain_filter_hz: f64,
     /// Error fed to the PPC transform and counted for violations: "measured" (y - y_d)
@@ -193,7 +204,8 @@ impl Default for C1Params {
             barrier_on_slow_error: true,
             saturation_threshold: 0.999,
             saturation_relax_tau_s: 0.5,
-            ppc_gain_cap: 2.0,
+            ppc_gain_cap: 1.0,
+            barrier_slope_limit: AutoOr::Auto,
             ppc_gain_filter_hz: 5.0,
             ppc_error_source: ErrorSource::Observer,
             flow_velocity: FlowVelocity::Desired,
@@ -396,12 +408,15 @@ impl C1Params {
                 "\"auto\" or in [0, 0.1)",
             )?;
         }
+        if let AutoOr::Value(l) = self.barrier_slope_limit {
+            check(p, "barrier_slope_limit", l, l >= 1.0, "\"auto\" or >= 1")?;
+        }
         check(
             p,
             "ppc_gain_cap",
             self.ppc_gain_cap,
-            self.ppc_gain_cap >= 1.0,
-            ">= 1",
+            self.ppc_gain_cap > 0.0,
+            "> 0",
         )?;
         check(
             p,
@@ -434,7 +449,63 @@ impl C1Params {
         p.c1 *= k;
         p.c2 *= k;
         p.c3 *= k;
+        p.barrier_slope_limit = AutoOr::Value(
+            self.barrier_slope_limit
+                .resolve(|| p.auto_barrier_slope_limit(n, dt_s)),
+        );
         p
+    }
+
+    /// The oil column's natural frequency [rad/s] at mid stroke with the
+    /// rated payload, `sqrt(beta (A_A^2/V_A + A_B^2/V_B) / m_rated)`, and its
+    /// damping by the s2-s3 pair of steps 2 and 3, `(c2 + c3) / (2 sqrt(c2 c3
+    /// + w_h^2))` (docs/controllers.md), at most 1.
+    pub fn oil_column(&self, n: &PlantNominal) -> (f64, f64) {
+        let v_a = n.dead_volume_a_m3 + 0.5 * n.area_a_m2 * n.stroke_m;
+        let v_b = n.dead_volume_b_m3 + 0.5 * n.area_b_m2 * n.stroke_m;
+        let stiffness =
+            n.bulk_modulus_pa * (n.area_a_m2 * n.area_a_m2 / v_a + n.area_b_m2 * n.area_b_m2 / v_b);
+        let w_h = (stiffness / n.mass_eq_rated_kg.max(n.mass_eq_kg)).sqrt();
+        let zeta = ((self.c2 + self.c3) / (2.0 * (self.c2 * self.c3 + w_h * w_h).sqrt())).min(1.0);
+        (w_h, zeta)
+    }
+
+    /// The lag sum of the position loop behind step 1 [s]: half a control
+    /// period (the hold), the I/O latency, the spool's lag `2 zeta_s /
+    /// w_s`, the two DSC filters `tau2 + tau3`, and the oil column at the
+    /// rated payload `2 zeta_h / w_h` ([`C1Params::oil_column`]); each is
+    /// the low-frequency phase of its element over frequency.
+    pub fn loop_lag_s(&self, n: &PlantNominal, dt_s: f64) -> f64 {
+        let (w_h, zeta_h) = self.oil_column(n);
+        0.5 * dt_s
+            + n.io_latency_s
+            + n.spool_lag_s()
+            + self.tau2_s
+            + self.tau3_s
+            + 2.0 * zeta_h / w_h
+    }
+
+    /// The automatic `barrier_slope_limit`: the position loop, an
+    /// integrator of gain K behind the lag sum T, keeps a phase margin of
+    /// 45 degrees while `K T <= pi/4`. The gain the barrier adds acts through
+    /// its own low-pass (`ppc_gain_filter_hz`, when `barrier_on_slow_error`),
+    /// whose lag `1/(2 pi f)` joins T. The surface's slope is limited so
+    /// that `c1 limit` stays there, and never below the linear loop (1).
+    /// Call on gains already scaled for the delays ([`C1Params::with_nominal`]).
+    pub fn auto_barrier_slope_limit(&self, n: &PlantNominal, dt_s: f64) -> f64 {
+        let filter_lag = if self.barrier_on_slow_error {
+            1.0 / (2.0 * std::f64::consts::PI * self.ppc_gain_filter_hz)
+        } else {
+            0.0
+        };
+        let k_max = std::f64::consts::FRAC_PI_4 / (self.loop_lag_s(n, dt_s) + filter_lag);
+        (k_max / self.c1).max(1.0)
+    }
+
+    /// The barrier slope limit [-] (resolved by [`C1Params::with_nominal`];
+    /// unlimited before).
+    pub fn slope_limit(&self) -> f64 {
+        self.barrier_slope_limit.value().unwrap_or(f64::INFINITY)
     }
 
     /// The factor on c1, c2, c3 for the nominal loop's delays at the
