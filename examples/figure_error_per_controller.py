@@ -4,16 +4,19 @@ controller) from a compare folder, through the Parquet export.
     imstwin compare scenarios/flat-ground.toml --out-dir out/cmp
     python3 examples/figure_error_per_controller.py out/cmp [--unit mm|deg]
 
-For every `<controller>.mcap` in the folder this runs
-`imstwin export <controller>.mcap --format parquet --out <folder>/<controller>`
-(unless that folder exists), reads `control.<joint>.parquet` with pandas and
+(or the folder of `imstwin.compare(..., out_dir=...)`). For every
+`<controller>.mcap` in the folder this exports its tables with
+`imstwin.export` (the library's export, the one `imstwin export <mcap>
+--format parquet --out <folder>/<controller>` runs; unless that folder
+exists), reads `control.<joint>.parquet` with pandas and
 draws, per joint, the error (`error_mm`, piston, default; or `error_deg`,
 joint angle) against `t_s`, with the prescribed-performance funnel of the
 first controller that has one (`funnel_upper_mm`, `funnel_lower_mm`).
-Writes <folder>/error_per_controller.png. Needs pandas, pyarrow, matplotlib.
+Writes <folder>/error_per_controller.png. Needs the imstwin package,
+pandas, pyarrow, matplotlib. The error is measured (here: true) minus the
+reference (docs/mcap.md, "Sign convention").
 """
 import argparse
-import subprocess
 from pathlib import Path
 
 import matplotlib
@@ -23,6 +26,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
 import json
+
+import imstwin
 
 
 def joints_of(folder: Path) -> list[str]:
@@ -36,7 +41,6 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("folder", type=Path)
     ap.add_argument("--unit", choices=["mm", "deg"], default="mm")
-    ap.add_argument("--imstwin", default="imstwin", help="the imstwin binary")
     args = ap.parse_args()
     runs = sorted(args.folder.glob("*.mcap"))
     if not runs:
@@ -48,8 +52,7 @@ def main():
         controller = mcap.stem
         tables = args.folder / controller
         if not tables.is_dir():
-            subprocess.run([args.imstwin, "export", str(mcap), "--format", "parquet",
-                            "--out", str(tables)], check=True, stdout=subprocess.DEVNULL)
+            imstwin.export(mcap, tables, format="parquet")
         for ax, joint in zip(axes, joints):
             df = pd.read_parquet(tables / f"control.{joint}.parquet")
             ax.plot(df["t_s"], df[f"error_{args.unit}"], label=controller, lw=1)

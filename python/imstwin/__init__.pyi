@@ -3,7 +3,7 @@ Python controllers. SI units, pressures gauge [Pa], valve commands per port
 in [-1, 1]."""
 
 import os
-from typing import Any, Mapping, Protocol, Sequence
+from typing import Any, Callable, Mapping, Protocol, Sequence
 
 from pathlib import Path
 
@@ -35,7 +35,28 @@ def telemetry_keys() -> list[str]:
     """The keys a Python controller's telemetry dict may have (SI units in the names)."""
 
 def find_shipped(rel: str) -> Path:
-    """A shipped file ($IMSTWIN_HOME, then the current folder), as the CLI finds it."""
+    """A shipped file ($IMSTWIN_HOME, the current folder, beside the
+    executable, as the CLI finds it), else the package's own copy."""
+
+def data_dir() -> Path:
+    """The package's shipped files: scenarios/ and mjcf/."""
+
+def scenarios() -> list[str]:
+    """The shipped scenarios' names ("flat-ground", "heldout/minimal", ...)."""
+
+def export(mcap: str | os.PathLike[str], out_dir: str | os.PathLike[str], format: str = "parquet") -> list[Path]:
+    """imstwin export without the CLI; the files written."""
+
+def read_mcap(mcap: str | os.PathLike[str]) -> dict[str, Any]:
+    """{table: pandas.DataFrame}: the export's tables in memory (attrs: units, source, metadata)."""
+
+Progress = Callable[[str, float, float], None]
+
+class ProgressBar:
+    """A text progress bar (stderr); a progress callable."""
+
+    def __init__(self, stream: Any = None, width: int = 30) -> None: ...
+    def __call__(self, controller: str, t_s: float, duration_s: float) -> None: ...
 
 def to_toml(d: Mapping[str, Any]) -> str:
     """A scenario dict as TOML text."""
@@ -49,6 +70,7 @@ def run(
     overrides: Overrides = None,
     out: str | os.PathLike[str] | None = None,
     trace: bool = False,
+    progress: bool | Progress | None = None,
 ) -> dict[str, Any] | tuple[dict[str, Any], dict[str, Any]]:
     """One run; its metrics (the metrics JSON's contract), or with
     trace=True (metrics, trace): the 50 Hz trace as numpy arrays (t_s [s],
@@ -62,6 +84,7 @@ def compare(
     controllers: Sequence[str | Controller] = ("c1", "c2", "pid"),
     overrides: Overrides = None,
     out_dir: str | os.PathLike[str] | None = None,
+    progress: bool | Progress | None = None,
 ) -> dict[str, dict[str, Any]]:
     """Each controller on the same scenario: {name: metrics}; with out_dir,
     the CLI compare's files: NAME.mcap, metrics.json, table.md and the PNG

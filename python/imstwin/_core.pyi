@@ -51,8 +51,9 @@ def run_json(
     out: str | None,
     command_line: str,
     trace: bool = False,
+    progress: Any = None,
 ) -> str:
-    """One run; {"metrics": ..., "trace": ...} as JSON text."""
+    """One run; {"metrics": ..., "trace": ...} as JSON text; progress(controller, t_s, duration_s)."""
 
 def scenario_json(path: str | None, text: str | None, name: str, overrides: list[str]) -> str:
     """The resolved scenario as JSON text."""
@@ -71,8 +72,15 @@ def compare_json(
     overrides: list[str],
     out_dir: str | None,
     command_line: str,
+    progress: Any = None,
 ) -> str:
     """compare: {name: metrics} as JSON text; with out_dir the CLI compare's files."""
+
+def export_files(mcap: str, format: str, out_dir: str) -> list[str]:
+    """imstwin export MCAP --format FORMAT --out OUT_DIR; the files written."""
+
+def mcap_tables(mcap: str) -> tuple[dict[str, str], dict[str, dict[str, Any]]]:
+    """(metadata, {table: {"columns": [(name, dtype, values)], "units", "source"}})."""
 
 def telemetry_keys() -> list[str]:
     """The telemetry keys a Python controller may report."""
@@ -93,8 +101,20 @@ class SimCore:
         out: str | None,
         command_line: str,
     ) -> None: ...
-    def reset(self, seed: int | None = None) -> tuple[int, list[float], list[float]]:
+    def reset(
+        self, seed: int | None = None, overrides: list[str] | None = None
+    ) -> tuple[int, list[float], list[float]]:
         """(status 0 running / 1 truncated / 2 failed, observation, privileged state)."""
+    def render(self) -> tuple[int, int, bytes]:
+        """(width, height, RGB rows top-down) of the twin now."""
+    def bounds(self) -> dict[str, Any]:
+        """stroke_m per joint, overrun_m, pressure_min_pa, pressure_max_pa, sensors."""
+    @staticmethod
+    def step_many(
+        sims: list["SimCore"], commands: list[float], parallel: bool = True
+    ) -> tuple[bytes, list[float], list[float]]:
+        """One control period of each Sim (commands flat, Sim after Sim), the
+        physics on rayon's threads: (statuses, observations, privileged states), flat."""
     def step(
         self, commands: list[float], telemetry: list[dict[str, float | int] | None] | None = None
     ) -> tuple[int, list[float], list[float]]:

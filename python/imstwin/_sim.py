@@ -44,14 +44,16 @@ class Sim:
         agent: str = "agent",
         out: str | os.PathLike | None = None,
     ):
-        from . import _command_line, _overrides, _scenario
+        from . import _command_line, _fit_snapshots, _overrides, _scenario
 
         path, text, name = _scenario(scenario)
+        sets = _fit_snapshots(path, text, name, _overrides(overrides))
+        self._source = (path, text, name, sets)
         self._core = _core.SimCore(
             path,
             text,
             name,
-            _overrides(overrides),
+            sets,
             agent,
             None if out is None else os.fspath(out),
             _command_line(),
@@ -69,14 +71,35 @@ class Sim:
 
     # -- the loop ---------------------------------------------------------
 
-    def reset(self, seed: int | None = None) -> tuple[dict, dict]:
+    def reset(
+        self, seed: int | None = None, overrides: Mapping[str, Any] | Sequence[str] | None = None
+    ) -> tuple[dict, dict]:
         """A new episode; ``seed`` is the sensor-noise seed (the scenario's
-        ``seed``; None keeps the scenario's). Returns ``(obs, info)`` at
-        the first control tick (t = 0)."""
+        ``seed``; None keeps the scenario's). ``overrides`` (as for
+        :func:`imstwin.run`) apply to this episode only, on top of the
+        Sim's own: a payload, an as-built machine (``machine.build =
+        "as-built"`` with ``machine.seed``), sensor noise, ...; the MJCF
+        stays the Sim's. Returns ``(obs, info)`` at the first control tick
+        (t = 0)."""
+        return self._out(self._reset_raw(seed, overrides))
+
+    def _reset_raw(self, seed: int | None, overrides: Any) -> tuple[int, list[float], list[float]]:
+        """:meth:`reset`'s (status, raw observation, raw privileged state)."""
+        from . import _fit_snapshots, _overrides
+
         if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool) or seed < 0 or seed >= 2**64):
             raise ValueError(f"seed {seed!r}: allowed: an integer in [0, 2^64)")
+        extra = _overrides(overrides)
+        if extra:
+            path, text, name, base = self._source
+            extra = _fit_snapshots(path, text, name, base + extra)[len(base) :]
         self._tick = 0
-        return self._out(self._core.reset(seed))
+        out = self._core.reset(seed, extra or None)
+        self._status = out[0]
+        self.duration_s = self._core.duration_s
+        self.control_dt_s = self._core.control_dt_s
+        self.physics_dt_s = self._core.physics_dt_s
+        return out
 
     def step(self, commands: Any, telemetry: Any = None) -> tuple[dict, dict]:
         """Apply ``commands`` at the current tick, hold them one control
@@ -177,6 +200,16 @@ class Sim:
         controller's ``reset`` gets it (``PlantNominal``'s keys, SI, plus
         ``dt_s``); after :meth:`reset`."""
         return dict(zip(self.joints, self._core.nominal()))
+
+    def render(self) -> Any:
+        """A picture of the twin now: the OSMesa renderer of the scenario's
+        snapshots (its camera, ``snapshots.width`` x ``snapshots.height``,
+        the cylinders and the scene's overlay), as a ``(height, width, 3)``
+        uint8 numpy array, rows top-down. After :meth:`reset`."""
+        import numpy as np
+
+        w, h, rgb = self._core.render()
+        return np.frombuffer(rgb, dtype=np.uint8).reshape(h, w, 3)
 
     def metrics(self) -> dict:
         """The episode's metrics so far (the metrics JSON's contract; for a

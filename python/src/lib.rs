@@ -9,6 +9,7 @@
 //! loop at each control tick (`Twin::begin_tick` / `Twin::apply_commands`)
 //! and hands the sensors to Python.
 
+mod data;
 mod run;
 mod sim;
 
@@ -295,6 +296,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(scenario_json, m)?)?;
     m.add_function(wrap_pyfunction!(table_markdown, m)?)?;
     m.add_function(wrap_pyfunction!(find_shipped, m)?)?;
+    m.add_function(wrap_pyfunction!(data::export_files, m)?)?;
+    m.add_function(wrap_pyfunction!(data::mcap_tables, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

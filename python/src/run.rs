@@ -58,6 +58,11 @@ impl Failure {
             self.controller,
             exception_text(py, &e)
         );
+        self.set_text(e, text);
+    }
+    /// Store `e` with its text for the metrics (the first one only) and
+    /// stop the run.
+    fn set_text(&self, e: PyErr, text: String) {
         let mut slot = self.err.lock().unwrap_or_else(|p| p.into_inner());
         if slot.is_none() {
             *slot = Some((e, text));
@@ -166,6 +171,101 @@ impl JointController for PyJointController {
     }
 }
 
+/// A run's progress reported to a Python callable `progress(controller,
+/// t_s, duration_s)`: from the first joint's control ticks, at most once
+/// per 1 % of the duration. An exception in it ends the run as a Python
+/// controller's does (its text in the metrics' `failure`, then raised).
+pub(crate) struct Progress {
+    cb: Py<PyAny>,
+    name: String,
+    duration_s: f64,
+    next_s: f64,
+    failure: Failure,
+}
+
+impl Progress {
+    fn new(cb: &Py<PyAny>, py: Python<'_>, name: &str, duration_s: f64, failure: &Failure) -> Self {
+        Progress {
+            cb: cb.clone_ref(py),
+            name: name.to_string(),
+            duration_s,
+            next_s: 0.0,
+            failure: failure.clone(),
+        }
+    }
+    /// At a control tick at `t_s`: the callback when 1 % more has passed.
+    fn tick(&mut self, t_s: f64) {
+        if t_s + 1e-9 < self.next_s || self.failure.failed() {
+            return;
+        }
+        self.next_s = t_s + 0.01 * self.duration_s;
+        Python::attach(|py| self.call(py, t_s));
+    }
+    /// The callback at `t_s` (with the GIL).
+    fn call(&self, py: Python<'_>, t_s: f64) {
+        if let Err(e) = self
+            .cb
+            .call1(py, (self.name.as_str(), t_s, self.duration_s))
+        {
+            let text = format!(
+                "the progress callback raised at t = {t_s} s: {}",
+                exception_text(py, &e)
+            );
+            self.failure.set_text(e, text);
+        }
+    }
+}
+
+/// A joint's controller with the run's progress reported from its ticks
+/// (the first joint's only); everything else is the controller's own.
+struct WithProgress {
+    inner: Box<dyn JointController>,
+    progress: Option<Progress>,
+}
+
+impl JointController for WithProgress {
+    fn update(&mut self, m: &RsMeasurement, r: &RsReference) -> Command {
+        let c = self.inner.update(m, r);
+        if let Some(p) = &mut self.progress {
+            p.tick(m.t);
+        }
+        c
+    }
+    fn telemetry(&self) -> Telemetry {
+        self.inner.telemetry()
+    }
+    fn funnel_violations(&self) -> u64 {
+        self.inner.funnel_violations()
+    }
+    fn name(&self) -> &'static str {
+        self.inner.name()
+    }
+}
+
+/// The factory of one run's controllers: the built-in kind's (the
+/// registry's) or the Python object's, the first joint's wrapped to report
+/// progress when there is a callback.
+fn factory<'a>(
+    ctl: &'a Ctl,
+    kind: &'a str,
+    failure: &'a Failure,
+    mut progress: Option<Progress>,
+) -> impl FnMut(&Setup) -> Result<Box<dyn JointController>, String> + 'a {
+    move |s: &Setup| {
+        let c = match ctl {
+            Ctl::Builtin => imstwin::registry::build(kind, s)?,
+            Ctl::Object(obj) => Python::attach(|py| reset(py, obj, s, failure))?,
+        };
+        Ok(match progress.take() {
+            Some(p) => Box::new(WithProgress {
+                inner: c,
+                progress: Some(p),
+            }),
+            None => c,
+        })
+    }
+}
+
 /// `obj.reset(joint, nominal)` for the joint of `s`, then its controller.
 fn reset(
     py: Python<'_>,
@@ -266,9 +366,12 @@ fn run_one(
     out: Option<&Path>,
     command_line: &str,
     trace: bool,
+    progress: Option<&Py<PyAny>>,
 ) -> (Ran, Option<PyErr>) {
-    let failure = Failure::new(&loaded.scenario.controller.kind, None);
+    let kind = loaded.scenario.controller.kind.clone();
+    let failure = Failure::new(&kind, None);
     let stop = failure.stop.clone();
+    let prog = progress.map(|cb| Progress::new(cb, py, &kind, loaded.scenario.duration, &failure));
     let result = py.detach(|| {
         let (model, lean) = load_models(loaded)?;
         let opts = RunOptions {
@@ -285,16 +388,16 @@ fn run_one(
             physics: &lean,
             full: &model,
         };
-        let outcome = match ctl {
-            Ctl::Builtin => run_scenario(&machine, loaded, &opts, Controllers::Registry),
-            Ctl::Object(obj) => {
-                let f = failure.clone();
+        let outcome = match (ctl, prog) {
+            (Ctl::Builtin, None) => run_scenario(&machine, loaded, &opts, Controllers::Registry),
+            (_, prog) => {
+                let mut make = factory(ctl, &kind, &failure, prog);
                 run_scenario(
                     &machine,
                     loaded,
                     &opts,
                     Controllers::Factory {
-                        make: &mut |s: &Setup| Python::attach(|py| reset(py, obj, s, &f)),
+                        make: &mut make,
                         failure: &|| failure.message(),
                     },
                 )
@@ -310,7 +413,7 @@ fn run_one(
 /// `reset(joint, nominal)` and `tick(joint, measurement, reference)`, then
 /// named `controller_name`. Returns the metrics as JSON text.
 #[pyfunction]
-#[pyo3(signature = (path, text, name, controller, controller_name, overrides, out, command_line, trace=false))]
+#[pyo3(signature = (path, text, name, controller, controller_name, overrides, out, command_line, trace=false, progress=None))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn run_json(
     py: Python<'_>,
@@ -323,17 +426,37 @@ pub(crate) fn run_json(
     out: Option<PathBuf>,
     command_line: String,
     trace: bool,
+    progress: Option<Py<PyAny>>,
 ) -> PyResult<String> {
     let (loaded, ctl) = prepare(path, text, &name, &controller, &controller_name, &overrides)?;
     if let Some(p) = &out {
         check_output(p, &loaded, "out")?;
     }
-    let (ran, raised) = run_one(py, &loaded, &ctl, out.as_deref(), &command_line, trace);
+    let (ran, raised) = run_one(
+        py,
+        &loaded,
+        &ctl,
+        out.as_deref(),
+        &command_line,
+        trace,
+        progress.as_ref(),
+    );
     // A Python exception first: in reset (the build failed) or in a tick.
     if let Some(e) = raised {
         return Err(e);
     }
     let outcome = ran.map_err(to_py_err)?;
+    // The last report: the simulated time reached.
+    if let Some(cb) = &progress {
+        cb.call1(
+            py,
+            (
+                controller_name.as_str(),
+                outcome.metrics.duration_s,
+                loaded.scenario.duration,
+            ),
+        )?;
+    }
     let mut value = serde_json::json!({ "metrics": outcome.metrics });
     if let Some(tr) = &outcome.trace {
         value["trace"] = trace_json(tr);
@@ -350,7 +473,7 @@ pub(crate) fn run_json(
 /// carry `failure`); a Python exception does, after the files of the runs
 /// so far are written, and is re-raised.
 #[pyfunction]
-#[pyo3(signature = (path, text, name, controllers, overrides, out_dir, command_line))]
+#[pyo3(signature = (path, text, name, controllers, overrides, out_dir, command_line, progress=None))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn compare_json(
     py: Python<'_>,
@@ -361,6 +484,7 @@ pub(crate) fn compare_json(
     overrides: Vec<String>,
     out_dir: Option<PathBuf>,
     command_line: String,
+    progress: Option<Py<PyAny>>,
 ) -> PyResult<String> {
     let names: Vec<&str> = controllers.iter().map(|(_, n)| n.as_str()).collect();
     if names.is_empty() {
@@ -390,6 +514,16 @@ pub(crate) fn compare_json(
         .iter()
         .map(|(n, _)| Failure::new(n, Some(stop.clone())))
         .collect();
+    let with_progress = progress.is_some();
+    let progs: Vec<Option<Progress>> = runs
+        .iter()
+        .zip(&failures)
+        .map(|((n, (loaded, _)), f)| {
+            progress
+                .as_ref()
+                .map(|cb| Progress::new(cb, py, n, loaded.scenario.duration, f))
+        })
+        .collect();
     let result = py.detach(|| -> Result<CompareOutcome, Error> {
         let loaded0 = &runs[0].1 .0;
         if let Some(dir) = &out_dir {
@@ -402,18 +536,27 @@ pub(crate) fn compare_json(
                 let joints = joint_names(&model, &runs[0].1 .0.mjcf_path)?;
                 let outs = compare_outputs(dir, &names, &joints, 1, "out_dir");
                 check_compare_outputs(dir, &runs[0].1 .0, &outs, "out_dir")?;
-                Some(lock_compare_outputs(dir, &runs[0].1 .0, &outs, &command_line)?)
+                Some(lock_compare_outputs(
+                    dir,
+                    &runs[0].1 .0,
+                    &outs,
+                    &command_line,
+                )?)
             }
             None => None,
         };
+        // Built-in controllers through the registry, unless a progress
+        // callback wraps them; Python objects through their factory.
         let mut makers: Vec<Box<ControllerFactory<'_>>> = Vec::new();
         let mut messages: Vec<Box<dyn Fn() -> Option<String> + Sync + '_>> = Vec::new();
-        for ((_, (_, ctl)), f) in runs.iter().zip(&failures) {
-            if let Ctl::Object(obj) = ctl {
-                let f2 = f.clone();
-                makers.push(Box::new(move |s: &Setup| {
-                    Python::attach(|py| reset(py, obj, s, &f2))
-                }));
+        for ((_, (loaded, ctl)), (f, p)) in runs.iter().zip(failures.iter().zip(progs)) {
+            if matches!(ctl, Ctl::Object(_)) || p.is_some() {
+                makers.push(Box::new(factory(
+                    ctl,
+                    &loaded.scenario.controller.kind,
+                    f,
+                    p,
+                )));
                 messages.push(Box::new(move || f.message()));
             }
         }
@@ -425,10 +568,10 @@ pub(crate) fn compare_json(
                 name: n.clone(),
                 loaded: loaded.clone(),
                 controllers: match ctl {
-                    Ctl::Builtin => Controllers::Registry,
-                    Ctl::Object(_) => Controllers::Factory {
-                        make: &mut **makers.next().expect("one factory per Python controller"),
-                        failure: &**messages.next().expect("one message per Python controller"),
+                    Ctl::Builtin if !with_progress => Controllers::Registry,
+                    _ => Controllers::Factory {
+                        make: &mut **makers.next().expect("one factory per wrapped controller"),
+                        failure: &**messages.next().expect("one message per wrapped controller"),
                     },
                 },
             })
@@ -448,8 +591,26 @@ pub(crate) fn compare_json(
                 command_line: command_line.clone(),
                 stop_at_failure: false,
             },
-            &mut |_, o, _| {
+            &mut |n, o, _| {
                 o.print_warnings();
+                if let Some(cb) = &progress {
+                    // The last report of each run: the simulated time reached.
+                    let d = runs
+                        .iter()
+                        .find(|(r, _)| r == n)
+                        .map_or(o.metrics.duration_s, |(_, (l, _))| l.scenario.duration);
+                    let i = runs.iter().position(|(r, _)| r == n).unwrap_or(0);
+                    let f = &failures[i];
+                    Python::attach(|py| {
+                        if let Err(e) = cb.call1(py, (n, o.metrics.duration_s, d)) {
+                            let text = format!(
+                                "the progress callback raised at the end of {n}: {}",
+                                exception_text(py, &e)
+                            );
+                            f.set_text(e, text);
+                        }
+                    });
+                }
                 Ok(!failures.iter().any(Failure::failed_here))
             },
         )

@@ -12,11 +12,14 @@ use std::time::Instant;
 use imstwin::app;
 use imstwin::control::{Command, JointController, Measurement, Reference, Telemetry};
 use imstwin::error::Error;
+use imstwin::hydraulics::P_ATM;
+use imstwin::mujoco::render::{RenderSpec, RenderWorker};
 use imstwin::mujoco::Model;
 use imstwin::output;
 use imstwin::registry::Setup;
-use imstwin::run::{RecorderSink, Run, Sink};
+use imstwin::run::{cylinder_glyphs, RecorderSink, Run, Sink};
 use imstwin::scenario::LoadedScenario;
+use imstwin::sim::bounds;
 use imstwin::sim::Twin;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -94,13 +97,22 @@ impl JointController for Agent {
 }
 
 struct Inner {
+    /// What the Sim was made of (path, text, name, overrides), to reload
+    /// with an episode's own overrides.
+    source: (Option<PathBuf>, Option<String>, String, Vec<String>),
+    /// The scenario with the Sim's overrides (the episodes' default).
+    base: LoadedScenario,
     /// The full model: the URDF's geometry in the episode logs.
     model: Model,
     /// The lean model of the same MJCF the twin steps (no visual geoms),
     /// as `imstwin run` does: same physics, metrics bit for bit.
     physics: Model,
+    /// The current episode's scenario (`base`, or it with the episode's
+    /// overrides).
     loaded: LoadedScenario,
     agent: String,
+    /// The picture maker of `render`, started at the first picture.
+    render: Option<RenderWorker>,
     joints: Vec<String>,
     steps: u64,
     /// The episode: the library's run of the twin, its MCAP a sink.
@@ -229,6 +241,128 @@ impl Inner {
         }
     }
 
+    /// Check an agent's commands (and telemetry) and hold them for the
+    /// step.
+    fn prepare_step(
+        &mut self,
+        commands: &[f64],
+        telemetry: Option<&[Option<Bound<'_, PyDict>>]>,
+    ) -> PyResult<()> {
+        self.run()?;
+        let n = self.joints.len();
+        if self.status != RUNNING {
+            return Err(PyRuntimeError::new_err(format!(
+                "Sim.step: the episode is over ({}): call reset(seed)",
+                match (&self.failure, self.status) {
+                    (Some(f), _) => format!("failed: {f}"),
+                    (None, CLOSED) => "closed".into(),
+                    (None, _) => "truncated at the scenario's end".into(),
+                }
+            )));
+        }
+        if commands.len() != 2 * n {
+            return Err(PyValueError::new_err(format!(
+                "commands: {} numbers given; allowed: {} ([u_a, u_b] per joint, in the order {}), each in [-1, 1]",
+                commands.len(),
+                2 * n,
+                self.joints.join(", ")
+            )));
+        }
+        for (j, c) in self.commands.iter_mut().enumerate() {
+            *c = Command {
+                u_a: commands[2 * j],
+                u_b: commands[2 * j + 1],
+            };
+        }
+        if let Some(tel) = telemetry {
+            if tel.len() != n {
+                return Err(PyValueError::new_err(format!(
+                    "telemetry: {} entries given; allowed: {n} (a dict or None per joint)",
+                    tel.len()
+                )));
+            }
+            for (j, d) in tel.iter().enumerate() {
+                if let Some(d) = d {
+                    let t = telemetry_from_dict(d, &self.joints[j])?;
+                    self.telemetry[j] = t;
+                    *self.slots[j].lock().unwrap_or_else(|p| p.into_inner()) = t;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The held commands applied for one control period (no Python in it).
+    fn step_physics(&mut self) -> Result<u8, Error> {
+        let Some(run) = self.run.as_mut() else {
+            return Ok(FAILED);
+        };
+        run.apply_commands(&self.commands, &self.telemetry)?;
+        self.advance()
+    }
+
+    /// A picture of the twin now (the full model, the scenario's camera and
+    /// picture size, the cylinders and the scene's overlay), as RGB rows
+    /// top-down: the OSMesa renderer of the snapshots, on its own thread.
+    fn render_rgb(&mut self) -> Result<(u32, u32, Vec<u8>), String> {
+        let sc = &self.loaded.scenario;
+        if self.render.is_none() {
+            let cylinders = cylinder_glyphs(&self.model, &self.loaded.mjcf_path, sc)
+                .map_err(|e| e.to_string())?;
+            let (ow, oh) = self.model.offscreen_size();
+            let (w, h) = (sc.snapshots.width, sc.snapshots.height);
+            if w == 0 || h == 0 || w > ow || h > oh {
+                return Err(format!(
+                    "snapshots.width/height = {w}x{h}: allowed 1x1 .. {ow}x{oh}, the model's offscreen buffer"
+                ));
+            }
+            let spec = RenderSpec {
+                mjcf: self.loaded.mjcf_path.clone(),
+                width: w,
+                height: h,
+                camera: Some(sc.snapshots.camera.clone()),
+                cylinders,
+            };
+            self.render = Some(RenderWorker::spawn(spec).map_err(|e| e.to_string())?);
+        }
+        let run = self
+            .run
+            .as_ref()
+            .ok_or("Sim.render: call reset(seed) first")?;
+        let twin = run.twin();
+        let overlay = match twin.scene_setup() {
+            Ok(setup) => imstwin::sim::sample::render_overlay(&setup, twin.sample()),
+            Err(_) => Default::default(),
+        };
+        let worker = self.render.as_mut().ok_or("no renderer")?;
+        worker
+            .submit_with(twin.data().pose(), overlay)
+            .map_err(|e| e.to_string())?;
+        let started = Instant::now();
+        let frame = loop {
+            if let Some(f) = worker.ready().pop() {
+                break f;
+            }
+            if started.elapsed().as_secs_f64() > 60.0 {
+                return Err("the renderer gave no picture within 60 s".into());
+            }
+            std::thread::sleep(std::time::Duration::from_micros(200));
+        };
+        let png_bytes = frame.png.map_err(|e| e.to_string())?;
+        let decoder = png::Decoder::new(std::io::Cursor::new(png_bytes));
+        let mut reader = decoder.read_info().map_err(|e| e.to_string())?;
+        let mut buf = vec![0u8; reader.output_buffer_size().ok_or("PNG too large")?];
+        let info = reader.next_frame(&mut buf).map_err(|e| e.to_string())?;
+        if info.color_type != png::ColorType::Rgb || info.bit_depth != png::BitDepth::Eight {
+            return Err(format!(
+                "the renderer's PNG is {:?} {:?}, not 8-bit RGB",
+                info.color_type, info.bit_depth
+            ));
+        }
+        buf.truncate(info.buffer_size());
+        Ok((info.width, info.height, buf))
+    }
+
     fn observation(&self) -> StepOut {
         let mut obs = Vec::with_capacity(self.joints.len() * OBS_FIELDS.len());
         let mut truth =
@@ -300,6 +434,7 @@ impl SimCore {
         out: Option<String>,
         command_line: String,
     ) -> PyResult<Self> {
+        let source = (path.clone(), text.clone(), name.clone(), overrides.clone());
         let mut loaded = load(path, text, &name, &overrides, None).map_err(to_py_err)?;
         loaded.scenario.controller.kind = agent.clone();
         if let Some(o) = &out {
@@ -323,10 +458,13 @@ impl SimCore {
         let n = joints.len();
         Ok(SimCore {
             inner: Mutex::new(Inner {
+                source,
+                base: loaded.clone(),
                 model,
                 physics,
                 loaded,
                 agent,
+                render: None,
                 joints,
                 steps,
                 run: None,
@@ -346,14 +484,42 @@ impl SimCore {
 
     /// A new episode on sensor-noise seed `seed` (None: the scenario's):
     /// the twin built afresh and stepped to its first control tick.
-    #[pyo3(signature = (seed=None))]
-    fn reset(&self, py: Python<'_>, seed: Option<u64>) -> PyResult<StepOut> {
+    /// `overrides` (`key=value` as `--set`) apply to this episode only, on
+    /// top of the Sim's own; the machine's MJCF stays the Sim's.
+    #[pyo3(signature = (seed=None, overrides=None))]
+    fn reset(
+        &self,
+        py: Python<'_>,
+        seed: Option<u64>,
+        overrides: Option<Vec<String>>,
+    ) -> PyResult<StepOut> {
         let mut g = lock(&self.inner)?;
         let inner = &mut *g;
         inner.finish_episode(None);
         // A failed build leaves no episode to step on.
         inner.run = None;
         inner.status = FAILED;
+        let episode = match overrides.filter(|o| !o.is_empty()) {
+            None => inner.base.clone(),
+            Some(extra) => {
+                let (path, text, name, base) = &inner.source;
+                let all: Vec<String> = base.iter().chain(&extra).cloned().collect();
+                let mut l =
+                    load(path.clone(), text.clone(), name, &all, None).map_err(to_py_err)?;
+                if l.mjcf_path != inner.base.mjcf_path {
+                    return Err(PyValueError::new_err(format!(
+                        "reset overrides: machine.mjcf = {}: an episode keeps the Sim's model ({}); make another Sim for another machine",
+                        l.mjcf_path.display(),
+                        inner.base.mjcf_path.display()
+                    )));
+                }
+                l.scenario.controller.kind = inner.agent.clone();
+                app::check_model(&inner.model, &l).map_err(to_py_err)?;
+                l
+            }
+        };
+        inner.steps = (episode.scenario.duration / episode.scenario.sim.physics_dt).round() as u64;
+        inner.loaded = episode;
         let mut sc = inner.loaded.scenario.clone();
         if let Some(s) = seed {
             sc.seed = s;
@@ -416,56 +582,98 @@ impl SimCore {
     ) -> PyResult<StepOut> {
         let mut g = lock(&self.inner)?;
         let inner = &mut *g;
-        inner.run()?;
-        let n = inner.joints.len();
-        if inner.status != RUNNING {
-            return Err(PyRuntimeError::new_err(format!(
-                "Sim.step: the episode is over ({}): call reset(seed)",
-                match (&inner.failure, inner.status) {
-                    (Some(f), _) => format!("failed: {f}"),
-                    (None, CLOSED) => "closed".into(),
-                    (None, _) => "truncated at the scenario's end".into(),
-                }
-            )));
-        }
-        if commands.len() != 2 * n {
-            return Err(PyValueError::new_err(format!(
-                "commands: {} numbers given; allowed: {} ([u_a, u_b] per joint, in the order {}), each in [-1, 1]",
-                commands.len(),
-                2 * n,
-                inner.joints.join(", ")
-            )));
-        }
-        for (j, c) in inner.commands.iter_mut().enumerate() {
-            *c = Command {
-                u_a: commands[2 * j],
-                u_b: commands[2 * j + 1],
-            };
-        }
-        if let Some(tel) = &telemetry {
-            if tel.len() != n {
-                return Err(PyValueError::new_err(format!(
-                    "telemetry: {} entries given; allowed: {n} (a dict or None per joint)",
-                    tel.len()
-                )));
-            }
-            for (j, d) in tel.iter().enumerate() {
-                if let Some(d) = d {
-                    let t = telemetry_from_dict(d, &inner.joints[j])?;
-                    inner.telemetry[j] = t;
-                    *inner.slots[j].lock().unwrap_or_else(|p| p.into_inner()) = t;
-                }
-            }
-        }
-        let r = py.detach(|| -> Result<u8, Error> {
-            let Some(run) = inner.run.as_mut() else {
-                return Ok(FAILED);
-            };
-            run.apply_commands(&inner.commands, &inner.telemetry)?;
-            inner.advance()
-        });
+        inner.prepare_step(&commands, telemetry.as_deref())?;
+        let r = py.detach(|| inner.step_physics());
         inner.settle(r)?;
         Ok(inner.observation())
+    }
+
+    /// A picture of the twin now: `(width, height, rgb bytes)`, rows
+    /// top-down (the GIL released while it is drawn).
+    fn render(&self, py: Python<'_>) -> PyResult<(u32, u32, Py<pyo3::types::PyBytes>)> {
+        let mut g = lock(&self.inner)?;
+        let inner = &mut *g;
+        let (w, h, rgb) = py
+            .detach(|| inner.render_rgb())
+            .map_err(PyRuntimeError::new_err)?;
+        Ok((w, h, pyo3::types::PyBytes::new(py, &rgb).unbind()))
+    }
+
+    /// What bounds the observation: per joint the piston's stroke [m]
+    /// (the MJCF's tendon range) and the twin's own limits, beyond which an
+    /// episode fails as non-physical: the end-stop overrun [m] and the
+    /// gauge pressure range [Pa] (`imstwin::sim::bounds`).
+    fn bounds(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        let g = lock(&self.inner)?;
+        let file = g.loaded.mjcf_path.display().to_string();
+        let ids = imstwin::sim::discover_joints(&g.model, &file).map_err(to_py_err)?;
+        let ranges = g.model.tendon_range();
+        let strokes: Vec<f64> = ids
+            .iter()
+            .map(|j| ranges[j.tendon][1] - ranges[j.tendon][0])
+            .collect();
+        let v = serde_json::json!({
+            "stroke_m": strokes,
+            "overrun_m": bounds::OVERRUN_LIMIT_M,
+            "pressure_min_pa": -P_ATM - 1.0,
+            "pressure_max_pa": bounds::PRESSURE_LIMIT_PA,
+            "sensors": serde_json::to_value(&g.base.scenario.sensors).map_err(|e| PyRuntimeError::new_err(e.to_string()))?,
+        });
+        json_to_py(py, &v.to_string())
+    }
+
+    /// One control period of each Sim, with its `[u_a, u_b]` per joint in
+    /// `commands` (flat: the Sims' rows one after another), stepped on the
+    /// threads of rayon's pool (`parallel`; else one after another), the
+    /// GIL released. Each Sim as its own `step` would, the checks of all
+    /// made before any steps. Returns the statuses and, flat in the same
+    /// order, the observations and the privileged states.
+    #[staticmethod]
+    #[pyo3(signature = (sims, commands, parallel=true))]
+    fn step_many(
+        py: Python<'_>,
+        sims: Vec<PyRef<'_, SimCore>>,
+        commands: Vec<f64>,
+        parallel: bool,
+    ) -> PyResult<(Vec<u8>, Vec<f64>, Vec<f64>)> {
+        let mut guards = Vec::with_capacity(sims.len());
+        for (i, s) in sims.iter().enumerate() {
+            if sims[..i].iter().any(|o| std::ptr::eq(&**o, &**s)) {
+                return Err(PyValueError::new_err("step_many: a Sim is given twice"));
+            }
+            guards.push(lock(&s.inner)?);
+        }
+        let per: Vec<usize> = guards.iter().map(|g| 2 * g.joints.len()).collect();
+        if commands.len() != per.iter().sum::<usize>() {
+            return Err(PyValueError::new_err(format!(
+                "step_many: {} commands given; allowed: {} ([u_a, u_b] per joint of each Sim)",
+                commands.len(),
+                per.iter().sum::<usize>()
+            )));
+        }
+        let mut at = 0;
+        for (g, k) in guards.iter_mut().zip(&per) {
+            g.prepare_step(&commands[at..at + k], None)?;
+            at += k;
+        }
+        let mut inners: Vec<&mut Inner> = guards.iter_mut().map(|g| &mut **g).collect();
+        let results: Vec<Result<u8, Error>> = py.detach(|| {
+            if parallel {
+                use rayon::prelude::*;
+                inners.par_iter_mut().map(|i| i.step_physics()).collect()
+            } else {
+                inners.iter_mut().map(|i| i.step_physics()).collect()
+            }
+        });
+        let (mut status, mut obs, mut truth) = (Vec::new(), Vec::new(), Vec::new());
+        for (inner, r) in inners.into_iter().zip(results) {
+            inner.settle(r)?;
+            let (s, o, t) = inner.observation();
+            status.push(s);
+            obs.extend(o);
+            truth.extend(t);
+        }
+        Ok((status, obs, truth))
     }
 
     /// The episode's metrics so far (the metrics JSON's contract), as JSON.

@@ -128,10 +128,11 @@ number_message! {
     /// what the controller saw and answered (held from its last tick).
     pub struct ControlMsg {
         t_s: T,
-        /// Reference, measured and true piston position, true - reference [mm].
+        /// Reference, measured and true piston position [mm].
         reference_mm: MM,
         measured_mm: MM,
         truth_mm: MM,
+        /// Piston error, true - reference [mm] (docs/mcap.md, "Sign convention").
         error_mm: MM,
         funnel_upper_mm: MM,
         funnel_lower_mm: MM,
@@ -146,6 +147,7 @@ number_message! {
         u_b: None,
         q_ref_deg: DEG,
         q_deg: DEG,
+        /// Joint angle error, true - reference [deg].
         error_deg: DEG,
         /// First error surface (dimensionless for C1, m for C2).
         s1: Some(precision::SURFACE),

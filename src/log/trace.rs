@@ -12,7 +12,7 @@ const TRACE_HZ: f64 = 50.0;
 pub struct JointTrace {
     pub q_ref_deg: Vec<f64>,
     pub q_deg: Vec<f64>,
-    /// Piston tracking error and the controller's funnel [mm].
+    /// Piston tracking error (true - reference) and the controller's funnel [mm].
     pub error_mm: Vec<f64>,
     pub funnel_upper_mm: Vec<f64>,
     pub funnel_lower_mm: Vec<f64>,

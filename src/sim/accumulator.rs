@@ -109,6 +109,8 @@ impl MetricsAccumulator {
             relaxed_time_s: telemetry.relaxed_time_s,
             max_funnel_relaxation_mm: telemetry.max_funnel_relaxation_m * 1e3,
             true_funnel_violations: a.true_funnel_violations,
+            mean_error_deg: a.err_true_deg.mean(),
+            measured_mean_error_deg: a.err_meas_deg.mean(),
         }
     }
 

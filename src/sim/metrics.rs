@@ -54,6 +54,14 @@ impl ErrorStats {
         let mae = self.sum_abs / n;
         (self.sum_sq / n - mae * mae).max(0.0).sqrt()
     }
+    /// Mean of the signed error (measured or true minus reference).
+    pub fn mean(&self) -> f64 {
+        if self.n == 0 {
+            0.0
+        } else {
+            self.sum / self.n as f64
+        }
+    }
     /// Integral of time times absolute error [unit s].
     pub fn itae(&self) -> f64 {
         self.itae
@@ -138,6 +146,13 @@ pub struct JointMetrics {
     /// delta_hi F(t)]`; 0 for controllers without a funnel.
     #[serde(default)]
     pub true_funnel_violations: u64,
+    /// Mean of the signed error, true - reference [deg], and the measured
+    /// one, measured - reference [deg] (docs/mcap.md, "Sign convention"):
+    /// positive when the joint sat on average beyond its reference.
+    #[serde(default)]
+    pub mean_error_deg: f64,
+    #[serde(default)]
+    pub measured_mean_error_deg: f64,
 }
 
 /// One cylinder's pressures and energy.
@@ -502,7 +517,8 @@ mod tests {
             s.add(t, e, 1.0);
         }
         assert_eq!(s.mae(), 1.0); // (1+1+2+0)/4
-                                  // mean 0.5; mean of squares 6/4 = 1.5; var = 1.5 - 0.25 = 1.25
+        assert_eq!(s.mean(), 0.5); // (1-1+2+0)/4: the sign kept
+                                   // mean 0.5; mean of squares 6/4 = 1.5; var = 1.5 - 0.25 = 1.25
         assert!((s.std() - 1.25f64.sqrt()).abs() < 1e-15);
         assert_eq!(s.itae(), 0.0 * 1.0 + 1.0 * 1.0 + 2.0 * 2.0 + 3.0 * 0.0);
         assert_eq!(s.max_abs(), 2.0);

@@ -20,7 +20,7 @@
 //! - `restart`: initial conditions set from outside (a replay's logged pressures).
 
 mod accumulator;
-mod bounds;
+pub mod bounds; // python: the observation bounds of the Gymnasium env
 mod builder;
 pub mod disturbance;
 mod friction;
