@@ -78,7 +78,7 @@ class Sim:
         ``seed``; None keeps the scenario's). ``overrides`` (as for
         :func:`imstwin.run`) apply to this episode only, on top of the
         Sim's own: a payload, an as-built machine (``machine.build =
-        "as-built"`` with ``machine.seed``), sensor noise, ...; the MJCF
+        "as-built"`` or ``"datasheet"``; the as-built draw follows the seed), sensor noise, ...; the MJCF
         stays the Sim's. Returns ``(obs, info)`` at the first control tick
         (t = 0)."""
         return self._out(self._reset_raw(seed, overrides))

@@ -431,66 +431,81 @@ class ExcavatorVectorEnv(VectorEnv):
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         n = self.num_envs
-        a = np.asarray(actions, dtype=np.float64).reshape(n, -1)
+        a = np.asarray(actions, dtype=np.float64)
+        if a.size != n * self.single_action_space.shape[0]:
+            raise ValueError(f"actions: shape {a.shape}; allowed: {self.action_space.shape}")
+        a = a.reshape(n, -1)
         obs = np.empty((n, self.single_observation_space.shape[0]), dtype=self._dtype)
         rewards = np.zeros(n)
         terminated = np.zeros(n, dtype=bool)
         truncated = np.zeros(n, dtype=bool)
-        infos: list[dict | None] = [None] * n
-        stepping = [i for i in range(n) if not self._autoreset[i]]
-        for i in range(n):
-            if self._autoreset[i]:
-                obs[i], infos[i] = self.envs[i].reset()
-                self._elapsed[i] = 0
-        if stepping:
+        t_s = np.empty(n)
+        err = np.empty((n, len(self.joints)))
+        pump = np.empty(n)
+        throttle = np.empty(n)
+        failure = np.full(n, None, dtype=object)
+        for i in np.flatnonzero(self._autoreset):
+            obs[i], info = self.envs[i].reset()
+            self._elapsed[i] = 0
+            t_s[i], err[i] = info["t_s"], info["tracking_error_deg"]
+            pump[i], throttle[i], failure[i] = info["pump_energy_j"], info["throttle_loss_j"], info["failure"]
+        stepping = np.flatnonzero(~self._autoreset)
+        if len(stepping):
             envs = [self.envs[i] for i in stepping]
-            acts = [e._action(a[i]) for e, i in zip(envs, stepping)]
-            status, raw, truth = _core.SimCore.step_many(
-                [e._core for e in envs], np.concatenate(acts).tolist(), self.parallel
-            )
+            if any(e._done for e in envs):
+                raise RuntimeError("ExcavatorVectorEnv.step: an episode is over: call reset()")
+            acts = a[stepping]
+            status, raw, truth = _core.SimCore.step_many([e._core for e in envs], acts.ravel().tolist(), self.parallel)
             status = np.fromiter(status, dtype=np.int64)
             raw = np.asarray(raw).reshape(len(envs), -1)
             truth = np.asarray(truth).reshape(len(envs), -1)
             e0 = envs[0]
-            same = all(e._duration_s == e0._duration_s for e in envs)
-            if same:
+            if all(e._duration_s == e0._duration_s for e in envs):
                 o = np.clip(raw @ e0._obs_matrix.T, e0._low, e0._high)
             else:
                 o = np.stack([np.clip(e._obs_matrix @ r, e._low, e._high) for e, r in zip(envs, raw)])
             last = np.stack([e._last for e in envs])
-            err = np.degrees(truth[:, e0._q] - truth[:, e0._q_ref])
-            pump = truth[:, e0._pump] - last[:, e0._pump]
-            throttle = truth[:, e0._throttle] - last[:, e0._throttle]
+            obs[stepping] = o
+            t_s[stepping] = truth[:, 0]
+            err[stepping] = e_deg = np.degrees(truth[:, e0._q] - truth[:, e0._q_ref])
+            pump[stepping] = p = truth[:, e0._pump] - last[:, e0._pump]
+            throttle[stepping] = truth[:, e0._throttle] - last[:, e0._throttle]
             failed = status == FAILED
+            terminated[stepping] = failed
+            truncated[stepping] = status == TRUNCATED
             if self._default_reward:
-                r = -(np.einsum("ij,ij->i", err, err) + 0.1 * pump / 1e3)
+                rewards[stepping] = -(np.einsum("ij,ij->i", e_deg, e_deg) + 0.1 * p / 1e3)
             for k, (e, i) in enumerate(zip(envs, stepping)):
                 e._last = truth[k]
                 e._episode["actions"].append(acts[k])
-                info = {
-                    "t_s": truth[k, 0],
-                    "tracking_error_deg": err[k],
-                    "pump_energy_j": pump[k],
-                    "throttle_loss_j": throttle[k],
-                    "action": acts[k],
-                    "failure": e._core.failure if failed[k] else None,
-                }
-                infos[i] = info
-                obs[i] = o[k]
-                terminated[i] = failed[k]
-                truncated[i] = status[k] == TRUNCATED
-                e._done = terminated[i] or truncated[i]
+                e._done = bool(failed[k] or truncated[i])
                 if failed[k]:
+                    failure[i] = e._core.failure
                     rewards[i] = self.failure_reward
-                elif self._default_reward:
-                    rewards[i] = r[k]
-                else:
+                elif not self._default_reward:
+                    info = {
+                        "t_s": t_s[i],
+                        "tracking_error_deg": err[i],
+                        "pump_energy_j": pump[i],
+                        "throttle_loss_j": throttle[i],
+                        "action": acts[k],
+                        "failure": None,
+                    }
                     rewards[i] = float(e.reward_fn(info))
         self._elapsed[stepping] += 1
         if self.max_episode_steps is not None:
             truncated |= ~terminated & (self._elapsed >= self.max_episode_steps) & ~self._autoreset
         self._autoreset = terminated | truncated
-        return obs, rewards, terminated, truncated, self._infos(infos)
+        ones = np.ones(n, dtype=bool)
+        infos = {
+            "t_s": t_s,
+            "tracking_error_deg": err,
+            "pump_energy_j": pump,
+            "throttle_loss_j": throttle,
+            "failure": failure,
+        }
+        infos.update({"_" + k: ones for k in list(infos)})
+        return obs, rewards, terminated, truncated, infos
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         if self.render_mode != "rgb_array":

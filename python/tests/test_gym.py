@@ -259,12 +259,16 @@ def test_pickle_and_state_continue_the_episode_bit_for_bit():
     pickle.loads(pickle.dumps(ExcavatorEnv(FLAT, ONE_S)))
 
 
-@pytest.mark.parametrize("parallel", [True, False])
-def test_vector_env_is_n_envs_bit_for_bit(parallel):
+def abs_reward(info):
+    return -float(np.abs(info["tracking_error_deg"]).sum())
+
+
+@pytest.mark.parametrize("parallel,reward", [(True, None), (False, None), (True, abs_reward)])
+def test_vector_env_is_n_envs_bit_for_bit(parallel, reward):
     over = dict(SHORT, duration=0.2)
     n = 3
-    vec = imstwin.gym.make_vec(n, FLAT, over, dtype=np.float64, parallel=parallel)
-    singles = [ExcavatorEnv(FLAT, over, dtype=np.float64) for _ in range(n)]
+    vec = imstwin.gym.make_vec(n, FLAT, over, reward=reward, dtype=np.float64, parallel=parallel)
+    singles = [ExcavatorEnv(FLAT, over, reward=reward, dtype=np.float64) for _ in range(n)]
     obs, infos = vec.reset(seed=10)
     for i, e in enumerate(singles):
         o, _ = e.reset(seed=10 + i)

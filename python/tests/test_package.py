@@ -168,7 +168,10 @@ def test_progress_of_compare_and_a_python_controller_and_the_bar(capsys):
             return (0.0, 0.0)
 
     calls = []
-    imstwin.compare(FLAT, ["pid", Zero()], SHORT, progress=lambda c, t, d: calls.append((c, t)))
+    got = imstwin.compare(FLAT, ["pid", Zero()], SHORT, progress=lambda c, t, d: calls.append((c, t)))
+    plain = imstwin.compare(FLAT, ["pid", Zero()], SHORT)
+    for c in ("pid", "zero"):
+        assert without_wall_clock(got[c]) == without_wall_clock(plain[c])
     assert [c for c, _ in calls if _ == 2.0] == ["pid", "zero"]
     assert {c for c, _ in calls} == {"pid", "zero"}
     imstwin.run(FLAT, "pid", dict(SHORT, duration=0.5), progress=True)
