@@ -401,6 +401,8 @@ class ExcavatorVectorEnv(VectorEnv):
         #: TimeLimit would); None: at the scenario's end only.
         self.max_episode_steps = max_episode_steps
         self._elapsed = np.zeros(num_envs, dtype=np.int64)
+        self._all = np.arange(num_envs)
+        self._last_truth = np.zeros((num_envs, len(_TG) + len(self.joints) * len(_TJ)))
 
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         """Every env reset: ``seed`` an int (env i gets ``seed + i``), a
@@ -417,6 +419,7 @@ class ExcavatorVectorEnv(VectorEnv):
         out = [e.reset(seed=s, options=options) for e, s in zip(self.envs, seeds)]
         self._autoreset[:] = False
         self._elapsed[:] = 0
+        self._last_truth[:] = [e._last for e in self.envs]
         obs = np.stack([o for o, _ in out])
         return obs, self._infos([i for _, i in out])
 
@@ -447,42 +450,54 @@ class ExcavatorVectorEnv(VectorEnv):
         for i in np.flatnonzero(self._autoreset):
             obs[i], info = self.envs[i].reset()
             self._elapsed[i] = 0
+            self._last_truth[i] = self.envs[i]._last
             t_s[i], err[i] = info["t_s"], info["tracking_error_deg"]
             pump[i], throttle[i], failure[i] = info["pump_energy_j"], info["throttle_loss_j"], info["failure"]
-        stepping = np.flatnonzero(~self._autoreset)
+        every = not self._autoreset.any()
+        stepping = self._all if every else np.flatnonzero(~self._autoreset)
         if len(stepping):
-            envs = [self.envs[i] for i in stepping]
+            envs = self.envs if every else [self.envs[i] for i in stepping]
             if any(e._done for e in envs):
                 raise RuntimeError("ExcavatorVectorEnv.step: an episode is over: call reset()")
-            acts = a[stepping]
-            status, raw, truth = _core.SimCore.step_many([e._core for e in envs], acts.ravel().tolist(), self.parallel)
-            status = np.fromiter(status, dtype=np.int64)
-            raw = np.asarray(raw).reshape(len(envs), -1)
-            truth = np.asarray(truth).reshape(len(envs), -1)
+            acts = a if every else a[stepping]
+            status, raw, truth = _core.SimCore.step_many(
+                self._cores if every else [e._core for e in envs], acts.ravel().tolist(), self.parallel
+            )
+            status = np.frombuffer(status, dtype=np.uint8)
+            raw = np.array(raw).reshape(len(envs), -1)
+            truth = np.array(truth).reshape(len(envs), -1)
             e0 = envs[0]
             if all(e._duration_s == e0._duration_s for e in envs):
                 o = np.clip(raw @ e0._obs_matrix.T, e0._low, e0._high)
             else:
                 o = np.stack([np.clip(e._obs_matrix @ r, e._low, e._high) for e, r in zip(envs, raw)])
-            last = np.stack([e._last for e in envs])
+            last = self._last_truth[stepping] if every else np.stack([e._last for e in envs])
             obs[stepping] = o
             t_s[stepping] = truth[:, 0]
             err[stepping] = e_deg = np.degrees(truth[:, e0._q] - truth[:, e0._q_ref])
             pump[stepping] = p = truth[:, e0._pump] - last[:, e0._pump]
             throttle[stepping] = truth[:, e0._throttle] - last[:, e0._throttle]
             failed = status == FAILED
+            ended = failed | (status == TRUNCATED)
             terminated[stepping] = failed
             truncated[stepping] = status == TRUNCATED
             if self._default_reward:
                 rewards[stepping] = -(np.einsum("ij,ij->i", e_deg, e_deg) + 0.1 * p / 1e3)
-            for k, (e, i) in enumerate(zip(envs, stepping)):
+            self._last_truth[stepping] = truth
+            for k, e in enumerate(envs):
                 e._last = truth[k]
                 e._episode["actions"].append(acts[k])
-                e._done = bool(failed[k] or truncated[i])
-                if failed[k]:
-                    failure[i] = e._core.failure
-                    rewards[i] = self.failure_reward
-                elif not self._default_reward:
+            if ended.any():
+                for k in np.flatnonzero(ended):
+                    envs[k]._done = True
+            for k in np.flatnonzero(failed):
+                i = stepping[k]
+                failure[i] = envs[k]._core.failure
+                rewards[i] = self.failure_reward
+            if not self._default_reward:
+                for k, (e, i) in enumerate(zip(envs, stepping)):
+                    if failed[k]:
+                        continue
                     info = {
                         "t_s": t_s[i],
                         "tracking_error_deg": err[i],
