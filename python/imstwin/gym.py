@@ -97,6 +97,9 @@ class ExcavatorEnv(gymnasium.Env):
     out: an MCAP per episode (``{episode}`` numbers them).
     render_mode: None or ``"rgb_array"`` (:meth:`render` returns the
         picture of the twin now, drawn by the OSMesa renderer).
+    episode_overrides: ``f(np_random) -> overrides``, drawn at every reset
+        that gives no ``options["overrides"]`` (autoresets included): domain
+        randomisation per episode, reproducible from the reset's seed.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
@@ -111,6 +114,7 @@ class ExcavatorEnv(gymnasium.Env):
         privileged_info: bool = False,
         out: str | os.PathLike | None = None,
         render_mode: str | None = None,
+        episode_overrides: Callable[[np.random.Generator], Mapping[str, Any]] | None = None,
     ):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(
@@ -127,7 +131,9 @@ class ExcavatorEnv(gymnasium.Env):
             dtype=np.dtype(dtype).name,
             privileged_info=privileged_info,
             render_mode=render_mode,
+            episode_overrides=episode_overrides,
         )
+        self.episode_overrides = episode_overrides
         self.sim = Sim(scenario, overrides, agent="gym", out=out)
         self._core = self.sim._core
         self.joints = self.sim.joints
@@ -222,6 +228,7 @@ class ExcavatorEnv(gymnasium.Env):
         on top of the env's (as for :func:`imstwin.run`): per-episode
         randomisation, e.g. ``{"payload.mass_kg": 250.0,
         "sensors.position_noise_m": 1e-3, "machine.build": "datasheet"}``.
+        Without them, ``episode_overrides(np_random)`` if the env has one.
         The observation's bounds stay the env's."""
         super().reset(seed=seed)
         options = dict(options or {})
@@ -229,6 +236,8 @@ class ExcavatorEnv(gymnasium.Env):
         if options:
             raise ValueError(f"reset options: unknown key(s) {sorted(options)}; allowed: overrides")
         twin_seed = seed if seed is not None else int(self.np_random.integers(0, 2**63))
+        if overrides is None and self.episode_overrides is not None:
+            overrides = dict(self.episode_overrides(self.np_random))
         return self._start(twin_seed, overrides)
 
     def _start(self, twin_seed: int, overrides: Any) -> tuple[np.ndarray, dict]:
@@ -374,11 +383,20 @@ class ExcavatorVectorEnv(VectorEnv):
         render_mode: str | None = None,
         parallel: bool = True,
         max_episode_steps: int | None = None,
+        episode_overrides: Callable[[np.random.Generator], Mapping[str, Any]] | None = None,
     ):
         if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
             raise ValueError(f"num_envs {num_envs!r}: allowed: an integer >= 1")
         self.envs = [
-            ExcavatorEnv(scenario, overrides, reward, failure_reward, dtype, render_mode=render_mode)
+            ExcavatorEnv(
+                scenario,
+                overrides,
+                reward,
+                failure_reward,
+                dtype,
+                render_mode=render_mode,
+                episode_overrides=episode_overrides,
+            )
             for _ in range(num_envs)
         ]
         e0 = self.envs[0]
@@ -407,7 +425,9 @@ class ExcavatorVectorEnv(VectorEnv):
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         """Every env reset: ``seed`` an int (env i gets ``seed + i``), a
         sequence of one seed per env, or None; ``options`` as for
-        :meth:`ExcavatorEnv.reset`, for every env."""
+        :meth:`ExcavatorEnv.reset`, for every env, or with
+        ``options["overrides"]`` a list of one overrides dict (or None) per
+        env."""
         if seed is None:
             seeds = [None] * self.num_envs
         elif isinstance(seed, int):
@@ -416,7 +436,13 @@ class ExcavatorVectorEnv(VectorEnv):
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed: {len(seeds)} seeds for {self.num_envs} envs")
-        out = [e.reset(seed=s, options=options) for e, s in zip(self.envs, seeds)]
+        per_env = [options] * self.num_envs
+        over = (options or {}).get("overrides")
+        if isinstance(over, (list, tuple)) and over and all(o is None or isinstance(o, Mapping) for o in over):
+            if len(over) != self.num_envs:
+                raise ValueError(f"options['overrides']: {len(over)} entries for {self.num_envs} envs")
+            per_env = [dict(options, overrides=o) for o in over]
+        out = [e.reset(seed=s, options=o) for e, s, o in zip(self.envs, seeds, per_env)]
         self._autoreset[:] = False
         self._elapsed[:] = 0
         self._last_truth[:] = [e._last for e in self.envs]

@@ -298,3 +298,29 @@ def test_vector_env_through_gymnasium_make_vec():
     obs, _ = envs.reset(seed=0)
     obs, r, term, trunc, _ = envs.step(envs.action_space.sample())
     assert obs.shape == (2, 23) and r.shape == (2,)
+
+
+def draw_payload(rng):
+    return {"payload.mass_kg": float(rng.uniform(0.0, 400.0))}
+
+
+def test_episode_overrides_randomise_every_episode_autoresets_included():
+    over = dict(SHORT, duration=0.1)
+    env = ExcavatorEnv(FLAT, over, episode_overrides=draw_payload, privileged_info=True)
+    env.reset(seed=3)
+    _, _, _, _, info = env.step(np.zeros(6))
+    first = info["privileged"]["payload_kg"]
+    env.reset(seed=3)
+    _, _, _, _, info = env.step(np.zeros(6))
+    assert info["privileged"]["payload_kg"] == first == env._episode["overrides"]["payload.mass_kg"] > 0
+    vec = imstwin.gym.make_vec(2, FLAT, over, episode_overrides=draw_payload)
+    vec.reset(seed=0)
+    drawn = [e._episode["overrides"]["payload.mass_kg"] for e in vec.envs]
+    assert drawn[0] != drawn[1]
+    for _ in range(11):  # an episode is 10 steps: then autoreset draws again
+        vec.step(np.zeros((2, 6)))
+    again = [e._episode["overrides"]["payload.mass_kg"] for e in vec.envs]
+    assert again[0] != drawn[0] and again[1] != drawn[1]
+    # Explicit per-env overrides in reset's options.
+    vec.reset(seed=0, options={"overrides": [{"payload.mass_kg": 10.0}, {"payload.mass_kg": 20.0}]})
+    assert [e._episode["overrides"]["payload.mass_kg"] for e in vec.envs] == [10.0, 20.0]
