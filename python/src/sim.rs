@@ -658,12 +658,31 @@ impl SimCore {
         }
         let mut inners: Vec<&mut Inner> = guards.iter_mut().map(|g| &mut **g).collect();
         let results: Vec<Result<u8, Error>> = py.detach(|| {
-            if parallel {
-                use rayon::prelude::*;
-                inners.par_iter_mut().map(|i| i.step_physics()).collect()
+            let parts = if parallel {
+                rayon::current_num_threads().min(inners.len()).max(1)
             } else {
-                inners.iter_mut().map(|i| i.step_physics()).collect()
+                1
+            };
+            if parts == 1 {
+                return inners.iter_mut().map(|i| i.step_physics()).collect();
             }
+            // The first share on this thread, the others on the pool's
+            // threads meanwhile (one wake-up fewer than handing all over).
+            let per = inners.len().div_ceil(parts);
+            let mut chunks: Vec<&mut [&mut Inner]> = inners.chunks_mut(per).collect();
+            let mut outs: Vec<Vec<Result<u8, Error>>> =
+                (0..chunks.len()).map(|_| Vec::new()).collect();
+            let (first_out, other_outs) = outs.split_at_mut(1);
+            let (first, others) = chunks.split_at_mut(1);
+            rayon::in_place_scope(|scope| {
+                for (chunk, out) in others.iter_mut().zip(other_outs.iter_mut()) {
+                    scope.spawn(move |_| {
+                        *out = chunk.iter_mut().map(|i| i.step_physics()).collect();
+                    });
+                }
+                first_out[0] = first[0].iter_mut().map(|i| i.step_physics()).collect();
+            });
+            outs.into_iter().flatten().collect()
         });
         let (mut status, mut obs, mut truth) = (Vec::new(), Vec::new(), Vec::new());
         for (inner, r) in inners.into_iter().zip(results) {
