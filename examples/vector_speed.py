@@ -32,12 +32,17 @@ def time_single(env, acts):
     return len(acts) / (time.perf_counter() - t0)
 
 
-def time_vec(envs, acts):
+def time_vec(envs, acts, cpu=None):
     envs.reset(seed=1)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for a in acts:
         envs.step(a)
-    return acts.shape[0] * acts.shape[1] / (time.perf_counter() - t0)
+    wall = time.perf_counter() - t0
+    if cpu is not None:
+        # CPU seconds of all the process's threads per wall second: 2 when
+        # both cores step at once, 1 when only one does.
+        cpu.append((time.process_time() - c0) / wall)
+    return acts.shape[0] * acts.shape[1] / wall
 
 
 def main():
@@ -52,17 +57,21 @@ def main():
     acts1 = rng.uniform(-0.3, 0.3, size=(steps, single.action_space.shape[0]))
     actsn = rng.uniform(-0.3, 0.3, size=(steps, n, single.action_space.shape[0]))
     best = {"single": 0.0, "serial": 0.0, "threads": 0.0}
+    cpu = []
     load = os.getloadavg()[0]
     # Interleaved, so that a change of the machine's load hits all three.
     for _ in range(repeats):
         best["single"] = max(best["single"], time_single(single, acts1))
         best["serial"] = max(best["serial"], time_vec(serial, actsn))
-        best["threads"] = max(best["threads"], time_vec(threaded, actsn))
+        best["threads"] = max(best["threads"], time_vec(threaded, actsn, cpu))
     s = best["single"]
     print(f"{cores} cores, load average {load:.1f} before, best of {repeats} interleaved, {steps} steps")
     print(f"single env                 {s:9.0f} env-steps/s")
     print(f"make_vec({n}), one thread   {best['serial']:9.0f} env-steps/s  speed-up {best['serial'] / s:.2f}x")
-    print(f"make_vec({n}), threads      {best['threads']:9.0f} env-steps/s  speed-up {best['threads'] / s:.2f}x")
+    print(
+        f"make_vec({n}), threads      {best['threads']:9.0f} env-steps/s  speed-up {best['threads'] / s:.2f}x"
+        f"  (CPU/wall {max(cpu):.2f})"
+    )
 
 
 if __name__ == "__main__":

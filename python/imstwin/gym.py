@@ -464,6 +464,8 @@ class ExcavatorVectorEnv(VectorEnv):
         if a.size != n * self.single_action_space.shape[0]:
             raise ValueError(f"actions: shape {a.shape}; allowed: {self.action_space.shape}")
         a = a.reshape(n, -1)
+        if not self._autoreset.any():
+            return self._step_all(a)
         obs = np.empty((n, self.single_observation_space.shape[0]), dtype=self._dtype)
         rewards = np.zeros(n)
         terminated = np.zeros(n, dtype=bool)
@@ -546,6 +548,75 @@ class ExcavatorVectorEnv(VectorEnv):
             "failure": failure,
         }
         infos.update({"_" + k: ones for k in list(infos)})
+        return obs, rewards, terminated, truncated, infos
+
+    def _step_all(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """:meth:`step` when no env is due for a reset (the common case):
+        the same numbers with whole-array operations only."""
+        envs = self.envs
+        for e in envs:
+            if e._done:
+                raise RuntimeError("ExcavatorVectorEnv.step: an episode is over: call reset()")
+        status, raw, truth = _core.SimCore.step_many(self._cores, a.ravel().tolist(), self.parallel)
+        status = np.frombuffer(status, dtype=np.uint8)
+        n = self.num_envs
+        raw = np.array(raw).reshape(n, -1)
+        truth = np.array(truth).reshape(n, -1)
+        e0 = envs[0]
+        if all(e._duration_s == e0._duration_s for e in envs):
+            obs = np.clip(raw @ e0._obs_matrix.T, e0._low, e0._high).astype(self._dtype)
+        else:
+            obs = np.stack([np.clip(e._obs_matrix @ r, e._low, e._high) for e, r in zip(envs, raw)]).astype(self._dtype)
+        last = self._last_truth
+        err = np.degrees(truth[:, e0._q] - truth[:, e0._q_ref])
+        pump = truth[:, e0._pump] - last[:, e0._pump]
+        throttle = truth[:, e0._throttle] - last[:, e0._throttle]
+        self._last_truth = truth
+        terminated = status == FAILED
+        truncated = status == TRUNCATED
+        failure = np.full(n, None, dtype=object)
+        if self._default_reward:
+            rewards = -(np.einsum("ij,ij->i", err, err) + 0.1 * pump / 1e3)
+        else:
+            rewards = np.zeros(n)
+        for k, e in enumerate(envs):
+            e._last = truth[k]
+            e._episode["actions"].append(a[k])
+            if terminated[k]:
+                failure[k] = e._core.failure
+            elif not self._default_reward:
+                info = {
+                    "t_s": truth[k, 0],
+                    "tracking_error_deg": err[k],
+                    "pump_energy_j": pump[k],
+                    "throttle_loss_j": throttle[k],
+                    "action": a[k],
+                    "failure": None,
+                }
+                rewards[k] = float(e.reward_fn(info))
+        ended = terminated | truncated
+        if ended.any():
+            rewards[terminated] = self.failure_reward
+            for k in np.flatnonzero(ended):
+                envs[k]._done = True
+        self._elapsed += 1
+        if self.max_episode_steps is not None:
+            truncated |= ~terminated & (self._elapsed >= self.max_episode_steps)
+            ended = terminated | truncated
+        self._autoreset = ended
+        ones = np.ones(n, dtype=bool)
+        infos = {
+            "t_s": truth[:, 0].copy(),
+            "tracking_error_deg": err,
+            "pump_energy_j": pump,
+            "throttle_loss_j": throttle,
+            "failure": failure,
+            "_t_s": ones,
+            "_tracking_error_deg": ones,
+            "_pump_energy_j": ones,
+            "_throttle_loss_j": ones,
+            "_failure": ones,
+        }
         return obs, rewards, terminated, truncated, infos
 
     def render(self) -> tuple[np.ndarray, ...] | None:
