@@ -83,8 +83,10 @@ class Sim:
         (t = 0)."""
         return self._out(self._reset_raw(seed, overrides))
 
-    def _reset_raw(self, seed: int | None, overrides: Any) -> tuple[int, list[float], list[float]]:
-        """:meth:`reset`'s (status, raw observation, raw privileged state)."""
+    def _reset_raw(self, seed: int | None, overrides: Any, env: bool = False) -> tuple:
+        """:meth:`reset`'s (status, raw observation, raw privileged state);
+        with ``env``, the Gymnasium env's (status, observation and info
+        bytes)."""
         from . import _fit_snapshots, _overrides
 
         if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool) or seed < 0 or seed >= 2**64):
@@ -94,7 +96,7 @@ class Sim:
             path, text, name, base = self._source
             extra = _fit_snapshots(path, text, name, base + extra)[len(base) :]
         self._tick = 0
-        out = self._core.reset(seed, extra or None)
+        out = (self._core.env_reset if env else self._core.reset)(seed, extra or None)
         self._status = out[0]
         self.duration_s = self._core.duration_s
         self.control_dt_s = self._core.control_dt_s

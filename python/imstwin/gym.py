@@ -65,8 +65,17 @@ def tracking_energy_reward(info: Mapping[str, Any], w_track_per_deg2: float = 1.
     the period [kJ] (the hydraulic ledger). w_track = 1 /deg^2, w_energy =
     0.1 /kJ: on flat ground C1 (errors ~0.1 deg, pump ~10-30 kW) scores both
     terms at a similar size."""
-    e = info["tracking_error_deg"]
-    return -(w_track_per_deg2 * float(np.dot(e, e)) + w_energy_per_kj * info["pump_energy_j"] / 1e3)
+    return -(w_track_per_deg2 * _sum_sq(info["tracking_error_deg"]) + w_energy_per_kj * info["pump_energy_j"] / 1e3)
+
+
+def _sum_sq(e: Any) -> Any:
+    """sum_j e_j^2, joint after joint (so that the vector env's whole-array
+    form, over the rows of a 2-D array, gives the same bits)."""
+    e = np.asarray(e)
+    acc = e[..., 0] * e[..., 0]
+    for j in range(1, e.shape[-1]):
+        acc = acc + e[..., j] * e[..., j]
+    return acc if acc.ndim else float(acc)
 
 
 def _noise_margin(sensors: Mapping[str, Any], band: float, quantum: float) -> float:
@@ -153,15 +162,9 @@ class ExcavatorEnv(gymnasium.Env):
         self.observation_space = spaces.Box(low.astype(self._dtype), high.astype(self._dtype), dtype=self._dtype)
         #: Names of the observation's entries ("boom.position_m", ..., "progress").
         self.observation_names = [f"{j}.{f}" for j in self.joints for f in OBS_JOINT] + list(OBS_GLOBAL)
-        # The observation is one matrix product of the Sim's raw vector.
-        self._obs_matrix = _obs_matrix(n, self.sim.duration_s)
-        self._duration_s = self.sim.duration_s
-        g, kj = len(_TG), len(_TJ)
-        self._q = [g + i * kj + _TJ.index("q_rad") for i in range(n)]
-        self._q_ref = [g + i * kj + _TJ.index("q_ref_rad") for i in range(n)]
-        self._pump = _TG.index("pump_energy_j")
-        self._throttle = _TG.index("throttle_loss_j")
-        self._last = None
+        # The observation and info are made in Rust (SimCore.env_*), clipped there.
+        self._dim = n * len(OBS_JOINT) + len(OBS_GLOBAL)
+        self._core.set_env_bounds(low.tolist(), high.tolist())
         self._done = True
         # The episode as it was made (for get_state / pickling).
         self._episode: dict | None = None
@@ -188,25 +191,24 @@ class ExcavatorEnv(gymnasium.Env):
         high += [p_hi, 1.0]
         return np.array(low), np.array(high)
 
-    def _observe(self, obs: list[float]) -> np.ndarray:
-        o = self._obs_matrix @ np.asarray(obs)
-        # Only a measurement beyond NOISE_SIGMAS sigma, or the state that
-        # failed an episode, is clipped.
-        return np.clip(o, self._low, self._high).astype(self._dtype)
-
-    def _info(self, status: int, truth: list[float], action: np.ndarray | None) -> dict:
-        t = np.asarray(truth)
-        last = self._last if self._last is not None else t
+    def _parse(self, status: int, buf: bytes, action: np.ndarray | None) -> tuple[np.ndarray, dict]:
+        """The observation and info from the Sim's env view (computed in
+        Rust, the same code as the vector env's: the observation clipped to
+        the bounds, which only a measurement beyond NOISE_SIGMAS sigma or
+        the state that failed an episode reaches)."""
+        v = np.frombuffer(buf, dtype="<f8")
+        d, n = self._dim, len(self.joints)
         info = {
-            "t_s": truth[0],
+            "t_s": float(v[d]),
             # true - reference joint angle [deg] (docs/mcap.md, "Sign convention")
-            "tracking_error_deg": np.degrees(t[self._q] - t[self._q_ref]),
-            "pump_energy_j": truth[self._pump] - last[self._pump],
-            "throttle_loss_j": truth[self._throttle] - last[self._throttle],
+            "tracking_error_deg": v[d + 1 : d + 1 + n].copy(),
+            "pump_energy_j": float(v[d + 1 + n]),
+            "throttle_loss_j": float(v[d + 2 + n]),
             "action": action,
             "failure": self._core.failure if status == FAILED else None,
         }
         if self.privileged_info:
+            truth = self._core.truth()
             info["privileged"] = {
                 **dict(zip(_TG, truth[: len(_TG)])),
                 "joints": {
@@ -214,8 +216,7 @@ class ExcavatorEnv(gymnasium.Env):
                     for i, j in enumerate(self.joints)
                 },
             }
-        self._last = t
-        return info
+        return v[:d].astype(self._dtype), info
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         """A new episode. ``seed`` is the twin's seed itself (``reset(seed=7)``
@@ -241,20 +242,16 @@ class ExcavatorEnv(gymnasium.Env):
         return self._start(twin_seed, overrides)
 
     def _start(self, twin_seed: int, overrides: Any) -> tuple[np.ndarray, dict]:
-        self._last = None
         self._done = True
         self._episode = None
-        status, obs, truth = self.sim._reset_raw(twin_seed, overrides)
+        status, buf = self.sim._reset_raw(twin_seed, overrides, env=True)
         self._episode = {"seed": twin_seed, "overrides": overrides, "actions": []}
-        if self.sim.duration_s != self._duration_s:
-            self._duration_s = self.sim.duration_s
-            self._obs_matrix = _obs_matrix(len(self.joints), self.sim.duration_s)
         self._done = status != RUNNING
-        return self._observe(obs), self._info(status, truth, None)
+        return self._parse(status, buf, None)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         a = self._action(action)
-        out = self._core.step(a.tolist())
+        out = self._core.env_step(a.tolist())
         self._episode["actions"].append(a)
         return self._finish(out, a)
 
@@ -268,14 +265,14 @@ class ExcavatorEnv(gymnasium.Env):
             )
         return a
 
-    def _finish(self, out: tuple[int, list[float], list[float]], a: np.ndarray) -> tuple:
-        status, obs, truth = out
-        info = self._info(status, truth, a)
+    def _finish(self, out: tuple[int, bytes], a: np.ndarray) -> tuple:
+        status, buf = out
+        obs, info = self._parse(status, buf, a)
         terminated = status == FAILED
         truncated = status == TRUNCATED
         self._done = terminated or truncated
         reward = self.failure_reward if terminated else float(self.reward_fn(info))
-        return self._observe(obs), reward, terminated, truncated, info
+        return obs, reward, terminated, truncated, info
 
     def render(self) -> np.ndarray | None:
         """With ``render_mode="rgb_array"``: the twin now, ``(height, width,
@@ -321,7 +318,7 @@ class ExcavatorEnv(gymnasium.Env):
             self._start(int(ep["seed"]), ep["overrides"])
             for a in ep["actions"]:
                 a = self._action(a)
-                self._finish(self._core.step(a.tolist()), a)
+                self._finish(self._core.env_step(a.tolist()), a)
                 self._episode["actions"].append(a)
         rng = state.get("np_random")
         if rng is not None:
@@ -335,29 +332,6 @@ class ExcavatorEnv(gymnasium.Env):
     def __setstate__(self, d: dict) -> None:
         self.__init__(**d["args"])
         self.set_state(d["state"])
-
-
-def _obs_matrix(n: int, duration_s: float) -> np.ndarray:
-    """The observation as one matrix product of the Sim's raw vector (the
-    measurement and reference fields per joint)."""
-    k = len(_FIELDS)
-    col = {f: i for i, f in enumerate(_FIELDS)}
-    dim = n * len(OBS_JOINT) + len(OBS_GLOBAL)
-    m = np.zeros((dim, n * k))
-    for i in range(n):
-        r = i * len(OBS_JOINT)
-        c = i * k
-        m[r + 0, c + col["position_m"]] = 1.0
-        m[r + 1, c + col["ref_position_m"]] = 1.0
-        m[r + 2, c + col["position_m"]] = 1e3
-        m[r + 2, c + col["ref_position_m"]] = -1e3
-        m[r + 3, c + col["ref_velocity_m_s"]] = 1.0
-        m[r + 4, c + col["ref_accel_m_s2"]] = 1.0
-        m[r + 5, c + col["p_a_pa"]] = 1e-6
-        m[r + 6, c + col["p_b_pa"]] = 1e-6
-    m[n * len(OBS_JOINT), col["p_s_pa"]] = 1e-6
-    m[n * len(OBS_JOINT) + 1, col["t"]] = 1.0 / duration_s
-    return m
 
 
 class ExcavatorVectorEnv(VectorEnv):
@@ -420,7 +394,6 @@ class ExcavatorVectorEnv(VectorEnv):
         self.max_episode_steps = max_episode_steps
         self._elapsed = np.zeros(num_envs, dtype=np.int64)
         self._all = np.arange(num_envs)
-        self._last_truth = np.zeros((num_envs, len(_TG) + len(self.joints) * len(_TJ)))
 
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         """Every env reset: ``seed`` an int (env i gets ``seed + i``), a
@@ -445,7 +418,6 @@ class ExcavatorVectorEnv(VectorEnv):
         out = [e.reset(seed=s, options=o) for e, s, o in zip(self.envs, seeds, per_env)]
         self._autoreset[:] = False
         self._elapsed[:] = 0
-        self._last_truth[:] = [e._last for e in self.envs]
         obs = np.stack([o for o, _ in out])
         return obs, self._infos([i for _, i in out])
 
@@ -459,82 +431,79 @@ class ExcavatorVectorEnv(VectorEnv):
         return out
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
-        n = self.num_envs
+        n, J = self.num_envs, len(self.joints)
+        dim = self.single_observation_space.shape[0]
         a = np.asarray(actions, dtype=np.float64)
         if a.size != n * self.single_action_space.shape[0]:
             raise ValueError(f"actions: shape {a.shape}; allowed: {self.action_space.shape}")
         a = a.reshape(n, -1)
-        if not self._autoreset.any():
-            return self._step_all(a)
-        obs = np.empty((n, self.single_observation_space.shape[0]), dtype=self._dtype)
-        rewards = np.zeros(n)
-        terminated = np.zeros(n, dtype=bool)
-        truncated = np.zeros(n, dtype=bool)
-        t_s = np.empty(n)
-        err = np.empty((n, len(self.joints)))
-        pump = np.empty(n)
-        throttle = np.empty(n)
-        failure = np.full(n, None, dtype=object)
-        for i in np.flatnonzero(self._autoreset):
-            obs[i], info = self.envs[i].reset()
-            self._elapsed[i] = 0
-            self._last_truth[i] = self.envs[i]._last
-            t_s[i], err[i] = info["t_s"], info["tracking_error_deg"]
-            pump[i], throttle[i], failure[i] = info["pump_energy_j"], info["throttle_loss_j"], info["failure"]
         every = not self._autoreset.any()
-        stepping = self._all if every else np.flatnonzero(~self._autoreset)
-        if len(stepping):
-            envs = self.envs if every else [self.envs[i] for i in stepping]
-            if any(e._done for e in envs):
+        if every:
+            stepping, envs, cores, acts = self._all, self.envs, self._cores, a
+        else:
+            stepping = np.flatnonzero(~self._autoreset)
+            envs = [self.envs[i] for i in stepping]
+            cores = [e._core for e in envs]
+            acts = a[stepping]
+        for e in envs:
+            if e._done:
                 raise RuntimeError("ExcavatorVectorEnv.step: an episode is over: call reset()")
-            acts = a if every else a[stepping]
-            status, raw, truth = _core.SimCore.step_many(
-                self._cores if every else [e._core for e in envs], acts.ravel().tolist(), self.parallel
-            )
+        if len(envs):
+            status, ob, inf = _core.SimCore.env_step_many(cores, acts.ravel().tolist(), self.parallel)
             status = np.frombuffer(status, dtype=np.uint8)
-            raw = np.array(raw).reshape(len(envs), -1)
-            truth = np.array(truth).reshape(len(envs), -1)
-            e0 = envs[0]
-            if all(e._duration_s == e0._duration_s for e in envs):
-                o = np.clip(raw @ e0._obs_matrix.T, e0._low, e0._high)
-            else:
-                o = np.stack([np.clip(e._obs_matrix @ r, e._low, e._high) for e, r in zip(envs, raw)])
-            last = self._last_truth[stepping] if every else np.stack([e._last for e in envs])
-            obs[stepping] = o
-            t_s[stepping] = truth[:, 0]
-            err[stepping] = e_deg = np.degrees(truth[:, e0._q] - truth[:, e0._q_ref])
-            pump[stepping] = p = truth[:, e0._pump] - last[:, e0._pump]
-            throttle[stepping] = truth[:, e0._throttle] - last[:, e0._throttle]
+            ob = np.frombuffer(ob, dtype="<f8").reshape(len(envs), dim)
+            inf = np.frombuffer(inf, dtype="<f8").reshape(len(envs), 3 + J)
+        if every:
+            obs = ob.astype(self._dtype)
+            info_all = inf.copy()
             failed = status == FAILED
-            ended = failed | (status == TRUNCATED)
-            terminated[stepping] = failed
-            truncated[stepping] = status == TRUNCATED
-            if self._default_reward:
-                rewards[stepping] = -(np.einsum("ij,ij->i", e_deg, e_deg) + 0.1 * p / 1e3)
-            self._last_truth[stepping] = truth
-            for k, e in enumerate(envs):
-                e._last = truth[k]
-                e._episode["actions"].append(acts[k])
-            if ended.any():
-                for k in np.flatnonzero(ended):
-                    envs[k]._done = True
-            for k in np.flatnonzero(failed):
-                i = stepping[k]
-                failure[i] = envs[k]._core.failure
+            terminated = failed
+            truncated = status == TRUNCATED
+        else:
+            obs = np.empty((n, dim), dtype=self._dtype)
+            info_all = np.empty((n, 3 + J))
+            terminated = np.zeros(n, dtype=bool)
+            truncated = np.zeros(n, dtype=bool)
+            resets = np.flatnonzero(self._autoreset)
+            for i in resets:
+                obs[i], info = self.envs[i].reset()
+                self._elapsed[i] = 0
+                info_all[i] = [info["t_s"], *info["tracking_error_deg"], info["pump_energy_j"], info["throttle_loss_j"]]
+            if len(envs):
+                obs[stepping] = ob
+                info_all[stepping] = inf
+                terminated[stepping] = status == FAILED
+                truncated[stepping] = status == TRUNCATED
+            failed = terminated[stepping]
+        t_s = info_all[:, 0]
+        err = info_all[:, 1 : 1 + J]
+        pump = info_all[:, 1 + J]
+        throttle = info_all[:, 2 + J]
+        failure = np.full(n, None, dtype=object)
+        if self._default_reward:
+            rewards = -(1.0 * _sum_sq(err) + 0.1 * pump / 1e3)
+        else:
+            rewards = np.zeros(n)
+        if not every:
+            rewards[self._autoreset] = 0.0
+        for k, (e, i) in enumerate(zip(envs, stepping)):
+            e._episode["actions"].append(acts[k])
+            if failed[k]:
+                e._done = True
+                failure[i] = e._core.failure
                 rewards[i] = self.failure_reward
-            if not self._default_reward:
-                for k, (e, i) in enumerate(zip(envs, stepping)):
-                    if failed[k]:
-                        continue
-                    info = {
-                        "t_s": t_s[i],
-                        "tracking_error_deg": err[i],
-                        "pump_energy_j": pump[i],
-                        "throttle_loss_j": throttle[i],
-                        "action": acts[k],
-                        "failure": None,
-                    }
-                    rewards[i] = float(e.reward_fn(info))
+            elif not self._default_reward:
+                info = {
+                    "t_s": t_s[i],
+                    "tracking_error_deg": err[i],
+                    "pump_energy_j": pump[i],
+                    "throttle_loss_j": throttle[i],
+                    "action": acts[k],
+                    "failure": None,
+                }
+                rewards[i] = float(e.reward_fn(info))
+        for i in np.flatnonzero(truncated):
+            self.envs[i]._done = True
         self._elapsed[stepping] += 1
         if self.max_episode_steps is not None:
             truncated |= ~terminated & (self._elapsed >= self.max_episode_steps) & ~self._autoreset
@@ -542,71 +511,6 @@ class ExcavatorVectorEnv(VectorEnv):
         ones = np.ones(n, dtype=bool)
         infos = {
             "t_s": t_s,
-            "tracking_error_deg": err,
-            "pump_energy_j": pump,
-            "throttle_loss_j": throttle,
-            "failure": failure,
-        }
-        infos.update({"_" + k: ones for k in list(infos)})
-        return obs, rewards, terminated, truncated, infos
-
-    def _step_all(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
-        """:meth:`step` when no env is due for a reset (the common case):
-        the same numbers with whole-array operations only."""
-        envs = self.envs
-        for e in envs:
-            if e._done:
-                raise RuntimeError("ExcavatorVectorEnv.step: an episode is over: call reset()")
-        status, raw, truth = _core.SimCore.step_many(self._cores, a.ravel().tolist(), self.parallel)
-        status = np.frombuffer(status, dtype=np.uint8)
-        n = self.num_envs
-        raw = np.array(raw).reshape(n, -1)
-        truth = np.array(truth).reshape(n, -1)
-        e0 = envs[0]
-        if all(e._duration_s == e0._duration_s for e in envs):
-            obs = np.clip(raw @ e0._obs_matrix.T, e0._low, e0._high).astype(self._dtype)
-        else:
-            obs = np.stack([np.clip(e._obs_matrix @ r, e._low, e._high) for e, r in zip(envs, raw)]).astype(self._dtype)
-        last = self._last_truth
-        err = np.degrees(truth[:, e0._q] - truth[:, e0._q_ref])
-        pump = truth[:, e0._pump] - last[:, e0._pump]
-        throttle = truth[:, e0._throttle] - last[:, e0._throttle]
-        self._last_truth = truth
-        terminated = status == FAILED
-        truncated = status == TRUNCATED
-        failure = np.full(n, None, dtype=object)
-        if self._default_reward:
-            rewards = -(np.einsum("ij,ij->i", err, err) + 0.1 * pump / 1e3)
-        else:
-            rewards = np.zeros(n)
-        for k, e in enumerate(envs):
-            e._last = truth[k]
-            e._episode["actions"].append(a[k])
-            if terminated[k]:
-                failure[k] = e._core.failure
-            elif not self._default_reward:
-                info = {
-                    "t_s": truth[k, 0],
-                    "tracking_error_deg": err[k],
-                    "pump_energy_j": pump[k],
-                    "throttle_loss_j": throttle[k],
-                    "action": a[k],
-                    "failure": None,
-                }
-                rewards[k] = float(e.reward_fn(info))
-        ended = terminated | truncated
-        if ended.any():
-            rewards[terminated] = self.failure_reward
-            for k in np.flatnonzero(ended):
-                envs[k]._done = True
-        self._elapsed += 1
-        if self.max_episode_steps is not None:
-            truncated |= ~terminated & (self._elapsed >= self.max_episode_steps)
-            ended = terminated | truncated
-        self._autoreset = ended
-        ones = np.ones(n, dtype=bool)
-        infos = {
-            "t_s": truth[:, 0].copy(),
             "tracking_error_deg": err,
             "pump_energy_j": pump,
             "throttle_loss_j": throttle,

@@ -128,6 +128,17 @@ struct Inner {
     out: Option<String>,
     episode: u64,
     command_line: String,
+    /// The Gymnasium env's view (`set_env_bounds`): the observation's
+    /// bounds, and the energy ledger at the last observation.
+    env: Option<EnvView>,
+}
+
+/// What the Gymnasium env's observation and info need beyond the Sim's.
+struct EnvView {
+    low: Vec<f64>,
+    high: Vec<f64>,
+    last_pump_j: f64,
+    last_throttle_j: f64,
 }
 
 impl Drop for Inner {
@@ -363,6 +374,66 @@ impl Inner {
         Ok((info.width, info.height, buf))
     }
 
+    /// The Gymnasium env's observation (per joint: measured piston
+    /// position [m], reference [m], measured - reference [mm], reference
+    /// velocity [m/s] and acceleration [m/s^2], chamber pressures [MPa];
+    /// then the measured supply pressure [MPa] and t / duration), clipped
+    /// to its bounds; then its info: t [s], per joint the true error q -
+    /// q_ref [deg], the pump's energy and the throttling loss since the
+    /// last observation [J]. Appended to `obs` and `info`.
+    fn env_observe(&mut self, obs: &mut Vec<f64>, info: &mut Vec<f64>) {
+        let duration = self.loaded.scenario.duration;
+        let Some(run) = self.run.as_ref() else {
+            return;
+        };
+        let twin = run.twin();
+        let s = twin.sample();
+        let start = obs.len();
+        let mut p_s = 0.0;
+        for (k, j) in s.joints.iter().enumerate() {
+            let (m, r) = (&j.measurement, &j.controller_reference);
+            if k == 0 {
+                p_s = m.p_s_pa;
+            }
+            obs.extend_from_slice(&[
+                m.position_m,
+                r.position_m,
+                (m.position_m - r.position_m) * 1e3,
+                r.velocity_m_s,
+                r.accel_m_s2,
+                m.p_a_pa * 1e-6,
+                m.p_b_pa * 1e-6,
+            ]);
+        }
+        obs.push(p_s * 1e-6);
+        obs.push(s.t_s / duration);
+        let e = twin.circuit().energy_ledger();
+        info.push(s.t_s);
+        for j in &s.joints {
+            info.push((j.q_rad - j.q_ref_rad).to_degrees());
+        }
+        if let Some(v) = self.env.as_mut() {
+            for (x, (lo, hi)) in obs[start..].iter_mut().zip(v.low.iter().zip(&v.high)) {
+                *x = x.clamp(*lo, *hi);
+            }
+            info.push(e.pump_j - v.last_pump_j);
+            info.push(e.throttle_j - v.last_throttle_j);
+            v.last_pump_j = e.pump_j;
+            v.last_throttle_j = e.throttle_j;
+        } else {
+            info.extend_from_slice(&[0.0, 0.0]);
+        }
+    }
+
+    /// After a reset: the ledger's start is the episode's.
+    fn env_restart(&mut self) {
+        if let (Some(v), Some(run)) = (self.env.as_mut(), self.run.as_ref()) {
+            let e = run.twin().circuit().energy_ledger();
+            v.last_pump_j = e.pump_j;
+            v.last_throttle_j = e.throttle_j;
+        }
+    }
+
     fn observation(&self) -> StepOut {
         let mut obs = Vec::with_capacity(self.joints.len() * OBS_FIELDS.len());
         let mut truth =
@@ -478,6 +549,7 @@ impl SimCore {
                 out,
                 episode: 0,
                 command_line,
+                env: None,
             }),
         })
     }
@@ -643,47 +715,8 @@ impl SimCore {
             }
             guards.push(lock(&s.inner)?);
         }
-        let per: Vec<usize> = guards.iter().map(|g| 2 * g.joints.len()).collect();
-        if commands.len() != per.iter().sum::<usize>() {
-            return Err(PyValueError::new_err(format!(
-                "step_many: {} commands given; allowed: {} ([u_a, u_b] per joint of each Sim)",
-                commands.len(),
-                per.iter().sum::<usize>()
-            )));
-        }
-        let mut at = 0;
-        for (g, k) in guards.iter_mut().zip(&per) {
-            g.prepare_step(&commands[at..at + k], None)?;
-            at += k;
-        }
         let mut inners: Vec<&mut Inner> = guards.iter_mut().map(|g| &mut **g).collect();
-        let results: Vec<Result<u8, Error>> = py.detach(|| {
-            let parts = if parallel {
-                rayon::current_num_threads().min(inners.len()).max(1)
-            } else {
-                1
-            };
-            if parts == 1 {
-                return inners.iter_mut().map(|i| i.step_physics()).collect();
-            }
-            // The first share on this thread, the others on the pool's
-            // threads meanwhile (one wake-up fewer than handing all over).
-            let per = inners.len().div_ceil(parts);
-            let mut chunks: Vec<&mut [&mut Inner]> = inners.chunks_mut(per).collect();
-            let mut outs: Vec<Vec<Result<u8, Error>>> =
-                (0..chunks.len()).map(|_| Vec::new()).collect();
-            let (first_out, other_outs) = outs.split_at_mut(1);
-            let (first, others) = chunks.split_at_mut(1);
-            rayon::in_place_scope(|scope| {
-                for (chunk, out) in others.iter_mut().zip(other_outs.iter_mut()) {
-                    scope.spawn(move |_| {
-                        *out = chunk.iter_mut().map(|i| i.step_physics()).collect();
-                    });
-                }
-                first_out[0] = first[0].iter_mut().map(|i| i.step_physics()).collect();
-            });
-            outs.into_iter().flatten().collect()
-        });
+        let results = step_all(py, &mut inners, &commands, parallel)?;
         let (mut status, mut obs, mut truth) = (Vec::new(), Vec::new(), Vec::new());
         for (inner, r) in inners.into_iter().zip(results) {
             inner.settle(r)?;
@@ -693,6 +726,103 @@ impl SimCore {
             truth.extend(t);
         }
         Ok((status, obs, truth))
+    }
+
+    /// The Gymnasium env's observation bounds (`env_*` methods clip to
+    /// them).
+    fn set_env_bounds(&self, low: Vec<f64>, high: Vec<f64>) -> PyResult<()> {
+        let mut g = lock(&self.inner)?;
+        let dim = 7 * g.joints.len() + 2;
+        if low.len() != dim || high.len() != dim {
+            return Err(PyValueError::new_err(format!(
+                "set_env_bounds: {} and {} bounds; allowed: {dim}",
+                low.len(),
+                high.len()
+            )));
+        }
+        g.env = Some(EnvView {
+            low,
+            high,
+            last_pump_j: 0.0,
+            last_throttle_j: 0.0,
+        });
+        Ok(())
+    }
+
+    /// `reset`, returning the Gymnasium env's `(status, observation and
+    /// info as f64 bytes)` (see `env_observe`).
+    #[pyo3(signature = (seed=None, overrides=None))]
+    fn env_reset(
+        &self,
+        py: Python<'_>,
+        seed: Option<u64>,
+        overrides: Option<Vec<String>>,
+    ) -> PyResult<(u8, Py<pyo3::types::PyBytes>)> {
+        let (status, _, _) = self.reset(py, seed, overrides)?;
+        let mut g = lock(&self.inner)?;
+        g.env_restart();
+        let (mut obs, mut info) = (Vec::new(), Vec::new());
+        g.env_observe(&mut obs, &mut info);
+        obs.extend(info);
+        Ok((status, f64_bytes(py, &obs)))
+    }
+
+    /// `step`, returning the Gymnasium env's `(status, observation and
+    /// info as f64 bytes)`.
+    fn env_step(
+        &self,
+        py: Python<'_>,
+        commands: Vec<f64>,
+    ) -> PyResult<(u8, Py<pyo3::types::PyBytes>)> {
+        let mut g = lock(&self.inner)?;
+        let inner = &mut *g;
+        inner.prepare_step(&commands, None)?;
+        let r = py.detach(|| inner.step_physics());
+        let status = inner.settle(r)?;
+        let (mut obs, mut info) = (Vec::new(), Vec::new());
+        inner.env_observe(&mut obs, &mut info);
+        obs.extend(info);
+        Ok((status, f64_bytes(py, &obs)))
+    }
+
+    /// The privileged state now (as `step` returns it).
+    fn truth(&self) -> PyResult<Vec<f64>> {
+        Ok(lock(&self.inner)?.observation().2)
+    }
+
+    /// `step_many` for Gymnasium envs: `(statuses, observations, infos)`,
+    /// the last two as f64 bytes, Sim after Sim (see `env_observe`).
+    #[staticmethod]
+    #[pyo3(signature = (sims, commands, parallel=true))]
+    fn env_step_many(
+        py: Python<'_>,
+        sims: Vec<PyRef<'_, SimCore>>,
+        commands: Vec<f64>,
+        parallel: bool,
+    ) -> PyResult<(
+        Py<pyo3::types::PyBytes>,
+        Py<pyo3::types::PyBytes>,
+        Py<pyo3::types::PyBytes>,
+    )> {
+        let mut guards = Vec::with_capacity(sims.len());
+        for (i, s) in sims.iter().enumerate() {
+            if sims[..i].iter().any(|o| std::ptr::eq(&**o, &**s)) {
+                return Err(PyValueError::new_err("env_step_many: a Sim is given twice"));
+            }
+            guards.push(lock(&s.inner)?);
+        }
+        let mut inners: Vec<&mut Inner> = guards.iter_mut().map(|g| &mut **g).collect();
+        let results = step_all(py, &mut inners, &commands, parallel)?;
+        let (mut status, mut obs, mut info) = (Vec::new(), Vec::new(), Vec::new());
+        for (inner, r) in inners.into_iter().zip(results) {
+            status.push(inner.settle(r)?);
+            inner.env_observe(&mut obs, &mut info);
+        }
+        Ok((
+            pyo3::types::PyBytes::new(py, &status).unbind(),
+            f64_bytes(py, &obs),
+            f64_bytes(py, &info),
+        ))
     }
 
     /// The episode's metrics so far (the metrics JSON's contract), as JSON.
@@ -771,4 +901,62 @@ impl SimCore {
     fn truth_fields() -> (Vec<&'static str>, Vec<&'static str>) {
         (TRUTH_GLOBAL.to_vec(), TRUTH_JOINT.to_vec())
     }
+}
+
+/// The Sims' commands checked and held (all before any steps), then one
+/// control period of each: the first share on this thread, the others on
+/// rayon's pool meanwhile (`parallel`; else one after another), the GIL
+/// released.
+fn step_all(
+    py: Python<'_>,
+    inners: &mut [&mut Inner],
+    commands: &[f64],
+    parallel: bool,
+) -> PyResult<Vec<Result<u8, Error>>> {
+    let per: Vec<usize> = inners.iter().map(|g| 2 * g.joints.len()).collect();
+    let total: usize = per.iter().sum();
+    if commands.len() != total {
+        return Err(PyValueError::new_err(format!(
+            "step_many: {} commands given; allowed: {total} ([u_a, u_b] per joint of each Sim)",
+            commands.len()
+        )));
+    }
+    let mut at = 0;
+    for (g, k) in inners.iter_mut().zip(&per) {
+        g.prepare_step(&commands[at..at + k], None)?;
+        at += k;
+    }
+    Ok(py.detach(|| {
+        let parts = if parallel {
+            rayon::current_num_threads().min(inners.len()).max(1)
+        } else {
+            1
+        };
+        if parts == 1 {
+            return inners.iter_mut().map(|i| i.step_physics()).collect();
+        }
+        let per = inners.len().div_ceil(parts);
+        let mut chunks: Vec<&mut [&mut Inner]> = inners.chunks_mut(per).collect();
+        let mut outs: Vec<Vec<Result<u8, Error>>> = (0..chunks.len()).map(|_| Vec::new()).collect();
+        let (first_out, other_outs) = outs.split_at_mut(1);
+        let (first, others) = chunks.split_at_mut(1);
+        rayon::in_place_scope(|scope| {
+            for (chunk, out) in others.iter_mut().zip(other_outs.iter_mut()) {
+                scope.spawn(move |_| {
+                    *out = chunk.iter_mut().map(|i| i.step_physics()).collect();
+                });
+            }
+            first_out[0] = first[0].iter_mut().map(|i| i.step_physics()).collect();
+        });
+        outs.into_iter().flatten().collect()
+    }))
+}
+
+/// f64s as their little-endian bytes (`numpy.frombuffer(b, "<f8")`).
+fn f64_bytes(py: Python<'_>, v: &[f64]) -> Py<pyo3::types::PyBytes> {
+    let mut b = Vec::with_capacity(8 * v.len());
+    for x in v {
+        b.extend_from_slice(&x.to_le_bytes());
+    }
+    pyo3::types::PyBytes::new(py, &b).unbind()
 }
