@@ -4,6 +4,7 @@ the same commands, gives the built-in run's metrics."""
 import json
 import math
 
+import numpy as np
 import pytest
 
 import imstwin
@@ -248,3 +249,27 @@ def test_close_finishes_the_episode(tmp_path):
     sim.reset(1)
     sim.step([0.0] * 6)
     sim.close()
+
+
+def test_step_many_is_each_sims_own_step():
+    """SimCore.step_many (the GIL released, rayon's threads) gives each Sim
+    what its own step gives, bit for bit."""
+    from imstwin import _core
+
+    over = dict(SHORT, duration=0.3)
+    together = [imstwin.Sim(FLAT, over) for _ in range(3)]
+    alone = [imstwin.Sim(FLAT, over) for _ in range(3)]
+    for k, (a, b) in enumerate(zip(together, alone)):
+        a.reset(seed=20 + k)
+        b.reset(seed=20 + k)
+    rng = np.random.default_rng(2)
+    for _ in range(30):
+        cmd = rng.uniform(-0.5, 0.5, size=(3, 6))
+        status, obs, truth = _core.SimCore.step_many([s._core for s in together], cmd.ravel().tolist())
+        per_obs, per_truth = len(obs) // 3, len(truth) // 3
+        for k, b in enumerate(alone):
+            st, o, t = b._core.step(cmd[k].tolist())
+            assert status[k] == st
+            assert obs[k * per_obs : (k + 1) * per_obs] == o and truth[k * per_truth : (k + 1) * per_truth] == t
+    with pytest.raises(ValueError, match="given twice"):
+        _core.SimCore.step_many([together[0]._core, together[0]._core], [0.0] * 12)
