@@ -2,9 +2,10 @@
 """Metrics of two imstwin binaries, number for number.
 
 Runs every shipped scenario (scenarios/*.toml, scenarios/paper/*.toml,
-scenarios/heldout/*.toml and the calibration's two scenarios) through
-`imstwin run --metrics` (the scenario's own controller) and `imstwin
-compare` (every built-in controller, its metrics.json), with each binary,
+scenarios/heldout/*.toml, scenarios/payload/*.toml and the calibration's
+two scenarios) through `imstwin run --metrics` (the scenario's own
+controller) and `imstwin compare` (every built-in controller, its
+metrics.json), with each binary,
 and compares the metrics JSON leaf by leaf: every number must have the same
 bits (floats compared as IEEE doubles, so -0.0 != 0.0 and NaN is only equal
 to NaN), every string and flag must be equal, and both sides must have the
@@ -57,6 +58,7 @@ def scenarios() -> list[Path]:
         sorted(sc.glob("*.toml"))
         + sorted((sc / "paper").glob("*.toml"))
         + sorted((sc / "heldout").glob("*.toml"))
+        + sorted((sc / "payload").glob("*.toml"))
         + calibration
     )
 
@@ -215,6 +217,7 @@ def compare_dirs(base: Path, new: Path) -> int:
         same_bytes = without_wall_clock((base / name).read_text()) == without_wall_clock((new / name).read_text())
         if not same_bytes:
             out.append("the files differ byte for byte (wall clock lines left out)")
+            print(f"{name}: {out[-1]}")
         problems += len(out)
         print(f"{name}: {'identical (numbers and bytes)' if not out else f'{len(out)} difference(s)'}")
     return 0 if problems == 0 else 1
