@@ -365,6 +365,44 @@ fn paper_funnel() -> Funnel {
 }
 
 #[test]
+fn slope_limit_caps_the_slope_at_kappa_r0_and_is_continuous() {
+    let fu = paper_funnel();
+    let f = 0.016;
+    let r0 = (0.5 / f) * (1.0 / fu.delta_lo + 1.0 / fu.delta_hi);
+    for kappa in [1.0, 1.3, 2.0, 5.0] {
+        let (lo, hi) = fu.slope_knees(kappa);
+        assert!(lo <= 0.0 && hi >= 0.0, "{kappa}: {lo} {hi}");
+        // At the knees the transform's own slope is kappa r0 (the roots
+        // of r = kappa r0), unless a knee is zero itself.
+        for x in [lo, hi] {
+            if x != 0.0 {
+                let r = fu.transform_at(x * f, f, 0.0).r;
+                assert!((r / (kappa * r0) - 1.0).abs() < 1e-9, "{kappa} {x}: {r}");
+            }
+        }
+        // The slope never exceeds kappa r0 (checked by differences, so a
+        // wrong branch or a jump shows), and S is G inside the knees.
+        let n = 4000;
+        let mut prev = fu.slope_limited(-2.0 * f, f, kappa).0;
+        for i in 1..=n {
+            let e = -2.0 * f + 4.0 * f * i as f64 / n as f64;
+            let h = 4.0 * f / n as f64;
+            let (s, k) = fu.slope_limited(e, f, kappa);
+            assert!((s - prev) / h <= kappa * r0 * (1.0 + 1e-6), "{kappa} {e}");
+            assert!(k <= kappa * r0 * (1.0 + 1e-9));
+            let x = e / f;
+            if x > lo && x < hi {
+                assert!((s - fu.g(x)).abs() < 1e-12);
+            }
+            prev = s;
+        }
+    }
+    // A large limit gives the transform itself well inside the funnel.
+    let (s, _) = fu.slope_limited(0.05 * f, f, 1e6);
+    assert!((s - fu.g(0.05)).abs() < 1e-12);
+}
+
+#[test]
 fn ppc_transform_properties() {
     let f = paper_funnel();
     // F(0) = l0, F(inf) = l_inf, F' consistent.

@@ -161,22 +161,8 @@ impl Reference {
                     *o = tj.sample(t);
                 }
             }
-            Reference::Tip { path, arm, axis_y } => {
-                let s = path.sample(t);
-                let js = arm.joint_states(&s).map_err(|e| {
-                    format!(
-                        "tip path at t = {t:.3} s, tip ({:.3}, {:.3}) m: {e}",
-                        s.pose.x_m, s.pose.z_m
-                    )
-                })?;
-                for ((o, j), sign) in out.iter_mut().zip(js).zip(axis_y) {
-                    *o = JointState {
-                        q: sign * j.q,
-                        qd: sign * j.qd,
-                        qdd: sign * j.qdd,
-                    };
-                }
-            }
+            // The tip path's inverse kinematics, with nothing remembered.
+            Reference::Tip { .. } => return self.sample_into_memo(t, out, &mut None),
         }
         Ok(())
     }
