@@ -181,26 +181,15 @@ impl C1Controller {
         let limit = p.slope_limit();
         let (s1, r_mm, fdot_f, e_used_m) = match self.surface {
             Surface::Ppc if p.barrier_on_slow_error => {
-                let slow = self.funnel.transform_at(e_slow, f_eff, 0.0);
                 let (g_slow, slope) = self.funnel.slope_limited(e_slow, f_eff, limit);
                 let slow_s = k_rel * g_slow;
                 slow_s1 = Some(slow_s);
                 let s1 = r0_per_m * ppc.e_used + (slow_s - r0_per_m * e_slow);
-                (
-                    s1,
-                    k_rel * slow.r.min(slope) / MM,
-                    ppc.f_dot_over_f,
-                    ppc.e_used,
-                )
+                (s1, k_rel * slope / MM, ppc.f_dot_over_f, ppc.e_used)
             }
             Surface::Ppc => {
                 let (g, slope) = self.funnel.slope_limited(ppc.e_used, f_eff, limit);
-                (
-                    k_rel * g,
-                    k_rel * ppc.r.min(slope) / MM,
-                    ppc.f_dot_over_f,
-                    ppc.e_used,
-                )
+                (k_rel * g, k_rel * slope / MM, ppc.f_dot_over_f, ppc.e_used)
             }
             // The paper's C2 (s1 = y~ [m], no transform) and its literal
             // reading (the same s1 under C1's normaliser 1/r0).
